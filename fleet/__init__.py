@@ -1,0 +1,62 @@
+"""fleet: supervisory control (iSupCon) and simulation of warehouse robot fleets.
+
+The public API, re-exported from one module per concept:
+
+- layouts: :class:`Layout`, :func:`parse_ascii`, MovingAI :func:`read_map` / :func:`read_scen`;
+- robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`;
+- supervisors: :func:`isupcon` (default and faithful modes), :class:`Supervisor`,
+  :func:`verify_supervisor` (independent checker), :func:`monolithic_supervisor` (libFAUDES);
+- scenarios: :class:`Scenario`, :func:`scenario_from_dict`.
+"""
+
+from fleet.automaton import GridPaths, RobotModel, build_model, build_models
+from fleet.errors import (
+    BudgetExceededError,
+    FleetError,
+    LayoutError,
+    NoSupervisorError,
+    ScenarioError,
+    UnreachableError,
+    VerificationError,
+)
+from fleet.isupcon import MODES, isupcon, lower_bound, split_rounds
+from fleet.layout import Layout, parse_ascii
+from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.supervisor import SearchStats, Supervisor
+from fleet.tasks import random_tasks
+from fleet.types import Cell, Event, RobotId, Task
+from fleet.verify import VerificationReport, verify_supervisor
+
+__all__ = [
+    "BudgetExceededError",
+    "Cell",
+    "Event",
+    "FleetError",
+    "GridPaths",
+    "Layout",
+    "LayoutError",
+    "MODES",
+    "NoSupervisorError",
+    "RobotId",
+    "RobotModel",
+    "ScenarioError",
+    "SearchStats",
+    "Supervisor",
+    "Task",
+    "UnreachableError",
+    "VerificationError",
+    "VerificationReport",
+    "build_model",
+    "build_models",
+    "isupcon",
+    "lower_bound",
+    "parse_ascii",
+    "random_tasks",
+    "read_map",
+    "read_scen",
+    "scen_tasks",
+    "split_rounds",
+    "verify_supervisor",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,430 @@
+"""Per-robot automaton models G_k from all shortest paths (paper 3.1.1, equations (1)-(3)).
+
+A robot's model contains every cell on every shortest path from its start (or current cell) to the
+cell above its item, the item cell, every cell on every shortest path from the cell below the item
+to its goal, the waiting area 0 and the delivery state. Transitions follow the shortest paths; the
+waiting area enters the start cell, and the goal leaves to delivery, by a south event (eq. (2)).
+
+Design decision (DESIGN.md is silent): a model state is a pair ``(phase, cell)``, not a bare cell.
+On most layouts the two legs share no cell and the states are exactly the paper's cell numbers, but
+on a general layout a cell may lie on both legs; keying states by cell alone would then create a
+shortcut that skips the item. Phases: 0 waiting, 1 heading to the item, 2 in the item cell,
+3 heading to the goal, 4 delivered. Collisions are judged on cells, never on phases.
+
+Under the ``adjacent`` access rule (MovingAI maps, whose shelves cannot be crossed) the robot picks
+from the aisle cell next to the shelf that minimises its whole trip (ties: lowest cell number),
+without entering the shelf; that cell ends phase 1 and starts phase 3.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from fleet.errors import LayoutError, ScenarioError, UnreachableError
+from fleet.layout import AISLE, Layout
+from fleet.types import SOUTH, Cell, Event, RobotId, Task
+
+__all__ = [
+    "WAITING",
+    "TO_ITEM",
+    "AT_ITEM",
+    "TO_GOAL",
+    "DELIVERED",
+    "RobotModel",
+    "GridPaths",
+    "build_model",
+    "build_models",
+    "validate_task",
+]
+
+WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
+_INF = np.iinfo(np.int32).max
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """The automaton ``G_k = (Q_k, Sigma_k, delta_k, q_0, q_inf)`` of one robot.
+
+    States are indices ``0..len(cells)-1``. Plain lists keep the search's inner loop fast.
+
+    Attributes
+    ----------
+    robot
+        Robot number k; its events are ``10k + 1/3/5/7``.
+    task
+        The task the model was built from.
+    cells, phases
+        Cell (0 waiting, ``delivery`` for delivered) and phase of each state.
+    succ
+        ``succ[s]`` is a tuple of ``(event, next_state)`` pairs: the transitions defined at s.
+    remaining
+        Number of events from each state to the marked state (the same on every path, since all
+        paths are shortest).
+    initial, marked
+        Initial state (waiting area or current cell) and the marked (delivered) state.
+    """
+
+    robot: RobotId
+    task: Task
+    cells: list[Cell]
+    phases: list[int]
+    succ: list[tuple[tuple[Event, int], ...]]
+    remaining: list[int]
+    initial: int
+    marked: int
+    delivery: Cell
+
+    @property
+    def events(self) -> tuple[Event, ...]:
+        """The event set ``Sigma_k``."""
+        return tuple(10 * self.robot + d for d in (1, 3, 5, 7))
+
+    @property
+    def num_states(self) -> int:
+        return len(self.cells)
+
+    def transitions(self) -> list[tuple[int, Event, int]]:
+        """All transitions ``(state, event, next_state)``."""
+        return [(s, e, t) for s, out in enumerate(self.succ) for e, t in out]
+
+    def label(self, state: int) -> str:
+        """Readable state name: the cell number, primed in phase 3 if the cell is also in phase 1."""
+        c, p = self.cells[state], self.phases[state]
+        if p == TO_GOAL and any(
+            cc == c and pp == TO_ITEM for cc, pp in zip(self.cells, self.phases, strict=True)
+        ):
+            return f"{c}'"
+        return str(c)
+
+    def cell_set(self) -> set[Cell]:
+        """Grid cells this model can occupy."""
+        return {c for c in self.cells if 0 < c < self.delivery}
+
+    def trip_length(self) -> int:
+        """Events from the initial state to delivery."""
+        return self.remaining[self.initial]
+
+
+class GridPaths:
+    """Breadth-first distances over the passable aisle cells of a layout.
+
+    Cells in ``blocked`` (fallen boxes, failed robots) and non-aisle cells are impassable. Rows of
+    distances are computed in C (scipy) in batches and cached, so building many models is cheap.
+    """
+
+    def __init__(self, layout: Layout, blocked: Iterable[Cell] = ()) -> None:
+        self.layout = layout
+        self.blocked = frozenset(int(c) for c in blocked)
+        n = layout.size
+        passable = np.zeros(n + 2, dtype=bool)
+        passable[1 : n + 1] = layout.kinds == AISLE
+        for c in self.blocked:
+            if 1 <= c <= n:
+                passable[c] = False
+        self.passable = passable
+        nbr = layout.neighbour_table
+        src, dst = [], []
+        cells = np.flatnonzero(passable)
+        for d in (1, 2):  # east and south; the graph is undirected
+            v = nbr[d, cells]
+            ok = (v > 0) & passable[v]
+            src.append(cells[ok])
+            dst.append(v[ok])
+        s, t = np.concatenate(src), np.concatenate(dst)
+        self._graph = csr_matrix((np.ones(len(s)), (s, t)), shape=(n + 2, n + 2))
+        self._rows: dict[Cell, np.ndarray] = {}
+
+    def prefetch(self, sources: Iterable[Cell]) -> None:
+        """Compute and cache the distance rows of ``sources`` in one batched call."""
+        todo = sorted({int(c) for c in sources} - self._rows.keys())
+        for i in range(0, len(todo), 256):
+            chunk = todo[i : i + 256]
+            d = shortest_path(self._graph, directed=False, unweighted=True, indices=chunk)
+            d = np.where(np.isinf(d), _INF, d).astype(np.int32)
+            for j, c in enumerate(chunk):
+                self._rows[c] = d[j]
+
+    def dist(self, source: Cell) -> np.ndarray:
+        """Distances from ``source`` to every cell (``_INF`` where unreachable)."""
+        row = self._rows.get(source)
+        if row is None:
+            self.prefetch([source])
+            row = self._rows[source]
+        return row
+
+
+def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozenset()) -> None:
+    """Raise a :class:`ScenarioError` naming the field if ``task`` does not fit ``layout``."""
+    r = task.robot
+    if r < 1:
+        raise ScenarioError(f"robot id {r} must be a positive integer")
+    for field, c in (("start", task.start), ("goal", task.goal)):
+        if not (1 <= c <= layout.size):
+            raise ScenarioError(f"robot {r}: {field} cell {c} is outside 1..{layout.size}")
+        if not layout.is_aisle(c):
+            raise ScenarioError(f"robot {r}: {field} cell {c} is not an aisle cell")
+    if not layout.is_start(task.start):
+        raise ScenarioError(f"robot {r}: start cell {task.start} is not one of the start cells")
+    if not layout.is_goal(task.goal):
+        raise ScenarioError(f"robot {r}: goal cell {task.goal} is not one of the goal cells")
+    if task.item is not None:
+        it = task.item
+        if not layout.is_shelf(it):
+            raise ScenarioError(f"robot {r}: item cell {it} is not a shelf cell")
+        if layout.access == "above-below":
+            up, down = layout.above(it), layout.below(it)
+            if not (layout.is_aisle(up) and layout.is_aisle(down)):
+                raise ScenarioError(
+                    f"robot {r}: item cell {it} has no aisle cell both above and below it "
+                    f"(access rule above-below); declare access: adjacent"
+                )
+        elif not layout.access_cells(it):
+            raise ScenarioError(f"robot {r}: item cell {it} has no adjacent aisle cell")
+    if task.position is not None:
+        p = task.position
+        at_item = task.item is not None and p == task.item and not task.carrying
+        if not (1 <= p <= layout.size) or not (layout.is_aisle(p) or at_item):
+            raise ScenarioError(f"robot {r}: position {p} is not an aisle cell")
+        if p in blocked:
+            raise ScenarioError(f"robot {r}: position {p} is a blocked cell")
+    if task.carrying and task.position is None:
+        raise ScenarioError(f"robot {r}: carrying an item but not on the grid")
+
+
+class _Builder:
+    def __init__(self, robot: RobotId, delivery: Cell) -> None:
+        self.robot = robot
+        self.delivery = delivery
+        self.index: dict[tuple[int, Cell], int] = {}
+        self.cells: list[Cell] = []
+        self.phases: list[int] = []
+        self.remaining: list[int] = []
+        self.succ: list[list[tuple[Event, int]]] = []
+
+    def node(self, phase: int, cell: Cell, remaining: int) -> int:
+        key = (phase, cell)
+        i = self.index.get(key)
+        if i is None:
+            i = len(self.cells)
+            self.index[key] = i
+            self.cells.append(cell)
+            self.phases.append(phase)
+            self.remaining.append(remaining)
+            self.succ.append([])
+        return i
+
+    def edge(self, a: int, direction: int, b: int) -> None:
+        self.succ[a].append((10 * self.robot + direction, b))
+
+
+def _segment(
+    b: _Builder,
+    paths: GridPaths,
+    phase: int,
+    src: Cell,
+    dst: Cell,
+    offset: int,
+    what: str,
+    end_key: tuple[int, Cell] | None = None,
+) -> None:
+    """Add the DAG of all shortest paths ``src -> dst`` in ``phase``; ``offset`` events follow."""
+    layout = paths.layout
+    da, db = paths.dist(src), paths.dist(dst)
+    length = int(da[dst])
+    if length >= _INF:
+        raise UnreachableError(
+            f"robot {b.robot}: {what} cell {dst} cannot be reached from cell {src}"
+        )
+    on = (da < _INF) & (db < _INF) & (da.astype(np.int64) + db == length)
+    on[0] = False
+    nodes = np.flatnonzero(on)
+    # Order nodes by distance from src so that index order is topological along the leg.
+    nodes = nodes[np.argsort(da[nodes], kind="stable")]
+    idx = {}
+    for c in nodes.tolist():
+        key = end_key if (end_key is not None and c == dst) else (phase, c)
+        idx[c] = b.node(key[0], key[1], int(db[c]) + offset)
+    nbr = layout.neighbour_table
+    for k, direction in enumerate((1, 3, 5, 7)):
+        v = nbr[k, nodes]
+        ok = (v > 0) & on[v] & (da[v] == da[nodes] + 1)
+        for u, w in zip(nodes[ok].tolist(), v[ok].tolist(), strict=True):
+            b.edge(idx[u], direction, idx[w])
+
+
+def build_model(
+    layout: Layout,
+    task: Task,
+    *,
+    blocked: Iterable[Cell] = (),
+    paths: GridPaths | None = None,
+) -> RobotModel:
+    """Build the automaton of one robot from its task and where it is now.
+
+    Parameters
+    ----------
+    layout
+        The warehouse.
+    task
+        Start, item and goal; ``task.position`` (``None`` = waiting area) and ``task.carrying``
+        say which part of the task is left. Only that part is modelled: history is not replanned.
+    blocked
+        Cells treated as obstacles (fallen boxes, failed robots).
+    paths
+        A shared :class:`GridPaths` for the same layout and blocked cells (faster for many models).
+
+    Raises
+    ------
+    ScenarioError
+        The task does not fit the layout.
+    UnreachableError
+        The item or the goal cannot be reached; names the robot and the cells.
+
+    Examples
+    --------
+    >>> from fleet.layout import parse_ascii
+    >>> lay = parse_ascii(["...", ".#.", "..."])
+    >>> m = build_model(lay, Task(robot=1, start=2, item=5, goal=8))
+    >>> [m.cells[s] for s in range(m.num_states)], m.trip_length()
+    ([0, 2, 5, 8, 10], 4)
+    """
+    blocked_set = frozenset(int(c) for c in blocked)
+    validate_task(layout, task, blocked_set)
+    if paths is None:
+        paths = GridPaths(layout, blocked_set)
+    elif paths.blocked != blocked_set and blocked_set:
+        raise LayoutError("build_model: 'paths' was built for other blocked cells")
+    b = _Builder(task.robot, layout.delivery)
+    here = task.position
+    carrying = task.carrying or task.item is None
+    if here is not None and task.item is not None and here == task.item and not task.carrying:
+        # In the item cell itself: the only move left in this leg is south, out of the shelf.
+        down = layout.below(task.item)
+        length3 = _leg_length(paths, down, task.goal, task.robot, "goal")
+        s = b.node(AT_ITEM, task.item, length3 + 2)
+        _finish(b, paths, task, s, start_leg=down, length3=length3)
+        return _freeze(b, task, initial=s)
+    entry = here if here is not None else task.start
+    if entry in paths.blocked:
+        raise UnreachableError(f"robot {task.robot}: start cell {entry} is blocked")
+    if here is None:
+        s0 = b.node(WAITING, 0, 0)
+    if carrying:
+        length3 = _leg_length(paths, entry, task.goal, task.robot, "goal")
+        first = b.node(TO_GOAL, entry, length3 + 1)
+        _segment(b, paths, TO_GOAL, entry, task.goal, 1, "goal")
+        _leave(b, task)
+    elif task.item is not None:
+        if layout.access == "above-below":
+            up, down = layout.above(task.item), layout.below(task.item)
+            if up in paths.blocked or down in paths.blocked:
+                cut = up if up in paths.blocked else down
+                raise UnreachableError(
+                    f"robot {task.robot}: item cell {task.item} cannot be reached: its access "
+                    f"cell {cut} is blocked"
+                )
+            length3 = _leg_length(paths, down, task.goal, task.robot, "goal")
+            length1 = _leg_length(paths, entry, up, task.robot, "item access")
+            first = b.node(TO_ITEM, entry, length1 + length3 + 3)
+            _segment(b, paths, TO_ITEM, entry, up, length3 + 3, "item access")
+            item = b.node(AT_ITEM, task.item, length3 + 2)
+            below = b.node(TO_GOAL, down, length3 + 1)
+            b.edge(b.index[(TO_ITEM, up)], SOUTH, item)
+            b.edge(item, SOUTH, below)
+            _segment(b, paths, TO_GOAL, down, task.goal, 1, "goal")
+            _leave(b, task)
+        else:
+            access = _best_access(paths, layout, task, entry)
+            length3 = _leg_length(paths, access, task.goal, task.robot, "goal")
+            first_key = (TO_GOAL, entry) if entry == access else (TO_ITEM, entry)
+            length1 = int(paths.dist(entry)[access])
+            first = b.node(first_key[0], first_key[1], length1 + length3 + 1)
+            _segment(b, paths, TO_ITEM, entry, access, length3 + 1, "item access", (TO_GOAL, access))
+            _segment(b, paths, TO_GOAL, access, task.goal, 1, "goal")
+            _leave(b, task)
+    if here is None:
+        b.remaining[s0] = b.remaining[first] + 1
+        b.edge(s0, SOUTH, first)
+        return _freeze(b, task, initial=s0)
+    return _freeze(b, task, initial=first)
+
+
+def _leg_length(paths: GridPaths, src: Cell, dst: Cell, robot: RobotId, what: str) -> int:
+    d = int(paths.dist(src)[dst])
+    if d >= _INF:
+        raise UnreachableError(f"robot {robot}: {what} cell {dst} cannot be reached from cell {src}")
+    return d
+
+
+def _best_access(paths: GridPaths, layout: Layout, task: Task, entry: Cell) -> Cell:
+    item = task.item if task.item is not None else 0
+    de, dg = paths.dist(entry), paths.dist(task.goal)
+    options = [
+        (int(de[a]) + int(dg[a]), a) for a in layout.access_cells(item) if paths.passable[a]
+    ]
+    options = [o for o in options if o[0] < _INF]
+    if not options:
+        raise UnreachableError(
+            f"robot {task.robot}: item cell {task.item} has no reachable access cell from {entry}"
+        )
+    return min(options)[1]
+
+
+def _finish(
+    b: _Builder, paths: GridPaths, task: Task, item_state: int, start_leg: Cell, length3: int
+) -> None:
+    below = b.node(TO_GOAL, start_leg, length3 + 1)
+    b.edge(item_state, SOUTH, below)
+    _segment(b, paths, TO_GOAL, start_leg, task.goal, 1, "goal")
+    _leave(b, task)
+
+
+def _leave(b: _Builder, task: Task) -> None:
+    done = b.node(DELIVERED, b.delivery, 0)
+    b.edge(b.index[(TO_GOAL, task.goal)], SOUTH, done)
+
+
+def _freeze(b: _Builder, task: Task, initial: int) -> RobotModel:
+    return RobotModel(
+        robot=task.robot,
+        task=task,
+        cells=b.cells,
+        phases=b.phases,
+        succ=[tuple(s) for s in b.succ],
+        remaining=b.remaining,
+        initial=initial,
+        marked=b.index[(DELIVERED, b.delivery)],
+        delivery=b.delivery,
+    )
+
+
+def build_models(
+    layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = ()
+) -> list[RobotModel]:
+    """Build the models of many robots, sharing one batched distance computation.
+
+    Raises :class:`ScenarioError` on duplicate robot ids.
+    """
+    seen: set[RobotId] = set()
+    for t in tasks:
+        if t.robot in seen:
+            raise ScenarioError(f"duplicate robot id {t.robot}")
+        seen.add(t.robot)
+    paths = GridPaths(layout, blocked)
+    sources: set[Cell] = set()
+    for t in tasks:
+        sources.update((t.start, t.goal))
+        if t.position is not None and layout.is_aisle(t.position):
+            sources.add(t.position)
+        if t.item is not None and layout.is_shelf(t.item):
+            if layout.access == "above-below":
+                sources.update(c for c in (layout.above(t.item), layout.below(t.item)) if c)
+            else:
+                sources.update(layout.access_cells(t.item))
+    paths.prefetch(c for c in sources if 1 <= c <= layout.size)
+    return [build_model(layout, t, blocked=paths.blocked, paths=paths) for t in tasks]

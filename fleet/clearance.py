@@ -1,0 +1,637 @@
+"""Default-mode iSupCon search: incremental construction guided by a clearance certificate.
+
+iSupCon (paper Algorithm 1) tries one event per robot, rejects events that collide, records the
+rest, and backtracks out of deadlocks. Its weak point is that a deadlock can be *inevitable* long
+before it is visible, so the search may backtrack exponentially far. The default mode removes that
+by accepting an event only if the state it leads to carries a proof that the all-delivered state is
+still reachable.
+
+The proof is a *sequential-clearance certificate*: a priority order of the robots on the grid and,
+for each, a path in its own automaton to delivery, such that the path of every robot avoids the
+current cells of all robots later in the order. Such a state is nonblocking: the robots can drive
+out one after another in that order. The certificate is kept incrementally. An event of robot i to
+cell c is accepted when
+
+* c is free (no collision), and
+* there is a priority p for i and a path from c such that every robot whose remaining path crosses
+  c is later than p, and every robot standing on the path is earlier than p.
+
+The first robot of the order can always advance along its path, so the search never gets stuck and
+never backtracks from a certified state; each accepted event moves a robot one step along a
+shortest path, so it terminates. Within a round the robots are tried in priority order (a leader
+before the robot following it), each at most once, then robots in the waiting area try to enter:
+as many robots as possible move in each round, as the paper asks.
+
+A state where the robots already on the grid have no certificate (robots placed on the grid under
+MAPF rules, or a change mid-run) is handled exactly: the robots that do have one drive out first,
+and the rest (the *core*) is searched exhaustively, depth first with a memo of dead states and an
+early check for sets of robots that block each other for good, until a certified state is reached.
+Exhausting that search proves that no collision-free completion exists, because any completion of
+all robots contains one of the core alone. Pairs of core robots are searched first so that an
+impossible pair is named.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Callable, Sequence
+
+from fleet.automaton import RobotModel
+from fleet.errors import BudgetExceededError, NoSupervisorError
+from fleet.supervisor import SearchStats
+from fleet.types import Event
+
+__all__ = ["Budget", "certified_plan", "find_path", "peel"]
+
+_INF = float("inf")
+
+
+class Budget:
+    """A search budget: joint states expanded and wall-clock seconds (``None``: unlimited)."""
+
+    def __init__(self, max_states: int | None = 2_000_000, seconds: float | None = None) -> None:
+        self.max_states = max_states
+        self.seconds = seconds
+        self.start = time.perf_counter()
+        self.used = 0
+
+    def spend(self, n: int = 1) -> bool:
+        """Count ``n`` expansions; ``False`` once the budget is exhausted."""
+        self.used += n
+        if self.max_states is not None and self.used > self.max_states:
+            return False
+        return not (
+            self.seconds is not None
+            and self.used % 256 == 0
+            and time.perf_counter() - self.start > self.seconds
+        )
+
+    def describe(self) -> str:
+        parts = []
+        if self.max_states is not None:
+            parts.append(f"{self.max_states} states")
+        if self.seconds is not None:
+            parts.append(f"{self.seconds:g} s")
+        return " / ".join(parts) or "unlimited"
+
+
+def find_path(
+    model: RobotModel, start: int, forbidden: Callable[[int], bool], prefer: Callable[[int], int]
+) -> list[int] | None:
+    """A path of local states from ``start`` (exclusive) to the marked state, or ``None``.
+
+    States whose cell satisfies ``forbidden`` are avoided; among successors, lower
+    ``prefer(cell)`` is tried first. Depth first with a memo of dead states: O(model size).
+    """
+    cells, succ, marked = model.cells, model.succ, model.marked
+    if start == marked:
+        return []
+    dead: set[int] = set()
+    path: list[int] = []
+    stack: list[list[int]] = []
+
+    def options(s: int) -> list[int]:
+        opts = [t for _, t in succ[s] if t not in dead and not forbidden(cells[t])]
+        if len(opts) > 1:
+            opts.sort(key=lambda t: prefer(cells[t]), reverse=True)
+        return opts
+
+    stack.append(options(start))
+    while stack:
+        opts = stack[-1]
+        if not opts:
+            stack.pop()
+            if path:
+                dead.add(path.pop())
+            continue
+        t = opts.pop()
+        if t == marked:
+            path.append(t)
+            return path
+        path.append(t)
+        stack.append(options(t))
+    return None
+
+
+def peel(
+    models: Sequence[RobotModel], pos: Sequence[int], robots: Sequence[int], delivery: int
+) -> tuple[list[int], dict[int, list[int]], list[int]]:
+    """Greedy sequential-clearance check of the robots ``robots`` (indices) standing on the grid.
+
+    Returns ``(order, paths, core)``: robots in an order in which each can drive to delivery along
+    ``paths[i]`` while the robots after it stay put, and the robots for which no such order
+    exists. Removing a robot only frees cells, so the greedy peel is exact for this property.
+    """
+    occ: dict[int, int] = {}
+    for i in robots:
+        c = models[i].cells[pos[i]]
+        if 0 < c < delivery:
+            occ[c] = i
+    remaining = list(robots)
+    order: list[int] = []
+    paths: dict[int, list[int]] = {}
+    progress = True
+    while remaining and progress:
+        progress = False
+        still = []
+        for i in remaining:
+            p = find_path(
+                models[i], pos[i], lambda c, i=i: occ.get(c, i) != i, lambda c: 0
+            )
+            if p is None:
+                still.append(i)
+                continue
+            order.append(i)
+            paths[i] = p
+            c = models[i].cells[pos[i]]
+            if occ.get(c) == i:
+                del occ[c]
+            progress = True
+        remaining = still
+    return order, paths, remaining
+
+
+def _required_cells(m: RobotModel) -> list[tuple[int, int]]:
+    """``(remaining, cell)`` of the grid states every path crosses, nearest delivery first."""
+    count: dict[int, int] = {}
+    for r in m.remaining:
+        count[r] = count.get(r, 0) + 1
+    return sorted(
+        (r, c)
+        for r, c in zip(m.remaining, m.cells, strict=True)
+        if count[r] == 1 and 0 < c < m.delivery
+    )
+
+
+class _Engine:
+    """Incremental state of the certified search (indices are positions in ``models``)."""
+
+    def __init__(
+        self, models: Sequence[RobotModel], pos: list[int], rng: random.Random | None
+    ) -> None:
+        self.models = models
+        self.n = len(models)
+        self.delivery = models[0].delivery if models else 0
+        self.pos = pos
+        self.prio: list[float | None] = [None] * self.n
+        self.path: list[list[int]] = [[] for _ in range(self.n)]  # reversed: next is path[-1]
+        self.claims: dict[int, set[int]] = {}
+        self.occ: dict[int, int] = {}
+        for i, m in enumerate(models):
+            c = m.cells[pos[i]]
+            if 0 < c < self.delivery:
+                self.occ[c] = i
+        self.required = [_required_cells(m) for m in models]
+        self.round = 0
+        self.backoff = [0] * self.n
+        self.fails = [0] * self.n
+        self.plan: list[Event] = []
+        self.rounds: list[int] = []
+        self.expanded = 0
+        self.rng = rng
+
+    # -- certificate bookkeeping ------------------------------------------------------------
+    def set_path(self, i: int, forward: list[int]) -> None:
+        m = self.models[i]
+        for s in self.path[i]:
+            c = m.cells[s]
+            cl = self.claims.get(c)
+            if cl is not None:
+                cl.discard(i)
+        rev = forward[::-1]
+        self.path[i] = rev
+        for s in rev:
+            c = m.cells[s]
+            if 0 < c < self.delivery:
+                self.claims.setdefault(c, set()).add(i)
+
+    def renumber(self) -> None:
+        """Spread priorities to multiples of 1024 (order kept): midpoints halve the gaps."""
+        live = sorted((p, i) for i, p in enumerate(self.prio) if p is not None and p != _INF)
+        for rank, (_, i) in enumerate(live):
+            self.prio[i] = float(rank * 1024)
+
+    def max_prio(self) -> float:
+        return max((p for p in self.prio if p is not None and p != _INF), default=0.0)
+
+    # -- one move ---------------------------------------------------------------------------
+    def try_move(self, i: int) -> bool:
+        """Try the events of robot i at the current state; take the first certified one."""
+        m = self.models[i]
+        s = self.pos[i]
+        outs = m.succ[s]
+        if not outs:
+            return False
+        self.expanded += 1
+        occ, claims, prio, cells = self.occ, self.claims, self.prio, m.cells
+        path = self.path[i]
+        nxt = path[-1] if path else -1
+        cur = prio[i]
+        cand = [t for _, t in outs]
+        if len(cand) > 1:
+            cand.sort(key=lambda t: (t != nxt, len(claims.get(cells[t], ()))))
+        for t in cand:
+            c = cells[t]
+            if c == self.delivery:
+                self._apply(i, t, None, None)
+                return True
+            if c in occ:
+                continue
+            cl = claims.get(c)
+            hi = _INF
+            if cl:
+                for j in cl:
+                    if j != i:
+                        pj = prio[j]
+                        if pj is not None and pj < hi:
+                            hi = pj
+            if t == nxt and cur is not None:
+                if cur < hi:
+                    self._apply(i, t, cur, None)
+                    return True
+                # Claimed by an earlier robot: jump ahead of it if the rest of our path holds.
+                lo = self._path_bound(i, hi)
+                if lo is not None:
+                    p = self._pick(lo, hi)
+                    if p is not None:
+                        self._apply(i, t, p, None)
+                        return True
+            if self.round < self.backoff[i]:
+                continue
+            forward = self._route(i, t, hi)
+            if forward is None:
+                # Waiting is always safe; a robot whose detours failed retries them after a few
+                # rounds instead of every round (exponential back-off, capped).
+                self.fails[i] = min(self.fails[i] + 1, 3)
+                self.backoff[i] = self.round + (1 << self.fails[i]) - 1
+                continue
+            self.fails[i] = 0
+            lo = -_INF
+            for x in forward:
+                j = occ.get(cells[x], i)
+                if j != i:
+                    pj = prio[j]
+                    if pj is not None and pj > lo:
+                        lo = pj
+            if cur is not None and lo < cur < hi:
+                p = cur
+            else:
+                p = self._pick(lo, hi)
+                if p is None:
+                    continue
+            self._apply(i, t, p, forward)
+            return True
+        return False
+
+    def _path_bound(self, i: int, hi: float) -> float | None:
+        """Largest priority of a robot on i's remaining path, or None if one is >= ``hi``."""
+        cells = self.models[i].cells
+        occ, prio = self.occ, self.prio
+        lo = -_INF
+        for s in self.path[i][:-1]:
+            j = occ.get(cells[s])
+            if j is not None and j != i:
+                pj = prio[j]
+                if pj is None or pj >= hi:
+                    return None
+                if pj > lo:
+                    lo = pj
+        return lo
+
+    def _route(self, i: int, start: int, hi: float) -> list[int] | None:
+        """A path for robot i from ``start`` avoiding robots with priority >= ``hi``.
+
+        Depth first, unclaimed cells first, giving up after a bounded number of expansions: a
+        move that is not taken is always safe, so the search stays linear in the path length.
+        """
+        m = self.models[i]
+        cells, succ, marked = m.cells, m.succ, m.marked
+        if start == marked:
+            return []
+        occ, prio, claims = self.occ, self.prio, self.claims
+        # Cells every path must cross (a layer of the shortest-path DAG with one state): if a
+        # robot that may not be passed stands on one, no route exists.
+        r0 = m.remaining[start]
+        for r, c in self.required[i]:
+            if r >= r0:
+                break
+            j = occ.get(c)
+            if j is not None and j != i:
+                pj = prio[j]
+                if pj is None or pj >= hi:
+                    return None
+        limit = 2 * r0 + 16
+        dead: set[int] = set()
+        path: list[int] = []
+
+        def options(s: int) -> list[int]:
+            opts = []
+            for _, t in succ[s]:
+                if t in dead:
+                    continue
+                j = occ.get(cells[t])
+                if j is not None and j != i:
+                    pj = prio[j]
+                    if pj is None or pj >= hi:
+                        continue
+                opts.append(t)
+            if len(opts) > 1:
+                opts.sort(key=lambda t: len(claims.get(cells[t], ())), reverse=True)
+            return opts
+
+        stack = [options(start)]
+        while stack:
+            limit -= 1
+            if limit < 0:
+                return None
+            opts = stack[-1]
+            if not opts:
+                stack.pop()
+                if path:
+                    dead.add(path.pop())
+                continue
+            t = opts.pop()
+            path.append(t)
+            if t == marked:
+                return path
+            stack.append(options(t))
+        return None
+
+    def _pick(self, lo: float, hi: float) -> float | None:
+        if hi == _INF:
+            p = max(self.max_prio(), lo) + 1024.0
+            return p if lo < p < hi else None
+        if lo == -_INF:
+            lo = hi - 2048.0
+        p = (lo + hi) / 2
+        if not (lo < p < hi):
+            return None
+        return p
+
+    def _apply(self, i: int, t: int, p: float | None, forward: list[int] | None) -> None:
+        m = self.models[i]
+        old = m.cells[self.pos[i]]
+        if self.occ.get(old) == i:
+            del self.occ[old]
+        c = m.cells[t]
+        event = next(e for e, u in m.succ[self.pos[i]] if u == t)
+        self.pos[i] = t
+        self.plan.append(event)
+        if c == self.delivery:
+            self.set_path(i, [])
+            self.prio[i] = None
+            return
+        self.occ[c] = i
+        self.prio[i] = p
+        if forward is not None:
+            self.set_path(i, forward)
+        else:
+            path = self.path[i]
+            path.pop()
+            cl = self.claims.get(c)
+            if cl is not None:
+                cl.discard(i)
+
+    # -- rounds -----------------------------------------------------------------------------
+    def run_rounds(self, active: list[int], waiting: list[int], budget: Budget) -> None:
+        """Rounds until every robot of ``active`` and ``waiting`` is delivered."""
+        marked = [m.marked for m in self.models]
+        waiting = list(waiting)
+        on_grid = [i for i in active if self.pos[i] != marked[i]]
+        while on_grid or waiting:
+            before = len(self.plan)
+            self.round += 1
+            self.renumber()
+            on_grid.sort(key=lambda i: self.prio[i] or 0.0)
+            for i in on_grid:
+                self.try_move(i)
+            still_waiting = []
+            failures = 0
+            for i in waiting:
+                if failures < 64 and self.try_move(i):
+                    on_grid.append(i)
+                else:
+                    failures += 1
+                    still_waiting.append(i)
+            waiting = still_waiting
+            on_grid = [i for i in on_grid if self.pos[i] != marked[i]]
+            moved = len(self.plan) - before
+            if moved == 0:  # pragma: no cover - the certificate makes this impossible
+                raise RuntimeError("certified search made no move: certificate broken")
+            self.rounds.append(moved)
+            if not budget.spend(moved):
+                raise BudgetExceededError(
+                    f"search budget ({budget.describe()}) exhausted after {len(self.plan)} events",
+                    tuple(self.models[i].robot for i in on_grid + waiting),
+                )
+
+
+def _core_search(
+    models: Sequence[RobotModel],
+    pos: list[int],
+    core: list[int],
+    budget: Budget,
+    stats: SearchStats,
+) -> list[Event]:
+    """Exhaustive DFS over the core robots alone until their state is certified."""
+    delivery = models[0].delivery
+    names = tuple(sorted(models[i].robot for i in core))
+
+    def certified(state: tuple[int, ...], idx: list[int]) -> bool:
+        local = list(pos)
+        for k, i in enumerate(idx):
+            local[i] = state[k]
+        on = [i for i in idx if models[i].cells[local[i]] != delivery]
+        return not peel(models, local, on, delivery)[2]
+
+    def search(idx: list[int]) -> list[Event] | None:
+        start = tuple(pos[i] for i in idx)
+        dead: set[tuple[int, ...]] = set()
+        path: list[Event] = []
+        states = [start]
+        stack = [_moves(models, idx, start, delivery)]
+        if certified(start, idx):
+            return []
+        while stack:
+            if not budget.spend():
+                raise BudgetExceededError(
+                    f"search budget ({budget.describe()}) exhausted while resolving robots "
+                    f"{', '.join(map(str, names))}",
+                    names,
+                )
+            moves = stack[-1]
+            if not moves:
+                stack.pop()
+                dead.add(states.pop())
+                stats.dead_states += 1
+                if path:
+                    path.pop()
+                    stats.backtracks += 1
+                continue
+            k, e, t = moves.pop()
+            st = list(states[-1])
+            st[k] = t
+            nxt = tuple(st)
+            if nxt in dead:
+                continue
+            stats.expanded += 1
+            path.append(e)
+            states.append(nxt)
+            if certified(nxt, idx):
+                return path
+            if _doomed(models, idx, nxt, delivery):
+                dead.add(nxt)
+                states.pop()
+                path.pop()
+                continue
+            stack.append(_moves(models, idx, nxt, delivery))
+        return None
+
+    for a in range(len(core)):
+        for b in range(a + 1, len(core)):
+            i, j = core[a], core[b]
+            if models[i].cell_set() & models[j].cell_set() and search([i, j]) is None:
+                ri, rj = models[i].robot, models[j].robot
+                raise NoSupervisorError(
+                    f"no collision-free completion exists: robots {ri} and {rj} cannot get past "
+                    f"each other on their shortest paths (from cells "
+                    f"{models[i].cells[pos[i]]} and {models[j].cells[pos[j]]})",
+                    (ri, rj),
+                )
+    found = search(sorted(core))
+    if found is None:
+        raise NoSupervisorError(
+            "no collision-free completion exists: robots "
+            f"{', '.join(map(str, names))} block each other on every ordering of their moves",
+            names,
+        )
+    return found
+
+
+def _moves(
+    models: Sequence[RobotModel], idx: list[int], state: tuple[int, ...], delivery: int
+) -> list[tuple[int, Event, int]]:
+    """Collision-free moves of the core robots at ``state``; the last is tried first."""
+    occupied = {models[i].cells[state[k]] for k, i in enumerate(idx)}
+    out = []
+    for k, i in enumerate(idx):
+        m = models[i]
+        for e, t in m.succ[state[k]]:
+            c = m.cells[t]
+            if c == delivery or c not in occupied:
+                out.append((k, e, t))
+    # Prefer moves of robots far from delivery last-in-first-out: try the longest first.
+    out.sort(key=lambda x: models[idx[x[0]]].remaining[state[x[0]]])
+    return out
+
+
+def _doomed(
+    models: Sequence[RobotModel], idx: list[int], state: tuple[int, ...], delivery: int
+) -> bool:
+    """True if some robots each of whose next cells is held by another of them exist."""
+    holder = {}
+    for k, i in enumerate(idx):
+        c = models[i].cells[state[k]]
+        if 0 < c < delivery:
+            holder[c] = k
+    stuck = set()
+    for k, i in enumerate(idx):
+        m = models[i]
+        nxt = [m.cells[t] for _, t in m.succ[state[k]]]
+        if nxt and all(c in holder for c in nxt):
+            stuck.add(k)
+    changed = True
+    while changed and stuck:
+        changed = False
+        for k in list(stuck):
+            m = models[idx[k]]
+            if any(holder[m.cells[t]] not in stuck for _, t in m.succ[state[k]]):
+                stuck.discard(k)
+                changed = True
+    return bool(stuck)
+
+
+def certified_plan(
+    models: Sequence[RobotModel],
+    initial: Sequence[int] | None = None,
+    *,
+    seed: int | None = None,
+    budget: Budget | None = None,
+) -> tuple[list[Event], list[int], SearchStats]:
+    """Plan all robots to delivery; returns ``(plan, rounds, stats)``.
+
+    Parameters
+    ----------
+    models
+        Robot models; their ``initial`` states are used unless ``initial`` is given.
+    seed
+        Breaks ties in the order robots enter from the waiting area (``None``: robot order).
+    budget
+        Limit on expanded states / seconds.
+
+    Raises
+    ------
+    NoSupervisorError
+        The search was exhausted: no collision-free completion exists (names the robots).
+    BudgetExceededError
+        The budget ran out first.
+    """
+    t0 = time.perf_counter()
+    budget = budget or Budget()
+    stats = SearchStats(mode="default")
+    pos = list(initial) if initial is not None else [m.initial for m in models]
+    if not models:
+        return [], [], stats
+    delivery = models[0].delivery
+    rng = random.Random(seed) if seed is not None else None
+    eng = _Engine(models, pos, rng)
+    on_grid = [i for i, m in enumerate(models) if 0 < m.cells[pos[i]] < delivery]
+    waiting = [i for i, m in enumerate(models) if m.cells[pos[i]] == 0]
+    tie = {i: (rng.random() if rng else 0.0) for i in waiting}
+    waiting.sort(key=lambda i: (-models[i].remaining[pos[i]], tie[i], models[i].robot))
+    order, paths, core = peel(models, pos, on_grid, delivery)
+    for rank, i in enumerate(order):
+        eng.prio[i] = float(rank * 1024)
+        eng.set_path(i, paths[i])
+    if core:
+        stats.core = tuple(sorted(models[i].robot for i in core))
+        for i in core:  # static and last: nobody may plan a path through them
+            eng.prio[i] = _INF
+        eng.run_rounds(order, [], budget)
+        events = _core_search(models, eng.pos, core, budget, stats)
+        index = {m.robot: i for i, m in enumerate(models)}
+        run: set[int] = set()
+        for e in events:
+            i = index[e // 10]
+            if i in run:
+                eng.rounds.append(len(run))
+                run = set()
+            run.add(i)
+            m = models[i]
+            old, new = m.cells[eng.pos[i]], m.cells[dict(m.succ[eng.pos[i]])[e]]
+            eng.occ.pop(old, None)
+            if new != delivery:
+                eng.occ[new] = i
+            eng.pos[i] = dict(m.succ[eng.pos[i]])[e]
+            eng.plan.append(e)
+        if run:
+            eng.rounds.append(len(run))
+        stats.certified_from = len(eng.plan)
+        left = [i for i in core if eng.pos[i] != models[i].marked]
+        order2, paths2, core2 = peel(models, eng.pos, left, delivery)
+        if core2:  # pragma: no cover - _core_search stops only at certified states
+            raise RuntimeError("core search ended in an uncertified state")
+        for i in range(len(models)):
+            eng.prio[i] = None
+        for rank, i in enumerate(order2):
+            eng.prio[i] = float(rank * 1024)
+            eng.set_path(i, paths2[i])
+        on_grid = order2
+    else:
+        on_grid = order
+        stats.certified_from = 0
+    eng.run_rounds(on_grid, waiting, budget)
+    stats.expanded += eng.expanded
+    stats.seconds = time.perf_counter() - t0
+    return eng.plan, eng.rounds, stats

@@ -1,0 +1,254 @@
+"""iSupCon: incremental supervisory control (paper Algorithm 1) in two modes.
+
+``mode="faithful"``
+    Algorithm 1 as printed, made iterative: the set R of robots still to be chosen in the current
+    pass (line 6), the counter D of consecutive robot choices without a collision-free event
+    (line 7), one robot chosen at a time (line 10), its events tried one after another (line 17),
+    recursion into every collision-free successor (line 30) without a visited check, and trim of
+    the explored automaton once the all-delivered state is reached (line 28). With ``seed=None``
+    the lowest-numbered robot of R and the lowest event are chosen first; a seed picks at random.
+
+    Read literally, backtracking at a state retries only the remaining events of the robot chosen
+    there, because D keeps the value the deeper call left it with (at least n). The search can
+    therefore return to the initial state without reaching the goal even when a supervisor exists;
+    this implementation reports that as a :class:`~fleet.errors.NoSupervisorError` with
+    ``proven=False`` rather than as a proof.
+
+``mode="default"``
+    The same contract (collision-free, nonblocking, trimmed, as many robots per round as possible)
+    with a search that never backtracks exponentially: see :mod:`fleet.clearance`.
+
+Both modes start from any joint state, take a seed, and a budget of expanded states and seconds.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections import deque
+from collections.abc import Sequence
+
+from fleet.automaton import RobotModel
+from fleet.clearance import Budget, certified_plan
+from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
+from fleet.supervisor import SearchStats, Supervisor
+from fleet.types import Event
+
+__all__ = ["MODES", "isupcon", "lower_bound", "split_rounds"]
+
+MODES = ("default", "faithful")
+
+
+def lower_bound(models: Sequence[RobotModel], initial: Sequence[int] | None = None) -> int:
+    """The trivial makespan bound in rounds: the longest single robot's own trip."""
+    pos = initial if initial is not None else [m.initial for m in models]
+    return max((m.remaining[q] for m, q in zip(models, pos, strict=True)), default=0)
+
+
+def split_rounds(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[int]:
+    """Cut a plan into maximal runs of events of distinct robots (the rounds)."""
+    rounds: list[int] = []
+    seen: set[int] = set()
+    for e in plan:
+        r = e // 10
+        if r in seen:
+            rounds.append(len(seen))
+            seen = set()
+        seen.add(r)
+    if seen:
+        rounds.append(len(seen))
+    return rounds
+
+
+def isupcon(
+    models: Sequence[RobotModel],
+    *,
+    mode: str = "default",
+    initial: Sequence[int] | None = None,
+    seed: int | None = None,
+    max_states: int | None = 2_000_000,
+    time_limit: float | None = None,
+    d_scope: str = "global",
+) -> Supervisor:
+    """Compute a collision-free, nonblocking supervisor for ``models``.
+
+    Parameters
+    ----------
+    models
+        One automaton per robot (distinct robot numbers).
+    mode
+        ``"default"`` or ``"faithful"`` (Algorithm 1 as printed).
+    initial
+        Joint state to start from (local state per robot); default: each model's initial state.
+    seed
+        Tie-breaking seed; ``None`` is deterministic in robot order.
+    max_states, time_limit
+        Budget: joint states expanded and seconds.
+    d_scope
+        Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
+        ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
+        returns the other robots are tried too; this is the reading the proof of Theorem 1 needs
+        ("the algorithm will always explore new transitions") and makes the search exhaustive.
+
+    Raises
+    ------
+    NoSupervisorError
+        The search was exhausted; ``err.robots`` names the robots involved.
+    BudgetExceededError
+        The budget ran out before a verdict.
+
+    Examples
+    --------
+    >>> from fleet.layout import parse_ascii
+    >>> from fleet.automaton import build_models
+    >>> from fleet.types import Task
+    >>> lay = parse_ascii(["....", ".#.#", "...."])
+    >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])
+    >>> sup = isupcon(ms)
+    >>> sup.makespan_rounds, lower_bound(ms)
+    (5, 5)
+    """
+    if mode not in MODES:
+        raise ScenarioError(f"mode {mode!r} is not one of {', '.join(MODES)}")
+    robots = [m.robot for m in models]
+    if len(set(robots)) != len(robots):
+        raise ScenarioError(f"duplicate robot ids in {robots}")
+    start = list(initial) if initial is not None else [m.initial for m in models]
+    budget = Budget(max_states, time_limit)
+    if mode == "default":
+        plan, rounds, stats = certified_plan(models, start, seed=seed, budget=budget)
+        return Supervisor.from_plan(models, start, plan, rounds, stats)
+    if d_scope not in ("global", "local"):
+        raise ScenarioError(f"d_scope {d_scope!r} is not 'global' or 'local'")
+    return _faithful(models, start, seed, budget, d_scope == "local")
+
+
+def _faithful(
+    models: Sequence[RobotModel], start: list[int], seed: int | None, budget: Budget, local_d: bool
+) -> Supervisor:
+    t0 = time.perf_counter()
+    n = len(models)
+    rng = random.Random(seed) if seed is not None else None
+    stats = SearchStats(mode="faithful-local" if local_d else "faithful")
+    q0 = tuple(start)
+    goal = tuple(m.marked for m in models)
+    delivery = models[0].delivery if models else 0
+    if q0 == goal:
+        return Supervisor.from_plan(models, q0, [], [], stats)
+    ids: dict[tuple[int, ...], int] = {q0: 0}
+    delta: set[tuple[int, Event, int]] = set()
+    everyone = list(range(n))
+    R = list(everyone)  # line 6
+    D = 0  # line 7
+
+    def choose(q: tuple[int, ...]) -> tuple[int, list[tuple[Event, int]]]:
+        """Lines 10-16: choose k in R, update R, D += 1, and list Sigma_k(q_k)."""
+        nonlocal R, D
+        k = rng.choice(R) if rng is not None else min(R)
+        if len(R) == 1:
+            R = list(everyone)
+        else:
+            R.remove(k)
+        D += 1
+        evs = sorted(models[k].succ[q[k]])
+        if rng is not None:
+            rng.shuffle(evs)
+        return k, evs
+
+    # A frame is one activation of isupcon(q): [q, k, events of k not yet tried, its own D].
+    k, evs = choose(q0)
+    stack: list[list] = [[q0, k, evs, 0]]
+    path_events: list[Event] = []
+    while stack:
+        frame = stack[-1]
+        q, k, evs, _ = frame
+        if evs:
+            e, t = evs.pop(0)  # lines 18-19
+            c = models[k].cells[t]
+            if 0 < c < delivery and any(
+                models[i].cells[q[i]] == c for i in range(n) if i != k
+            ):
+                continue  # line 20-21: collision
+            D = 0  # line 23
+            nq = q[:k] + (t,) + q[k + 1 :]
+            stats.expanded += 1
+            if not budget.spend():
+                stats.seconds = time.perf_counter() - t0
+                raise BudgetExceededError(
+                    f"faithful iSupCon: budget ({budget.describe()}) exhausted with {len(ids)} "
+                    f"states explored",
+                    tuple(m.robot for m in models),
+                )
+            nid = ids.setdefault(nq, len(ids))  # line 25
+            delta.add((ids[q], e, nid))  # line 26
+            path_events.append(e)
+            if nq == goal:  # lines 27-28
+                stats.seconds = time.perf_counter() - t0
+                return _trim(models, q0, ids, delta, path_events, stats)
+            frame[3] = 0
+            k2, evs2 = choose(nq)  # line 30: isupcon(q')
+            stack.append([nq, k2, evs2, 0])
+            continue
+        if D < n:  # lines 34-35: go to line 10
+            frame[1], frame[2] = choose(q)
+            continue
+        stack.pop()  # the activation returns
+        if local_d and stack:
+            D = stack[-1][3]
+        stats.backtracks += 1
+        if path_events:
+            path_events.pop()
+    stats.seconds = time.perf_counter() - t0
+    if local_d:
+        raise NoSupervisorError(
+            f"no collision-free completion exists: faithful iSupCon (local D) explored every "
+            f"choice from the initial state ({len(ids)} states)",
+            tuple(m.robot for m in models),
+        )
+    err = NoSupervisorError(
+        "faithful iSupCon (Algorithm 1 as printed) returned to the initial state without "
+        f"reaching the goal after {len(ids)} states; its backtracking retries only the events of "
+        "the robot chosen at each state, so this does not prove that no supervisor exists "
+        "(use --mode default for a verdict)",
+        tuple(m.robot for m in models),
+    )
+    err.proven = False  # type: ignore[attr-defined]
+    raise err
+
+
+def _trim(
+    models: Sequence[RobotModel],
+    q0: tuple[int, ...],
+    ids: dict[tuple[int, ...], int],
+    delta: set[tuple[int, Event, int]],
+    plan: list[Event],
+    stats: SearchStats,
+) -> Supervisor:
+    """Keep the explored states that reach the all-delivered state (reachable by construction)."""
+    goal_id = ids[tuple(m.marked for m in models)]
+    back: dict[int, list[int]] = {}
+    for s, _, t in delta:
+        back.setdefault(t, []).append(s)
+    keep = {goal_id}
+    queue = deque([goal_id])
+    while queue:
+        t = queue.popleft()
+        for s in back.get(t, ()):
+            if s not in keep:
+                keep.add(s)
+                queue.append(s)
+    # Renumber: the initial state stays 0, then by first discovery.
+    order = sorted(keep)
+    new = {old: i for i, old in enumerate(order)}
+    edges = sorted((new[s], e, new[t]) for s, e, t in delta if s in keep and t in keep)
+    stats.dead_states = len(ids) - len(keep)
+    return Supervisor(
+        tuple(models),
+        q0,
+        edges,
+        len(order),
+        new[goal_id],
+        list(plan),
+        split_rounds(models, plan),
+        stats,
+    )

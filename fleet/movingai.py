@@ -1,0 +1,137 @@
+"""MovingAI MAPF benchmark files: ``.map`` grids and ``.scen`` task lists.
+
+Format (movingai.com/benchmarks/mapf): a ``.map`` file has the header ``type octile``, ``height H``,
+``width W``, ``map`` and then H rows of W characters (``.``/``G``/``S`` free, ``T``/``@``/``O``/``W``
+obstacle). A ``.scen`` file starts with ``version 1``; each further line is
+``bucket map width height start_x start_y goal_x goal_y optimal_length`` with 0-based x = column
+and y = row from the top-left.
+
+MovingAI obstacles are walls: the maps carry no shelves, and the scenarios have no items.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fleet.errors import ScenarioError
+from fleet.layout import AISLE, WALL, Layout
+from fleet.types import Cell, Task
+
+__all__ = ["read_map", "parse_map", "read_scen", "parse_scen", "scen_tasks"]
+
+_FREE = set(".GS")
+_BLOCKED = set("T@OW")
+
+
+def parse_map(text: str, *, name: str = "movingai") -> Layout:
+    """Parse the text of a MovingAI ``.map`` file into a :class:`Layout`.
+
+    Any free cell may be a start or a goal (``start_cells = goal_cells = None``).
+    """
+    lines = text.splitlines()
+    header: dict[str, str] = {}
+    i = 0
+    while i < len(lines) and lines[i].strip() != "map":
+        parts = lines[i].split()
+        if len(parts) == 2:
+            header[parts[0]] = parts[1]
+        i += 1
+    if i == len(lines):
+        raise ScenarioError(f"{name}: no 'map' line in the MovingAI header")
+    try:
+        height, width = int(header["height"]), int(header["width"])
+    except (KeyError, ValueError) as exc:
+        raise ScenarioError(f"{name}: MovingAI header needs integer height and width") from exc
+    rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + height]]
+    if len(rows) != height:
+        raise ScenarioError(f"{name}: header says height {height}, found {len(rows)} rows")
+    kinds = np.empty(height * width, dtype=np.int8)
+    for r, row in enumerate(rows):
+        if len(row) < width:
+            raise ScenarioError(f"{name}: row {r + 1} has {len(row)} characters, width is {width}")
+        for c, ch in enumerate(row[:width]):
+            if ch in _FREE:
+                kinds[r * width + c] = AISLE
+            elif ch in _BLOCKED:
+                kinds[r * width + c] = WALL
+            else:
+                raise ScenarioError(
+                    f"{name}: unknown map character {ch!r} at row {r + 1}, column {c + 1}"
+                )
+    return Layout(height, width, kinds, None, None, access="adjacent", name=name)
+
+
+def read_map(path: str | Path) -> Layout:
+    """Read a MovingAI ``.map`` file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read map file ({exc.strerror})") from exc
+    return parse_map(text, name=p.name)
+
+
+def parse_scen(text: str, *, name: str = "scen") -> list[tuple[int, int, int, int]]:
+    """Parse a ``.scen`` text into ``(start_x, start_y, goal_x, goal_y)`` tuples, file order."""
+    out: list[tuple[int, int, int, int]] = []
+    for ln_no, line in enumerate(text.splitlines(), start=1):
+        parts = line.split()
+        if not parts or parts[0] == "version":
+            continue
+        if len(parts) < 8:
+            raise ScenarioError(f"{name}: line {ln_no} has {len(parts)} fields, expected 9")
+        try:
+            sx, sy, gx, gy = (int(v) for v in parts[4:8])
+        except ValueError as exc:
+            raise ScenarioError(f"{name}: line {ln_no}: coordinates are not integers") from exc
+        out.append((sx, sy, gx, gy))
+    return out
+
+
+def read_scen(path: str | Path) -> list[tuple[int, int, int, int]]:
+    """Read a MovingAI ``.scen`` file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario file ({exc.strerror})") from exc
+    return parse_scen(text, name=p.name)
+
+
+def scen_tasks(
+    layout: Layout,
+    entries: list[tuple[int, int, int, int]],
+    count: int,
+    *,
+    on_grid: bool = False,
+    first_robot: int = 1,
+) -> list[Task]:
+    """Turn the first ``count`` scenario entries into start -> goal tasks.
+
+    Parameters
+    ----------
+    on_grid
+        ``False``: robots wait off the grid and enter at their start cell (as from the paper's
+        waiting area). ``True``: robots start on their start cells (MAPF rules). In both cases a
+        robot leaves the grid at its goal, as at delivery.
+    """
+    if count > len(entries):
+        raise ScenarioError(f"scenario has {len(entries)} agents, {count} were asked for")
+
+    def to_cell(x: int, y: int) -> Cell:
+        if not (0 <= x < layout.cols and 0 <= y < layout.rows):
+            raise ScenarioError(f"{layout.name}: coordinate ({x}, {y}) is outside the map")
+        c = layout.cell(y + 1, x + 1)
+        if not layout.is_aisle(c):
+            raise ScenarioError(f"{layout.name}: coordinate ({x}, {y}) is an obstacle")
+        return c
+
+    tasks = []
+    for i, (sx, sy, gx, gy) in enumerate(entries[:count]):
+        s, g = to_cell(sx, sy), to_cell(gx, gy)
+        tasks.append(
+            Task(robot=first_robot + i, start=s, goal=g, position=s if on_grid else None)
+        )
+    return tasks

@@ -1,0 +1,227 @@
+"""Independent supervisor verifier: the test oracle and ``fleet supervise --verify``.
+
+It shares no code with the search (:mod:`fleet.clearance`, :mod:`fleet.isupcon`) nor with the
+supervisor's own replay (:meth:`Supervisor.joint_state`): it recomputes every joint state from the
+initial one by applying the robots' own transition relations, and checks
+
+1. every transition is one robot's move defined in its own automaton (and, with a layout, a move
+   to the adjacent cell in the event's direction, onto a cell the robot may enter);
+2. the supervisor is deterministic and every state is reachable (trim, forward);
+3. no reachable state has two robots in one cell other than the waiting area and delivery;
+4. every reachable state reaches the marked state, and the marked state is all-delivered;
+5. the plan is a path from the initial to the marked state and its rounds partition it into runs
+   of events of distinct robots.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from fleet.automaton import RobotModel
+from fleet.errors import VerificationError
+from fleet.layout import Layout
+from fleet.supervisor import Supervisor
+from fleet.types import Cell
+
+__all__ = ["VerificationReport", "verify_supervisor"]
+
+_MAX_PROBLEMS = 20
+
+
+@dataclass
+class VerificationReport:
+    """Outcome of :func:`verify_supervisor`."""
+
+    states: int = 0
+    transitions: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def add(self, msg: str) -> None:
+        if len(self.problems) < _MAX_PROBLEMS:
+            self.problems.append(msg)
+
+
+def _geometry_problem(
+    layout: Layout, model: RobotModel, a: int, b: int, event: int, blocked: frozenset[Cell]
+) -> str | None:
+    ca, cb = model.cells[a], model.cells[b]
+    d = event % 10
+    size, cols = layout.size, layout.cols
+    if ca == 0 or cb == size + 1:
+        return None if d == 5 else f"event {event}: entering/leaving the grid must be south"
+    if not (1 <= cb <= size):
+        return f"event {event}: target {cb} is not a grid cell"
+    r, c = divmod(ca - 1, cols)
+    expect = {1: ca - cols if r > 0 else -1, 5: ca + cols if r < layout.rows - 1 else -1,
+              3: ca + 1 if c < cols - 1 else -1, 7: ca - 1 if c > 0 else -1}.get(d, -1)
+    if cb != expect:
+        return f"event {event}: {ca} -> {cb} is not a move in direction {d}"
+    kind = int(layout.kinds[cb - 1])
+    if cb in blocked:
+        return f"event {event}: robot enters blocked cell {cb}"
+    if kind == 2 or (kind == 1 and cb != model.task.item):
+        return f"event {event}: robot {model.robot} enters cell {cb}, which it may not enter"
+    return None
+
+
+def verify_supervisor(
+    sup: Supervisor,
+    *,
+    layout: Layout | None = None,
+    blocked: Iterable[Cell] = (),
+    raise_on_error: bool = False,
+) -> VerificationReport:
+    """Check ``sup`` against its robots' models (see the module docstring).
+
+    Parameters
+    ----------
+    layout, blocked
+        If given, transitions are also checked against the grid geometry and obstacles.
+    raise_on_error
+        Raise :class:`VerificationError` with the first problems instead of returning them.
+    """
+    rep = VerificationReport(states=sup.num_states, transitions=len(sup.edges))
+    models = sup.models
+    blocked_set = frozenset(blocked)
+    owner = {m.robot: i for i, m in enumerate(models)}
+    delivery = models[0].delivery if models else 0
+    out: list[list[tuple[int, int]]] = [[] for _ in range(sup.num_states)]
+    for s, e, t in sup.edges:
+        if not (0 <= s < sup.num_states and 0 <= t < sup.num_states):
+            rep.add(f"transition ({s}, {e}, {t}) names a state outside 0..{sup.num_states - 1}")
+            continue
+        out[s].append((e, t))
+    for s, lst in enumerate(out):
+        evs = [e for e, _ in lst]
+        if len(evs) != len(set(evs)):
+            rep.add(f"state {s}: nondeterministic (an event has two targets)")
+    goal = tuple(m.marked for m in models)
+    is_path = all(s + 1 == t for s, _, t in sup.edges) and len(sup.edges) == sup.num_states - 1
+    local_moves = [
+        {(a, e): b for a, outs in enumerate(m.succ) for e, b in outs} for m in models
+    ]
+
+    def advance(state: list[int] | tuple[int, ...], e: int) -> tuple[int, int] | None:
+        """(robot index, its new local state) or None with a problem recorded."""
+        i = owner.get(e // 10)
+        if i is None:
+            rep.add(f"event {e} belongs to no robot of the supervisor")
+            return None
+        b = local_moves[i].get((state[i], e))
+        if b is None:
+            rep.add(
+                f"event {e}: not defined in robot {models[i].robot}'s automaton at its state "
+                f"{models[i].cells[state[i]]}"
+            )
+            return None
+        if layout is not None:
+            msg = _geometry_problem(layout, models[i], state[i], b, e, blocked_set)
+            if msg:
+                rep.add(msg)
+        return i, b
+
+    if is_path:
+        # Linear supervisors (default mode) can have 10^5 states of 10^3 robots: walk them with a
+        # mutable state and an occupancy map instead of storing tuples.
+        state = list(sup.initial)
+        occ: dict[int, int] = {}
+        for i, m in enumerate(models):
+            c = m.cells[state[i]]
+            if 0 < c < delivery:
+                if c in occ:
+                    rep.add(f"initial state: robots {models[occ[c]].robot} and {m.robot} in {c}")
+                occ[c] = i
+        for k, (_, e, _) in enumerate(sup.edges):
+            step = advance(state, e)
+            if step is None:
+                break
+            i, b = step
+            old, new = models[i].cells[state[i]], models[i].cells[b]
+            if occ.get(old) == i:
+                del occ[old]
+            if 0 < new < delivery:
+                if new in occ:
+                    rep.add(
+                        f"state {k + 1}: collision of robots {models[occ[new]].robot} and "
+                        f"{models[i].robot} in cell {new}"
+                    )
+                occ[new] = i
+            state[i] = b
+        final = tuple(state)
+        if sup.marked != sup.num_states - 1 or final != goal:
+            rep.add("the last state of the plan is not the all-delivered state")
+    else:
+        joint: list[tuple[int, ...] | None] = [None] * sup.num_states
+        joint[0] = tuple(sup.initial)
+        queue = deque([0])
+        while queue:
+            s = queue.popleft()
+            js = joint[s]
+            if js is None:  # pragma: no cover - set before enqueuing
+                continue
+            cells = [m.cells[q] for m, q in zip(models, js, strict=True)]
+            grid = [c for c in cells if 0 < c < delivery]
+            if len(grid) != len(set(grid)):
+                dup = sorted({c for c in grid if grid.count(c) > 1})
+                rep.add(f"state {s}: two robots in cell(s) {dup}")
+            for e, t in out[s]:
+                step = advance(js, e)
+                if step is None:
+                    continue
+                i, b = step
+                nxt = js[:i] + (b,) + js[i + 1 :]
+                if joint[t] is None:
+                    joint[t] = nxt
+                    queue.append(t)
+                elif joint[t] != nxt:
+                    rep.add(f"state {t} is reached with two different joint states")
+        unreachable = [s for s in range(sup.num_states) if joint[s] is None]
+        if unreachable:
+            rep.add(f"{len(unreachable)} state(s) unreachable from the initial state (not trim)")
+        if joint[sup.marked] != goal:
+            rep.add("the marked state is not the all-delivered state")
+        # Coreachability: every reachable state reaches the marked state.
+        back: list[list[int]] = [[] for _ in range(sup.num_states)]
+        for s, lst in enumerate(out):
+            for _, t in lst:
+                back[t].append(s)
+        co = {sup.marked}
+        queue = deque([sup.marked])
+        while queue:
+            t = queue.popleft()
+            for s in back[t]:
+                if s not in co:
+                    co.add(s)
+                    queue.append(s)
+        blocking = [s for s in range(sup.num_states) if joint[s] is not None and s not in co]
+        if blocking:
+            rep.add(f"{len(blocking)} reachable state(s) cannot reach all-delivered (blocking)")
+    # The plan and its rounds.
+    s = 0
+    for k, e in enumerate(sup.plan):
+        nxt_state = next((t for ee, t in out[s] if ee == e), None)
+        if nxt_state is None:
+            rep.add(f"plan event {k} ({e}) is not enabled at supervisor state {s}")
+            break
+        s = nxt_state
+    else:
+        if s != sup.marked:
+            rep.add("the plan does not end in the marked state")
+    if sum(sup.rounds) != len(sup.plan) or any(r <= 0 for r in sup.rounds):
+        rep.add(f"rounds sum to {sum(sup.rounds)}, the plan has {len(sup.plan)} events")
+    else:
+        k = 0
+        for n_r, r in enumerate(sup.rounds):
+            robots = [e // 10 for e in sup.plan[k : k + r]]
+            if len(robots) != len(set(robots)):
+                rep.add(f"round {n_r} moves a robot twice")
+            k += r
+    if raise_on_error and not rep.ok:
+        raise VerificationError("supervisor verification failed: " + "; ".join(rep.problems[:3]))
+    return rep
