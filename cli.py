@@ -1,0 +1,149 @@
+"""The ``fleet`` command line.
+
+Exit codes: 0 success; 1 no supervisor exists (search exhausted) or verification failed;
+2 bad input (one-line message, no traceback); 3 search budget exhausted before a verdict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+from fleet.automaton import build_models
+from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
+from fleet.io import builtin_scenario, load_scenario
+from fleet.isupcon import MODES, isupcon, lower_bound
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
+        self.exit(2, f"fleet: error: {message} (see 'fleet --help')\n")
+
+
+def _table(rows: Sequence[tuple[str, object]]) -> str:
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k.ljust(width)}  {v}" for k, v in rows)
+
+
+def _cmd_supervise(args: argparse.Namespace) -> int:
+    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    if args.export and Path(args.export).suffix not in (".gen", ".dot", ".gv"):
+        raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
+    sc = load_scenario(path)
+    tasks = sc.tasks(args.batches)
+    t0 = time.perf_counter()
+    models = build_models(sc.layout, tasks)
+    t_build = time.perf_counter() - t0
+    rows: list[tuple[str, object]] = [
+        ("scenario", f"{sc.name} ({path})"),
+        ("robots", len(models)),
+        ("mode", args.mode if args.mode == "default" else f"faithful (D {args.d_scope})"),
+        ("seed", args.seed),
+        ("model building", f"{t_build * 1000:.1f} ms"),
+    ]
+    code = 0
+    sup = None
+    t1 = time.perf_counter()
+    try:
+        sup = isupcon(
+            models,
+            mode=args.mode,
+            seed=args.seed,
+            max_states=args.max_states,
+            time_limit=args.time_limit,
+            d_scope=args.d_scope,
+        )
+        outcome = "supervisor found"
+    except NoSupervisorError as exc:
+        outcome = f"no supervisor: {exc}"
+        code = 1
+    except BudgetExceededError as exc:
+        outcome = f"budget exhausted (no verdict): {exc}"
+        code = 3
+    t_search = time.perf_counter() - t1
+    rows.append(("compute time", f"{t_search * 1000:.1f} ms"))
+    if sup is not None:
+        rows += [
+            ("states", sup.num_states),
+            ("transitions", sup.num_transitions),
+            ("rounds (makespan)", sup.makespan_rounds),
+            ("lower bound", lower_bound(models)),
+            ("states expanded", sup.stats.expanded),
+        ]
+    rows.append(("outcome", outcome))
+    if sup is not None and args.verify:
+        from fleet.verify import verify_supervisor
+
+        rep = verify_supervisor(sup, layout=sc.layout)
+        rows.append(("verified", "yes" if rep.ok else "NO: " + "; ".join(rep.problems[:3])))
+        if not rep.ok:
+            code = 1
+    if args.monolithic:
+        from fleet.monolithic import included_in, monolithic_supervisor
+
+        if len(models) > 5:
+            raise FleetError(
+                f"--monolithic with {len(models)} robots: the synchronous product is exponential; "
+                "use at most 5 robots (e.g. --batches with a small scenario)"
+            )
+        mono = monolithic_supervisor(models)
+        rows += [
+            ("monolithic states", mono.states),
+            ("monolithic time", f"{mono.seconds * 1000:.1f} ms"),
+            ("monolithic plant", f"{mono.plant_states} states"),
+        ]
+        if sup is not None:
+            rows.append(("included in monolithic", "yes" if included_in(sup, mono) else "NO"))
+    if sup is not None and args.export:
+        sup.export(args.export)
+        rows.append(("exported", args.export))
+    print("fleet supervise")
+    print(_table(rows))
+    return code
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    s = sub.add_parser("supervise", help="compute (and verify) a supervisor for a scenario")
+    s.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
+    s.add_argument("--mode", choices=MODES, default="default")
+    s.add_argument("--d-scope", choices=("global", "local"), default="global",
+                   help="faithful mode: D as one variable (as printed) or per activation")
+    s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
+    s.add_argument("--batches", type=int, default=None, help="use only the first N batches")
+    s.add_argument("--max-states", type=int, default=2_000_000, help="search budget (states)")
+    s.add_argument("--time-limit", type=float, default=None, help="search budget (seconds)")
+    s.add_argument("--verify", action="store_true", help="check with the independent verifier")
+    s.add_argument("--export", metavar="FILE", help="write the supervisor (.gen or .dot)")
+    s.add_argument("--monolithic", action="store_true",
+                   help="also compute the libFAUDES monolithic supervisor (<= 5 robots)")
+    s.set_defaults(func=_cmd_supervise)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fleet`` console script."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except FleetError as exc:
+        print(f"fleet: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("fleet: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

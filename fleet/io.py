@@ -1,0 +1,42 @@
+"""File I/O at the edge: reading scenario YAML files.
+
+The only module of the package that imports ``yaml`` (lazily); the core works on plain data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fleet.errors import ScenarioError
+from fleet.scenario import Scenario, scenario_from_dict
+
+__all__ = ["load_scenario", "builtin_scenario", "SCENARIO_DIR"]
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; errors are one-line :class:`ScenarioError`\\ s."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario ({exc.strerror})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        problem = getattr(exc, "problem", None) or "malformed YAML"
+        raise ScenarioError(f"{p}: malformed YAML at {where}: {problem}") from exc
+    return scenario_from_dict(data, source=str(p), base=p.parent)
+
+
+def builtin_scenario(name: str = "case_study") -> Path:
+    """Path of a scenario shipped in ``scenarios/``."""
+    p = SCENARIO_DIR / f"{name}.yaml"
+    if not p.is_file():
+        raise ScenarioError(f"built-in scenario {name!r} not found in {SCENARIO_DIR}")
+    return p

@@ -1,0 +1,325 @@
+"""Scenarios as plain data: a layout, batches of tasks and timed events.
+
+:func:`scenario_from_dict` validates a dictionary (as read from YAML by :mod:`fleet.io`) and
+raises a one-line :class:`ScenarioError` naming the source, the field and the value. The core
+never reads files itself except MovingAI maps named by the scenario, resolved relative to it.
+
+Schema (all keys besides ``layout`` optional)::
+
+    name: case-study
+    description: free text
+    layout:
+      map: |            # ASCII: '.' aisle, '#' shelf, '@'/'T'/'X' wall
+        ..........
+      movingai: path/to/file.map       # instead of map
+      start_cells: [1, 2]              # default: aisle cells of the top row (any aisle: MovingAI)
+      goal_cells: [61, 62]             # default: aisle cells of the bottom row
+      access: above-below | adjacent   # item access rule
+    tasks: [...]                       # one batch at time 0, or:
+    batches:
+      - at: 0.0
+        tasks:
+          - {robot: 1, start: 7, item: 32, goal: 70}
+          - {robot: 2, start: 3, goal: 64, position: 23}   # no item, already on the grid
+      - at: 40.0
+        movingai_scen: {file: x.scen, count: 100, on_grid: false}
+    events:
+      - {at: 80.0, box: 54, detect: robot}     # or detect: immediate
+      - {at: 90.0, clear: 54}
+      - {at: 95.0, failure: 7}
+    dynamics: {gain: [1.0, 1.0], stop_distance: 0.1}
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fleet.automaton import validate_task
+from fleet.errors import FleetError, ScenarioError
+from fleet.layout import ACCESS_RULES, Layout, parse_ascii
+from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.types import Task
+
+__all__ = ["Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
+
+_TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics"}
+_LAYOUT_KEYS = {"map", "movingai", "start_cells", "goal_cells", "access"}
+_TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
+_EVENT_KINDS = ("box", "clear", "failure")
+_EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
+_DETECT = ("robot", "immediate")
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Tasks dispatched together at time ``at``."""
+
+    at: float
+    tasks: tuple[Task, ...]
+
+
+@dataclass(frozen=True)
+class TimedEvent:
+    """A change at time ``at``: ``kind`` is ``box``, ``clear`` or ``failure``; ``target`` the
+    cell (box, clear) or robot (failure); ``detect`` how a box is noticed."""
+
+    at: float
+    kind: str
+    target: int
+    detect: str = "robot"
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """Point-mass dynamics: diagonal gain F and stop distance d (case study: F = I, d = 0.1)."""
+
+    gain: tuple[float, float] = (1.0, 1.0)
+    stop_distance: float = 0.1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    layout: Layout
+    batches: tuple[Batch, ...]
+    events: tuple[TimedEvent, ...] = ()
+    dynamics: Dynamics = field(default_factory=Dynamics)
+    description: str = ""
+
+    def tasks(self, batches: int | None = None) -> list[Task]:
+        """Tasks of the first ``batches`` batches (all by default), in order."""
+        chosen = self.batches if batches is None else self.batches[:batches]
+        return [t for b in chosen for t in b.tasks]
+
+
+class _Ctx:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, msg: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {where}: {msg}")
+
+    def mapping(self, value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {value!r}")
+        unknown = sorted(set(map(str, value)) - allowed)
+        if unknown:
+            raise self.fail(
+                where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})"
+            )
+        return value
+
+    def integer(self, value: Any, where: str, *, minimum: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(where, f"expected an integer, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(where, f"must be >= {minimum}, got {value}")
+        return value
+
+    def number(self, value: Any, where: str, *, minimum: float | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(where, f"expected a number, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(where, f"must be >= {minimum}, got {value}")
+        return float(value)
+
+    def seq(self, value: Any, where: str) -> list[Any]:
+        if not isinstance(value, list):
+            raise self.fail(where, f"expected a list, got {type(value).__name__} {value!r}")
+        return value
+
+
+def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
+    d = ctx.mapping(raw, "layout", _LAYOUT_KEYS)
+    access = d.get("access")
+    if access is not None and access not in ACCESS_RULES:
+        raise ctx.fail("layout.access", f"{access!r} is not one of {', '.join(ACCESS_RULES)}")
+    starts = d.get("start_cells")
+    goals = d.get("goal_cells")
+    for key, cells in (("start_cells", starts), ("goal_cells", goals)):
+        if cells is not None:
+            for k, c in enumerate(ctx.seq(cells, f"layout.{key}")):
+                ctx.integer(c, f"layout.{key}[{k}]", minimum=1)
+    if ("map" in d) == ("movingai" in d):
+        raise ctx.fail("layout", "give exactly one of 'map' (ASCII) or 'movingai' (a .map file)")
+    try:
+        if "map" in d:
+            text = d["map"]
+            if not isinstance(text, str):
+                raise ctx.fail("layout.map", f"expected a multi-line string, got {text!r}")
+            return parse_ascii(
+                text,
+                start_cells=starts,
+                goal_cells=goals,
+                access=access or "above-below",
+                name=ctx.source,
+            )
+        path = _resolve(ctx, d["movingai"], "layout.movingai", base)
+        lay = read_map(path)
+        if starts is None and goals is None and access is None:
+            return lay
+        return Layout(
+            lay.rows,
+            lay.cols,
+            lay.kinds,
+            frozenset(starts) if starts is not None else None,
+            frozenset(goals) if goals is not None else None,
+            access=access or lay.access,
+            name=lay.name,
+        )
+    except ScenarioError as exc:
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(ctx.source) else f"{ctx.source}: {msg}") from exc
+
+
+def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
+    if not isinstance(value, str):
+        raise ctx.fail(where, f"expected a file path, got {value!r}")
+    p = Path(value)
+    if not p.is_absolute() and base is not None:
+        p = base / p
+    if not p.is_file():
+        raise ctx.fail(where, f"file {value!r} does not exist")
+    return p
+
+
+def _task(ctx: _Ctx, raw: Any, where: str) -> Task:
+    d = ctx.mapping(raw, where, _TASK_KEYS)
+    for key in ("robot", "start", "goal"):
+        if key not in d:
+            raise ctx.fail(where, f"missing key {key!r}")
+    item = d.get("item")
+    pos = d.get("position")
+    carrying = d.get("carrying", False)
+    if not isinstance(carrying, bool):
+        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {carrying!r}")
+    return Task(
+        robot=ctx.integer(d["robot"], f"{where}.robot", minimum=1),
+        start=ctx.integer(d["start"], f"{where}.start"),
+        goal=ctx.integer(d["goal"], f"{where}.goal"),
+        item=None if item is None else ctx.integer(item, f"{where}.item"),
+        position=None if pos is None else ctx.integer(pos, f"{where}.position"),
+        carrying=carrying,
+    )
+
+
+def _batch(
+    ctx: _Ctx, raw: Any, where: str, layout: Layout, base: Path | None, next_robot: int
+) -> Batch:
+    d = ctx.mapping(raw, where, {"at", "tasks", "movingai_scen"})
+    at = ctx.number(d.get("at", 0.0), f"{where}.at", minimum=0.0)
+    tasks: list[Task] = []
+    for k, t in enumerate(ctx.seq(d.get("tasks", []), f"{where}.tasks")):
+        tasks.append(_task(ctx, t, f"{where}.tasks[{k}]"))
+    if "movingai_scen" in d:
+        s = ctx.mapping(d["movingai_scen"], f"{where}.movingai_scen", {"file", "count", "on_grid"})
+        path = _resolve(ctx, s.get("file"), f"{where}.movingai_scen.file", base)
+        count = ctx.integer(s.get("count"), f"{where}.movingai_scen.count", minimum=1)
+        on_grid = s.get("on_grid", False)
+        if not isinstance(on_grid, bool):
+            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {on_grid!r}")
+        try:
+            tasks += scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
+                                first_robot=next_robot + len(tasks))
+        except ScenarioError as exc:
+            raise ctx.fail(f"{where}.movingai_scen", str(exc)) from exc
+    return Batch(at, tuple(tasks))
+
+
+def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
+    d = ctx.mapping(raw, where, _EVENT_KEYS)
+    kinds = [k for k in _EVENT_KINDS if k in d]
+    if len(kinds) != 1:
+        raise ctx.fail(where, f"give exactly one of {', '.join(_EVENT_KINDS)}")
+    kind = kinds[0]
+    detect = d.get("detect", "robot")
+    if detect not in _DETECT:
+        raise ctx.fail(f"{where}.detect", f"{detect!r} is not one of {', '.join(_DETECT)}")
+    return TimedEvent(
+        at=ctx.number(d.get("at"), f"{where}.at", minimum=0.0),
+        kind=kind,
+        target=ctx.integer(d[kind], f"{where}.{kind}", minimum=1),
+        detect=detect,
+    )
+
+
+def scenario_from_dict(
+    data: Any, *, source: str = "<scenario>", base: Path | None = None
+) -> Scenario:
+    """Validate ``data`` and build a :class:`Scenario`.
+
+    Parameters
+    ----------
+    data
+        The parsed document.
+    source
+        File name for messages.
+    base
+        Folder that relative file names (MovingAI maps and scenarios) are resolved against.
+
+    Examples
+    --------
+    >>> sc = scenario_from_dict({"layout": {"map": "...\\n.#.\\n..."},
+    ...                          "tasks": [{"robot": 1, "start": 2, "item": 5, "goal": 8}]})
+    >>> [t.item for t in sc.tasks()]
+    [5]
+    """
+    ctx = _Ctx(source)
+    d = ctx.mapping(data, "top level", _TOP_KEYS)
+    if "layout" not in d:
+        raise ctx.fail("top level", "missing key 'layout'")
+    layout = _layout(ctx, d["layout"], base)
+    batches: list[Batch] = []
+    if "tasks" in d and "batches" in d:
+        raise ctx.fail("top level", "give 'tasks' or 'batches', not both")
+    raw_batches = (
+        [{"at": 0.0, "tasks": d["tasks"]}] if "tasks" in d else ctx.seq(d.get("batches", []), "batches")
+    )
+    next_robot = 1
+    for k, b in enumerate(raw_batches):
+        where = "tasks" if "tasks" in d else f"batches[{k}]"
+        batch = _batch(ctx, b, where, layout, base, next_robot)
+        batches.append(batch)
+        next_robot = max([next_robot - 1] + [t.robot for t in batch.tasks]) + 1
+    seen: dict[int, str] = {}
+    for k, batch in enumerate(batches):
+        for j, t in enumerate(batch.tasks):
+            where = f"batches[{k}].tasks[{j}]" if "batches" in d else f"tasks[{j}]"
+            if t.robot in seen:
+                raise ctx.fail(f"{where}.robot", f"duplicate robot id {t.robot} (also {seen[t.robot]})")
+            seen[t.robot] = where
+            try:
+                validate_task(layout, t)
+            except FleetError as exc:
+                raise ctx.fail(where, str(exc)) from exc
+    events = tuple(
+        _event(ctx, e, f"events[{k}]") for k, e in enumerate(ctx.seq(d.get("events", []), "events"))
+    )
+    for k, ev in enumerate(events):
+        if ev.kind in ("box", "clear") and not layout.is_aisle(ev.target):
+            raise ctx.fail(f"events[{k}].{ev.kind}", f"cell {ev.target} is not an aisle cell")
+        if ev.kind == "failure" and ev.target not in seen:
+            raise ctx.fail(f"events[{k}].failure", f"robot {ev.target} does not exist")
+    dyn = Dynamics()
+    if "dynamics" in d:
+        dd = ctx.mapping(d["dynamics"], "dynamics", {"gain", "stop_distance"})
+        gain = dd.get("gain", [1.0, 1.0])
+        g = ctx.seq(gain, "dynamics.gain")
+        if len(g) != 2:
+            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {gain!r}")
+        gx = ctx.number(g[0], "dynamics.gain[0]")
+        gy = ctx.number(g[1], "dynamics.gain[1]")
+        if gx <= 0 or gy <= 0:
+            raise ctx.fail("dynamics.gain", f"entries must be positive, got {gain!r}")
+        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance")
+        if not 0 < sd < 0.5:
+            raise ctx.fail("dynamics.stop_distance", f"must be in (0, 0.5), got {sd}")
+        dyn = Dynamics((gx, gy), sd)
+    name = d.get("name", Path(source).stem)
+    desc = d.get("description", "")
+    return Scenario(str(name), layout, tuple(batches), events, dyn, str(desc))
