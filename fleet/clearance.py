@@ -136,9 +136,11 @@ def peel(
         progress = False
         still = []
         for i in remaining:
-            p = find_path(
-                models[i], pos[i], lambda c, i=i: occ.get(c, i) != i, lambda c: 0
-            )
+
+            def held_by_other(c: int, i: int = i) -> bool:
+                return occ.get(c, i) != i
+
+            p = find_path(models[i], pos[i], held_by_other, lambda c: 0)
             if p is None:
                 still.append(i)
                 continue
@@ -176,7 +178,9 @@ class _Engine:
         self.pos = pos
         self.prio: list[float | None] = [None] * self.n
         self.path: list[list[int]] = [[] for _ in range(self.n)]  # reversed: next is path[-1]
-        self.claims: dict[int, set[int]] = {}
+        # claims[c][j]: how many times robot j's remaining path enters cell c (a path can
+        # pass a cell twice, once before and once after the pick).
+        self.claims: dict[int, dict[int, int]] = {}
         self.occ: dict[int, int] = {}
         for i, m in enumerate(models):
             c = m.cells[pos[i]]
@@ -195,16 +199,22 @@ class _Engine:
     def set_path(self, i: int, forward: list[int]) -> None:
         m = self.models[i]
         for s in self.path[i]:
-            c = m.cells[s]
-            cl = self.claims.get(c)
-            if cl is not None:
-                cl.discard(i)
+            self._unclaim(i, m.cells[s])
         rev = forward[::-1]
         self.path[i] = rev
         for s in rev:
             c = m.cells[s]
             if 0 < c < self.delivery:
-                self.claims.setdefault(c, set()).add(i)
+                cl = self.claims.setdefault(c, {})
+                cl[i] = cl.get(i, 0) + 1
+
+    def _unclaim(self, i: int, c: int) -> None:
+        cl = self.claims.get(c)
+        if cl is not None and i in cl:
+            if cl[i] > 1:
+                cl[i] -= 1
+            else:
+                del cl[i]
 
     def renumber(self) -> None:
         """Spread priorities to multiples of 1024 (order kept): midpoints halve the gaps."""
@@ -387,11 +397,8 @@ class _Engine:
         if forward is not None:
             self.set_path(i, forward)
         else:
-            path = self.path[i]
-            path.pop()
-            cl = self.claims.get(c)
-            if cl is not None:
-                cl.discard(i)
+            self.path[i].pop()
+            self._unclaim(i, c)
 
     # -- rounds -----------------------------------------------------------------------------
     def run_rounds(self, active: list[int], waiting: list[int], budget: Budget) -> None:
@@ -417,8 +424,17 @@ class _Engine:
             waiting = still_waiting
             on_grid = [i for i in on_grid if self.pos[i] != marked[i]]
             moved = len(self.plan) - before
-            if moved == 0:  # pragma: no cover - the certificate makes this impossible
-                raise RuntimeError("certified search made no move: certificate broken")
+            if moved == 0:
+                if any(b > self.round for b in self.backoff):
+                    # Back-off is a speed heuristic; the progress guarantee (the first robot
+                    # of the order, or the first to enter an empty grid, can always move)
+                    # holds without it, so retry the round with every robot eligible.
+                    self.backoff = [0] * self.n
+                    self.round -= 1
+                    continue
+                raise RuntimeError(  # pragma: no cover - the certificate makes this impossible
+                    "certified search made no move: certificate broken"
+                )
             self.rounds.append(moved)
             if not budget.spend(moved):
                 raise BudgetExceededError(

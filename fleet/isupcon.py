@@ -189,7 +189,7 @@ def _faithful(
             k2, evs2 = choose(nq)  # line 30: isupcon(q')
             stack.append([nq, k2, evs2, 0])
             continue
-        if D < n:  # lines 34-35: go to line 10
+        if n > D:  # lines 34-35: go to line 10
             frame[1], frame[2] = choose(q)
             continue
         stack.pop()  # the activation returns

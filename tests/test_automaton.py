@@ -1,0 +1,136 @@
+import networkx as nx
+import pytest
+
+from fleet.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model, build_models
+from fleet.errors import ScenarioError, UnreachableError
+from fleet.layout import parse_ascii
+from fleet.types import Task
+
+
+def _grid_graph(lay, blocked=()):
+    """Independent oracle: networkx grid graph of the passable aisle cells."""
+    g = nx.Graph()
+    cells = [c for c in lay.aisle_cells() if c not in blocked]
+    g.add_nodes_from(cells)
+    for c in cells:
+        r, k = lay.rc(c)
+        for d in (lay.cell(r, k + 1) if k < lay.cols else 0, lay.cell(r + 1, k) if r < lay.rows else 0):
+            if d and d in g:
+                g.add_edge(c, d)
+    return g
+
+
+def _shortest_edges(g, a, b):
+    edges = set()
+    for p in nx.all_shortest_paths(g, a, b):
+        edges |= set(zip(p, p[1:], strict=False))
+    return edges
+
+
+def test_paper_figure_5_model(case_layout):
+    """Robot 1 (start 7, item 32, goal 70): all shortest paths 7 -> 22 and 42 -> 70 (Fig. 5)."""
+    m = build_model(case_layout, Task(robot=1, start=7, item=32, goal=70))
+    g = _grid_graph(case_layout)
+    expected = _shortest_edges(g, 7, 22) | _shortest_edges(g, 42, 70)
+    expected |= {(0, 7), (22, 32), (32, 42), (70, 71)}
+    got = {(m.cells[s], m.cells[t]) for s, _, t in m.transitions()}
+    assert got == expected
+    assert set(m.cells) == {c for e in expected for c in e}
+    # Events 10k+1/3/5/7 by direction; entering, the item and leaving are south (eq. (2)).
+    for s, e, t in m.transitions():
+        a, b = m.cells[s], m.cells[t]
+        if a == 0 or b == 71 or b - a == 10:
+            assert e == 15
+        elif a - b == 10:
+            assert e == 11
+        elif b - a == 1:
+            assert e == 13
+        else:
+            assert e == 17
+    assert m.trip_length() == nx.shortest_path_length(g, 7, 22) + 2 + nx.shortest_path_length(g, 42, 70) + 2
+    assert m.remaining[m.marked] == 0
+
+
+def test_every_path_has_trip_length(case_layout):
+    m = build_model(case_layout, Task(robot=3, start=1, item=59, goal=61))
+    lengths = {m.marked: {0}}
+    for s in sorted(range(m.num_states), key=lambda s: m.remaining[s]):
+        for _, t in m.succ[s]:
+            lengths.setdefault(s, set()).update(x + 1 for x in lengths[t])
+    assert all(lengths[s] == {m.remaining[s]} for s in range(m.num_states))
+
+
+def test_phase_keeps_legs_apart():
+    """A cell on both legs is two states: the robot cannot skip its item."""
+    lay = parse_ascii(["...", ".#.", "..."], start_cells=[4], goal_cells=[6])
+    m = build_model(lay, Task(robot=1, start=4, item=5, goal=6))
+    # 4 -> 1 -> 2 -> (5) -> 8 -> 9 -> 6: no cell repeats, but check phases are consistent.
+    assert {m.phases[s] for s in range(m.num_states) if m.cells[s] == 5} == {AT_ITEM}
+    lay2 = parse_ascii(["....", ".#..", "...."], start_cells=[7], goal_cells=[3])
+    m2 = build_model(lay2, Task(robot=1, start=7, item=6, goal=3))
+    dup = [c for c in set(m2.cells) if m2.cells.count(c) > 1]
+    for c in dup:
+        assert {m2.phases[s] for s in range(m2.num_states) if m2.cells[s] == c} == {TO_ITEM, TO_GOAL}
+
+
+def test_rebuilt_from_current_cell_with_obstacle(case_layout):
+    g = _grid_graph(case_layout, blocked={54})
+    m = build_model(
+        case_layout, Task(robot=1, start=7, item=32, goal=70, position=43, carrying=True), blocked={54}
+    )
+    assert m.cells[m.initial] == 43 and 54 not in m.cells
+    got = {(m.cells[s], m.cells[t]) for s, _, t in m.transitions()}
+    assert got == _shortest_edges(g, 43, 70) | {(70, 71)}
+
+
+def test_robot_in_item_cell_leaves_south(case_layout):
+    m = build_model(case_layout, Task(robot=2, start=1, item=32, goal=61, position=32))
+    assert m.cells[m.initial] == 32 and [m.cells[t] for _, t in m.succ[m.initial]] == [42]
+
+
+def test_no_item_task(case_layout):
+    m = build_model(case_layout, Task(robot=4, start=1, goal=61))
+    assert m.trip_length() == 1 + nx.shortest_path_length(_grid_graph(case_layout), 1, 61) + 1
+
+
+def test_adjacent_access_rule():
+    lay = parse_ascii(["...", "@#@", "..."], access="adjacent", default_ends=False)
+    with pytest.raises(UnreachableError, match="item cell 5 has no reachable access cell"):
+        build_model(lay, Task(robot=1, start=1, item=5, goal=8))
+    lay = parse_ascii([".....", "..#..", "....."], access="adjacent", default_ends=False)
+    m = build_model(lay, Task(robot=1, start=1, item=8, goal=15))
+    assert 8 not in m.cells  # picked from an adjacent aisle cell, not entered
+    assert m.trip_length() == 1 + 6 + 1
+
+
+def test_unreachable_goal_names_robot_and_cells(case_layout):
+    # Block every passage of the shelf row 6: no way from row 5 to row 7.
+    with pytest.raises(UnreachableError, match=r"robot 9: goal cell 65 cannot be reached from cell 4[0-9]"):
+        build_model(case_layout, Task(robot=9, start=1, item=32, goal=65), blocked={51, 54, 57, 60})
+
+
+@pytest.mark.parametrize(
+    ("task", "message"),
+    [
+        (Task(robot=1, start=12, item=32, goal=70), "start cell 12 is not an aisle cell"),
+        (Task(robot=1, start=21, item=32, goal=70), "start cell 21 is not one of the start cells"),
+        (Task(robot=1, start=1, item=34, goal=70), "item cell 34 is not a shelf cell"),
+        (Task(robot=1, start=1, item=32, goal=52), "goal cell 52 is not an aisle cell"),
+        (Task(robot=0, start=1, item=32, goal=70), "robot id 0"),
+        (Task(robot=1, start=1, item=32, goal=99), "goal cell 99 is outside"),
+    ],
+)
+def test_bad_tasks(case_layout, task, message):
+    with pytest.raises(ScenarioError, match=message):
+        build_model(case_layout, task)
+
+
+def test_item_without_access_cell():
+    lay = parse_ascii(["...", ".#.", ".#.", "..."])
+    with pytest.raises(ScenarioError, match="item cell 5 has no aisle cell both above and below"):
+        build_model(lay, Task(robot=1, start=1, item=5, goal=10))
+
+
+def test_duplicate_robot_ids(case_layout):
+    with pytest.raises(ScenarioError, match="duplicate robot id 3"):
+        build_models(case_layout, [Task(3, 1, 61, 32), Task(3, 2, 62, 32)])

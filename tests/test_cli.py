@@ -1,0 +1,114 @@
+"""The ``fleet`` command line: summaries, exports, exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cli import main
+from tests.conftest import ROOT
+
+CASE = ROOT / "scenarios" / "case_study.yaml"
+
+
+def _write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_supervise_case_study_verified(capsys):
+    assert main(["supervise", str(CASE), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "robots             30" in out and "verified           yes" in out
+    assert "supervisor found" in out
+
+
+def test_export_gen_and_dot(tmp_path, capsys):
+    gen, dot = tmp_path / "sup.gen", tmp_path / "sup.dot"
+    assert main(["supervise", str(CASE), "--batches", "1", "--export", str(gen)]) == 0
+    assert main(["supervise", str(CASE), "--batches", "1", "--export", str(dot)]) == 0
+    import faudes
+
+    g = faudes.System()
+    g.Read(str(gen))
+    assert g.Size() > 10 and g.MarkedStatesSize() == 1 and g.IsTrim()
+    assert dot.read_text().startswith('digraph "sup"')
+
+
+def test_monolithic_side_by_side(tmp_path, capsys):
+    p = _write(tmp_path, """
+layout: {map: "..........\\n.##.##.##.\\n.........."}
+tasks:
+  - {robot: 1, start: 1, item: 12, goal: 21}
+  - {robot: 2, start: 5, item: 16, goal: 24}
+""")
+    assert main(["supervise", str(p), "--monolithic", "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "included in monolithic  yes" in out
+
+
+def test_infeasible_exit_code(tmp_path, capsys):
+    p = _write(tmp_path, """
+layout: {map: "......\\n#.##.#", start_cells: [2, 5], goal_cells: [2, 5]}
+tasks:
+  - {robot: 1, start: 2, goal: 5, position: 2}
+  - {robot: 2, start: 5, goal: 2, position: 5}
+""")
+    assert main(["supervise", str(p)]) == 1
+    assert "robots 1 and 2 cannot get past each other" in capsys.readouterr().out
+
+
+def test_budget_exit_code(capsys):
+    assert main(["supervise", str(CASE), "--max-states", "10"]) == 3
+    assert "budget exhausted" in capsys.readouterr().out
+
+
+BAD = [
+    ("layout: [1, 2\n", "malformed YAML at line"),
+    ("layout: {map: '..?'}\n", "unknown map character '?' at row 1, column 3"),
+    ("layout: {map: \"...\\n.#.\\n...\"}\ntasks: [{robot: 1, start: 5, item: 5, goal: 8}]\n",
+     "tasks[0]: robot 1: start cell 5 is not an aisle cell"),
+    ("layout: {map: \"...\\n.@.\\n...\"}\ntasks: [{robot: 1, start: 1, item: 5, goal: 8}]\n",
+     "item cell 5 is not a shelf cell"),
+    ("layout: {map: \"...\\n.#.\\n...\"}\ntasks: [{robot: 1, start: 1, goal: 8}, {robot: 1, start: 2, goal: 9}]\n",
+     "tasks[1].robot: duplicate robot id 1"),
+    ("layout: {map: \"...\\n.#.\\n.#.\\n...\"}\ntasks: [{robot: 1, start: 1, item: 5, goal: 11}]\n",
+     "item cell 5 has no aisle cell both above and below"),
+    ("layout: {map: \"...\\n.#.\\n...\"}\ntasks: [{robot: 1, start: 4, goal: 8}]\n",
+     "start cell 4 is not one of the start cells"),
+    ("layout: {map: \"...\"}\ncolour: red\n", "top level: unknown key 'colour'"),
+    ("layout: {map: \"...\\n...\"}\ntasks: [{robot: 1, start: 1, goal: 4, speed: 2}]\n",
+     "tasks[0]: unknown key 'speed'"),
+    ("layout: {map: \"...\\n...\"}\ntasks: [{robot: x, start: 1, goal: 4}]\n",
+     "tasks[0].robot: expected an integer, got 'x'"),
+    ("layout: {map: \"...\\n...\"}\ntasks: [{robot: 1, start: 1, goal: 4}]\nevents: [{at: 1, failure: 9}]\n",
+     "events[0].failure: robot 9 does not exist"),
+    ("layout: {map: \"...\\n.#.\\n...\"}\ntasks: [{robot: 1, start: 1, goal: 7}]\nevents: [{at: 1, box: 5}]\n",
+     "events[0].box: cell 5 is not an aisle cell"),
+    ("layout: {movingai: nowhere.map}\n", "layout.movingai: file 'nowhere.map' does not exist"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD)
+def test_bad_scenarios_one_line_exit_2(tmp_path, capsys, text, message):
+    p = _write(tmp_path, text)
+    assert main(["supervise", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"fleet: error: {p}") and err.count("\n") == 1, err
+    assert message in err
+
+
+def test_unknown_option_and_format(tmp_path, capsys):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "cli.py"), "supervise", "--frobnicate"],
+        capture_output=True, text=True, cwd=ROOT,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "--frobnicate" in proc.stderr
+    assert main(["supervise", str(CASE), "--export", str(tmp_path / "x.png")]) == 2
+    assert "unknown format" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()

@@ -1,0 +1,34 @@
+"""Every example scenario in scenarios/ is a tested artifact: it loads and gets a verified supervisor."""
+
+from __future__ import annotations
+
+import pytest
+
+from fleet.automaton import build_models
+from fleet.io import SCENARIO_DIR, load_scenario
+from fleet.isupcon import isupcon
+from fleet.verify import verify_supervisor
+
+FILES = sorted(SCENARIO_DIR.glob("*.yaml"))
+
+
+def test_there_are_scenarios():
+    assert any(p.name == "case_study.yaml" for p in FILES)
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_scenario_loads_and_supervises(path):
+    sc = load_scenario(path)
+    models = build_models(sc.layout, sc.tasks())
+    sup = isupcon(models, seed=0)
+    assert verify_supervisor(sup, layout=sc.layout).ok
+
+
+def test_case_study_matches_the_paper():
+    sc = load_scenario(SCENARIO_DIR / "case_study.yaml")
+    assert [len(b.tasks) for b in sc.batches] == [10, 10, 10]
+    first = sc.batches[0].tasks[0]
+    assert (first.robot, first.start, first.item, first.goal) == (1, 7, 32, 70)
+    assert sc.layout.delivery == 71
+    assert [(e.kind, e.target) for e in sc.events] == [("box", 54)]
+    assert sc.dynamics.gain == (1.0, 1.0) and sc.dynamics.stop_distance == 0.1
