@@ -88,10 +88,7 @@ def main() -> None:
             ts, ratios = [], []
             for seed in range(args.faithful_seeds):
                 ms = build_models(layout, random_tasks(layout, n, seed))
-                if "mode" in kw:
-                    kw2 = dict(kw, max_states=args.faithful_budget)
-                else:
-                    kw2 = {}
+                kw2 = dict(kw, max_states=args.faithful_budget) if "mode" in kw else {}
                 (v, s, _), dt = timed(lambda ms=ms, kw2=kw2: run(ms, **kw2))
                 verdicts[v] = verdicts.get(v, 0) + 1
                 ts.append(dt)
