@@ -6,10 +6,12 @@ The public API, re-exported from one module per concept:
 - robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`;
 - supervisors: :func:`isupcon` (default and faithful modes), :class:`Supervisor`,
   :func:`verify_supervisor` (independent checker), :func:`monolithic_supervisor` (libFAUDES);
+- physical level: :class:`PointMass`, :func:`closed_form`, :func:`stop_time`, :func:`integrate`;
 - scenarios: :class:`Scenario`, :func:`scenario_from_dict`.
 """
 
 from fleet.automaton import GridPaths, RobotModel, build_model, build_models
+from fleet.dynamics import PointMass, closed_form, integrate, stop_time
 from fleet.errors import (
     BudgetExceededError,
     FleetError,
@@ -34,6 +36,7 @@ __all__ = [
     "FleetError",
     "GridPaths",
     "Layout",
+    "PointMass",
     "LayoutError",
     "MODES",
     "NoSupervisorError",
@@ -48,6 +51,8 @@ __all__ = [
     "VerificationReport",
     "build_model",
     "build_models",
+    "closed_form",
+    "integrate",
     "isupcon",
     "lower_bound",
     "parse_ascii",
@@ -56,6 +61,7 @@ __all__ = [
     "read_scen",
     "scen_tasks",
     "split_rounds",
+    "stop_time",
     "verify_supervisor",
 ]
 
