@@ -40,6 +40,7 @@ __all__ = [
     "build_model",
     "build_models",
     "validate_task",
+    "build_detour_model",
 ]
 
 WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
@@ -172,7 +173,10 @@ def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozens
         raise ScenarioError(f"robot {r}: start cell {task.start} is not one of the start cells")
     if not layout.is_goal(task.goal):
         raise ScenarioError(f"robot {r}: goal cell {task.goal} is not one of the goal cells")
-    if task.item is not None:
+    if task.rescue:
+        if task.item is None or not layout.is_aisle(task.item):
+            raise ScenarioError(f"robot {r}: rescue target {task.item} is not an aisle cell")
+    elif task.item is not None:
         it = task.item
         if not layout.is_shelf(it):
             raise ScenarioError(f"robot {r}: item cell {it} is not a shelf cell")
@@ -190,7 +194,7 @@ def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozens
         at_item = task.item is not None and p == task.item and not task.carrying
         if not (1 <= p <= layout.size) or not (layout.is_aisle(p) or at_item):
             raise ScenarioError(f"robot {r}: position {p} is not an aisle cell")
-        if p in blocked:
+        if p in blocked and not (task.rescue and p == task.item):
             raise ScenarioError(f"robot {r}: position {p} is a blocked cell")
     if task.carrying and task.position is None:
         raise ScenarioError(f"robot {r}: carrying an item but not on the grid")
@@ -295,9 +299,13 @@ def build_model(
     """
     blocked_set = frozenset(int(c) for c in blocked)
     validate_task(layout, task, blocked_set)
+    if task.rescue and task.item in blocked_set:
+        # The failed robot's cell is an obstacle for everyone but its rescuer.
+        blocked_set = blocked_set - {task.item}
+        paths = None
     if paths is None:
         paths = GridPaths(layout, blocked_set)
-    elif paths.blocked != blocked_set and blocked_set:
+    elif paths.blocked != blocked_set:
         raise LayoutError("build_model: 'paths' was built for other blocked cells")
     b = _Builder(task.robot, layout.delivery)
     here = task.position
@@ -318,6 +326,15 @@ def build_model(
         length3 = _leg_length(paths, entry, task.goal, task.robot, "goal")
         first = b.node(TO_GOAL, entry, length3 + 1)
         _segment(b, paths, TO_GOAL, entry, task.goal, 1, "goal")
+        _leave(b, task)
+    elif task.item is not None and task.rescue:
+        target = task.item
+        length3 = _leg_length(paths, target, task.goal, task.robot, "goal")
+        length1 = _leg_length(paths, entry, target, task.robot, "rescue target")
+        first_key = (TO_GOAL, entry) if entry == target else (TO_ITEM, entry)
+        first = b.node(first_key[0], first_key[1], length1 + length3 + 1)
+        _segment(b, paths, TO_ITEM, entry, target, length3 + 1, "rescue target", (TO_GOAL, target))
+        _segment(b, paths, TO_GOAL, target, task.goal, 1, "goal")
         _leave(b, task)
     elif task.item is not None:
         if layout.access == "above-below":
@@ -427,4 +444,164 @@ def build_models(
             else:
                 sources.update(layout.access_cells(t.item))
     paths.prefetch(c for c in sources if 1 <= c <= layout.size)
-    return [build_model(layout, t, blocked=paths.blocked, paths=paths) for t in tasks]
+    return [
+        build_model(layout, t, blocked=paths.blocked, paths=None if t.rescue else paths)
+        for t in tasks
+    ]
+
+
+_REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
+
+
+def build_detour_model(
+    layout: Layout, task: Task, *, blocked: Iterable[Cell] = (), slack: int = 2
+) -> RobotModel:
+    """A model that also allows detours: every path at most ``slack`` events longer than the
+    shortest, on which the robot never reverses (it turns left or right or goes on, never back).
+
+    Used by reconfiguration when the shortest-path models admit no supervisor (two robots that
+    would have to pass each other head-on): a deviation from the paper, which keeps shortest paths
+    only. States are ``(phase, cell, heading, k)`` with ``k`` the events taken so far, so the
+    automaton stays acyclic even where a detour loops round a block; all delivered states are
+    merged into one. ``remaining`` is the *fewest* events left. With ``slack=0`` it has the same
+    language as :func:`build_model` but more states; use that instead.
+    """
+    from collections import deque
+
+    blocked_set = frozenset(int(c) for c in blocked)
+    validate_task(layout, task, blocked_set)
+    if slack < 0:
+        raise ScenarioError(f"detour slack {slack} must be >= 0")
+    if task.rescue and task.item is not None:
+        blocked_set = blocked_set - {task.item}
+    paths = GridPaths(layout, blocked_set)
+    passable = paths.passable
+    nbr = layout.neighbour_table
+    D = layout.delivery
+    r = task.robot
+    here = task.position
+    carrying = task.carrying or task.item is None
+    at_item = here is not None and task.item is not None and here == task.item and not task.carrying
+    access: Cell | None = None
+    if task.item is not None and not carrying and not at_item:
+        if task.rescue:
+            access = task.item
+        elif layout.access == "adjacent":
+            access = _best_access(paths, layout, task, here if here is not None else task.start)
+    # Abstract graph: node = (phase, cell, heading); heading 0 = none yet.
+    Node = tuple[int, int, int]
+
+    def succ(x: Node) -> list[tuple[int, Node]]:
+        phase, c, h = x
+        out: list[tuple[int, Node]] = []
+        if phase == WAITING:
+            p = TO_GOAL if carrying else TO_ITEM
+            if p == TO_ITEM and access == task.start:
+                p = TO_GOAL
+            return [(SOUTH, (p, task.start, SOUTH))] if passable[task.start] else []
+        if phase == AT_ITEM:
+            down = layout.below(c)
+            return [(SOUTH, (TO_GOAL, down, SOUTH))] if down and passable[down] else []
+        if phase == TO_GOAL and c == task.goal and h != 1:
+            out.append((SOUTH, (DELIVERED, D, 0)))
+        for k, d in enumerate((1, 3, 5, 7)):
+            if h and d == _REVERSE[h]:
+                continue
+            v = int(nbr[k, c])
+            if v == 0:
+                continue
+            if (
+                phase == TO_ITEM
+                and task.item is not None
+                and not task.rescue
+                and layout.access == "above-below"
+                and v == task.item
+                and d == SOUTH
+            ):
+                out.append((d, (AT_ITEM, v, d)))
+                continue
+            if not passable[v]:
+                continue
+            np_ = TO_GOAL if (phase == TO_ITEM and v == access) else phase
+            out.append((d, (np_, v, d)))
+        return out
+
+    if here is None:
+        start: Node = (WAITING, 0, 0)
+    elif at_item:
+        start = (AT_ITEM, here, SOUTH)
+    else:
+        start = (TO_GOAL if carrying or here == access else TO_ITEM, here, 0)
+    # Forward BFS over the abstract graph, and distances to delivery on its reverse.
+    fwd: dict[Node, int] = {start: 0}
+    edges: dict[Node, list[tuple[int, Node]]] = {}
+    queue = deque([start])
+    while queue:
+        x = queue.popleft()
+        edges[x] = succ(x)
+        for _, y in edges[x]:
+            if y not in fwd:
+                fwd[y] = fwd[x] + 1
+                queue.append(y)
+    goal = (DELIVERED, D, 0)
+    if goal not in fwd:
+        raise UnreachableError(f"robot {r}: goal cell {task.goal} cannot be reached (detours)")
+    back: dict[Node, list[Node]] = {}
+    for x, outs in edges.items():
+        for _, y in outs:
+            back.setdefault(y, []).append(x)
+    dist: dict[Node, int] = {goal: 0}
+    queue = deque([goal])
+    while queue:
+        y = queue.popleft()
+        for x in back.get(y, ()):
+            if x not in dist:
+                dist[x] = dist[y] + 1
+                queue.append(x)
+    limit = dist[start] + slack
+    b = _Builder(r, D)
+    ids: dict[tuple[Node, int], int] = {}
+
+    def state(x: Node, k: int) -> int:
+        key = (x, 0) if x == goal else (x, k)
+        i = ids.get(key)
+        if i is None:
+            i = len(b.cells)
+            ids[key] = i
+            b.cells.append(x[1])
+            b.phases.append(x[0])
+            b.remaining.append(dist[x])
+            b.succ.append([])
+        return i
+
+    s0 = state(start, 0)
+    layer = [(start, 0)]
+    seen = {(start, 0)}
+    while layer:
+        nxt_layer = []
+        for x, k in layer:
+            if x == goal:
+                continue
+            for d, y in edges[x]:
+                if y in dist and k + 1 + dist[y] <= limit:
+                    b.succ[state(x, k)].append((10 * r + d, state(y, k + 1)))
+                    if (y, k + 1) not in seen and y != goal:
+                        seen.add((y, k + 1))
+                        nxt_layer.append((y, k + 1))
+        layer = nxt_layer
+    m = _freeze_detour(b, task, s0, ids[(goal, 0)])
+    return m
+
+
+def _freeze_detour(b: _Builder, task: Task, initial: int, marked: int) -> RobotModel:
+    return RobotModel(
+        robot=task.robot,
+        task=task,
+        cells=b.cells,
+        phases=b.phases,
+        succ=[tuple(s) for s in b.succ],
+        remaining=b.remaining,
+        initial=initial,
+        marked=marked,
+        delivery=b.delivery,
+    )

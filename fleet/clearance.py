@@ -400,6 +400,28 @@ class _Engine:
             self.path[i].pop()
             self._unclaim(i, c)
 
+    def apply_events(self, events: Sequence[Event]) -> None:
+        """Append a searched sequence of events, cut into rounds of distinct robots."""
+        index = {m.robot: i for i, m in enumerate(self.models)}
+        run: set[int] = set()
+        for e in events:
+            i = index[e // 10]
+            if i in run:
+                self.rounds.append(len(run))
+                run = set()
+            run.add(i)
+            m = self.models[i]
+            nxt = dict(m.succ[self.pos[i]])[e]
+            old, new = m.cells[self.pos[i]], m.cells[nxt]
+            if self.occ.get(old) == i:
+                del self.occ[old]
+            if 0 < new < self.delivery:
+                self.occ[new] = i
+            self.pos[i] = nxt
+            self.plan.append(e)
+        if run:
+            self.rounds.append(len(run))
+
     # -- rounds -----------------------------------------------------------------------------
     def run_rounds(self, active: list[int], waiting: list[int], budget: Budget) -> None:
         """Rounds until every robot of ``active`` and ``waiting`` is delivered."""
@@ -449,26 +471,56 @@ def _core_search(
     core: list[int],
     budget: Budget,
     stats: SearchStats,
-) -> list[Event]:
-    """Exhaustive DFS over the core robots alone until their state is certified."""
+    *,
+    progress: bool = False,
+    pairs: bool = True,
+) -> list[Event] | None:
+    """Exhaustive DFS over the core robots alone (nobody else on the grid).
+
+    With ``progress=False`` it stops at the first state where the whole core is certified and
+    raises :class:`NoSupervisorError` if there is none (a proof: see the module docstring).
+    With ``progress=True`` it stops at the first state where some core robot is delivered or
+    certified, and returns ``None`` if there is none. ``pairs`` first searches each pair of core
+    robots alone, so that an impossible pair is named.
+    """
     delivery = models[0].delivery
     names = tuple(sorted(models[i].robot for i in core))
 
-    def certified(state: tuple[int, ...], idx: list[int]) -> bool:
+    def certified(state: tuple[int, ...], idx: list[int], prog: bool) -> bool:
         local = list(pos)
         for k, i in enumerate(idx):
             local[i] = state[k]
         on = [i for i in idx if models[i].cells[local[i]] != delivery]
-        return not peel(models, local, on, delivery)[2]
+        if prog and len(on) < len(idx):
+            return True
+        order, _, rest = peel(models, local, on, delivery)
+        return bool(order) if prog else not rest
 
-    def search(idx: list[int]) -> list[Event] | None:
-        start = tuple(pos[i] for i in idx)
+    shares = {
+        (i, j): bool(models[i].cell_set() & models[j].cell_set()) for i in core for j in core
+    }
+    pair_memo: dict[tuple[int, int, int, int], bool] = {}
+
+    def pair_dead(i: int, si: int, j: int, sj: int) -> bool:
+        """Can robots i and j, alone from these states, no longer get past each other?"""
+        if i > j:
+            i, si, j, sj = j, sj, i, si
+        key = (i, si, j, sj)
+        hit = pair_memo.get(key)
+        if hit is None:
+            hit = search([i, j], (si, sj), False, False) is None
+            pair_memo[key] = hit
+        return hit
+
+    def search(
+        idx: list[int], start: tuple[int, ...], prog: bool, prune: bool
+    ) -> list[Event] | None:
         dead: set[tuple[int, ...]] = set()
         path: list[Event] = []
         states = [start]
-        stack = [_moves(models, idx, start, delivery)]
-        if certified(start, idx):
+        if certified(start, idx, prog):
             return []
+        stack = [_moves(models, idx, start, delivery)]
         while stack:
             if not budget.spend():
                 raise BudgetExceededError(
@@ -494,9 +546,19 @@ def _core_search(
             stats.expanded += 1
             path.append(e)
             states.append(nxt)
-            if certified(nxt, idx):
+            if certified(nxt, idx, prog):
                 return path
-            if _doomed(models, idx, nxt, delivery):
+            doomed = _doomed(models, idx, nxt, delivery)
+            if not doomed and prune and models[idx[k]].cells[t] != delivery:
+                i = idx[k]
+                doomed = any(
+                    shares[(i, j)]
+                    and models[j].cells[nxt[kk]] != delivery
+                    and pair_dead(i, t, j, nxt[kk])
+                    for kk, j in enumerate(idx)
+                    if kk != k
+                )
+            if doomed:
                 dead.add(nxt)
                 states.pop()
                 path.pop()
@@ -504,25 +566,88 @@ def _core_search(
             stack.append(_moves(models, idx, nxt, delivery))
         return None
 
-    for a in range(len(core)):
+    def bfs(idx: list[int], start: tuple[int, ...]) -> list[Event] | None:
+        """Shortest sequence of moves to a state where some robot is delivered or certified.
+
+        Breadth first with a visited set: moves of different robots commute, so the many
+        interleavings of the same moves collapse into one state.
+        """
+        if certified(start, idx, True):
+            return []
+        parent: dict[tuple[int, ...], tuple[tuple[int, ...], Event] | None] = {start: None}
+        frontier = [start]
+        while frontier:
+            nxt_frontier = []
+            for st in frontier:
+                for k, e, t in _moves(models, idx, st, delivery):
+                    if not budget.spend():
+                        raise BudgetExceededError(
+                            f"search budget ({budget.describe()}) exhausted while resolving "
+                            f"robots {', '.join(map(str, names))}",
+                            names,
+                        )
+                    lst = list(st)
+                    lst[k] = t
+                    nxt = tuple(lst)
+                    if nxt in parent:
+                        continue
+                    parent[nxt] = (st, e)
+                    stats.expanded += 1
+                    if certified(nxt, idx, True):
+                        events: list[Event] = []
+                        cur: tuple[int, ...] | None = nxt
+                        while cur is not None and parent[cur] is not None:
+                            prev, ev = parent[cur]  # type: ignore[misc]
+                            events.append(ev)
+                            cur = prev
+                        return events[::-1]
+                    i = idx[k]
+                    if _doomed(models, idx, nxt, delivery) or (
+                        models[i].cells[t] != delivery
+                        and any(
+                            shares[(i, j)]
+                            and models[j].cells[nxt[kk]] != delivery
+                            and pair_dead(i, t, j, nxt[kk])
+                            for kk, j in enumerate(idx)
+                            if kk != k
+                        )
+                    ):
+                        stats.dead_states += 1
+                        continue
+                    nxt_frontier.append(nxt)
+            frontier = nxt_frontier
+        return None
+
+    def _pair_dead(i: int, j: int) -> bool:
+        return pair_dead(i, pos[i], j, pos[j])
+
+    for a in range(len(core) if pairs else 0):
         for b in range(a + 1, len(core)):
             i, j = core[a], core[b]
-            if models[i].cell_set() & models[j].cell_set() and search([i, j]) is None:
+            if models[i].cell_set() & models[j].cell_set() and _pair_dead(i, j):
                 ri, rj = models[i].robot, models[j].robot
-                raise NoSupervisorError(
+                raise _with_core(NoSupervisorError(
                     f"no collision-free completion exists: robots {ri} and {rj} cannot get past "
                     f"each other on their shortest paths (from cells "
                     f"{models[i].cells[pos[i]]} and {models[j].cells[pos[j]]})",
                     (ri, rj),
-                )
-    found = search(sorted(core))
-    if found is None:
-        raise NoSupervisorError(
+                ), names)
+    idx = sorted(core)
+    start = tuple(pos[i] for i in idx)
+    found = bfs(idx, start) if progress else search(idx, start, False, True)
+    if found is None and not progress:
+        raise _with_core(NoSupervisorError(
             "no collision-free completion exists: robots "
             f"{', '.join(map(str, names))} block each other on every ordering of their moves",
             names,
-        )
+        ), names)
     return found
+
+
+def _with_core(err: NoSupervisorError, core: tuple[int, ...]) -> NoSupervisorError:
+    """Attach the robots of the uncertified core (``err.core``) to a verdict."""
+    err.core = core  # type: ignore[attr-defined]
+    return err
 
 
 def _moves(
@@ -612,38 +737,38 @@ def certified_plan(
         eng.set_path(i, paths[i])
     if core:
         stats.core = tuple(sorted(models[i].robot for i in core))
-        for i in core:  # static and last: nobody may plan a path through them
-            eng.prio[i] = _INF
-        eng.run_rounds(order, [], budget)
-        events = _core_search(models, eng.pos, core, budget, stats)
-        index = {m.robot: i for i, m in enumerate(models)}
-        run: set[int] = set()
-        for e in events:
-            i = index[e // 10]
-            if i in run:
-                eng.rounds.append(len(run))
-                run = set()
-            run.add(i)
-            m = models[i]
-            old, new = m.cells[eng.pos[i]], m.cells[dict(m.succ[eng.pos[i]])[e]]
-            eng.occ.pop(old, None)
-            if new != delivery:
-                eng.occ[new] = i
-            eng.pos[i] = dict(m.succ[eng.pos[i]])[e]
-            eng.plan.append(e)
-        if run:
-            eng.rounds.append(len(run))
+        first_core = list(core)
+        snapshot: tuple[int, int, list[int], dict[int, int]] | None = None
+        while core:
+            for i in core:  # static and last: nobody may plan a path through them
+                eng.prio[i] = _INF
+            eng.run_rounds(order, [], budget)
+            if snapshot is None:
+                snapshot = (len(eng.plan), len(eng.rounds), list(eng.pos), dict(eng.occ))
+                events = _core_search(models, eng.pos, core, budget, stats, progress=True)
+            else:
+                events = _core_search(
+                    models, eng.pos, core, budget, stats, progress=True, pairs=False
+                )
+            if events is None:
+                # A committed step led into a dead end: search again from the first core state,
+                # exhaustively for a fully certified state (a proof if there is none).
+                n_plan, n_rounds, spos, socc = snapshot
+                del eng.plan[n_plan:], eng.rounds[n_rounds:]
+                eng.pos[:] = spos
+                eng.occ = socc
+                for i in first_core:
+                    eng.set_path(i, [])
+                events = _core_search(models, eng.pos, first_core, budget, stats, pairs=False)
+                core = first_core
+            eng.apply_events(events or [])
+            left = [i for i in core if eng.pos[i] != models[i].marked]
+            order, paths, core = peel(models, eng.pos, left, delivery)
+            for rank, i in enumerate(order):
+                eng.prio[i] = float(rank * 1024)
+                eng.set_path(i, paths[i])
         stats.certified_from = len(eng.plan)
-        left = [i for i in core if eng.pos[i] != models[i].marked]
-        order2, paths2, core2 = peel(models, eng.pos, left, delivery)
-        if core2:  # pragma: no cover - _core_search stops only at certified states
-            raise RuntimeError("core search ended in an uncertified state")
-        for i in range(len(models)):
-            eng.prio[i] = None
-        for rank, i in enumerate(order2):
-            eng.prio[i] = float(rank * 1024)
-            eng.set_path(i, paths2[i])
-        on_grid = order2
+        on_grid = order
     else:
         on_grid = order
         stats.certified_from = 0

@@ -69,6 +69,10 @@ class Task:
         model is rebuilt mid-run and for MAPF-style instances that start on the grid.
     carrying
         ``True`` once the robot has picked its item (only meaningful with ``position``).
+    rescue
+        A rescue task: ``item`` is the aisle cell of a failed robot, which this robot enters
+        (picking the failed robot up) and carries to delivery. The cell is an obstacle for
+        everyone else.
     """
 
     robot: RobotId
@@ -77,3 +81,4 @@ class Task:
     item: Cell | None = None
     position: Cell | None = None
     carrying: bool = False
+    rescue: bool = False

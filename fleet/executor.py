@@ -1,0 +1,301 @@
+"""The command/report loop between the supervisor and the point-mass robots (paper 3.2).
+
+The supervisor commands a robot to move (an enabled event); the robot drives to the waypoint
+(the next cell's centre) under ``u = F (x* - x)`` and reports when ``|x - x*| < d``; only then does
+the supervisor take the transition. Times come from the exact stop time of the dynamics, so the
+schedule is computed event by event, with no time stepping. Two policies:
+
+``rounds`` (the paper)
+    The robots of a round are commanded together; the next round starts when all have reported.
+    Design decision: a robot that follows another into the cell it is leaving in the same round
+    starts on the leader's report. With equal robots the paper's simultaneous start is safe, but
+    with speed factors or delays a fast follower could catch a slow leader; waiting for the report
+    keeps every pair at least ``1 - 2d`` apart whatever the speeds.
+``dependency``
+    A robot is commanded its next move as soon as its previous move has reported and the robot
+    that the plan sends through the target cell before it has reported leaving that cell. This
+    keeps each cell's order of occupants exactly as in the plan, so slow or delayed robots cannot
+    collide or deadlock (every dependency points to an earlier plan event), while robots that are
+    not held up run ahead.
+
+An execution can be interrupted for reconfiguration: no command is issued at or after the
+interruption time, and moves already commanded finish (their reports arrive), as paper 3.3 asks.
+The interruption is a fixed time and/or the first report that meets a condition (for example a
+robot arriving next to a fallen box, which detects it).
+
+Waypoints: a grid cell's centre ``(col - 1, row - 1)`` (cell pitch 1, y downwards); the waiting area
+is one cell above the robot's start cell and delivery one cell below its goal cell.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fleet.automaton import RobotModel
+from fleet.dynamics import PointMass, integrate, stop_time
+from fleet.errors import ScenarioError
+from fleet.layout import Layout
+from fleet.supervisor import Supervisor
+from fleet.types import Cell, Event, RobotId
+
+__all__ = ["POLICIES", "Move", "Execution", "waypoint", "execute", "move_position", "apply_moves"]
+
+POLICIES = ("rounds", "dependency")
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Move:
+    """One commanded move and its timing."""
+
+    index: int
+    """Position of the event in the supervisor's plan."""
+    robot: RobotId
+    event: Event
+    src: Cell
+    dst: Cell
+    command: float
+    start: float
+    report: float
+    x0: Point
+    x1: Point
+    speed: float
+
+    @property
+    def duration(self) -> float:
+        return self.report - self.start
+
+
+@dataclass
+class Execution:
+    """What an execution did: the moves commanded (plan order), the state reached, the log."""
+
+    moves: list[Move]
+    state: list[int]
+    """Local state of every robot (supervisor order) once all commanded moves have reported."""
+    positions: dict[RobotId, Point]
+    """Where each robot stopped (waiting robots: their waiting point)."""
+    end_time: float
+    interrupted_at: float = math.inf
+    complete: bool = False
+    """True if the whole plan was executed (all robots delivered)."""
+    trigger: Move | None = None
+    log: list[tuple[float, RobotId, str, Event, Cell, Cell]] = field(default_factory=list)
+
+
+def waypoint(layout: Layout, model: RobotModel, cell: Cell) -> Point:
+    """Waypoint of ``cell`` for this robot (its waiting and delivery points are its own)."""
+    if cell == 0:
+        x, y = layout.centre(model.task.start)
+        return (x, y - 1.0)
+    if cell == layout.delivery:
+        x, y = layout.centre(model.task.goal)
+        return (x, y + 1.0)
+    return layout.centre(cell)
+
+
+def move_position(pm: PointMass, mv: Move, t: float) -> Point:
+    """Position of the robot of ``mv`` at time ``t`` within the move (closed form)."""
+    tau = min(max(t - mv.start, 0.0), mv.duration) * mv.speed
+    f = np.exp(-pm.F * tau)
+    return (
+        mv.x1[0] + f[0] * (mv.x0[0] - mv.x1[0]),
+        mv.x1[1] + f[1] * (mv.x0[1] - mv.x1[1]),
+    )
+
+
+class _Timing:
+    """Durations and stop positions of moves (closed form, or integrated under saturation)."""
+
+    def __init__(self, pm: PointMass) -> None:
+        self.pm = pm
+        self._cache: dict[tuple[float, float, float], tuple[float, Point]] = {}
+
+    def __call__(self, x0: Point, x1: Point, speed: float) -> tuple[float, Point]:
+        e = (x0[0] - x1[0], x0[1] - x1[1])
+        if self.pm.u_max is None:
+            t = stop_time(self.pm, np.array(e))
+            f = np.exp(-self.pm.F * t)
+            return t / speed, (x1[0] + f[0] * e[0], x1[1] + f[1] * e[1])
+        key = (round(e[0], 12), round(e[1], 12), speed)
+        hit = self._cache.get(key)
+        if hit is None:
+            _, traj, stops = integrate(
+                self.pm, np.array([e]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
+            )
+            end = traj[-1, 0]
+            hit = (float(stops[0]), (float(end[0]), float(end[1])))
+            self._cache[key] = hit
+        dur, rel = hit
+        return dur, (x1[0] + rel[0], x1[1] + rel[1])
+
+
+def _schedule(
+    sup: Supervisor,
+    layout: Layout,
+    timing: _Timing,
+    policy: str,
+    t0: float,
+    cut: float,
+    positions: Mapping[RobotId, Point],
+    speed: Mapping[RobotId, float],
+    delay: Callable[[RobotId, int], float],
+) -> tuple[list[Move], list[int], dict[RobotId, Point], bool]:
+    models = sup.models
+    index = {m.robot: i for i, m in enumerate(models)}
+    state = list(sup.initial)
+    pos: dict[RobotId, Point] = {}
+    for i, m in enumerate(models):
+        c = m.cells[state[i]]
+        pos[m.robot] = positions.get(m.robot, waypoint(layout, m, c))
+    moves: list[Move] = []
+    delivery = layout.delivery
+
+    def make(p: int, e: Event, command: float, hold: float) -> Move:
+        r = e // 10
+        i = index[r]
+        m = models[i]
+        src = m.cells[state[i]]
+        nxt = dict(m.succ[state[i]])[e]
+        dst = m.cells[nxt]
+        k = float(speed.get(r, 1.0))
+        start = max(command + delay(r, p), hold)
+        x0 = pos[r]
+        x1 = waypoint(layout, m, dst)
+        dur, stop = timing(x0, x1, k)
+        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k)
+        state[i] = nxt
+        pos[r] = stop
+        return mv
+
+    if policy == "rounds":
+        t = t0
+        p = 0
+        for n in sup.rounds:
+            if t >= cut:
+                break
+            vacated: dict[Cell, float] = {}
+            end = t
+            for e in sup.plan[p : p + n]:
+                i = index[e // 10]
+                dst = models[i].cells[dict(models[i].succ[state[i]])[e]]
+                mv = make(p, e, t, vacated.get(dst, -math.inf))
+                if 0 < mv.src < delivery:
+                    vacated[mv.src] = mv.report
+                end = max(end, mv.report)
+                moves.append(mv)
+                p += 1
+            t = end
+        return moves, state, pos, p == len(sup.plan)
+    if policy != "dependency":
+        raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
+    ready = {m.robot: t0 for m in models}
+    exit_report: dict[Cell, float] = {}
+    # Robots cut off (not commanded again in this execution), with the state they would be in.
+    virtual: dict[RobotId, int] = {}
+    done = 0
+    for p, e in enumerate(sup.plan):
+        r = e // 10
+        i = index[r]
+        m = models[i]
+        q = virtual.get(r, state[i])
+        src = m.cells[q]
+        nxt = dict(m.succ[q])[e]
+        dst = m.cells[nxt]
+        command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
+        if r in virtual or command >= cut:
+            # Not commanded: whoever the plan sends through src or dst after this robot must
+            # wait for it, which keeps the executed moves closed under every cell's order.
+            virtual[r] = nxt
+            for c in (src, dst):
+                if 0 < c < delivery:
+                    exit_report[c] = math.inf
+            continue
+        mv = make(p, e, command, -math.inf)
+        ready[r] = mv.report
+        if 0 < src < delivery:
+            exit_report[src] = mv.report
+        moves.append(mv)
+        done += 1
+    return moves, state, pos, done == len(sup.plan)
+
+
+def execute(
+    sup: Supervisor,
+    layout: Layout,
+    dynamics: PointMass,
+    *,
+    policy: str = "rounds",
+    t0: float = 0.0,
+    until: float = math.inf,
+    detect: Callable[[Move], float | None] | None = None,
+    positions: Mapping[RobotId, Point] | None = None,
+    speed: Mapping[RobotId, float] | None = None,
+    delay: Callable[[RobotId, int], float] | None = None,
+) -> Execution:
+    """Execute ``sup``'s plan from time ``t0`` on the physical level.
+
+    Parameters
+    ----------
+    policy
+        ``"rounds"`` or ``"dependency"`` (module docstring).
+    until
+        Issue no command at or after this time (a change is due then).
+    detect
+        ``detect(move)`` returns the time at which that move reveals a change (its report, when a
+        robot arrives next to a fallen box; its command, when it would enter the box) or
+        ``None``; execution is interrupted at the earliest such time. Moves already commanded
+        still finish.
+    positions
+        Where the robots stand now (default: waypoints of their cells).
+    speed, delay
+        Per-robot speed factors (default 1) and a delay before each commanded move starts,
+        ``delay(robot, plan_index)`` (default 0); draw them from a seeded generator.
+
+    Returns
+    -------
+    Execution
+        Moves, final state and positions, end time (last report), and the command/report log.
+    """
+    if policy not in POLICIES:
+        raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
+    timing = _Timing(dynamics)
+    pos = dict(positions or {})
+    spd = dict(speed or {})
+
+    def no_delay(r: RobotId, p: int) -> float:
+        return 0.0
+
+    dly = delay or no_delay
+    cut = until
+    trigger = None
+    if detect is not None:
+        full, _, _, _ = _schedule(sup, layout, timing, policy, t0, until, pos, spd, dly)
+        for mv in full:
+            if mv.command >= until:
+                continue
+            when = detect(mv)
+            if when is not None and when < cut:
+                cut, trigger = when, mv
+    moves, state, final, complete = _schedule(sup, layout, timing, policy, t0, cut, pos, spd, dly)
+    log: list[tuple[float, RobotId, str, Event, Cell, Cell]] = []
+    for mv in moves:
+        log.append((mv.command, mv.robot, "command", mv.event, mv.src, mv.dst))
+        log.append((mv.report, mv.robot, "report", mv.event, mv.src, mv.dst))
+    log.sort(key=lambda x: (x[0], 0 if x[2] == "report" else 1, x[1]))
+    end = max((mv.report for mv in moves), default=t0)
+    return Execution(moves, state, final, max(end, t0), cut, complete, trigger, log)
+
+
+def apply_moves(models: Sequence[RobotModel], initial: Sequence[int], moves: Sequence[Move]) -> list[int]:
+    """Local states after ``moves`` (plan order) from ``initial``."""
+    index = {m.robot: i for i, m in enumerate(models)}
+    state = list(initial)
+    for mv in moves:
+        i = index[mv.robot]
+        state[i] = dict(models[i].succ[state[i]])[mv.event]
+    return state

@@ -1,0 +1,155 @@
+"""Trajectory checker: physical safety measured on the robots' positions over a whole run.
+
+Independent of the supervisor: it looks only at the executed moves (times, start points,
+waypoints) and the dynamics. It samples every robot's exact position (closed form of the
+point-mass model; numerical integration under input saturation) and reports the smallest
+distance between two robots on the grid, the pairs that came closer than a safety distance
+(collisions), and cell-order violations: two robots holding one cell at once, where a robot holds
+a cell from the start of its move into it until the report of its move out of it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fleet.dynamics import PointMass, integrate
+from fleet.executor import Move
+from fleet.types import Cell, RobotId
+
+__all__ = ["TrajectoryReport", "sample_positions", "check_trajectories"]
+
+
+@dataclass
+class TrajectoryReport:
+    """Outcome of :func:`check_trajectories`."""
+
+    min_separation: float
+    min_pair: tuple[RobotId, RobotId] | None
+    collisions: int
+    cell_order_violations: int
+    samples: int
+    details: list[str] = field(default_factory=list)
+
+
+def _move_samples(pm: PointMass, mv: Move, ts: np.ndarray) -> np.ndarray:
+    x0, x1 = np.array(mv.x0), np.array(mv.x1)
+    tau = np.clip(ts - mv.start, 0.0, mv.duration) * mv.speed
+    if pm.u_max is None:
+        return x1 + np.exp(-pm.F * tau[:, None]) * (x0 - x1)
+    times, traj, _ = integrate(pm, (x0 - x1)[None], np.zeros((1, 2)), dt=0.002)
+    return x1 + np.stack([np.interp(tau, times, traj[:, 0, k]) for k in (0, 1)], axis=1)
+
+
+def sample_positions(
+    moves: Sequence[Move],
+    pm: PointMass,
+    robots: Sequence[RobotId],
+    *,
+    t_end: float,
+    dt: float = 0.02,
+    initial: Mapping[RobotId, tuple[float, float]] | None = None,
+    delivery: Cell,
+    removed: Mapping[RobotId, float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions ``(T, n, 2)`` at times ``0, dt, ...`` (NaN while a robot is off the grid).
+
+    A robot is off the grid before its first move out of the waiting area and after its move to
+    delivery is reported. ``initial`` gives the positions of robots that start on the grid;
+    ``removed`` the times at which robots leave the plane otherwise (a failed robot picked up by
+    its rescuer).
+    """
+    times = np.arange(0.0, t_end + dt, dt)
+    out = np.full((len(times), len(robots), 2), np.nan)
+    col = {r: k for k, r in enumerate(robots)}
+    by_robot: dict[RobotId, list[Move]] = {r: [] for r in robots}
+    for mv in moves:
+        by_robot[mv.robot].append(mv)
+    for r, mvs in by_robot.items():
+        k = col[r]
+        mvs.sort(key=lambda m: m.start)
+        here: np.ndarray | None = None
+        t_here = 0.0
+        if initial and r in initial:
+            here = np.array(initial[r])
+        for mv in mvs:
+            if here is not None:
+                idle = (times >= t_here) & (times < mv.start)
+                out[idle, k] = here
+            seg = (times >= mv.start) & (times <= mv.report)
+            out[seg, k] = _move_samples(pm, mv, times[seg])
+            here = None if mv.dst == delivery else _move_samples(pm, mv, np.array([mv.report]))[0]
+            t_here = mv.report
+        if here is not None:
+            out[times >= t_here, k] = here
+        if removed and r in removed:
+            out[times >= removed[r], k] = np.nan
+    return times, out
+
+
+def check_trajectories(
+    moves: Sequence[Move],
+    pm: PointMass,
+    robots: Sequence[RobotId],
+    *,
+    t_end: float,
+    delivery: Cell,
+    dt: float = 0.02,
+    safety: float = 0.5,
+    initial: Mapping[RobotId, tuple[float, float]] | None = None,
+    initial_cells: Mapping[RobotId, Cell] | None = None,
+    removed: Mapping[RobotId, float] | None = None,
+) -> TrajectoryReport:
+    """Smallest separation, collisions (pairs closer than ``safety``) and cell-order violations.
+
+    Robots in the shared waiting area and delivery are off the plane and not compared; a robot
+    moving in from the waiting area or out to delivery is.
+    """
+    times, pos = sample_positions(
+        moves, pm, robots, t_end=t_end, dt=dt, initial=initial, delivery=delivery, removed=removed
+    )
+    best, pair = math.inf, None
+    close: set[tuple[int, int]] = set()
+    n = len(robots)
+    for a in range(0, len(times), 512):
+        chunk = pos[a : a + 512]
+        diff = chunk[:, :, None, :] - chunk[:, None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        iu = np.triu_indices(n, 1)
+        d = dist[:, iu[0], iu[1]]
+        d = np.where(np.isnan(d), np.inf, d)
+        if d.size:
+            m = float(d.min())
+            if m < best:
+                best = m
+                flat = int(np.argmin(d.min(axis=0)))
+                pair = (robots[iu[0][flat]], robots[iu[1][flat]])
+            for q in np.flatnonzero((d < safety).any(axis=0)):
+                close.add((int(iu[0][q]), int(iu[1][q])))
+    details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
+    # Cell holding intervals.
+    holds: dict[Cell, list[tuple[float, float, RobotId]]] = {}
+    entered: dict[RobotId, tuple[Cell, float]] = {}
+    for r, c in (initial_cells or {}).items():
+        if 0 < c < delivery:
+            entered[r] = (c, 0.0)
+    for mv in sorted(moves, key=lambda m: (m.start, m.index)):
+        if mv.robot in entered and entered[mv.robot][0] == mv.src:
+            c, t_in = entered.pop(mv.robot)
+            holds.setdefault(c, []).append((t_in, mv.report, mv.robot))
+        if 0 < mv.dst < delivery:
+            entered[mv.robot] = (mv.dst, mv.start)
+    end = max(t_end, 0.0) + 1.0
+    for r, (c, t_in) in entered.items():
+        holds.setdefault(c, []).append((t_in, removed.get(r, end) if removed else end, r))
+    violations = 0
+    for c, iv in holds.items():
+        iv.sort()
+        for (_a0, a1, ra), (b0, _, rb) in zip(iv, iv[1:], strict=False):
+            if b0 < a1 - 1e-9:
+                violations += 1
+                details.append(f"cell {c}: robot {rb} entered at {b0:.3f} before {ra} left at {a1:.3f}")
+    return TrajectoryReport(best, pair, len(close), violations, len(times), details)
