@@ -108,6 +108,60 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     return code
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from fleet.run import run_scenario
+
+    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    sc = load_scenario(path)
+    if args.speed_min is not None or args.speed_max is not None:
+        lo = args.speed_min if args.speed_min is not None else 1.0
+        hi = args.speed_max if args.speed_max is not None else 1.0
+        if not 0 < lo <= hi:
+            raise FleetError(f"--speed-min {lo} / --speed-max {hi}: need 0 < min <= max")
+        speed: tuple[float, float] | None = (lo, hi)
+    else:
+        speed = None
+    if args.delay < 0:
+        raise FleetError(f"--delay {args.delay} must be >= 0")
+    out = Path(args.out) if args.out else Path(f"fleet-run-{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    if out.exists():
+        raise FleetError(f"--out {out}: the folder already exists")
+    print(f"fleet run: {sc.name} ({path}), policy {args.policy}, mode {args.mode}, seed {args.seed}")
+    t0 = time.perf_counter()
+    res = run_scenario(
+        sc, policy=args.policy, mode=args.mode, seed=args.seed, speed_range=speed,
+        delay_mean=args.delay, progress=lambda msg: print(f"  {msg}", flush=True),
+    )
+    print("\ncomputations")
+    print(f"  {'time':>8}  {'robots':>6}  {'states':>6}  {'rounds':>6}  {'compute':>9}  cause / outcome")
+    for r in res.recomputations:
+        print(f"  {r.time:8.2f}  {r.robots:6d}  {r.states:6d}  {r.rounds:6d}  "
+              f"{r.seconds * 1000:7.2f} ms  {r.cause}" + ("" if r.outcome == "ok" else f" [{r.outcome[:90]}]"))
+    s = res.summary()
+    print("\ntotals")
+    print(_table([
+        ("makespan", f"{res.makespan:.2f} time units"),
+        ("deliveries", f"{s['deliveries']} of {s['orders']} orders"),
+        ("impossible tasks", s["impossible"]),
+        ("smallest separation", f"{s['min_separation']:.3f} cells"),
+        ("collisions", s["collisions"]),
+        ("cell-order violations", s["cell_order_violations"]),
+        ("deadlocks", s["deadlocks"]),
+        ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
+    ]))
+    from analysis.run_outputs import write_run_outputs
+    from fleet.dynamics import PointMass
+
+    print(f"\nwriting {out}/ ...", flush=True)
+    files = write_run_outputs(
+        res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
+        animation=not args.no_animation,
+    )
+    print("  " + ", ".join(f.name for f in files))
+    bad = (s["collisions"] or 0) + (s["cell_order_violations"] or 0) + res.deadlocks
+    return 1 if bad else 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -125,6 +179,17 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--monolithic", action="store_true",
                    help="also compute the libFAUDES monolithic supervisor (<= 5 robots)")
     s.set_defaults(func=_cmd_supervise)
+    r = sub.add_parser("run", help="run a scenario end to end (default: the paper's case study)")
+    r.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
+    r.add_argument("--policy", choices=("rounds", "dependency"), default="rounds")
+    r.add_argument("--mode", choices=MODES, default="default")
+    r.add_argument("--seed", type=int, default=0, help="seed of speed factors and delays")
+    r.add_argument("--speed-min", type=float, default=None, help="robot speed factors from ...")
+    r.add_argument("--speed-max", type=float, default=None, help="... to (uniform per robot)")
+    r.add_argument("--delay", type=float, default=0.0, help="mean random delay before each move")
+    r.add_argument("--out", help="output folder (new; default fleet-run-NAME-TIMESTAMP)")
+    r.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    r.set_defaults(func=_cmd_run)
     return p
 
 

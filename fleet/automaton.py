@@ -337,6 +337,10 @@ def build_model(
         _segment(b, paths, TO_GOAL, target, task.goal, 1, "goal")
         _leave(b, task)
     elif task.item is not None:
+        if task.item in paths.blocked:
+            raise UnreachableError(
+                f"robot {task.robot}: item cell {task.item} is blocked (a fallen box or a robot)"
+            )
         if layout.access == "above-below":
             up, down = layout.above(task.item), layout.below(task.item)
             if up in paths.blocked or down in paths.blocked:

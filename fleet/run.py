@@ -25,7 +25,8 @@ paths only; without detours such a box can strand robots for good.
 
 Decisions where the paper is silent: recomputation takes no simulated time (its wall-clock time is
 reported); a robot whose task becomes impossible (a box cutting the only way) is reported for that
-task and parks where it is, its cell becoming an obstacle, while the rest go on (a robot still in
+task, drops it and leaves the grid by the nearest goal cell it can still reach, while the rest go
+on; with no goal reachable it parks where it is, its cell becoming an obstacle (a robot still in
 the waiting area simply does not set out); rescue and replacement robots get new robot numbers
 after the largest in use, and start/leave at the start/goal cell nearest to the failed robot.
 """
@@ -37,6 +38,8 @@ import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from fleet.automaton import (
     AT_ITEM,
@@ -123,7 +126,7 @@ class RunResult:
             "policy": self.policy,
             "seed": self.seed,
             "makespan": round(self.makespan, 6),
-            "orders": len(self.orders),
+            "orders": sum(o.status != "reassigned" for o in self.orders.values()),
             "deliveries": self.deliveries,
             "impossible": sum(o.status == "impossible" for o in self.orders.values()),
             "recomputations": len(self.recomputations),
@@ -238,7 +241,8 @@ class _World:
                             paths=None if task.rescue else paths,
                         )
                 except UnreachableError as exc:
-                    self._give_up(r, t, f"impossible after {cause}: {exc}")
+                    if not self._abandon(r, t, paths, f"impossible after {cause}: {exc}"):
+                        self._give_up(r, t, f"impossible after {cause}: {exc}")
                     changed = True
                     break
                 models.append(m)
@@ -281,6 +285,35 @@ class _World:
             ))
             return sup
 
+    def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
+        """Report r's task impossible and send r off the grid by the nearest goal it can reach.
+
+        Returns False if r is not on the grid or no goal cell is reachable (then it parks).
+        """
+        rb = self.robots[r]
+        layout = self.sc.layout
+        if not (0 < rb.cell < layout.delivery) or rb.task.rescue:
+            return False
+        in_shelf = rb.phase == AT_ITEM and layout.access == "above-below"
+        exit_cell = layout.below(rb.cell) if in_shelf else rb.cell
+        if not exit_cell or not paths.passable[exit_cell]:
+            return False
+        dist = paths.dist(exit_cell)
+        goals = [(int(dist[g]), g) for g in layout.allowed_goals() if paths.passable[g]]
+        goals = [x for x in goals if x[0] < np.iinfo(np.int32).max]
+        if not goals or (rb.task.goal == min(goals)[1] and not in_shelf):
+            return False
+        g = min(goals)[1]
+        old = rb.task
+        # In its shelf cell the robot still has to leave south; elsewhere it drops the item.
+        rb.task = Task(r, old.start, g, item=old.item if in_shelf else None)
+        if not in_shelf:
+            rb.phase = TO_GOAL
+        order = self.orders.get(r)
+        if order is not None and order.status == "open":
+            order.status, order.note = "impossible", f"{note}; the robot leaves by goal {g}"
+        return True
+
     def _give_up(self, r: RobotId, t: float, note: str) -> None:
         rb = self.robots[r]
         on = 0 < rb.cell < self.sc.layout.delivery
@@ -309,8 +342,10 @@ class _World:
             if order and order.item is not None and order.picked is None and picked:
                 order.picked = mv.report
             if mv.robot in self.rescuer_of and mv.dst == rb.task.item:
+                # The rescuer docks with the failed robot: from the start of this move the
+                # failed robot is the rescuer's load, no longer a separate body on the grid.
                 failed = self.rescuer_of[mv.robot]
-                self.removed[failed] = mv.report
+                self.removed[failed] = mv.start
                 self.failed_cells.pop(failed, None)
             if mv.dst == layout.delivery:
                 rb.status = "delivered"
