@@ -158,7 +158,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         animation=not args.no_animation,
     )
     print("  " + ", ".join(f.name for f in files))
-    bad = (s["collisions"] or 0) + (s["cell_order_violations"] or 0) + res.deadlocks
+    tr = res.trajectory
+    bad = res.deadlocks + (tr.collisions + tr.cell_order_violations if tr is not None else 0)
     return 1 if bad else 0
 
 

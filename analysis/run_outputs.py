@@ -19,6 +19,7 @@ import numpy as np
 
 from fleet.dynamics import PointMass
 from fleet.errors import FleetError
+from fleet.executor import Move
 from fleet.layout import Layout
 from fleet.run import RunResult
 from fleet.trajectory import sample_positions
@@ -92,7 +93,7 @@ def write_run_outputs(
             w.writerow(fields)
             for o in result.orders.values():
                 w.writerow([getattr(o, k) for k in fields])
-        first_src = {}
+        first_src: dict[int, Move] = {}
         for mv in sorted(result.moves, key=lambda m: m.start):
             first_src.setdefault(mv.robot, mv)
         initial = {r: mv.x0 for r, mv in first_src.items() if mv.src != 0}
