@@ -1,0 +1,228 @@
+"""Physical level and reconfiguration: the case study end to end, policies, delays, failures."""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from cli import main
+from fleet.automaton import build_detour_model, build_model, build_models
+from fleet.dynamics import PointMass
+from fleet.executor import Move, apply_moves, execute
+from fleet.io import SCENARIO_DIR, load_scenario
+from fleet.isupcon import isupcon, split_rounds
+from fleet.layout import parse_ascii
+from fleet.run import run_scenario
+from fleet.supervisor import Supervisor
+from fleet.tasks import random_tasks
+from fleet.trajectory import check_trajectories
+from fleet.types import Task
+from fleet.verify import verify_supervisor
+
+CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
+
+
+def _holds_after(res, cell, t):
+    """Robots that enter ``cell`` at or after ``t``."""
+    return [mv for mv in res.moves if mv.dst == cell and mv.start >= t - 1e-9]
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
+def test_case_study_end_to_end(policy):
+    res = run_scenario(CASE, policy=policy)
+    s = res.summary()
+    assert s["deliveries"] == 30 and s["orders"] == 30 and s["impossible"] == 0
+    assert len(res.recomputations) == 4
+    assert [r.cause.split(" (")[0] for r in res.recomputations] == [
+        "batch of 10 tasks", "batch of 10 tasks", "batch of 10 tasks", "box on 54"]
+    assert [r.robots for r in res.recomputations][:3] == [10, 20, 30] or policy == "dependency"
+    assert all(r.outcome.startswith("ok") for r in res.recomputations)
+    box = next(b for b in res.boxes if "detected" in b)
+    assert box["cell"] == 54 and box["by"] is not None
+    assert not _holds_after(res, 54, float(box["fell"]))
+    assert s["min_separation"] >= 0.5
+    assert s["collisions"] == 0 and s["cell_order_violations"] == 0 and s["deadlocks"] == 0
+    # The paper's detection: a robot reaching the cell before the box on its own route.
+    if policy == "rounds":
+        assert box["at_cell"] == 44
+
+
+def test_case_study_box_found_at_44_as_in_the_paper():
+    res = run_scenario(CASE, policy="rounds")
+    box = next(b for b in res.boxes if "detected" in b)
+    assert (box["by"], box["at_cell"]) == (4, 44)
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
+@pytest.mark.parametrize("seed", range(4))
+def test_speed_factors_and_delays_stay_safe(policy, seed):
+    res = run_scenario(CASE, policy=policy, seed=seed, speed_range=(0.5, 1.5), delay_mean=0.5)
+    s = res.summary()
+    assert s["deliveries"] == 30
+    assert s["collisions"] == 0 and s["cell_order_violations"] == 0 and s["deadlocks"] == 0
+    assert s["min_separation"] >= 0.5
+
+
+def test_same_seed_same_run():
+    a = run_scenario(CASE, policy="dependency", seed=3, speed_range=(0.5, 1.5), delay_mean=0.3)
+    b = run_scenario(CASE, policy="dependency", seed=3, speed_range=(0.5, 1.5), delay_mean=0.3)
+    def simulated(r):  # everything but wall-clock compute times
+        return {k: v for k, v in r.summary().items() if k != "max_recompute_seconds"}
+
+    assert a.moves == b.moves and simulated(a) == simulated(b)
+    c = run_scenario(CASE, policy="dependency", seed=4, speed_range=(0.5, 1.5), delay_mean=0.3)
+    assert c.moves != a.moves
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
+def test_robot_failure_rescue_and_reassignment(policy):
+    sc = load_scenario(SCENARIO_DIR / "robot_failure.yaml")
+    res = run_scenario(sc, policy=policy)
+    (fail,) = res.failures
+    assert fail["robot"] == 3 and fail["rescuer"] == 11
+    assert res.removed[3] > fail["time"]  # picked up by the rescuer
+    assert any(mv.robot == 11 and mv.dst == fail["cell"] for mv in res.moves)
+    assert any(mv.robot == 11 and mv.dst == sc.layout.delivery for mv in res.moves)
+    # No order is lost: every original order is delivered, directly or by a replacement.
+    s = res.summary()
+    assert s["orders"] == 10 and s["deliveries"] == 10
+    # Nobody but the rescuer enters the failed robot's cell after the failure.
+    later = [mv for mv in _holds_after(res, fail["cell"], fail["time"]) if mv.robot != 11]
+    assert not [mv for mv in later if mv.start < res.removed[3]]
+    assert s["collisions"] == 0 and s["cell_order_violations"] == 0 and s["deadlocks"] == 0
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
+def test_box_cutting_the_only_path(policy):
+    sc = load_scenario(SCENARIO_DIR / "box_cuts_only_path.yaml")
+    res = run_scenario(sc, policy=policy)
+    status = {r: o.status for r, o in res.orders.items()}
+    assert status == {1: "impossible", 2: "impossible", 3: "impossible",
+                      4: "delivered", 5: "delivered", 6: "delivered"}
+    assert all("goal cell" in res.orders[r].note for r in (1, 2, 3))
+    assert not _holds_after(res, 22, 3.0)
+    s = res.summary()
+    assert s["collisions"] == 0 and s["deadlocks"] == 0
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(2, 12), st.integers(0, 10_000), st.floats(0.0, 40.0),
+       st.sampled_from(["rounds", "dependency"]), st.booleans())
+def test_interrupted_execution_leaves_a_valid_rest(n, seed, cut, policy, slow):
+    """After an interruption, the robots' state plus the rest of the plan is again verified."""
+    lay = CASE.layout
+    models = build_models(lay, random_tasks(lay, n, seed))
+    sup = isupcon(models)
+    rng = random.Random(seed)
+    speed = {m.robot: rng.uniform(0.5, 1.5) for m in models} if slow else None
+    ex = execute(sup, lay, PointMass(), policy=policy, until=cut, speed=speed)
+    assume(not ex.complete)
+    done = {mv.index for mv in ex.moves}
+    rest = [e for p, e in enumerate(sup.plan) if p not in done]
+    state = apply_moves(models, sup.initial, ex.moves)
+    assert state == ex.state
+    again = Supervisor.from_plan(models, state, rest, split_rounds(models, rest))
+    rep = verify_supervisor(again, layout=lay)
+    assert rep.ok, rep.problems
+    assert all(mv.command < cut for mv in ex.moves)
+
+
+def test_dependency_keeps_each_cells_order():
+    lay = CASE.layout
+    models = build_models(lay, random_tasks(lay, 15, 5))
+    sup = isupcon(models)
+    rng = random.Random(0)
+    ex = execute(sup, lay, PointMass(), policy="dependency",
+                 speed={m.robot: rng.uniform(0.5, 1.5) for m in models},
+                 delay=lambda r, p: random.Random(r * 1000 + p).random())
+    assert ex.complete
+    for cell in range(1, lay.size + 1):
+        plan_order = [mv.robot for mv in sorted(ex.moves, key=lambda m: m.index) if mv.dst == cell]
+        time_order = [mv.robot for mv in sorted(ex.moves, key=lambda m: m.start) if mv.dst == cell]
+        assert plan_order == time_order
+    rep = check_trajectories(ex.moves, PointMass(), [m.robot for m in models],
+                             t_end=ex.end_time, delivery=lay.delivery)
+    assert rep.collisions == 0 and rep.cell_order_violations == 0 and rep.min_separation > 0.8
+
+
+def test_rounds_policy_makes_rounds_wait_for_reports():
+    lay = CASE.layout
+    models = build_models(lay, random_tasks(lay, 10, 1))
+    sup = isupcon(models)
+    ex = execute(sup, lay, PointMass(), policy="rounds")
+    starts = sorted({round(mv.command, 9) for mv in ex.moves})
+    assert len(starts) == sup.makespan_rounds
+    by_round: dict[float, list[Move]] = {}
+    for mv in ex.moves:
+        by_round.setdefault(round(mv.command, 9), []).append(mv)
+    ends = [max(m.report for m in by_round[s]) for s in starts]
+    assert all(math.isclose(e, s2) for e, s2 in zip(ends, starts[1:], strict=False))
+
+
+def test_trajectory_checker_catches_a_collision():
+    pm = PointMass()
+    a = Move(0, 1, 13, 1, 2, 0.0, 0.0, 2.3, (0.0, 0.0), (1.0, 0.0), 1.0)
+    b = Move(1, 2, 27, 3, 2, 0.0, 0.0, 2.3, (2.0, 0.0), (1.0, 0.0), 1.0)
+    rep = check_trajectories([a, b], pm, [1, 2], t_end=3.0, delivery=11,
+                             initial={1: (0.0, 0.0), 2: (2.0, 0.0)}, initial_cells={1: 1, 2: 3})
+    assert rep.collisions == 1 and rep.cell_order_violations == 1 and rep.min_separation < 0.25
+
+
+def _paths(m, s=None):
+    s = m.initial if s is None else s
+    if s == m.marked:
+        return {()}
+    return {(m.cells[t],) + p for _, t in m.succ[s] for p in _paths(m, t)}
+
+
+@pytest.mark.parametrize("task", [Task(1, 7, 70, 32), Task(2, 1, 61, 59), Task(3, 3, 68, position=23),
+                                  Task(4, 5, 65, 44, rescue=True)])
+def test_detour_model_without_slack_is_the_shortest_path_model(task):
+    blocked = {44} if task.rescue else set()
+    a = build_model(CASE.layout, task, blocked=blocked)
+    b = build_detour_model(CASE.layout, task, blocked=blocked, slack=0)
+    assert _paths(a) == _paths(b)
+    c = build_detour_model(CASE.layout, task, blocked=blocked, slack=2)
+    assert _paths(a) <= _paths(c)
+    if task.robot == 1:
+        assert _paths(a) < _paths(c)  # e.g. round the block instead of straight on
+    assert all(len(p) <= a.trip_length() + 2 for p in _paths(c))
+
+
+def test_detours_resolve_a_head_on_meeting():
+    lay = parse_ascii([".....", ".@.@.", "....."], start_cells=[2, 4], goal_cells=[2, 4])
+    tasks = [Task(1, 2, 4, position=2), Task(2, 4, 2, position=4)]
+    models = [build_detour_model(lay, t, slack=6) for t in tasks]
+    sup = isupcon(models)
+    assert verify_supervisor(sup, layout=lay).ok
+
+
+def test_fleet_run_writes_its_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--out", str(out), "--no-animation"]) == 0
+    text = capsys.readouterr().out
+    assert "box on 54" in text and "deliveries             30 of 30 orders" in text
+    names = {p.name for p in out.iterdir()}
+    assert {"summary.json", "log.csv", "orders.csv", "trajectories.npz", "layout.png"} <= names
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["collisions"] == 0 and doc["deadlocks"] == 0 and doc["deliveries"] == 30
+    assert len(doc["recomputation_log"]) == 4
+    lines = (out / "log.csv").read_text().splitlines()
+    assert lines[0] == "time,robot,kind,event,from,to" and len(lines) > 100
+    assert main(["run", "--out", str(out)]) == 2  # never overwrite a finished run
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_fleet_run_animation(tmp_path, capsys):
+    sc = tmp_path / "s.yaml"
+    sc.write_text("layout: {map: \"....\\n.#.#\\n....\"}\n"
+                  "tasks: [{robot: 1, start: 1, item: 6, goal: 9}, {robot: 2, start: 3, item: 8, goal: 11}]\n")
+    out = tmp_path / "run"
+    assert main(["run", str(sc), "--out", str(out), "--policy", "dependency"]) == 0
+    gif = out / "animation.gif"
+    assert gif.stat().st_size > 1000 and gif.read_bytes()[:3] == b"GIF"
