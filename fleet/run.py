@@ -499,6 +499,7 @@ def run_scenario(
         result.trajectory = check_trajectories(
             w.moves, w.pm, result.robots, t_end=makespan, delivery=layout.delivery,
             initial=initial_xy, initial_cells=initial_cells, removed=_parked_forever(w, makespan),
+            cols=layout.cols,
         )
     return result
 

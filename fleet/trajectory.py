@@ -102,33 +102,62 @@ def check_trajectories(
     initial: Mapping[RobotId, tuple[float, float]] | None = None,
     initial_cells: Mapping[RobotId, Cell] | None = None,
     removed: Mapping[RobotId, float] | None = None,
+    cols: int | None = None,
 ) -> TrajectoryReport:
     """Smallest separation, collisions (pairs closer than ``safety``) and cell-order violations.
 
     Robots in the shared waiting area and delivery are off the plane and not compared; a robot
-    moving in from the waiting area or out to delivery is.
+    moving in from the waiting area or out to delivery is. Pairs of robots whose routes never come
+    within one cell of each other are not sampled: each robot stays within the stop distance d
+    of the segments between its cells' centres, so such a pair is always at least 1 - 2d apart.
+    That pre-selection needs the grid width ``cols``; without it every pair is sampled.
     """
     times, pos = sample_positions(
         moves, pm, robots, t_end=t_end, dt=dt, initial=initial, delivery=delivery, removed=removed
     )
     best, pair = math.inf, None
     close: set[tuple[int, int]] = set()
+    # Only pairs whose routes come within one cell of each other can get closer than 1 - 2d:
+    # elsewhere both robots stay within d of segments between cell centres at least 2 apart.
+    col = {r: k for k, r in enumerate(robots)}
+    visited: dict[int, set[int]] = {k: set() for k in range(len(robots))}
+    for mv in moves:
+        for c in (mv.src, mv.dst):
+            if 0 < c < delivery:
+                visited[col[mv.robot]].add(c)
+    for r, c in (initial_cells or {}).items():
+        if r in col and 0 < c < delivery:
+            visited[col[r]].add(c)
+    width = cols or 0
+
+    def near(c: int) -> set[int]:
+        x = (c - 1) % width
+        return {c + dx + dy * width for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+                if 0 <= x + dx < width}
+
+    cand_i, cand_j = [], []
     n = len(robots)
-    for a in range(0, len(times), 512):
-        chunk = pos[a : a + 512]
-        diff = chunk[:, :, None, :] - chunk[:, None, :, :]
-        dist = np.hypot(diff[..., 0], diff[..., 1])
-        iu = np.triu_indices(n, 1)
-        d = dist[:, iu[0], iu[1]]
-        d = np.where(np.isnan(d), np.inf, d)
-        if d.size:
+    halo = {k: set().union(*(near(c) for c in cells)) if cells and width else set()
+            for k, cells in visited.items()}
+    for a in range(n):
+        for b in range(a + 1, n):
+            if not width or halo[a] & visited[b]:
+                cand_i.append(a)
+                cand_j.append(b)
+    ci, cj = np.array(cand_i, dtype=int), np.array(cand_j, dtype=int)
+    if len(ci):
+        for a in range(0, len(times), 2048):
+            chunk = pos[a : a + 2048]
+            diff = chunk[:, ci, :] - chunk[:, cj, :]
+            d = np.hypot(diff[..., 0], diff[..., 1])
+            d = np.where(np.isnan(d), np.inf, d)
             m = float(d.min())
             if m < best:
                 best = m
-                flat = int(np.argmin(d.min(axis=0)))
-                pair = (robots[iu[0][flat]], robots[iu[1][flat]])
-            for q in np.flatnonzero((d < safety).any(axis=0)):
-                close.add((int(iu[0][q]), int(iu[1][q])))
+                q = int(np.argmin(d.min(axis=0)))
+                pair = (robots[ci[q]], robots[cj[q]])
+            for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
+                close.add((int(ci[hit]), int(cj[hit])))
     details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
     # Cell holding intervals.
     holds: dict[Cell, list[tuple[float, float, RobotId]]] = {}

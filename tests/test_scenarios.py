@@ -24,6 +24,17 @@ def test_scenario_loads_and_supervises(path):
     assert verify_supervisor(sup, layout=sc.layout).ok
 
 
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_scenario_runs_end_to_end(path):
+    from fleet.run import run_scenario
+
+    sc = load_scenario(path)
+    res = run_scenario(sc, policy="dependency")
+    s = res.summary()
+    assert s["collisions"] == 0 and s["cell_order_violations"] == 0 and s["deadlocks"] == 0
+    assert s["deliveries"] + s["impossible"] == s["orders"]
+
+
 def test_case_study_matches_the_paper():
     sc = load_scenario(SCENARIO_DIR / "case_study.yaml")
     assert [len(b.tasks) for b in sc.batches] == [10, 10, 10]
