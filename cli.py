@@ -163,6 +163,68 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from fleet.baselines import optimal_makespan, plan_paths, prioritized_plan, schedule_paths
+    from fleet.dynamics import PointMass
+    from fleet.executor import execute
+    from fleet.verify import verify_supervisor
+
+    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    sc = load_scenario(path)
+    tasks = sc.tasks(args.batches)
+    if args.time_limit <= 0:
+        raise FleetError(f"--time-limit {args.time_limit} must be positive")
+    models = build_models(sc.layout, tasks)
+    pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
+    lb = lower_bound(models)
+    print(f"fleet baseline: {sc.name} ({path}), {len(models)} robots, time limit {args.time_limit:g} s")
+    rows: list[tuple[str, str, int | None, str, float | None, str]] = []
+
+    def time_units(sup: object) -> float | None:
+        ex = execute(sup, sc.layout, pm, policy="rounds")  # type: ignore[arg-type]
+        return ex.end_time
+
+    t0 = time.perf_counter()
+    sup = isupcon(models)
+    rows.append(("iSupCon default", "found", sup.makespan_rounds,
+                 f"{(time.perf_counter() - t0) * 1000:.1f} ms", time_units(sup), ""))
+    try:
+        t0 = time.perf_counter()
+        faithful = isupcon(models, mode="faithful", max_states=args.max_states)
+        rows.append(("iSupCon faithful", "found", faithful.makespan_rounds,
+                     f"{(time.perf_counter() - t0) * 1000:.1f} ms", time_units(faithful), ""))
+    except (NoSupervisorError, BudgetExceededError) as exc:
+        rows.append(("iSupCon faithful", type(exc).__name__.replace("Error", ""), None, "-", None,
+                     ""))
+    opt = optimal_makespan(models, time_limit=args.time_limit, hint=sup.round_events(),
+                           horizon=sup.makespan_rounds)
+    ps = schedule_paths(models, plan_paths(models, sup.plan), time_limit=args.time_limit,
+                        hint_steps=sup.round_events())
+    pp = prioritized_plan(models)
+    for b in (opt, ps, pp):
+        extra = ""
+        if b.status == "feasible" and b.bound is not None and b.name != "prioritized planning":
+            extra = f"bound {b.bound}"
+        tu = None
+        if b.steps:
+            bsup = b.supervisor(models)
+            if not verify_supervisor(bsup, layout=sc.layout).ok:
+                extra = "PLAN FAILED VERIFICATION"
+            tu = time_units(bsup)
+        rows.append((b.name, b.status, b.makespan, f"{b.seconds:.2f} s", tu, extra))
+    rows.append(("lower bound (longest trip)", "bound", lb, "-", None, ""))
+    ref = opt.makespan if opt.status == "optimal" else None
+    print(f"\n  {'method':28} {'status':10} {'rounds':>6} {'vs LB':>6} {'vs opt':>6} "
+          f"{'time units':>10}  {'compute':>9}")
+    for name, status, span, secs, tu, extra in rows:
+        vs_lb = f"{span / lb:.2f}" if span and lb else "-"
+        vs_opt = f"{span / ref:.2f}" if span and ref else "-"
+        tus = f"{tu:.1f}" if tu is not None else "-"
+        print(f"  {name:28} {status:10} {span if span is not None else '-':>6} {vs_lb:>6} "
+              f"{vs_opt:>6} {tus:>10}  {secs:>9} {extra}")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -191,6 +253,12 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (new; default fleet-run-NAME-TIMESTAMP)")
     r.add_argument("--no-animation", action="store_true", help="skip the GIF")
     r.set_defaults(func=_cmd_run)
+    b = sub.add_parser("baseline", help="iSupCon's makespan against OR-Tools and other baselines")
+    b.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
+    b.add_argument("--batches", type=int, default=1, help="use the first N batches (default 1)")
+    b.add_argument("--time-limit", type=float, default=10.0, help="CP-SAT time limit (seconds)")
+    b.add_argument("--max-states", type=int, default=200_000, help="faithful mode's budget")
+    b.set_defaults(func=_cmd_baseline)
     return p
 
 

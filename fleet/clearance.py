@@ -42,7 +42,7 @@ from fleet.errors import BudgetExceededError, NoSupervisorError
 from fleet.supervisor import SearchStats
 from fleet.types import Event
 
-__all__ = ["Budget", "certified_plan", "find_path", "peel"]
+__all__ = ["Budget", "ENTRY_RULES", "certified_plan", "find_path", "peel"]
 
 _INF = float("inf")
 
@@ -693,12 +693,38 @@ def _doomed(
     return bool(stuck)
 
 
+def _rule_longest(models: Sequence[RobotModel], pos: Sequence[int], tie: dict[int, float]):  # type: ignore[no-untyped-def]
+    return lambda i: (-models[i].remaining[pos[i]], tie[i], models[i].robot)
+
+
+def _rule_shortest(models: Sequence[RobotModel], pos: Sequence[int], tie: dict[int, float]):  # type: ignore[no-untyped-def]
+    return lambda i: (models[i].remaining[pos[i]], tie[i], models[i].robot)
+
+
+def _rule_column(models: Sequence[RobotModel], pos: Sequence[int], tie: dict[int, float]):  # type: ignore[no-untyped-def]
+    return lambda i: (models[i].task.start, -models[i].remaining[pos[i]], tie[i], models[i].robot)
+
+
+def _rule_robot(models: Sequence[RobotModel], pos: Sequence[int], tie: dict[int, float]):  # type: ignore[no-untyped-def]
+    return lambda i: (tie[i], models[i].robot)
+
+
+_ENTRY_RULES = {
+    "longest": _rule_longest,
+    "shortest": _rule_shortest,
+    "column": _rule_column,
+    "robot": _rule_robot,
+}
+ENTRY_RULES = tuple(_ENTRY_RULES)
+
+
 def certified_plan(
     models: Sequence[RobotModel],
     initial: Sequence[int] | None = None,
     *,
     seed: int | None = None,
     budget: Budget | None = None,
+    entry: str = "longest",
 ) -> tuple[list[Event], list[int], SearchStats]:
     """Plan all robots to delivery; returns ``(plan, rounds, stats)``.
 
@@ -710,6 +736,10 @@ def certified_plan(
         Breaks ties in the order robots enter from the waiting area (``None``: robot order).
     budget
         Limit on expanded states / seconds.
+    entry
+        Order in which robots leave the waiting area, one of :data:`ENTRY_RULES`: ``longest``
+        trip first, ``shortest`` first, ``column`` (start cell, left to right), or ``robot``
+        number.
 
     Raises
     ------
@@ -730,7 +760,7 @@ def certified_plan(
     on_grid = [i for i, m in enumerate(models) if 0 < m.cells[pos[i]] < delivery]
     waiting = [i for i, m in enumerate(models) if m.cells[pos[i]] == 0]
     tie = {i: (rng.random() if rng else 0.0) for i in waiting}
-    waiting.sort(key=lambda i: (-models[i].remaining[pos[i]], tie[i], models[i].robot))
+    waiting.sort(key=_ENTRY_RULES[entry](models, pos, tie))
     order, paths, core = peel(models, pos, on_grid, delivery)
     for rank, i in enumerate(order):
         eng.prio[i] = float(rank * 1024)

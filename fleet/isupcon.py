@@ -16,7 +16,9 @@
 
 ``mode="default"``
     The same contract (collision-free, nonblocking, trimmed, as many robots per round as possible)
-    with a search that never backtracks exponentially: see :mod:`fleet.clearance`.
+    with a search that never backtracks exponentially: see :mod:`fleet.clearance`. Its plan is
+    then compacted (:func:`compact_plan`): each event moves to the earliest round allowed by its
+    robot's previous event and by the order of robots in the cell it enters.
 
 Both modes start from any joint state, take a seed, and a budget of expanded states and seconds.
 """
@@ -29,14 +31,16 @@ from collections import deque
 from collections.abc import Sequence
 
 from fleet.automaton import RobotModel
-from fleet.clearance import Budget, certified_plan
+from fleet.clearance import ENTRY_RULES, Budget, certified_plan
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.types import Event
 
-__all__ = ["MODES", "isupcon", "lower_bound", "split_rounds"]
+__all__ = ["MODES", "isupcon", "lower_bound", "split_rounds", "compact_plan"]
 
 MODES = ("default", "faithful")
+PORTFOLIO_ROBOTS = 100
+"""Up to this many robots the default mode tries every entry rule and keeps the best plan."""
 
 
 def lower_bound(models: Sequence[RobotModel], initial: Sequence[int] | None = None) -> int:
@@ -60,6 +64,46 @@ def split_rounds(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[in
     return rounds
 
 
+def compact_plan(
+    models: Sequence[RobotModel], initial: Sequence[int], plan: Sequence[Event]
+) -> tuple[list[Event], list[int]]:
+    """Re-time a plan as early as possible under the round rule; returns ``(plan, rounds)``.
+
+    Each event goes into the earliest round after its robot's previous event, and not before
+    the round in which the previous occupant of its target cell (in plan order) leaves it; the
+    same round is allowed, with the leader first. Every such dependency points to an earlier
+    event of the plan, so the events sorted by (round, plan position) are again a collision-free
+    plan; each robot keeps its path and each cell its order of occupants, and no round is longer
+    than the input's.
+    """
+    index = {m.robot: i for i, m in enumerate(models)}
+    delivery = models[0].delivery if models else 0
+    pos = list(initial)
+    last_round = [-1] * len(models)
+    exit_round: dict[int, int] = {}
+    slot: list[int] = []
+    for e in plan:
+        i = index[e // 10]
+        m = models[i]
+        src = m.cells[pos[i]]
+        nxt = dict(m.succ[pos[i]])[e]
+        dst = m.cells[nxt]
+        k = last_round[i] + 1
+        if 0 < dst < delivery:
+            k = max(k, exit_round.get(dst, 0))
+        slot.append(k)
+        last_round[i] = k
+        if 0 < src < delivery:
+            exit_round[src] = k
+        pos[i] = nxt
+    order = sorted(range(len(plan)), key=lambda p: (slot[p], p))
+    new_plan = [plan[p] for p in order]
+    counts: dict[int, int] = {}
+    for k in slot:
+        counts[k] = counts.get(k, 0) + 1
+    return new_plan, [counts[k] for k in sorted(counts)]
+
+
 def isupcon(
     models: Sequence[RobotModel],
     *,
@@ -69,6 +113,7 @@ def isupcon(
     max_states: int | None = 2_000_000,
     time_limit: float | None = None,
     d_scope: str = "global",
+    entry: str = "auto",
 ) -> Supervisor:
     """Compute a collision-free, nonblocking supervisor for ``models``.
 
@@ -84,6 +129,11 @@ def isupcon(
         Tie-breaking seed; ``None`` is deterministic in robot order.
     max_states, time_limit
         Budget: joint states expanded and seconds.
+    entry
+        Default mode only: the order in which robots leave the waiting area, one of
+        :data:`fleet.clearance.ENTRY_RULES`, or ``"auto"``: with at most
+        :data:`PORTFOLIO_ROBOTS` robots every rule is tried and the plan with the fewest rounds
+        kept (a few milliseconds each), above that ``"longest"`` (longest trip first).
     d_scope
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
@@ -116,8 +166,25 @@ def isupcon(
     start = list(initial) if initial is not None else [m.initial for m in models]
     budget = Budget(max_states, time_limit)
     if mode == "default":
-        plan, rounds, stats = certified_plan(models, start, seed=seed, budget=budget)
-        return Supervisor.from_plan(models, start, plan, rounds, stats)
+        if entry == "auto":
+            rules = list(ENTRY_RULES) if len(models) <= PORTFOLIO_ROBOTS else ["longest"]
+        elif entry in ENTRY_RULES:
+            rules = [entry]
+        else:
+            raise ScenarioError(f"entry rule {entry!r} is not 'auto' or one of {ENTRY_RULES}")
+        best: tuple[list[Event], list[int], SearchStats] | None = None
+        for rule in rules:
+            plan, rounds, stats = certified_plan(
+                models, start, seed=seed, budget=budget, entry=rule
+            )
+            # The certified search fixes paths and the order of robots in every cell;
+            # compaction then moves each event to the earliest round that order allows.
+            plan, rounds = compact_plan(models, start, plan)
+            if best is None or len(rounds) < len(best[1]):
+                best = (plan, rounds, stats)
+        if best is None:  # pragma: no cover - rules is never empty
+            raise ScenarioError("no entry rule to try")
+        return Supervisor.from_plan(models, start, best[0], best[1], best[2])
     if d_scope not in ("global", "local"):
         raise ScenarioError(f"d_scope {d_scope!r} is not 'global' or 'local'")
     return _faithful(models, start, seed, budget, d_scope == "local")
