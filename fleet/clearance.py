@@ -496,9 +496,17 @@ def _core_search(
         order, _, rest = peel(models, local, on, delivery)
         return bool(order) if prog else not rest
 
-    shares = {
-        (i, j): bool(models[i].cell_set() & models[j].cell_set()) for i in core for j in core
-    }
+    cellsets = {i: models[i].cell_set() for i in core}
+    share_memo: dict[tuple[int, int], bool] = {}
+
+    def shares_cells(i: int, j: int) -> bool:
+        key = (i, j) if i < j else (j, i)
+        hit = share_memo.get(key)
+        if hit is None:
+            hit = not cellsets[i].isdisjoint(cellsets[j])
+            share_memo[key] = hit
+        return hit
+
     pair_memo: dict[tuple[int, int, int, int], bool] = {}
 
     def pair_dead(i: int, si: int, j: int, sj: int) -> bool:
@@ -552,7 +560,7 @@ def _core_search(
             if not doomed and prune and models[idx[k]].cells[t] != delivery:
                 i = idx[k]
                 doomed = any(
-                    shares[(i, j)]
+                    shares_cells(i, j)
                     and models[j].cells[nxt[kk]] != delivery
                     and pair_dead(i, t, j, nxt[kk])
                     for kk, j in enumerate(idx)
@@ -605,7 +613,7 @@ def _core_search(
                     if _doomed(models, idx, nxt, delivery) or (
                         models[i].cells[t] != delivery
                         and any(
-                            shares[(i, j)]
+                            shares_cells(i, j)
                             and models[j].cells[nxt[kk]] != delivery
                             and pair_dead(i, t, j, nxt[kk])
                             for kk, j in enumerate(idx)
@@ -624,7 +632,7 @@ def _core_search(
     for a in range(len(core) if pairs else 0):
         for b in range(a + 1, len(core)):
             i, j = core[a], core[b]
-            if models[i].cell_set() & models[j].cell_set() and _pair_dead(i, j):
+            if shares_cells(i, j) and _pair_dead(i, j):
                 ri, rj = models[i].robot, models[j].robot
                 raise _with_core(NoSupervisorError(
                     f"no collision-free completion exists: robots {ri} and {rj} cannot get past "
