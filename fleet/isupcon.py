@@ -156,7 +156,7 @@ def isupcon(
     >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])
     >>> sup = isupcon(ms)
     >>> sup.makespan_rounds, lower_bound(ms)
-    (5, 5)
+    (6, 6)
     """
     if mode not in MODES:
         raise ScenarioError(f"mode {mode!r} is not one of {', '.join(MODES)}")

@@ -137,10 +137,10 @@ class Layout:
         return int(self.kinds[cell - 1])
 
     def is_aisle(self, cell: Cell) -> bool:
-        return 1 <= cell <= self.size and self.kinds[cell - 1] == AISLE
+        return 1 <= cell <= self.size and bool(self.kinds[cell - 1] == AISLE)
 
     def is_shelf(self, cell: Cell) -> bool:
-        return 1 <= cell <= self.size and self.kinds[cell - 1] == SHELF
+        return 1 <= cell <= self.size and bool(self.kinds[cell - 1] == SHELF)
 
     def aisle_cells(self) -> list[Cell]:
         return [int(c) + 1 for c in np.flatnonzero(self.kinds == AISLE)]

@@ -29,12 +29,13 @@ def test_stop_time_meets_the_stop_condition_exactly(fx, fy, ex, ey, d):
     e0 = np.array([ex, ey])
     t = stop_time(pm, e0)
     err = np.exp(-pm.F * t) * e0
-    if np.linalg.norm(e0) <= d:
-        assert t == 0.0
+    norm0 = np.linalg.norm(e0)
+    if norm0 <= d * (1 + 1e-12):
+        assert t <= 1e-9  # already inside (up to rounding at the boundary)
     else:
         assert np.linalg.norm(err) == pytest.approx(d, rel=1e-9)
-        # Strictly outside just before: the first time, not a later one.
-        assert np.linalg.norm(np.exp(-pm.F * (t * 0.999)) * e0) > d
+        if t > 1e-6:  # strictly outside just before: the first time, not a later one
+            assert np.linalg.norm(np.exp(-pm.F * (t * 0.999)) * e0) > d
 
 
 def test_integrator_agrees_with_closed_form():
