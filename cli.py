@@ -225,6 +225,18 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from analysis.report import write_report
+
+    formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
+    files = write_report(args.results, formats, args.time_unit)
+    print(f"fleet report: {len(files)} files in {Path(args.results) / 'report'}")
+    for f in files:
+        if f.suffix in (".md", ".html"):
+            print(f"  {f}")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -259,6 +271,11 @@ def _build_parser() -> argparse.ArgumentParser:
     b.add_argument("--time-limit", type=float, default=10.0, help="CP-SAT time limit (seconds)")
     b.add_argument("--max-states", type=int, default=200_000, help="faithful mode's budget")
     b.set_defaults(func=_cmd_baseline)
+    rp = sub.add_parser("report", help="the planner's report of a `fleet run` output folder")
+    rp.add_argument("results", help="output folder of fleet run")
+    rp.add_argument("--format", default="md", help="md, html or md,html")
+    rp.add_argument("--time-unit", type=float, default=1.0, help="seconds per time unit")
+    rp.set_defaults(func=_cmd_report)
     return p
 
 

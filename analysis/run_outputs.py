@@ -80,7 +80,10 @@ def write_run_outputs(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        (tmp / "summary.json").write_text(json.dumps(summary_document(result), indent=2) + "\n")
+        doc = summary_document(result)
+        doc["layout"] = {"map": layout.to_ascii(), "access": layout.access}
+        doc["dynamics"] = {"gain": list(pm.gain), "stop_distance": pm.stop_distance}
+        (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
         with open(tmp / "log.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["time", "robot", "kind", "event", "from", "to"])

@@ -64,7 +64,7 @@ def main() -> None:
             except (NoSupervisorError, BudgetExceededError):
                 pass
 
-        def med(key: str) -> str:
+        def med(key: str, r: dict = r) -> str:
             return f"{statistics.median(r[key]):.3f}" if r[key] else "-"
 
         rows.append([

@@ -1,0 +1,237 @@
+"""The report an operations planner reads, from the output folder of ``fleet run``.
+
+Throughput per hour, order latency (table and histogram), robot utilisation, recomputation times,
+faults (boxes, failures, impossible orders), a heat map of where the robots spent their time on
+the layout, and the safety record; tables also as CSV, plots as PNG, the report as Markdown and/or
+HTML with the plots embedded. One simulated time unit is ``time_unit_seconds`` seconds.
+
+Monte Carlo batches (many runs) are not read yet: that needs the SimPy world's records.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.tables import markdown_table, percentile
+from fleet.errors import FleetError
+
+__all__ = ["RunData", "load_run", "write_report"]
+
+FORMATS = ("md", "html")
+
+
+class RunData:
+    """The files of one run, parsed."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        try:
+            self.summary: dict[str, Any] = json.loads((folder / "summary.json").read_text())
+            with open(folder / "orders.csv", newline="") as f:
+                self.orders = list(csv.DictReader(f))
+            with open(folder / "log.csv", newline="") as f:
+                self.log = list(csv.DictReader(f))
+            npz = np.load(folder / "trajectories.npz")
+            self.times, self.positions = npz["times"], npz["positions"]
+            self.robots = [int(r) for r in npz["robots"]]
+        except FileNotFoundError as exc:
+            raise FleetError(f"{folder}: not a fleet run folder (missing {Path(exc.filename).name})") from exc
+        except (json.JSONDecodeError, KeyError, ValueError, csv.Error) as exc:
+            raise FleetError(f"{folder}: run files are damaged ({exc})") from exc
+
+
+def load_run(folder: str | Path) -> RunData:
+    p = Path(folder)
+    if not p.is_dir():
+        raise FleetError(f"{p}: no such run folder")
+    return RunData(p)
+
+
+def _num(x: str) -> float | None:
+    return None if x in ("", "None") else float(x)
+
+
+def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[Any]]]]:
+    s = run.summary
+    delivered = [o for o in run.orders if o["status"] == "delivered"]
+    lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
+    span = float(s["makespan"]) or math.nan
+    hours = span * unit / 3600.0
+    headline = [
+        ["orders", s["orders"]],
+        ["delivered", s["deliveries"]],
+        ["impossible", s["impossible"]],
+        ["makespan (time units)", f"{span:.1f}"],
+        ["throughput (orders per hour)", f"{len(delivered) / hours:.1f}" if hours > 0 else "-"],
+        ["order latency mean / p50 / p95", " / ".join(
+            f"{v:.1f}" for v in (float(np.mean(lat)) if lat else math.nan,
+                                 percentile(lat, 50), percentile(lat, 95)))],
+        ["recomputations", s["recomputations"]],
+        ["slowest recomputation", f"{float(s['max_recompute_seconds']) * 1000:.1f} ms"],
+        ["smallest separation (cells)", s["min_separation"]],
+        ["collisions", s["collisions"]],
+        ["deadlocks", s["deadlocks"]],
+    ]
+    busy: dict[int, float] = {}
+    start: dict[tuple[int, str], float] = {}
+    for row in run.log:
+        key = (int(row["robot"]), row["event"])
+        t = float(row["time"])
+        if row["kind"] == "command":
+            start[key] = t
+        elif key in start:
+            busy[key[0]] = busy.get(key[0], 0.0) + t - start.pop(key)
+    util = [[r, f"{busy.get(r, 0.0):.1f}", f"{busy.get(r, 0.0) / span:.1%}"] for r in run.robots]
+    recs = [[f"{r['time']:.2f}", r["cause"], r["robots"], r["states"], r["rounds"],
+             f"{r['seconds'] * 1000:.2f}", r["outcome"][:60]]
+            for r in s.get("recomputation_log", [])]
+    faults = [["box", b.get("cell"), b.get("fell"), b.get("detected", "-"), b.get("by", "-")]
+              for b in s.get("boxes", [])]
+    faults += [["failure", f.get("cell"), f.get("time"), f"rescue {f.get('rescuer', '-')}",
+                f.get("replacement", "-")] for f in s.get("failures", [])]
+    faults += [["impossible order", o["goal"], o["dispatched"], o["note"][:60], o["robot"]]
+               for o in run.orders if o["status"] == "impossible"]
+    orders = [[o["robot"], o["item"], o["goal"], o["dispatched"], o["picked"], o["delivered"],
+               o["status"]] for o in run.orders]
+    return {
+        "headline": (["measure", "value"], headline),
+        "utilisation": (["robot", "moving (time units)", "share of makespan"], util),
+        "recomputations": (["time", "cause", "robots", "states", "rounds", "ms", "outcome"], recs),
+        "faults": (["kind", "cell", "time", "detected / rescue", "by / replacement"], faults),
+        "orders": (["robot", "item", "goal", "dispatched", "picked", "delivered", "status"], orders),
+        "latency": (["robot", "latency (time units)"],
+                    [[o["robot"], f"{float(o['delivered']) - float(o['dispatched']):.2f}"]
+                     for o in delivered]),
+    }
+
+
+def _plots(run: RunData, out: Path) -> dict[str, Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files: dict[str, Path] = {}
+    delivered = [o for o in run.orders if o["status"] == "delivered"]
+    lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
+    fig, ax = plt.subplots(figsize=(5, 3))
+    ax.hist(lat, bins=min(20, max(1, len(lat))), color="#1f77b4")
+    ax.set_xlabel("order latency (time units)")
+    ax.set_ylabel("orders")
+    fig.tight_layout()
+    files["latency"] = out / "latency.png"
+    fig.savefig(files["latency"], dpi=110)
+    plt.close(fig)
+    rows = run.summary.get("layout", {}).get("map")
+    if rows:
+        h, w = len(rows), len(rows[0])
+        heat = np.zeros((h, w))
+        dt = float(run.times[1] - run.times[0]) if len(run.times) > 1 else 1.0
+        xy = run.positions.reshape(-1, 2)
+        ok = ~np.isnan(xy[:, 0])
+        cx = np.rint(xy[ok, 0]).astype(int)
+        cy = np.rint(xy[ok, 1]).astype(int)
+        inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+        np.add.at(heat, (cy[inside], cx[inside]), dt)
+        shelf = np.array([[ch != "." for ch in r] for r in rows])
+        fig, ax = plt.subplots(figsize=(max(4, w * 0.45), max(3, h * 0.45)))
+        im = ax.imshow(np.ma.masked_where(shelf & (heat == 0), heat), cmap="magma_r")
+        ax.imshow(np.ma.masked_where(~shelf, shelf), cmap="Greys", alpha=0.35)
+        fig.colorbar(im, ax=ax, label="robot time in cell")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title("where the robots spent their time")
+        fig.tight_layout()
+        files["heatmap"] = out / "occupancy.png"
+        fig.savefig(files["heatmap"], dpi=110)
+        plt.close(fig)
+    recs = run.summary.get("recomputation_log", [])
+    if recs:
+        fig, ax = plt.subplots(figsize=(5, 3))
+        ax.scatter([r["robots"] for r in recs], [r["seconds"] * 1000 for r in recs])
+        ax.set_xlabel("robots in the recomputation")
+        ax.set_ylabel("compute time (ms)")
+        fig.tight_layout()
+        files["recompute"] = out / "recomputation.png"
+        fig.savefig(files["recompute"], dpi=110)
+        plt.close(fig)
+    return files
+
+
+def write_report(
+    folder: str | Path, formats: tuple[str, ...] = ("md",), time_unit_seconds: float = 1.0
+) -> list[Path]:
+    """Write ``report.md`` / ``report.html``, the plots and the CSV tables into the run folder."""
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise FleetError(f"--format {','.join(formats)}: choose from {', '.join(FORMATS)}")
+    if not time_unit_seconds > 0:
+        raise FleetError(f"--time-unit {time_unit_seconds} must be positive")
+    run = load_run(folder)
+    out = run.folder / "report"
+    out.mkdir(exist_ok=True)
+    tables = _tables(run, time_unit_seconds)
+    written: list[Path] = []
+    for name, (header, rows) in tables.items():
+        p = out / f"{name}.csv"
+        with open(p, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            w.writerows(rows)
+        written.append(p)
+    plots = _plots(run, out)
+    written += plots.values()
+    s = run.summary
+    title = f"Run report: {s['scenario']} ({s['policy']} policy, seed {s['seed']})"
+    sections = [("Headline", "headline"), ("Faults", "faults"),
+                ("Recomputations", "recomputations"), ("Robot utilisation", "utilisation"),
+                ("Orders", "orders")]
+    if "md" in formats:
+        md = [f"# {title}", "",
+              f"One time unit = {time_unit_seconds:g} s. Source: `{run.folder}`.", ""]
+        for head, key in sections:
+            md += [f"## {head}", "", markdown_table(*tables[key]) if tables[key][1] else "none", ""]
+            if key == "headline":
+                md += [f"![latency]({plots['latency'].name})", ""]
+                if "heatmap" in plots:
+                    md += [f"![occupancy]({plots['heatmap'].name})", ""]
+            if key == "recomputations" and "recompute" in plots:
+                md += [f"![recomputation]({plots['recompute'].name})", ""]
+        p = out / "report.md"
+        p.write_text("\n".join(md) + "\n")
+        written.append(p)
+    if "html" in formats:
+        def img(path: Path) -> str:
+            data = base64.b64encode(path.read_bytes()).decode()
+            return f'<img alt="{path.stem}" src="data:image/png;base64,{data}">'
+
+        def table(header: list[str], rows: list[list[Any]]) -> str:
+            if not rows:
+                return "<p>none</p>"
+            th = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+            trs = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
+                          for r in rows)
+            return f"<table><tr>{th}</tr>{trs}</table>"
+
+        body = [f"<h1>{html.escape(title)}</h1>",
+                f"<p>One time unit = {time_unit_seconds:g} s.</p>"]
+        for head, key in sections:
+            body.append(f"<h2>{head}</h2>" + table(*tables[key]))
+            if key == "headline":
+                body += [img(plots["latency"])] + ([img(plots["heatmap"])] if "heatmap" in plots else [])
+            if key == "recomputations" and "recompute" in plots:
+                body.append(img(plots["recompute"]))
+        style = "body{font-family:sans-serif;max-width:60em}td,th{border:1px solid #ccc;padding:2px 6px}"
+        p = out / "report.html"
+        p.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+                     f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n")
+        written.append(p)
+    return written
