@@ -84,7 +84,7 @@ def find_path(
     States whose cell satisfies ``forbidden`` are avoided; among successors, lower
     ``prefer(cell)`` is tried first. Depth first with a memo of dead states: O(model size).
     """
-    cells, succ, marked = model.cells, model.succ, model.marked
+    cells, succ, marked, remaining = model.cells, model.succ, model.marked, model.remaining
     if start == marked:
         return []
     dead: set[int] = set()
@@ -93,8 +93,8 @@ def find_path(
 
     def options(s: int) -> list[int]:
         opts = [t for _, t in succ[s] if t not in dead and not forbidden(cells[t])]
-        if len(opts) > 1:
-            opts.sort(key=lambda t: prefer(cells[t]), reverse=True)
+        if len(opts) > 1:  # popped from the end: fewest remaining events (no detour) first
+            opts.sort(key=lambda t: (remaining[t], prefer(cells[t])), reverse=True)
         return opts
 
     stack.append(options(start))
@@ -346,8 +346,9 @@ class _Engine:
                     if pj is None or pj >= hi:
                         continue
                 opts.append(t)
-            if len(opts) > 1:
-                opts.sort(key=lambda t: len(claims.get(cells[t], ())), reverse=True)
+            if len(opts) > 1:  # popped from the end: no detour, then the least claimed cell
+                rem = m.remaining
+                opts.sort(key=lambda t: (rem[t], len(claims.get(cells[t], ()))), reverse=True)
             return opts
 
         stack = [options(start)]

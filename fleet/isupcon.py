@@ -173,9 +173,13 @@ def isupcon(
         else:
             raise ScenarioError(f"entry rule {entry!r} is not 'auto' or one of {ENTRY_RULES}")
         best: tuple[list[Event], list[int], SearchStats] | None = None
-        for rule in rules:
+        waiting = any(m.cells[q] == 0 for m, q in zip(models, start, strict=True))
+        for k, rule in enumerate(rules):
+            if k and (not waiting or best is None or best[2].core):
+                break  # the entry order matters only for robots still waiting, without a core
             plan, rounds, stats = certified_plan(
-                models, start, seed=seed, budget=budget, entry=rule
+                models, start, seed=seed, budget=budget if k == 0 else Budget(max_states, time_limit),
+                entry=rule,
             )
             # The certified search fixes paths and the order of robots in every cell;
             # compaction then moves each event to the earliest round that order allows.

@@ -19,7 +19,7 @@ and the part of its task it has not done, recompute, and resume. Changes:
 
 When the recomputed shortest-path models admit no supervisor (the search names robots that would
 have to pass each other head-on, for example after a box reroutes one of them), the robots of the
-search's uncertified core are given detour models (paths up to 2, 4, ... :data:`MAX_SLACK` events longer, never reversing) and
+search's uncertified core are given detour models (paths up to 4, then :data:`MAX_SLACK` events longer, never reversing) and
 iSupCon runs again; only then are their tasks reported impossible. The paper keeps shortest
 paths only; without detours such a box can strand robots for good.
 
@@ -62,8 +62,11 @@ from fleet.types import Cell, RobotId, Task
 __all__ = ["MAX_SLACK", "Recomputation", "OrderRecord", "RunResult", "run_scenario"]
 
 MAX_SLACK = 8
+SLACK_STEP = 4
+"""Detour allowance added per failed attempt: more freedom makes certification easier."""
 RECOMPUTE_STATES = 200_000
-"""Search budget of one online recomputation (states)."""
+RECOMPUTE_SECONDS = 1.0
+"""Search budget of one online recomputation attempt (states and seconds)."""
 """Largest detour (extra events) given to robots that shortest paths cannot get past."""
 
 
@@ -253,7 +256,8 @@ class _World:
                 return None
             t0 = time.perf_counter()
             try:
-                sup = isupcon(models, mode=self.mode, seed=self.seed, max_states=RECOMPUTE_STATES)
+                sup = isupcon(models, mode=self.mode, seed=self.seed, max_states=RECOMPUTE_STATES,
+                              time_limit=RECOMPUTE_SECONDS)
             except (NoSupervisorError, BudgetExceededError) as exc:
                 kind = "no supervisor" if isinstance(exc, NoSupervisorError) else "budget"
                 spent += time.perf_counter() - t0
@@ -264,7 +268,7 @@ class _World:
                     # Shortest paths cannot get these robots past each other: allow the whole
                     # uncertified core detours (escalating), then retry.
                     for r in core:
-                        self.slack[r] = min(self.slack.get(r, 0) + 2, MAX_SLACK)
+                        self.slack[r] = min(self.slack.get(r, 0) + SLACK_STEP, MAX_SLACK)
                     continue
                 self.recomputations.append(Recomputation(
                     t, cause, len(models), tuple(named), 0, 0, spent, attempts[-1],
