@@ -1,0 +1,82 @@
+"""Plain records of a run: recomputations, orders and the run's totals."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fleet.executor import Move
+from fleet.trajectory import TrajectoryReport
+from fleet.types import Cell, RobotId
+
+__all__ = ["Recomputation", "OrderRecord", "RunResult"]
+
+
+@dataclass
+class Recomputation:
+    """One iSupCon computation of a run."""
+
+    time: float
+    cause: str
+    robots: int
+    affected: tuple[RobotId, ...]
+    states: int
+    rounds: int
+    seconds: float
+    outcome: str
+
+
+@dataclass
+class OrderRecord:
+    """One task (order) and what became of it."""
+
+    robot: RobotId
+    start: Cell
+    item: Cell | None
+    goal: Cell
+    dispatched: float
+    picked: float | None = None
+    delivered: float | None = None
+    status: str = "open"
+    note: str = ""
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced, as plain records."""
+
+    scenario: str
+    policy: str
+    seed: int
+    moves: list[Move]
+    log: list[tuple[float, RobotId, str, int, Cell, Cell]]
+    recomputations: list[Recomputation]
+    orders: dict[RobotId, OrderRecord]
+    robots: list[RobotId]
+    removed: dict[RobotId, float]
+    boxes: list[dict[str, object]]
+    failures: list[dict[str, object]]
+    makespan: float
+    trajectory: TrajectoryReport | None = None
+    deadlocks: int = 0
+
+    @property
+    def deliveries(self) -> int:
+        return sum(o.status == "delivered" for o in self.orders.values())
+
+    def summary(self) -> dict[str, object]:
+        tr = self.trajectory
+        return {
+            "scenario": self.scenario,
+            "policy": self.policy,
+            "seed": self.seed,
+            "makespan": round(self.makespan, 6),
+            "orders": sum(o.status != "reassigned" for o in self.orders.values()),
+            "deliveries": self.deliveries,
+            "impossible": sum(o.status == "impossible" for o in self.orders.values()),
+            "recomputations": len(self.recomputations),
+            "max_recompute_seconds": max((r.seconds for r in self.recomputations), default=0.0),
+            "min_separation": None if tr is None else round(tr.min_separation, 6),
+            "collisions": None if tr is None else tr.collisions,
+            "cell_order_violations": None if tr is None else tr.cell_order_violations,
+            "deadlocks": self.deadlocks,
+        }
