@@ -34,6 +34,7 @@ after the largest in use, and start/leave at the start/goal cell nearest to the 
 
 from __future__ import annotations
 
+import math
 import random
 import time
 from collections.abc import Callable
@@ -52,11 +53,12 @@ from fleet.automaton import (
 )
 from fleet.dynamics import PointMass
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError, UnreachableError
-from fleet.executor import Execution, Move
+from fleet.executor import Execution, Move, execute
 from fleet.isupcon import isupcon, split_rounds
-from fleet.records import OrderRecord, Recomputation
+from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
 from fleet.supervisor import Supervisor
+from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
 
 __all__ = ["MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "Controller"]
@@ -77,6 +79,7 @@ class _Robot:
     phase: int = 0
     status: str = "active"  # active, delivered, failed, parked, waiting-impossible
     speed: float = 1.0
+    order: int | None = None
 
 
 @dataclass
@@ -91,7 +94,7 @@ class Controller:
     boxes: set[Cell] = field(default_factory=set)
     failed_cells: dict[RobotId, Cell] = field(default_factory=dict)
     parked: set[RobotId] = field(default_factory=set)
-    orders: dict[RobotId, OrderRecord] = field(default_factory=dict)
+    orders: dict[int, OrderRecord] = field(default_factory=dict)
     moves: list[Move] = field(default_factory=list)
     log: list[tuple[float, RobotId, str, int, Cell, Cell]] = field(default_factory=list)
     recomputations: list[Recomputation] = field(default_factory=list)
@@ -99,21 +102,161 @@ class Controller:
     box_log: list[dict[str, object]] = field(default_factory=list)
     failure_log: list[dict[str, object]] = field(default_factory=list)
     rescuer_of: dict[RobotId, RobotId] = field(default_factory=dict)  # rescuer -> failed robot
+    rescue_order: dict[RobotId, int] = field(default_factory=dict)  # rescuer -> order it carries
     slack: dict[RobotId, int] = field(default_factory=dict)  # detour allowance per robot
     rng: random.Random = field(default_factory=random.Random)
     speed_range: tuple[float, float] | None = None
     delay_mean: float = 0.0
+    sup: Supervisor | None = None
+    now: float = 0.0
+    """Time at which every commanded move has reported (the robots' state is settled)."""
+    stage: int = 0
+    pending_box: TimedEvent | None = None
+    pending_falls: list[TimedEvent] = field(default_factory=list)
+    initial_xy: dict[RobotId, tuple[float, float]] = field(default_factory=dict)
+    initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
+    say: Callable[[str], None] = field(default=lambda msg: None)
+
+    # -- stepping ---------------------------------------------------------------------------
+    def advance(self, until: float = math.inf) -> None:
+        """Execute the current plan; issue no command at or after ``until``.
+
+        Box falls and detections on the way are handled (and recomputed) here. On return either
+        the plan is done (``self.sup is None``) or it was cut at ``until`` and the robots have
+        finished their moves at ``self.now``.
+        """
+        layout = self.sc.layout
+        while self.sup is not None:
+            sup = self.sup
+            detect = _combined_detector(sup, self.pending_box, self.pending_falls)
+            ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
+                         detect=detect, positions=self.xy,
+                         speed={r: rb.speed for r, rb in self.robots.items()},
+                         delay=self.delay(self.stage))
+            self.absorb(sup, ex)
+            self.now = max(self.now, ex.end_time)
+            t = self.now
+            rest = None if ex.complete else _rest(sup, ex, self.policy)
+            falling = [
+                ev for ev in self.pending_falls
+                if ex.trigger is not None and ex.trigger.src == ev.target
+                and ex.interrupted_at == ex.trigger.report
+            ]
+            if falling:
+                ev = falling[0]
+                self.pending_falls.remove(ev)
+                self.stage += 1
+                self.sup = rest
+                if self.robots_in(ev.target):  # pragma: no cover - its holder just left
+                    self.pending_falls.append(ev)
+                    continue
+                if ev.detect == "robot":
+                    self.pending_box = TimedEvent(t, "box", ev.target, "robot")
+                    self.box_log.append({"cell": ev.target, "due": ev.at, "fell": t,
+                                         "note": "deferred until the cell was free"})
+                else:
+                    self.sup = _apply_event(
+                        self, TimedEvent(t, "box", ev.target, "immediate"), t, self.sup, self.say
+                    )
+                continue
+            if ex.trigger is not None and self.pending_box is not None:
+                box = self.pending_box
+                self.pending_box = None
+                self.boxes.add(box.target)
+                by = ex.trigger
+                self.box_log.append({"cell": box.target, "fell": box.at, "detected": t,
+                                     "by": by.robot,
+                                     "at_cell": by.src if by.dst == box.target else by.dst})
+                self.say(f"t={t:.1f}: box on {box.target} detected by robot {by.robot}")
+                self.stage += 1
+                self.sup = self.recompute(
+                    t, f"box on {box.target} (detected by robot {by.robot})", box.target
+                )
+                continue
+            if rest is not None and until == math.inf:  # pragma: no cover
+                raise RuntimeError("execution stopped with no change due")
+            self.sup = rest
+            return
+
+    def dispatch(self, tasks: list[Task], t: float, cause: str | None = None) -> list[int | None]:
+        """Put tasks in play at time ``t`` (after :meth:`advance`) and recompute."""
+        self.now = max(self.now, t)
+        self.stage += 1
+        oids = []
+        for task in tasks:
+            oids.append(self.add_robot(task, self.now))
+            if task.position is not None:
+                self.initial_cells[task.robot] = task.position
+                self.initial_xy[task.robot] = self.sc.layout.centre(task.position)
+                self.xy[task.robot] = self.sc.layout.centre(task.position)
+        cause = cause or f"batch of {len(tasks)} tasks"
+        self.say(f"t={self.now:.1f}: {cause}")
+        self.sup = self.recompute(self.now, cause)
+        return oids
+
+    def apply(self, ev: TimedEvent, t: float) -> None:
+        """Apply a box fall, clear or failure at time ``t`` (after :meth:`advance`)."""
+        self.now = max(self.now, t)
+        self.stage += 1
+        if ev.kind == "box" and self.robots_in(ev.target):
+            # A box due on a cell a robot holds falls as soon as the robot has left it.
+            self.pending_falls.append(ev)
+            self.say(f"t={self.now:.1f}: box due on {ev.target} waits for the cell to clear")
+            return
+        self.sup = _apply_event(self, ev, self.now, self.sup, self.say)
+        if ev.kind == "box" and ev.detect == "robot" and ev.target not in self.boxes:
+            self.pending_box = ev
+
+    def result(self, name: str, *, check: bool = True) -> RunResult:
+        """The run's records so far (call after the last :meth:`advance`)."""
+        layout = self.sc.layout
+        makespan = max((o.delivered or 0.0 for o in self.orders.values()), default=0.0)
+        makespan = max([makespan] + [mv.report for mv in self.moves])
+        stuck = [r for r, rb in self.robots.items() if rb.status == "active"]
+        res = RunResult(
+            name, self.policy, self.seed, self.moves,
+            sorted(self.log, key=lambda x: (x[0], x[2] != "report", x[1])),
+            self.recomputations, self.orders, sorted(self.robots), self.removed, self.box_log,
+            self.failure_log, makespan, None,
+            deadlocks=len(stuck) if self.sup is None else 0,
+        )
+        if check:
+            res.trajectory = check_trajectories(
+                self.moves, self.pm, res.robots, t_end=makespan, delivery=layout.delivery,
+                initial=self.initial_xy, initial_cells=self.initial_cells,
+                removed=_parked_forever(self, makespan), cols=layout.cols,
+            )
+        return res
 
     # -- robots -----------------------------------------------------------------------------
-    def add_robot(self, task: Task, t: float, note: str = "") -> None:
-        if task.robot in self.robots:
+    def add_robot(self, task: Task, t: float, note: str = "") -> int | None:
+        """Put ``task`` in play: a new robot, or a delivered one dispatched again (its speed
+        factor is kept). Returns the new order's id (``None`` for a rescue task)."""
+        old = self.robots.get(task.robot)
+        if old is not None and old.status != "delivered":
             raise ScenarioError(f"robot id {task.robot} is already in use")
-        spd = self.rng.uniform(*self.speed_range) if self.speed_range else 1.0
-        self.robots[task.robot] = _Robot(task, cell=task.position or 0, speed=spd)
-        if not task.rescue:
-            self.orders[task.robot] = OrderRecord(
-                task.robot, task.start, task.item, task.goal, dispatched=t, note=note
-            )
+        if old is not None and task.position is not None:
+            raise ScenarioError(f"robot {task.robot} is back in the waiting area, not on the grid")
+        spd = old.speed if old is not None else (
+            self.rng.uniform(*self.speed_range) if self.speed_range else 1.0
+        )
+        rb = _Robot(task, cell=task.position or 0, speed=spd)
+        self.robots[task.robot] = rb
+        self.slack.pop(task.robot, None)
+        if task.rescue:
+            return None
+        oid = len(self.orders) + 1
+        self.orders[oid] = OrderRecord(
+            oid, task.robot, task.start, task.item, task.goal, dispatched=t, note=note
+        )
+        rb.order = oid
+        return oid
+
+    def order_of(self, r: RobotId) -> OrderRecord | None:
+        """The open order robot ``r`` is serving (or carrying, as a rescuer)."""
+        rb = self.robots[r]
+        oid = rb.order if rb.order is not None else self.rescue_order.get(r)
+        return self.orders.get(oid) if oid is not None else None
 
     def next_id(self) -> RobotId:
         return max(self.robots, default=0) + 1
@@ -242,7 +385,7 @@ class Controller:
         rb.task = Task(r, old.start, g, item=old.item if in_shelf else None)
         if not in_shelf:
             rb.phase = TO_GOAL
-        order = self.orders.get(r)
+        order = self.order_of(r)
         if order is not None and order.status == "open":
             order.status, order.note = "impossible", f"{note}; the robot leaves by goal {g}"
         return True
@@ -253,8 +396,8 @@ class Controller:
         rb.status = "parked" if on else "waiting-impossible"
         if on:
             self.parked.add(r)
-        order = self.orders.get(r) or self.orders.get(self.rescuer_of.get(r, -1))
-        if order is not None and order.status == "open":
+        order = self.order_of(r)
+        if order is not None and order.status in ("open", "carried"):
             order.status, order.note = "impossible", note
 
     # -- execution results ------------------------------------------------------------------
@@ -270,7 +413,7 @@ class Controller:
             after = m.phases[state[i]]
             rb = self.robots[mv.robot]
             rb.cell, rb.phase = mv.dst, after
-            order = self.orders.get(mv.robot)
+            order = self.orders.get(rb.order) if rb.order is not None else None
             picked = before < AT_ITEM <= after or (before < TO_GOAL <= after < DELIVERED)
             if order and order.item is not None and order.picked is None and picked:
                 order.picked = mv.report
@@ -282,21 +425,13 @@ class Controller:
                 self.failed_cells.pop(failed, None)
             if mv.dst == layout.delivery:
                 rb.status = "delivered"
-                self.removed.setdefault(mv.robot, mv.report)
-                for o in self._orders_carried_by(mv.robot):
-                    o.delivered, o.status = mv.report, "delivered"
+                order = self.order_of(mv.robot)
+                if order is not None and order.status in ("open", "carried"):
+                    order.delivered, order.status = mv.report, "delivered"
         self.xy.update(ex.positions)
         self.moves += ex.moves
         self.log += ex.log
 
-    def _orders_carried_by(self, r: RobotId) -> list[OrderRecord]:
-        out = []
-        if r in self.orders:
-            out.append(self.orders[r])
-        failed = self.rescuer_of.get(r)
-        if failed is not None and failed in self.orders and self.orders[failed].status == "carried":
-            out.append(self.orders[failed])
-        return [o for o in out if o.status in ("open", "carried")]
 
 
 def _nearest(cells: list[Cell], layout_cols: int, target: Cell) -> Cell:
@@ -399,13 +534,15 @@ def _apply_event(
     rb.status = "failed"
     cell = rb.cell
     w.failed_cells[r] = cell
-    order = w.orders.get(r)
+    order = w.order_of(r)
     carrying = w.current_task(r).carrying
     rescuer = w.next_id()
     start = _nearest(lay.allowed_starts(), lay.cols, cell)
     goal = _nearest(lay.allowed_goals(), lay.cols, cell)
     w.add_robot(Task(rescuer, start, goal, item=cell, rescue=True), t)
     w.rescuer_of[rescuer] = r
+    if order is not None and order.status == "open" and carrying:
+        w.rescue_order[rescuer] = order.order
     note: dict[str, object] = {"robot": r, "time": t, "cell": cell, "rescuer": rescuer}
     if order is not None and order.status == "open":
         if carrying:

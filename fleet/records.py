@@ -29,6 +29,7 @@ class Recomputation:
 class OrderRecord:
     """One task (order) and what became of it."""
 
+    order: int
     robot: RobotId
     start: Cell
     item: Cell | None
@@ -50,7 +51,8 @@ class RunResult:
     moves: list[Move]
     log: list[tuple[float, RobotId, str, int, Cell, Cell]]
     recomputations: list[Recomputation]
-    orders: dict[RobotId, OrderRecord]
+    orders: dict[int, OrderRecord]
+    """By order id (1, 2, ... in dispatch order)."""
     robots: list[RobotId]
     removed: dict[RobotId, float]
     boxes: list[dict[str, object]]
