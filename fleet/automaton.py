@@ -174,8 +174,9 @@ def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozens
     if not layout.is_goal(task.goal):
         raise ScenarioError(f"robot {r}: goal cell {task.goal} is not one of the goal cells")
     if task.rescue:
-        if task.item is None or not layout.is_aisle(task.item):
-            raise ScenarioError(f"robot {r}: rescue target {task.item} is not an aisle cell")
+        # The failed robot stands in an aisle cell, or in a shelf cell it was picking from.
+        if task.item is None or not (layout.is_aisle(task.item) or layout.is_shelf(task.item)):
+            raise ScenarioError(f"robot {r}: rescue target {task.item} is not an aisle or shelf cell")
     elif task.item is not None:
         it = task.item
         if not layout.is_shelf(it):
@@ -327,7 +328,7 @@ def build_model(
         first = b.node(TO_GOAL, entry, length3 + 1)
         _segment(b, paths, TO_GOAL, entry, task.goal, 1, "goal")
         _leave(b, task)
-    elif task.item is not None and task.rescue:
+    elif task.item is not None and task.rescue and layout.is_aisle(task.item):
         target = task.item
         length3 = _leg_length(paths, target, task.goal, task.robot, "goal")
         length1 = _leg_length(paths, entry, target, task.robot, "rescue target")
@@ -488,7 +489,7 @@ def build_detour_model(
     at_item = here is not None and task.item is not None and here == task.item and not task.carrying
     access: Cell | None = None
     if task.item is not None and not carrying and not at_item:
-        if task.rescue:
+        if task.rescue and layout.is_aisle(task.item):
             access = task.item
         elif layout.access == "adjacent":
             access = _best_access(paths, layout, task, here if here is not None else task.start)
@@ -517,7 +518,7 @@ def build_detour_model(
             if (
                 phase == TO_ITEM
                 and task.item is not None
-                and not task.rescue
+                and layout.is_shelf(task.item)
                 and layout.access == "above-below"
                 and v == task.item
                 and d == SOUTH

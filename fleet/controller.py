@@ -107,6 +107,8 @@ class Controller:
     rng: random.Random = field(default_factory=random.Random)
     speed_range: tuple[float, float] | None = None
     delay_mean: float = 0.0
+    id_floor: int = 0
+    """New robots get numbers above this (a world's fleet keeps 1..N for itself)."""
     sup: Supervisor | None = None
     now: float = 0.0
     """Time at which every commanded move has reported (the robots' state is settled)."""
@@ -233,7 +235,7 @@ class Controller:
         """Put ``task`` in play: a new robot, or a delivered one dispatched again (its speed
         factor is kept). Returns the new order's id (``None`` for a rescue task)."""
         old = self.robots.get(task.robot)
-        if old is not None and old.status != "delivered":
+        if old is not None and old.status not in ("delivered", "waiting-impossible"):
             raise ScenarioError(f"robot id {task.robot} is already in use")
         if old is not None and task.position is not None:
             raise ScenarioError(f"robot {task.robot} is back in the waiting area, not on the grid")
@@ -243,6 +245,7 @@ class Controller:
         rb = _Robot(task, cell=task.position or 0, speed=spd)
         self.robots[task.robot] = rb
         self.slack.pop(task.robot, None)
+        self.xy.pop(task.robot, None)  # back in the waiting area, above its new start cell
         if task.rescue:
             return None
         oid = len(self.orders) + 1
@@ -259,7 +262,8 @@ class Controller:
         return self.orders.get(oid) if oid is not None else None
 
     def next_id(self) -> RobotId:
-        return max(self.robots, default=0) + 1
+        """A robot number for a rescue or replacement robot, above every one in use."""
+        return max(max(self.robots, default=0), self.id_floor) + 1
 
     def robots_in(self, cell: Cell) -> list[RobotId]:
         """Robots holding ``cell`` now (active, failed or parked)."""
@@ -275,7 +279,7 @@ class Controller:
         rb = self.robots[r]
         t = rb.task
         on = 0 < rb.cell < self.sc.layout.delivery
-        carrying = rb.phase >= TO_GOAL or (t.rescue and rb.phase >= AT_ITEM)
+        carrying = rb.phase >= TO_GOAL
         return Task(
             t.robot, t.start, t.goal, item=t.item, position=rb.cell if on else None,
             carrying=carrying and on, rescue=t.rescue,
@@ -421,7 +425,7 @@ class Controller:
                 # The rescuer docks with the failed robot: from the start of this move the
                 # failed robot is the rescuer's load, no longer a separate body on the grid.
                 failed = self.rescuer_of[mv.robot]
-                self.removed[failed] = mv.start
+                self.removed.setdefault(failed, mv.start)
                 self.failed_cells.pop(failed, None)
             if mv.dst == layout.delivery:
                 rb.status = "delivered"

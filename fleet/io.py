@@ -31,7 +31,12 @@ def load_scenario(path: str | Path) -> Scenario:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
         problem = getattr(exc, "problem", None) or "malformed YAML"
         raise ScenarioError(f"{p}: malformed YAML at {where}: {problem}") from exc
-    return scenario_from_dict(data, source=str(p), base=p.parent)
+    sc = scenario_from_dict(data, source=str(p), base=p.parent)
+    if sc.world is not None:
+        from fleet.world import world_from_dict
+
+        world_from_dict(dict(sc.world), str(p))  # fail at load time, naming the field
+    return sc
 
 
 def builtin_scenario(name: str = "case_study") -> Path:

@@ -45,7 +45,7 @@ from fleet.types import Task
 
 __all__ = ["Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
 
-_TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics"}
+_TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics", "world"}
 _LAYOUT_KEYS = {"map", "movingai", "start_cells", "goal_cells", "access"}
 _TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
 _EVENT_KINDS = ("box", "clear", "failure")
@@ -90,6 +90,8 @@ class Scenario:
     events: tuple[TimedEvent, ...] = ()
     dynamics: Dynamics = field(default_factory=Dynamics)
     description: str = ""
+    world: Mapping[str, Any] | None = None
+    """The stochastic world's parameters, validated by :func:`fleet.world.world_from_dict`."""
 
     def tasks(self, batches: int | None = None) -> list[Task]:
         """Tasks of the first ``batches`` batches (all by default), in order."""
@@ -322,4 +324,7 @@ def scenario_from_dict(
         dyn = Dynamics((gx, gy), sd)
     name = d.get("name", Path(source).stem)
     desc = d.get("description", "")
-    return Scenario(str(name), layout, tuple(batches), events, dyn, str(desc))
+    world = d.get("world")
+    if world is not None and not isinstance(world, Mapping):
+        raise ctx.fail("world", f"expected a mapping, got {world!r}")
+    return Scenario(str(name), layout, tuple(batches), events, dyn, str(desc), world)

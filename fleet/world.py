@@ -1,0 +1,417 @@
+"""The stochastic warehouse world in SimPy: orders, boxes, failures, a fleet and its dispatcher.
+
+SimPy processes generate the changes; the fleet :class:`~fleet.controller.Controller` executes and
+reconfigures exactly as in a scenario run (no second implementation). The environment is passed
+explicitly and every random draw comes from one ``random.Random(seed)``, so the same world and
+seed give the same records.
+
+Processes:
+
+- *orders* arrive as a Poisson process (a rate per hour, or a per-hour rate table) or on a fixed
+  schedule; each names an item (a pickable shelf cell) drawn uniformly, by Zipf popularity, or by
+  ABC classes;
+- *boxes* fall at a rate on free aisle cells (not start or goal cells, which would close the
+  warehouse), noticed at once, each cleared after an exponential time (or never);
+- *failures* strike a robot moving on the grid at a per-robot rate; rescue and reassignment are
+  the controller's. Rescue robots are service robots outside the fleet;
+- the *fleet* of N robots waits in the waiting area; after a delivery a robot returns in an
+  exponential return time and is idle again;
+- the *dispatcher* assigns queued orders first in, first out to idle robots (start: the start
+  cell nearest to the item's column; goal: the goal cell nearest to it), optionally gathering
+  changes for a batching window, and has the controller recompute.
+
+Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
+time a robot delivers is read off a dry run of the current plan, so the dispatcher wakes exactly
+when a robot is back. Times are in the dynamics' time units; ``time_unit_seconds`` converts rates
+per hour.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Any
+
+from fleet.controller import Controller
+from fleet.dynamics import PointMass
+from fleet.errors import ScenarioError
+from fleet.executor import execute
+from fleet.layout import Layout
+from fleet.records import RunResult
+from fleet.scenario import Scenario, TimedEvent
+from fleet.tasks import pickable_items
+from fleet.types import Cell, RobotId, Task
+
+__all__ = ["WorldConfig", "WorldResult", "simulate", "world_from_dict"]
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Parameters of the stochastic world (times in time units, rates per hour)."""
+
+    fleet: int = 10
+    horizon: float = 3600.0
+    arrival_rate: float = 60.0
+    """Orders per hour (Poisson)."""
+    rate_table: tuple[float, ...] = ()
+    """Optional per-hour rates (hour 0, 1, ...), repeated; overrides ``arrival_rate``."""
+    schedule: tuple[float, ...] = ()
+    """Optional fixed arrival times; overrides both rates."""
+    popularity: str = "uniform"
+    zipf_s: float = 1.0
+    abc: tuple[float, float, float] = (0.8, 0.15, 0.05)
+    """Shares of orders for the A, B, C classes (20 %, 30 %, 50 % of the items)."""
+    box_rate: float = 0.0
+    clear_mean: float | None = 120.0
+    failure_rate: float = 0.0
+    """Per robot and hour while moving."""
+    return_mean: float = 10.0
+    batching_window: float = 0.0
+    time_unit_seconds: float = 1.0
+    policy: str = "dependency"
+    mode: str = "default"
+
+
+@dataclass
+class WorldResult:
+    """A run's records: the controller's, plus arrivals and the unfinished orders."""
+
+    run: RunResult
+    config: WorldConfig
+    seed: int
+    arrivals: dict[int, float]
+    """Order id -> arrival time."""
+    unfinished: list[dict[str, Any]] = field(default_factory=list)
+    total_arrivals: int = 0
+
+    def accounted(self) -> bool:
+        """Every order that arrived is delivered or listed as unfinished with a reason."""
+        done = sum(o.status == "delivered" for o in self.run.orders.values())
+        return done + len(self.unfinished) == self.total_arrivals
+
+    def totals(self) -> dict[str, Any]:
+        delivered = [o for o in self.run.orders.values() if o.status == "delivered"]
+        lat = sorted(o.delivered - self.arrivals.get(o.order, o.dispatched)  # type: ignore[operator]
+                     for o in delivered)
+        hours = self.config.horizon * self.config.time_unit_seconds / 3600.0
+        s = self.run.summary()
+
+        def q(p: float) -> float | None:
+            if not lat:
+                return None
+            k = (len(lat) - 1) * p
+            lo, hi = math.floor(k), math.ceil(k)
+            return lat[lo] + (lat[hi] - lat[lo]) * (k - lo)
+
+        return {
+            "seed": self.seed,
+            "orders": len(self.arrivals),
+            "delivered": len(delivered),
+            "throughput_per_hour": len(delivered) / hours if hours > 0 else None,
+            "latency_mean": sum(lat) / len(lat) if lat else None,
+            "latency_p50": q(0.5),
+            "latency_p95": q(0.95),
+            "unfinished": len(self.unfinished),
+            "recomputations": s["recomputations"],
+            "max_recompute_seconds": s["max_recompute_seconds"],
+            "min_separation": s["min_separation"],
+            "collisions": s["collisions"],
+            "cell_order_violations": s["cell_order_violations"],
+            "deadlocks": s["deadlocks"],
+            "boxes": sum(1 for b in self.run.boxes if "detected" in b),
+            "failures": len(self.run.failures),
+        }
+
+
+class _World:
+    def __init__(self, env: Any, sc: Scenario, cfg: WorldConfig, seed: int, check: bool) -> None:
+        self.env, self.sc, self.cfg, self.check = env, sc, cfg, check
+        self.rng = random.Random(seed)
+        lay = sc.layout
+        self.ctrl = Controller(sc, cfg.policy, cfg.mode, seed,
+                               PointMass(sc.dynamics.gain, sc.dynamics.stop_distance))
+        self.items = pickable_items(lay) if lay.shelf_cells() else []
+        self.starts, self.goals = lay.allowed_starts(), lay.allowed_goals()
+        self.queue: list[tuple[int, Cell | None, float]] = []  # (order number, item, arrival)
+        self.idle: list[RobotId] = list(range(1, cfg.fleet + 1))
+        self.busy: set[RobotId] = set()
+        self.arrivals: dict[int, float] = {}
+        self.next_order = 0
+        self.expect: dict[RobotId, float] = {}
+        self.generation: dict[RobotId, int] = {}
+        self._pending_arrivals: list[float] = []
+        self.ctrl.id_floor = cfg.fleet  # rescue and replacement robots are numbered above
+        self.wake = env.event()
+        self.weights = self._popularity()
+        ends = set(self.starts) | set(self.goals)
+        self.box_cells = [c for c in lay.aisle_cells() if c not in ends]
+
+    # -- draws ------------------------------------------------------------------------------
+    def _popularity(self) -> list[float]:
+        n = len(self.items)
+        c = self.cfg
+        if n == 0:
+            return []
+        if c.popularity == "uniform":
+            return [1.0] * n
+        if c.popularity == "zipf":
+            return [1.0 / (k + 1) ** c.zipf_s for k in range(n)]
+        if c.popularity == "abc":
+            na, nb = max(1, round(0.2 * n)), max(1, round(0.3 * n))
+            out = []
+            for k in range(n):
+                cls, size = (0, na) if k < na else ((1, nb) if k < na + nb else (2, n - na - nb))
+                out.append(c.abc[cls] / max(size, 1))
+            return out
+        raise ScenarioError(f"popularity {c.popularity!r} is not uniform, zipf or abc")
+
+    def _rate(self, t: float) -> float:
+        c = self.cfg
+        if c.rate_table:
+            hour = int(t * c.time_unit_seconds // 3600) % len(c.rate_table)
+            return c.rate_table[hour]
+        return c.arrival_rate
+
+    def _per_unit(self, per_hour: float) -> float:
+        return per_hour * self.cfg.time_unit_seconds / 3600.0
+
+    # -- processes --------------------------------------------------------------------------
+    def orders(self) -> Any:
+        env, c = self.env, self.cfg
+        if c.schedule:
+            for at in sorted(c.schedule):
+                if at > c.horizon:
+                    break
+                yield env.timeout(max(0.0, at - env.now))
+                self._arrive()
+            return
+        # Poisson with a piecewise-constant rate: thinning against the largest rate.
+        top = self._per_unit(max(c.rate_table) if c.rate_table else c.arrival_rate)
+        if top <= 0:
+            return
+        while True:
+            yield env.timeout(self.rng.expovariate(top))
+            if env.now > c.horizon:
+                return
+            if self.rng.random() * top <= self._per_unit(self._rate(env.now)):
+                self._arrive()
+
+    def _arrive(self) -> None:
+        self.next_order += 1
+        item = self.rng.choices(self.items, self.weights)[0] if self.items else None
+        self.queue.append((self.next_order, item, self.env.now))
+        self._kick()
+
+    def _kick(self) -> None:
+        if not self.wake.triggered:
+            self.wake.succeed()
+
+    def dispatcher(self) -> Any:
+        env, c = self.env, self.cfg
+        while True:
+            yield self.wake
+            self.wake = env.event()
+            if c.batching_window > 0:
+                yield env.timeout(c.batching_window)
+            self._dispatch()
+
+    def _dispatch(self) -> None:
+        lay: Layout = self.sc.layout
+        tasks: list[Task] = []
+        while self.queue and self.idle:
+            number, item, arrival = self.queue.pop(0)
+            r = self.idle.pop(0)
+            col = ((item or self.rng.choice(self.starts)) - 1) % lay.cols
+            start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
+            goal = min(self.goals, key=lambda g: (abs((g - 1) % lay.cols - col), g))
+            tasks.append(Task(r, start, goal, item=item))
+            self.busy.add(r)
+            self._pending_arrivals.append(arrival)
+        if tasks:
+            self.ctrl.advance(self.env.now)
+            oids = self.ctrl.dispatch(tasks, self.env.now, f"dispatch of {len(tasks)} orders")
+            for oid, arrival in zip(oids, self._pending_arrivals, strict=True):
+                if oid is not None:
+                    self.arrivals[oid] = arrival
+            self._pending_arrivals = []
+            self._watch_returns()
+
+    def _watch_returns(self) -> None:
+        """Schedule each busy robot's return from the time it will deliver.
+
+        The delivery times are read off a dry run of the current plan (the controller executes
+        it only at the next change); a later change makes a new prediction, which supersedes the
+        old one.
+        """
+        ctrl = self.ctrl
+        pred: dict[RobotId, float] = {}
+        if ctrl.sup is not None:
+            ex = execute(ctrl.sup, self.sc.layout, ctrl.pm, policy=ctrl.policy, t0=ctrl.now,
+                         positions=ctrl.xy, speed={r: rb.speed for r, rb in ctrl.robots.items()},
+                         delay=ctrl.delay(ctrl.stage))
+            pred = {mv.robot: mv.report for mv in ex.moves if mv.dst == self.sc.layout.delivery}
+        for r in sorted(self.busy):
+            rb = ctrl.robots.get(r)
+            if rb is None:
+                continue
+            if r in self.expect and rb.status in ("delivered", "waiting-impossible"):
+                continue  # its return is already on its way
+            if rb.status == "waiting-impossible":
+                t: float | None = ctrl.now  # never set out: idle again at once
+            elif rb.status == "delivered":
+                t = ctrl.now
+            else:
+                t = pred.get(r)
+            if t is not None and self.expect.get(r) != t:
+                self.expect[r] = t
+                self.generation[r] = self.generation.get(r, 0) + 1
+                self.env.process(self._come_back(r, t, self.generation[r]))
+
+    def _come_back(self, r: RobotId, delivered: float, generation: int) -> Any:
+        wait = self.rng.expovariate(1.0 / self.cfg.return_mean) if self.cfg.return_mean > 0 else 0.0
+        yield self.env.timeout(max(0.0, delivered - self.env.now) + wait)
+        if self.generation.get(r) != generation or r not in self.busy:
+            return  # superseded by a later prediction, or the robot failed
+        self.ctrl.advance(self.env.now)
+        status = self.ctrl.robots[r].status
+        if status in ("failed", "parked"):
+            self.busy.discard(r)  # out of service for the rest of the run
+            return
+        if status not in ("delivered", "waiting-impossible"):
+            self.expect.pop(r, None)  # not done yet: the next prediction reschedules it
+            self._watch_returns()
+            return
+        self.busy.discard(r)
+        self.expect.pop(r, None)
+        bisect.insort(self.idle, r)
+        self._kick()
+
+    def boxes(self) -> Any:
+        env, c = self.env, self.cfg
+        rate = self._per_unit(c.box_rate)
+        if rate <= 0 or not self.box_cells:
+            return
+        while True:
+            yield env.timeout(self.rng.expovariate(rate))
+            if env.now > c.horizon:
+                return
+            self.ctrl.advance(env.now)
+            free = [x for x in self.box_cells
+                    if x not in self.ctrl.boxes and not self.ctrl.robots_in(x)]
+            if not free:
+                continue
+            cell = self.rng.choice(free)
+            self.ctrl.apply(TimedEvent(env.now, "box", cell, "immediate"), env.now)
+            self._watch_returns()
+            if c.clear_mean is not None:
+                env.process(self._clear(cell))
+
+    def _clear(self, cell: Cell) -> Any:
+        yield self.env.timeout(self.rng.expovariate(1.0 / self.cfg.clear_mean)
+                               if self.cfg.clear_mean else 0.0)
+        if self.env.now > self.cfg.horizon:
+            return
+        self.ctrl.advance(self.env.now)
+        self.ctrl.apply(TimedEvent(self.env.now, "clear", cell), self.env.now)
+        self._watch_returns()
+
+    def failures(self) -> Any:
+        env, c = self.env, self.cfg
+        rate = self._per_unit(c.failure_rate) * c.fleet
+        if rate <= 0:
+            return
+        while True:
+            yield env.timeout(self.rng.expovariate(rate))
+            if env.now > c.horizon:
+                return
+            self.ctrl.advance(env.now)
+            lay = self.sc.layout
+            moving = [r for r in sorted(self.busy)
+                      if self.ctrl.robots[r].status == "active"
+                      and 0 < self.ctrl.robots[r].cell < lay.delivery]
+            if not moving:
+                continue
+            r = self.rng.choice(moving)
+            self.ctrl.apply(TimedEvent(env.now, "failure", r), env.now)
+            self.busy.discard(r)
+            self._watch_returns()
+
+
+def simulate(
+    sc: Scenario, cfg: WorldConfig, seed: int, *, check: bool = True
+) -> WorldResult:
+    """One seeded run of the world over ``cfg.horizon`` time units."""
+    import simpy
+
+    if cfg.fleet < 1:
+        raise ScenarioError(f"world.fleet {cfg.fleet} must be at least 1")
+    if cfg.horizon <= 0:
+        raise ScenarioError(f"world.horizon {cfg.horizon} must be positive")
+    env = simpy.Environment()
+    w = _World(env, sc, cfg, seed, check)
+    env.process(w.orders())
+    env.process(w.dispatcher())
+    env.process(w.boxes())
+    env.process(w.failures())
+    env.run(until=cfg.horizon)
+    w.ctrl.advance(cfg.horizon)
+    run = w.ctrl.result(sc.name, check=check)
+    unfinished: list[dict[str, Any]] = [
+        {"order": None, "arrival": a, "reason": "waiting for a robot at the horizon"}
+        for _, _, a in w.queue
+    ]
+    for o in run.orders.values():
+        if o.status in ("open", "carried"):
+            unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),
+                               "reason": "in progress at the horizon"})
+        elif o.status == "impossible":
+            unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),
+                               "reason": o.note or "impossible"})
+    return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order)
+
+
+_WORLD_KEYS = {f for f in WorldConfig.__dataclass_fields__}
+
+
+def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
+    """Validate a scenario's ``world`` section: unknown keys, negative rates, bad types."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: world: expected a mapping, got {data!r}")
+    unknown = sorted(set(data) - _WORLD_KEYS)
+    if unknown:
+        raise ScenarioError(f"{source}: world: unknown key {unknown[0]!r} "
+                            f"(allowed: {', '.join(sorted(_WORLD_KEYS))})")
+    kw: dict[str, Any] = {}
+    for k, v in data.items():
+        default = WorldConfig.__dataclass_fields__[k].default
+        if isinstance(default, tuple):
+            if not isinstance(v, list) or not all(isinstance(x, int | float) for x in v):
+                raise ScenarioError(f"{source}: world.{k}: expected a list of numbers, got {v!r}")
+            if any(x < 0 for x in v):
+                raise ScenarioError(f"{source}: world.{k}: values must be >= 0, got {v!r}")
+            kw[k] = tuple(float(x) for x in v)
+        elif isinstance(default, str):
+            if not isinstance(v, str):
+                raise ScenarioError(f"{source}: world.{k}: expected text, got {v!r}")
+            kw[k] = v
+        elif v is None and k == "clear_mean":
+            kw[k] = None
+        else:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ScenarioError(f"{source}: world.{k}: expected a number, got {v!r}")
+            if v < 0:
+                raise ScenarioError(f"{source}: world.{k}: must be >= 0, got {v}")
+            kw[k] = int(v) if k == "fleet" else float(v)
+    cfg = WorldConfig(**kw)
+    if cfg.fleet < 1:
+        raise ScenarioError(f"{source}: world.fleet: must be at least 1, got {cfg.fleet}")
+    if cfg.horizon <= 0:
+        raise ScenarioError(f"{source}: world.horizon: must be positive, got {cfg.horizon}")
+    if cfg.popularity not in ("uniform", "zipf", "abc"):
+        raise ScenarioError(f"{source}: world.popularity: {cfg.popularity!r} is not uniform, "
+                            "zipf or abc")
+    if cfg.policy not in ("rounds", "dependency"):
+        raise ScenarioError(f"{source}: world.policy: {cfg.policy!r} is not rounds or dependency")
+    return cfg

@@ -1,0 +1,74 @@
+"""The SimPy world: determinism, invariants over many seeded runs with faults, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from fleet.errors import ScenarioError
+from fleet.io import SCENARIO_DIR, load_scenario
+from fleet.world import WorldConfig, simulate, world_from_dict
+
+SC = load_scenario(SCENARIO_DIR / "baseline_day.yaml")
+BASE = world_from_dict(dict(SC.world or {}))
+SHORT = dataclasses.replace(BASE, fleet=10, horizon=300.0, arrival_rate=300, box_rate=30,
+                            clear_mean=40, failure_rate=3)
+
+
+def _records(res):
+    return ([(o.order, o.robot, o.item, o.dispatched, o.picked, o.delivered, o.status)
+             for o in res.run.orders.values()], res.run.moves, res.arrivals, res.unfinished)
+
+
+def test_same_seed_same_records():
+    a, b = simulate(SC, SHORT, seed=11), simulate(SC, SHORT, seed=11)
+    assert _records(a) == _records(b)
+    assert _records(a) != _records(simulate(SC, SHORT, seed=12))
+
+
+@pytest.mark.parametrize("block", range(4))
+def test_many_seeded_runs_with_faults_keep_every_invariant(block):
+    faults = 0
+    for seed in range(50 * block, 50 * block + 50):
+        res = simulate(SC, SHORT, seed=seed)
+        t = res.totals()
+        assert t["collisions"] == 0 and t["cell_order_violations"] == 0, (seed, t)
+        assert t["deadlocks"] == 0, (seed, t)
+        assert t["min_separation"] is None or t["min_separation"] >= 0.5, (seed, t)
+        assert res.accounted(), (seed, t, res.unfinished)
+        assert all(u["reason"] for u in res.unfinished)
+        faults += t["boxes"] + t["failures"]
+    assert faults > 50  # the faults really happen
+
+
+def test_rates_shape_the_load():
+    low = simulate(SC, dataclasses.replace(SHORT, arrival_rate=60, box_rate=0, failure_rate=0), 1)
+    high = simulate(SC, dataclasses.replace(SHORT, arrival_rate=600, box_rate=0, failure_rate=0), 1)
+    assert high.total_arrivals > 3 * low.total_arrivals
+    assert high.totals()["delivered"] > low.totals()["delivered"]
+
+
+def test_schedule_and_popularity():
+    cfg = dataclasses.replace(SHORT, schedule=(1.0, 2.0, 50.0), box_rate=0, failure_rate=0,
+                              popularity="zipf", zipf_s=2.0)
+    res = simulate(SC, cfg, seed=0)
+    assert res.total_arrivals == 3 and res.totals()["delivered"] == 3
+    assert sorted(res.arrivals.values()) == [1.0, 2.0, 50.0]
+
+
+@pytest.mark.parametrize(("raw", "message"), [
+    ({"fleet": 0}, "world.fleet: must be at least 1"),
+    ({"arrival_rate": -1}, "world.arrival_rate: must be >= 0"),
+    ({"colour": 1}, "world: unknown key 'colour'"),
+    ({"horizon": "8h"}, "world.horizon: expected a number"),
+    ({"popularity": "pareto"}, "world.popularity: 'pareto'"),
+    ({"rate_table": [10, -2]}, "world.rate_table: values must be >= 0"),
+])
+def test_bad_world_sections(raw, message):
+    with pytest.raises(ScenarioError, match=message):
+        world_from_dict(raw, "s.yaml")
+
+
+def test_world_config_defaults_are_valid():
+    assert world_from_dict({}) == WorldConfig()
