@@ -237,6 +237,112 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_montecarlo(args: argparse.Namespace) -> int:
+    import json
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    from analysis.store import RunStore
+    from analysis.tables import markdown_table
+    from fleet.io import load_scenario_data, yaml_value
+    from fleet.montecarlo import apply_override, parse_assignment, run_job, summarise
+    from fleet.scenario import scenario_from_dict
+    from fleet.world import world_from_dict
+
+    path = Path(args.scenario)
+    data = load_scenario_data(path)
+    if not isinstance(data, dict):
+        raise FleetError(f"{path}: top level: expected a mapping")
+    for text in args.set or []:
+        key, value = parse_assignment(text)
+        data = apply_override(data, key, yaml_value(value))
+    sweep_key, values = None, ["-"]
+    if args.sweep:
+        sweep_key, raw = parse_assignment(args.sweep, "--sweep")
+        values = [v.strip() for v in raw.split(",") if v.strip()]
+        if not values:
+            raise FleetError(f"--sweep {args.sweep}: no values")
+    if args.runs < 1:
+        raise FleetError(f"--runs {args.runs} must be at least 1")
+    if args.jobs < 1:
+        raise FleetError(f"--jobs {args.jobs} must be at least 1")
+    variants: dict[str, dict] = {}
+    for v in values:
+        d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
+        sc = scenario_from_dict(d, source=str(path), base=path.parent)
+        if sc.world is None:
+            raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
+        world_from_dict(dict(sc.world), str(path))
+        variants[v] = d
+    out = Path(args.out) if args.out else Path(
+        f"fleet-mc-{path.stem}-{time.strftime('%Y%m%d-%H%M%S')}")
+    config = {"scenario": str(path), "data": variants, "seed": args.seed, "sweep": sweep_key}
+    if args.resume:
+        if not (out / "runs.sqlite").is_file():
+            raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
+        store = RunStore(out)
+        if store.meta("config") != json.loads(json.dumps(config)):
+            raise FleetError(f"--resume: {out} was started with another scenario, seed or overrides")
+    else:
+        if out.exists():
+            raise FleetError(f"--out {out}: the folder already exists (use --resume to complete it)")
+        out.mkdir(parents=True)
+        store = RunStore(out)
+        store.set_meta("config", config)
+    done = store.done()
+    jobs = [
+        {"data": variants[v], "base": str(path.parent.resolve()), "source": str(path),
+         "sweep": v, "seed": args.seed + i}
+        for v in values for i in range(args.runs) if (v, args.seed + i) not in done
+    ]
+    print(f"fleet montecarlo: {path} -> {out}: {len(values)} value(s) x {args.runs} runs, "
+          f"{len(jobs)} to do, {args.jobs} process(es)")
+    bad = 0
+    with tqdm(total=len(jobs), unit="run", disable=not jobs) as bar:
+        if args.jobs == 1:
+            for job in jobs:
+                rec = run_job(job)
+                store.add(rec)
+                bad += _bad(rec)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+                futures = [pool.submit(run_job, job) for job in jobs]
+                for fut in as_completed(futures):
+                    rec = fut.result()
+                    store.add(rec)
+                    bad += _bad(rec)
+                    bar.update()
+    totals = store.totals()
+    rows = []
+    for v in values:
+        sm = summarise(totals.get(v, []))
+        rows.append([v, sm["runs"], f"{sm['throughput_per_hour']:.1f} ± {sm['throughput_ci95']:.1f}",
+                     f"{sm['latency_mean']:.1f} ± {sm['latency_ci95']:.1f}",
+                     f"{sm['latency_p95']:.1f}", f"{sm['unfinished_mean']:.1f}",
+                     f"{sm['recompute_max_s'] * 1000:.1f} ms", sm["collisions"], sm["deadlocks"]])
+    header = [sweep_key or "scenario", "runs", "throughput/h (95% CI)", "latency mean (95% CI)",
+              "latency p95", "unfinished", "slowest recompute", "collisions", "deadlocks"]
+    print(markdown_table(header, rows))
+    tmp = out / "summary.csv.part"
+    import csv
+
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    tmp.replace(out / "summary.csv")
+    store.close()
+    return 1 if bad else 0
+
+
+def _bad(rec: dict) -> int:
+    t = rec["totals"]
+    return int(bool(t["collisions"] or t["cell_order_violations"] or t["deadlocks"]
+                    or not rec["accounted"]))
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -276,6 +382,17 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--format", default="md", help="md, html or md,html")
     rp.add_argument("--time-unit", type=float, default=1.0, help="seconds per time unit")
     rp.set_defaults(func=_cmd_report)
+    mc = sub.add_parser("montecarlo", help="seeded runs of a stochastic world, in parallel")
+    mc.add_argument("scenario", help="scenario YAML with a 'world' section")
+    mc.add_argument("--runs", type=int, default=10, help="runs per sweep value")
+    mc.add_argument("--seed", type=int, default=0, help="seed of the first run")
+    mc.add_argument("--jobs", type=int, default=1, help="worker processes")
+    mc.add_argument("--out", help="output folder (new, or existing with --resume)")
+    mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")
+    mc.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario value, e.g. world.horizon=600")
+    mc.add_argument("--sweep", metavar="KEY=V1,V2,...", help="one row per value")
+    mc.set_defaults(func=_cmd_montecarlo)
     return p
 
 

@@ -10,9 +10,37 @@ from pathlib import Path
 from fleet.errors import ScenarioError
 from fleet.scenario import Scenario, scenario_from_dict
 
-__all__ = ["load_scenario", "builtin_scenario", "SCENARIO_DIR"]
+__all__ = ["load_scenario", "load_scenario_data", "yaml_value", "builtin_scenario", "SCENARIO_DIR"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def yaml_value(text: str) -> object:
+    """A command-line value read as a YAML scalar or list (``600``, ``zipf``, ``[1, 2]``)."""
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"value {text!r} is not valid YAML") from exc
+
+
+def load_scenario_data(path: str | Path) -> object:
+    """The parsed YAML document of a scenario file (not validated)."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario ({exc.strerror})") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
+        problem = getattr(exc, "problem", None) or "malformed YAML"
+        raise ScenarioError(f"{p}: malformed YAML at {where}: {problem}") from exc
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -17,8 +17,9 @@ Processes:
 - the *fleet* of N robots waits in the waiting area; after a delivery a robot returns in an
   exponential return time and is idle again;
 - the *dispatcher* assigns queued orders first in, first out to idle robots (start: the start
-  cell nearest to the item's column; goal: the goal cell nearest to it), optionally gathering
-  changes for a batching window, and has the controller recompute.
+  cell nearest to the item's column; goal: the goal cell nearest to it; on a map without shelves
+  a random start and goal), optionally gathering changes for a batching window, and has the
+  controller recompute.
 
 Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
 time a robot delivers is read off a dry run of the current plan, so the dispatcher wakes exactly
@@ -223,9 +224,12 @@ class _World:
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(0)
             r = self.idle.pop(0)
-            col = ((item or self.rng.choice(self.starts)) - 1) % lay.cols
-            start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
-            goal = min(self.goals, key=lambda g: (abs((g - 1) % lay.cols - col), g))
+            if item is None:  # no shelves (MovingAI maps): a random trip
+                start, goal = self.rng.choice(self.starts), self.rng.choice(self.goals)
+            else:
+                col = (item - 1) % lay.cols
+                start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
+                goal = min(self.goals, key=lambda g: (abs((g - 1) % lay.cols - col), g))
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
             self._pending_arrivals.append(arrival)

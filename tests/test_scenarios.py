@@ -35,6 +35,22 @@ def test_scenario_runs_end_to_end(path):
     assert s["deliveries"] + s["impossible"] == s["orders"]
 
 
+@pytest.mark.parametrize("path", [p for p in FILES if "world:" in p.read_text()],
+                         ids=lambda p: p.stem)
+def test_world_scenario_simulates(path):
+    import dataclasses
+
+    from fleet.world import simulate, world_from_dict
+
+    sc = load_scenario(path)
+    short = 60.0 if sc.layout.size > 1000 else 600.0  # a few minutes of the big warehouse
+    cfg = dataclasses.replace(world_from_dict(dict(sc.world)), horizon=short)
+    res = simulate(sc, cfg, seed=0)
+    t = res.totals()
+    assert t["collisions"] == 0 and t["deadlocks"] == 0 and res.accounted()
+    assert res.total_arrivals > 0
+
+
 def test_case_study_matches_the_paper():
     sc = load_scenario(SCENARIO_DIR / "case_study.yaml")
     assert [len(b.tasks) for b in sc.batches] == [10, 10, 10]

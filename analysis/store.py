@@ -1,0 +1,80 @@
+"""SQLite store of Monte Carlo records: one transaction per finished run.
+
+A batch that is killed loses at most the runs in flight; ``done()`` tells ``--resume`` which
+``(sweep value, seed)`` pairs are already stored, and the primary keys forbid duplicates.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RunStore"]
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
+CREATE TABLE IF NOT EXISTS runs (
+    sweep TEXT, seed INTEGER, totals TEXT, accounted INTEGER, PRIMARY KEY (sweep, seed));
+CREATE TABLE IF NOT EXISTS orders (
+    sweep TEXT, seed INTEGER, ord INTEGER, robot INTEGER, item INTEGER, arrival REAL,
+    dispatched REAL, picked REAL, delivered REAL, status TEXT, note TEXT,
+    PRIMARY KEY (sweep, seed, ord));
+CREATE TABLE IF NOT EXISTS unfinished (sweep TEXT, seed INTEGER, ord INTEGER, arrival REAL,
+    reason TEXT);
+CREATE TABLE IF NOT EXISTS recomputations (sweep TEXT, seed INTEGER, time REAL, cause TEXT,
+    robots INTEGER, states INTEGER, rounds INTEGER, seconds REAL, outcome TEXT);
+CREATE TABLE IF NOT EXISTS faults (sweep TEXT, seed INTEGER, kind TEXT, record TEXT);
+"""
+
+
+class RunStore:
+    """Records of a batch in ``folder/runs.sqlite``."""
+
+    def __init__(self, folder: Path) -> None:
+        self.path = Path(folder) / "runs.sqlite"
+        self.db = sqlite3.connect(self.path)
+        self.db.executescript(_SCHEMA)
+
+    def close(self) -> None:
+        self.db.close()
+
+    def set_meta(self, key: str, value: Any) -> None:
+        with self.db:
+            self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+
+    def meta(self, key: str) -> Any:
+        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def done(self) -> set[tuple[str, int]]:
+        return {(s, int(k)) for s, k in self.db.execute("SELECT sweep, seed FROM runs")}
+
+    def add(self, rec: dict[str, Any]) -> None:
+        """Store one run's records atomically."""
+        sw, seed = str(rec["sweep"]), int(rec["seed"])
+        with self.db:
+            self.db.execute("INSERT INTO runs VALUES (?, ?, ?, ?)",
+                            (sw, seed, json.dumps(rec["totals"]), int(rec["accounted"])))
+            self.db.executemany(
+                "INSERT INTO orders VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(sw, seed, o["order"], o["robot"], o["item"], o["arrival"], o["dispatched"],
+                  o["picked"], o["delivered"], o["status"], o["note"]) for o in rec["orders"]])
+            self.db.executemany(
+                "INSERT INTO unfinished VALUES (?, ?, ?, ?, ?)",
+                [(sw, seed, u["order"], u["arrival"], u["reason"]) for u in rec["unfinished"]])
+            self.db.executemany(
+                "INSERT INTO recomputations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(sw, seed, r["time"], r["cause"], r["robots"], r["states"], r["rounds"],
+                  r["seconds"], r["outcome"]) for r in rec["recomputations"]])
+            self.db.executemany(
+                "INSERT INTO faults VALUES (?, ?, ?, ?)",
+                [(sw, seed, "box", json.dumps(b)) for b in rec["boxes"]]
+                + [(sw, seed, "failure", json.dumps(f)) for f in rec["failures"]])
+
+    def totals(self) -> dict[str, list[dict[str, Any]]]:
+        out: dict[str, list[dict[str, Any]]] = {}
+        for sw, _, tot in self.db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed"):
+            out.setdefault(sw, []).append(json.loads(tot))
+        return out

@@ -1,0 +1,116 @@
+"""Monte Carlo batches of the stochastic world: jobs, overrides, one run's records, aggregates.
+
+Plain data in and out, so runs can go to a process pool: a job is ``(scenario data, base folder,
+sweep value, seed)``, and :func:`run_job` returns the run's records as dictionaries.
+:func:`summarise` turns the per-run totals into means with 95 % confidence intervals (Student t).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Sequence
+from copy import deepcopy
+from pathlib import Path
+from typing import Any
+
+from fleet.errors import ScenarioError
+from fleet.scenario import scenario_from_dict
+
+__all__ = ["apply_override", "parse_assignment", "run_job", "summarise", "mean_ci"]
+
+
+def parse_assignment(text: str, what: str = "--set") -> tuple[str, str]:
+    """Split ``key=value``; the key is a dotted path into the scenario (``world.horizon``)."""
+    if "=" not in text:
+        raise ScenarioError(f"{what} {text!r}: expected key=value")
+    key, value = text.split("=", 1)
+    if not key or any(not part for part in key.split(".")):
+        raise ScenarioError(f"{what} {text!r}: bad key {key!r}")
+    return key, value
+
+
+def apply_override(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
+    """A copy of ``data`` with the dotted ``key`` set to ``value``; the path must exist."""
+    out = deepcopy(data)
+    node: Any = out
+    parts = key.split(".")
+    for k, part in enumerate(parts[:-1]):
+        if not isinstance(node, dict) or part not in node:
+            raise ScenarioError(f"--set {key}: {'.'.join(parts[: k + 1])!r} is not in the scenario")
+        node = node[part]
+    if not isinstance(node, dict):
+        raise ScenarioError(f"--set {key}: {'.'.join(parts[:-1])!r} is not a section")
+    if parts[-1] not in node and not (parts[0] == "world"):
+        raise ScenarioError(f"--set {key}: {key!r} is not in the scenario")
+    node[parts[-1]] = value
+    return out
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Simulate one ``(sweep value, seed)`` and return its records (runs in a worker process)."""
+    from fleet.world import simulate, world_from_dict
+
+    data, base, source = job["data"], Path(job["base"]), job["source"]
+    sc = scenario_from_dict(data, source=source, base=base)
+    cfg = world_from_dict(dict(sc.world or {}), source)
+    res = simulate(sc, cfg, job["seed"], check=True)
+    arrivals = res.arrivals
+    return {
+        "sweep": job["sweep"],
+        "seed": job["seed"],
+        "totals": res.totals(),
+        "orders": [
+            {"order": o.order, "robot": o.robot, "item": o.item,
+             "arrival": arrivals.get(o.order), "dispatched": o.dispatched, "picked": o.picked,
+             "delivered": o.delivered, "status": o.status, "note": o.note}
+            for o in res.run.orders.values()
+        ],
+        "unfinished": res.unfinished,
+        "recomputations": [
+            {"time": r.time, "cause": r.cause, "robots": r.robots, "states": r.states,
+             "rounds": r.rounds, "seconds": r.seconds, "outcome": r.outcome}
+            for r in res.run.recomputations
+        ],
+        "boxes": res.run.boxes,
+        "failures": res.run.failures,
+        "accounted": res.accounted(),
+    }
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % confidence interval (Student t; 0 for one value).
+
+    >>> mean_ci([1.0, 2.0, 3.0])[0]
+    2.0
+    """
+    xs = [v for v in values if v is not None and not math.isnan(v)]
+    if not xs:
+        return math.nan, math.nan
+    if len(xs) == 1:
+        return xs[0], 0.0
+    from scipy.stats import t
+
+    half = float(t.ppf(0.975, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
+    return statistics.fmean(xs), half
+
+
+def summarise(totals: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Aggregate per-run totals of one sweep value."""
+    def col(k: str) -> list[float]:
+        return [t[k] for t in totals if t.get(k) is not None]
+
+    thr, thr_ci = mean_ci(col("throughput_per_hour"))
+    lat, lat_ci = mean_ci(col("latency_mean"))
+    p95, p95_ci = mean_ci(col("latency_p95"))
+    return {
+        "runs": len(totals),
+        "throughput_per_hour": thr, "throughput_ci95": thr_ci,
+        "latency_mean": lat, "latency_ci95": lat_ci,
+        "latency_p95": p95, "latency_p95_ci95": p95_ci,
+        "unfinished_mean": statistics.fmean(col("unfinished")) if totals else math.nan,
+        "recompute_max_s": max(col("max_recompute_seconds"), default=math.nan),
+        "collisions": sum(col("collisions")),
+        "deadlocks": sum(col("deadlocks")),
+        "min_separation": min(col("min_separation"), default=math.nan),
+    }

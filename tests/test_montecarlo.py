@@ -1,0 +1,86 @@
+"""fleet montecarlo: records per run, resume without duplicates, summaries, bad input."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+from cli import main
+from fleet.io import SCENARIO_DIR
+from fleet.montecarlo import apply_override, mean_ci
+
+DAY = str(SCENARIO_DIR / "baseline_day.yaml")
+SHORT = ["--set", "world.horizon=200", "--set", "world.fleet=8", "--set", "world.box_rate=20",
+         "--set", "world.failure_rate=3"]
+
+
+def _rows(folder):
+    db = sqlite3.connect(folder / "runs.sqlite")
+    runs = sorted(db.execute("SELECT sweep, seed, totals FROM runs"))
+    orders = sorted(db.execute("SELECT * FROM orders"))
+    recs = sorted(db.execute("SELECT sweep, seed, time, cause, robots, states, rounds, outcome "
+                             "FROM recomputations"))
+    db.close()
+    strip = [(s, k, __import__("json").loads(t)) for s, k, t in runs]
+    for _, _, t in strip:
+        t.pop("max_recompute_seconds")
+    return strip, orders, recs
+
+
+def test_batch_writes_records_and_a_summary(tmp_path, capsys):
+    out = tmp_path / "mc"
+    assert main(["montecarlo", DAY, "--runs", "3", "--jobs", "2", "--out", str(out), *SHORT]) == 0
+    text = capsys.readouterr().out
+    assert "throughput/h (95% CI)" in text and (out / "summary.csv").is_file()
+    runs, orders, recs = _rows(out)
+    assert [k for _, k, _ in runs] == [0, 1, 2] and orders and recs
+
+
+def test_interrupted_batch_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert main(["montecarlo", DAY, "--runs", "5", "--out", str(full), *SHORT]) == 0
+    # A batch killed after 2 runs leaves 2 runs' records and no summary; --resume completes it.
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(part), *SHORT]) == 0
+    (part / "summary.csv").unlink()
+    assert main(["montecarlo", DAY, "--runs", "5", "--out", str(part), "--resume", *SHORT]) == 0
+    assert _rows(part) == _rows(full)
+    assert main(["montecarlo", DAY, "--runs", "5", "--out", str(part), "--resume", *SHORT]) == 0
+    assert _rows(part) == _rows(full)  # nothing run twice
+
+
+def test_sweep_gives_one_row_per_value(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out), *SHORT,
+                 "--sweep", "world.arrival_rate=60,600"]) == 0
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert lines[0].startswith("world.arrival_rate,runs") and len(lines) == 3
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--runs", "0"], "--runs 0 must be at least 1"),
+    (["--set", "world.fleet=0"], "world.fleet: must be at least 1"),
+    (["--set", "world.arrival_rate=-3"], "world.arrival_rate: must be >= 0"),
+    (["--set", "layout.colour=red"], "'layout.colour' is not in the scenario"),
+    (["--set", "horizon"], "expected key=value"),
+    (["--set", "world.colour=1"], "world: unknown key 'colour'"),
+])
+def test_bad_input_writes_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "bad"
+    assert main(["montecarlo", DAY, "--out", str(out), *args]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_scenario_without_world_and_resume_errors(tmp_path, capsys):
+    case = str(SCENARIO_DIR / "case_study.yaml")
+    assert main(["montecarlo", case, "--out", str(tmp_path / "x")]) == 2
+    assert "no 'world' section" in capsys.readouterr().err
+    assert main(["montecarlo", DAY, "--out", str(tmp_path / "y"), "--resume"]) == 2
+    assert "no batch to resume" in capsys.readouterr().err
+
+
+def test_helpers():
+    assert apply_override({"world": {"fleet": 3}}, "world.fleet", 5) == {"world": {"fleet": 5}}
+    m, h = mean_ci([10.0, 12.0, 14.0])
+    assert m == 12.0 and 4.9 < h < 5.0  # t(0.975, 2) * 2 / sqrt(3)
