@@ -10,6 +10,7 @@ a cell from the start of its move into it until the report of its move out of it
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,6 +45,20 @@ def _move_samples(pm: PointMass, mv: Move, ts: np.ndarray) -> np.ndarray:
     return x1 + np.stack([np.interp(tau, times, traj[:, 0, k]) for k in (0, 1)], axis=1)
 
 
+def _group(
+    moves: Sequence[Move], robots: Sequence[RobotId]
+) -> dict[RobotId, tuple[list[Move], list[float]]]:
+    """Each robot's moves in time order, with their report times (for bisection)."""
+    by_robot: dict[RobotId, list[Move]] = {r: [] for r in robots}
+    for mv in moves:
+        by_robot[mv.robot].append(mv)
+    out = {}
+    for r, mvs in by_robot.items():
+        mvs.sort(key=lambda m: m.start)
+        out[r] = (mvs, [m.report for m in mvs])
+    return out
+
+
 def sample_positions(
     moves: Sequence[Move],
     pm: PointMass,
@@ -54,33 +69,42 @@ def sample_positions(
     initial: Mapping[RobotId, tuple[float, float]] | None = None,
     delivery: Cell,
     removed: Mapping[RobotId, float] | None = None,
+    t_start: float = 0.0,
+    grouped: dict[RobotId, tuple[list[Move], list[float]]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Positions ``(T, n, 2)`` at times ``0, dt, ...`` (NaN while a robot is off the grid).
+    """Positions ``(T, n, 2)`` at times ``t_start, t_start + dt, ...`` up to ``t_end`` (NaN while
+    a robot is off the grid).
 
     A robot is off the grid before its first move out of the waiting area and after its move to
     delivery is reported. ``initial`` gives the positions of robots that start on the grid;
     ``removed`` the times at which robots leave the plane otherwise (a failed robot picked up by
     its rescuer).
     """
-    times = np.arange(0.0, t_end + dt, dt)
+    times = np.arange(t_start, t_end + dt / 2, dt)
     out = np.full((len(times), len(robots), 2), np.nan)
     col = {r: k for k, r in enumerate(robots)}
-    by_robot: dict[RobotId, list[Move]] = {r: [] for r in robots}
-    for mv in moves:
-        by_robot[mv.robot].append(mv)
-    for r, mvs in by_robot.items():
+    groups = grouped if grouped is not None else _group(moves, robots)
+    for r, (mvs, reports) in groups.items():
         k = col[r]
-        mvs.sort(key=lambda m: m.start)
         here: np.ndarray | None = None
         t_here = 0.0
         if initial and r in initial:
             here = np.array(initial[r])
-        for mv in mvs:
+        first = bisect.bisect_left(reports, t_start)
+        if first > 0:  # before the window only where the robot ended up matters
+            prev = mvs[first - 1]
+            here = None if prev.dst == delivery else _move_samples(
+                pm, prev, np.array([prev.report]))[0]
+            t_here = prev.report
+        for mv in mvs[first:]:
+            if mv.start > t_end:
+                break
             if here is not None:
                 idle = (times >= t_here) & (times < mv.start)
                 out[idle, k] = here
             seg = (times >= mv.start) & (times <= mv.report)
-            out[seg, k] = _move_samples(pm, mv, times[seg])
+            if seg.any():
+                out[seg, k] = _move_samples(pm, mv, times[seg])
             here = None if mv.dst == delivery else _move_samples(pm, mv, np.array([mv.report]))[0]
             t_here = mv.report
         if here is not None:
@@ -112,10 +136,9 @@ def check_trajectories(
     of the segments between its cells' centres, so such a pair is always at least 1 - 2d apart.
     That pre-selection needs the grid width ``cols``; without it every pair is sampled.
     """
-    times, pos = sample_positions(
-        moves, pm, robots, t_end=t_end, dt=dt, initial=initial, delivery=delivery, removed=removed
-    )
     best, pair = math.inf, None
+    window = 4096 * dt
+    grouped = _group(moves, robots)
     close: set[tuple[int, int]] = set()
     # Only pairs whose routes come within one cell of each other can get closer than 1 - 2d:
     # elsewhere both robots stay within d of segments between cell centres at least 2 apart.
@@ -145,19 +168,26 @@ def check_trajectories(
                 cand_i.append(a)
                 cand_j.append(b)
     ci, cj = np.array(cand_i, dtype=int), np.array(cand_j, dtype=int)
-    if len(ci):
-        for a in range(0, len(times), 2048):
-            chunk = pos[a : a + 2048]
-            diff = chunk[:, ci, :] - chunk[:, cj, :]
-            d = np.hypot(diff[..., 0], diff[..., 1])
-            d = np.where(np.isnan(d), np.inf, d)
-            m = float(d.min())
-            if m < best:
-                best = m
-                q = int(np.argmin(d.min(axis=0)))
-                pair = (robots[ci[q]], robots[cj[q]])
-            for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
-                close.add((int(ci[hit]), int(cj[hit])))
+    samples = 0
+    a0 = 0.0
+    while len(ci) and a0 <= t_end:
+        a1 = min(t_end, a0 + window)
+        _, chunk = sample_positions(
+            moves, pm, robots, t_end=a1, dt=dt, initial=initial, delivery=delivery,
+            removed=removed, t_start=a0, grouped=grouped,
+        )
+        samples += len(chunk)
+        a0 = a1 + dt
+        diff = chunk[:, ci, :] - chunk[:, cj, :]
+        d = np.hypot(diff[..., 0], diff[..., 1])
+        d = np.where(np.isnan(d), np.inf, d)
+        m = float(d.min())
+        if m < best:
+            best = m
+            q = int(np.argmin(d.min(axis=0)))
+            pair = (robots[ci[q]], robots[cj[q]])
+        for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
+            close.add((int(ci[hit]), int(cj[hit])))
     details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
     # Cell holding intervals.
     holds: dict[Cell, list[tuple[float, float, RobotId]]] = {}
@@ -181,4 +211,4 @@ def check_trajectories(
             if b0 < a1 - 1e-9:
                 violations += 1
                 details.append(f"cell {c}: robot {rb} entered at {b0:.3f} before {ra} left at {a1:.3f}")
-    return TrajectoryReport(best, pair, len(close), violations, len(times), details)
+    return TrajectoryReport(best, pair, len(close), violations, samples, details)
