@@ -28,6 +28,18 @@ Schema (all keys besides ``layout`` optional)::
       - {at: 90.0, clear: 54}
       - {at: 95.0, failure: 7}
     dynamics: {gain: [1.0, 1.0], stop_distance: 0.1}
+    world:                     # the stochastic world (fleet montecarlo), see fleet.world
+      fleet: 30                # robots
+      horizon: 28800           # time units
+      arrival_rate: 240        # orders per hour (Poisson); or rate_table: [per hour, ...]
+      schedule: [1.0, 5.0]     # or fixed arrival times
+      popularity: abc          # uniform | zipf (zipf_s: 1.0) | abc (abc: [0.8, 0.15, 0.05])
+      box_rate: 2              # boxes per hour on free aisle cells; clear_mean: 120 (or null)
+      failure_rate: 0.05       # per robot-hour while moving
+      return_mean: 10          # mean return time to the waiting area
+      batching_window: 0       # gather dispatches for this long
+      time_unit_seconds: 1     # seconds per time unit (for the per-hour rates)
+      policy: dependency       # execution policy; mode: default | faithful
 """
 
 from __future__ import annotations
