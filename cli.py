@@ -275,6 +275,16 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
         world_from_dict(dict(sc.world), str(path))
         variants[v] = d
+    client = None
+    if args.dask:  # connect first: an unreachable scheduler leaves no folder behind
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise FleetError("--dask needs dask.distributed: pip install 'fleet[dask]'") from exc
+        try:
+            client = Client(args.dask, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise FleetError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from exc
     out = Path(args.out) if args.out else Path(
         f"fleet-mc-{path.stem}-{time.strftime('%Y%m%d-%H%M%S')}")
     config = {"scenario": str(path), "data": variants, "seed": args.seed, "sweep": sweep_key}
@@ -300,7 +310,18 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
           f"{len(jobs)} to do, {args.jobs} process(es)")
     bad = 0
     with tqdm(total=len(jobs), unit="run", disable=not jobs) as bar:
-        if args.jobs == 1:
+        if client is not None:
+            from distributed import as_completed as dask_completed
+
+            try:
+                for fut in dask_completed([client.submit(run_job, job, pure=False) for job in jobs]):
+                    rec = fut.result()
+                    store.add(rec)
+                    bad += _bad(rec)
+                    bar.update()
+            finally:
+                client.close()
+        elif args.jobs == 1:
             for job in jobs:
                 rec = run_job(job)
                 store.add(rec)
@@ -320,10 +341,12 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         sm = summarise(totals.get(v, []))
         rows.append([v, sm["runs"], f"{sm['throughput_per_hour']:.1f} ± {sm['throughput_ci95']:.1f}",
                      f"{sm['latency_mean']:.1f} ± {sm['latency_ci95']:.1f}",
-                     f"{sm['latency_p95']:.1f}", f"{sm['unfinished_mean']:.1f}",
+                     f"{sm['latency_p95']:.1f}", f"{sm['utilisation']:.0%}",
+                     f"{sm['unfinished_mean']:.1f}",
                      f"{sm['recompute_max_s'] * 1000:.1f} ms", sm["collisions"], sm["deadlocks"]])
     header = [sweep_key or "scenario", "runs", "throughput/h (95% CI)", "latency mean (95% CI)",
-              "latency p95", "unfinished", "slowest recompute", "collisions", "deadlocks"]
+              "latency p95", "utilisation", "unfinished", "slowest recompute", "collisions",
+              "deadlocks"]
     print(markdown_table(header, rows))
     tmp = out / "summary.csv.part"
     import csv
@@ -389,6 +412,8 @@ def _build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--jobs", type=int, default=1, help="worker processes")
     mc.add_argument("--out", help="output folder (new, or existing with --resume)")
     mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")
+    mc.add_argument("--dask", metavar="ADDRESS",
+                    help="run on a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)")
     mc.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a scenario value, e.g. world.horizon=600")
     mc.add_argument("--sweep", metavar="KEY=V1,V2,...", help="one row per value")

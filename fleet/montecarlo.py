@@ -109,6 +109,7 @@ def summarise(totals: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "latency_mean": lat, "latency_ci95": lat_ci,
         "latency_p95": p95, "latency_p95_ci95": p95_ci,
         "unfinished_mean": statistics.fmean(col("unfinished")) if totals else math.nan,
+        "utilisation": statistics.fmean(col("utilisation_mean")) if col("utilisation_mean") else math.nan,
         "recompute_max_s": max(col("max_recompute_seconds"), default=math.nan),
         "collisions": sum(col("collisions")),
         "deadlocks": sum(col("deadlocks")),

@@ -2,8 +2,8 @@
 
 SimPy processes generate the changes; the fleet :class:`~fleet.controller.Controller` executes and
 reconfigures exactly as in a scenario run (no second implementation). The environment is passed
-explicitly and every random draw comes from one ``random.Random(seed)``, so the same world and
-seed give the same records.
+explicitly and every random draw comes from a stream seeded by ``(seed, source)``, so the same
+world and seed give the same records, and two dispatchers or fleet sizes see the same orders.
 
 Processes:
 
@@ -45,7 +45,7 @@ from fleet.scenario import Scenario, TimedEvent
 from fleet.tasks import pickable_items
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["WorldConfig", "WorldResult", "simulate", "world_from_dict"]
+__all__ = ["DISPATCH_POLICIES", "WorldConfig", "WorldResult", "simulate", "world_from_dict"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,8 @@ class WorldConfig:
     """Per robot and hour while moving."""
     return_mean: float = 10.0
     batching_window: float = 0.0
+    dispatch: str = "fifo"
+    """Dispatcher policy, a key of :data:`DISPATCH_POLICIES`."""
     time_unit_seconds: float = 1.0
     policy: str = "dependency"
     mode: str = "default"
@@ -106,8 +108,15 @@ class WorldResult:
             lo, hi = math.floor(k), math.ceil(k)
             return lat[lo] + (lat[hi] - lat[lo]) * (k - lo)
 
+        fleet = range(1, self.config.fleet + 1)
+        moving = {r: 0.0 for r in fleet}
+        for mv in self.run.moves:
+            if mv.robot in moving:
+                moving[mv.robot] += min(mv.report, self.config.horizon) - mv.start
+        util = [max(0.0, v) / self.config.horizon for v in moving.values()]
         return {
             "seed": self.seed,
+            "utilisation_mean": sum(util) / len(util) if util else None,
             "orders": len(self.arrivals),
             "delivered": len(delivered),
             "throughput_per_hour": len(delivered) / hours if hours > 0 else None,
@@ -126,10 +135,34 @@ class WorldResult:
         }
 
 
+def _fifo(queue: list[tuple[int, Cell | None, float]], world: _World) -> int:
+    """First in, first out."""
+    return 0
+
+
+def _shortest(queue: list[tuple[int, Cell | None, float]], world: _World) -> int:
+    """The queued order with the shortest trip (item nearest the start row), ties first in."""
+    cols = world.sc.layout.cols
+
+    def row(k: int) -> int:
+        item = queue[k][1]
+        return (item - 1) // cols if item is not None else 0
+
+    return min(range(len(queue)), key=lambda k: (row(k), k))
+
+
+DISPATCH_POLICIES = {"fifo": _fifo, "shortest": _shortest}
+"""Dispatcher policies: ``policy(queue, world) -> index of the order to serve next``. Add an
+entry to plug in another policy."""
+
+
 class _World:
     def __init__(self, env: Any, sc: Scenario, cfg: WorldConfig, seed: int, check: bool) -> None:
         self.env, self.sc, self.cfg, self.check = env, sc, cfg, check
-        self.rng = random.Random(seed)
+        # One stream per source (common random numbers): changing the dispatcher or the fleet
+        # leaves the order, box and failure streams as they were.
+        self.rng = {name: random.Random(f"{seed}:{name}") for name in (
+            "arrivals", "items", "dispatch", "returns", "boxes", "clears", "failures")}
         lay = sc.layout
         self.ctrl = Controller(sc, cfg.policy, cfg.mode, seed,
                                PointMass(sc.dynamics.gain, sc.dynamics.stop_distance))
@@ -193,15 +226,15 @@ class _World:
         if top <= 0:
             return
         while True:
-            yield env.timeout(self.rng.expovariate(top))
+            yield env.timeout(self.rng['arrivals'].expovariate(top))
             if env.now > c.horizon:
                 return
-            if self.rng.random() * top <= self._per_unit(self._rate(env.now)):
+            if self.rng['arrivals'].random() * top <= self._per_unit(self._rate(env.now)):
                 self._arrive()
 
     def _arrive(self) -> None:
         self.next_order += 1
-        item = self.rng.choices(self.items, self.weights)[0] if self.items else None
+        item = self.rng['items'].choices(self.items, self.weights)[0] if self.items else None
         self.queue.append((self.next_order, item, self.env.now))
         self._kick()
 
@@ -221,11 +254,12 @@ class _World:
     def _dispatch(self) -> None:
         lay: Layout = self.sc.layout
         tasks: list[Task] = []
+        choose = DISPATCH_POLICIES[self.cfg.dispatch]
         while self.queue and self.idle:
-            number, item, arrival = self.queue.pop(0)
+            number, item, arrival = self.queue.pop(choose(self.queue, self))
             r = self.idle.pop(0)
             if item is None:  # no shelves (MovingAI maps): a random trip
-                start, goal = self.rng.choice(self.starts), self.rng.choice(self.goals)
+                start, goal = self.rng['dispatch'].choice(self.starts), self.rng['dispatch'].choice(self.goals)
             else:
                 col = (item - 1) % lay.cols
                 start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
@@ -274,7 +308,7 @@ class _World:
                 self.env.process(self._come_back(r, t, self.generation[r]))
 
     def _come_back(self, r: RobotId, delivered: float, generation: int) -> Any:
-        wait = self.rng.expovariate(1.0 / self.cfg.return_mean) if self.cfg.return_mean > 0 else 0.0
+        wait = self.rng['returns'].expovariate(1.0 / self.cfg.return_mean) if self.cfg.return_mean > 0 else 0.0
         yield self.env.timeout(max(0.0, delivered - self.env.now) + wait)
         if self.generation.get(r) != generation or r not in self.busy:
             return  # superseded by a later prediction, or the robot failed
@@ -298,7 +332,7 @@ class _World:
         if rate <= 0 or not self.box_cells:
             return
         while True:
-            yield env.timeout(self.rng.expovariate(rate))
+            yield env.timeout(self.rng['boxes'].expovariate(rate))
             if env.now > c.horizon:
                 return
             self.ctrl.advance(env.now)
@@ -306,14 +340,14 @@ class _World:
                     if x not in self.ctrl.boxes and not self.ctrl.robots_in(x)]
             if not free:
                 continue
-            cell = self.rng.choice(free)
+            cell = self.rng['boxes'].choice(free)
             self.ctrl.apply(TimedEvent(env.now, "box", cell, "immediate"), env.now)
             self._watch_returns()
             if c.clear_mean is not None:
                 env.process(self._clear(cell))
 
     def _clear(self, cell: Cell) -> Any:
-        yield self.env.timeout(self.rng.expovariate(1.0 / self.cfg.clear_mean)
+        yield self.env.timeout(self.rng['clears'].expovariate(1.0 / self.cfg.clear_mean)
                                if self.cfg.clear_mean else 0.0)
         if self.env.now > self.cfg.horizon:
             return
@@ -327,7 +361,7 @@ class _World:
         if rate <= 0:
             return
         while True:
-            yield env.timeout(self.rng.expovariate(rate))
+            yield env.timeout(self.rng['failures'].expovariate(rate))
             if env.now > c.horizon:
                 return
             self.ctrl.advance(env.now)
@@ -337,7 +371,7 @@ class _World:
                       and 0 < self.ctrl.robots[r].cell < lay.delivery]
             if not moving:
                 continue
-            r = self.rng.choice(moving)
+            r = self.rng['failures'].choice(moving)
             self.ctrl.apply(TimedEvent(env.now, "failure", r), env.now)
             self.busy.discard(r)
             self._watch_returns()
@@ -416,6 +450,9 @@ def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
     if cfg.popularity not in ("uniform", "zipf", "abc"):
         raise ScenarioError(f"{source}: world.popularity: {cfg.popularity!r} is not uniform, "
                             "zipf or abc")
+    if cfg.dispatch not in DISPATCH_POLICIES:
+        raise ScenarioError(f"{source}: world.dispatch: {cfg.dispatch!r} is not one of "
+                            f"{', '.join(DISPATCH_POLICIES)}")
     if cfg.policy not in ("rounds", "dependency"):
         raise ScenarioError(f"{source}: world.policy: {cfg.policy!r} is not rounds or dependency")
     return cfg

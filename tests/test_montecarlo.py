@@ -84,3 +84,23 @@ def test_helpers():
     assert apply_override({"world": {"fleet": 3}}, "world.fleet", 5) == {"world": {"fleet": 5}}
     m, h = mean_ci([10.0, 12.0, 14.0])
     assert m == 12.0 and 4.9 < h < 5.0  # t(0.975, 2) * 2 / sqrt(3)
+
+
+def test_dask_local_cluster_gives_the_same_records(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    assert main(["montecarlo", DAY, "--runs", "3", "--out", str(local), *SHORT]) == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        assert main(["montecarlo", DAY, "--runs", "3", "--out", str(dask),
+                     "--dask", cluster.scheduler_address, *SHORT]) == 0
+    assert _rows(dask) == _rows(local)
+
+
+def test_dask_unreachable_scheduler(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "x"
+    assert main(["montecarlo", DAY, "--runs", "1", "--out", str(out), "--dask",
+                 "tcp://127.0.0.1:9", *SHORT]) == 2
+    assert "cannot reach the scheduler" in capsys.readouterr().err
+    assert not out.exists()

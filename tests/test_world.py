@@ -70,5 +70,18 @@ def test_bad_world_sections(raw, message):
         world_from_dict(raw, "s.yaml")
 
 
+def test_dispatch_policies_and_utilisation():
+    cfg = dataclasses.replace(SHORT, fleet=3, arrival_rate=900, box_rate=0, failure_rate=0)
+    fifo = simulate(SC, cfg, seed=5)
+    short = simulate(SC, dataclasses.replace(cfg, dispatch="shortest"), seed=5)
+    assert fifo.total_arrivals == short.total_arrivals
+    assert [o.item for o in fifo.run.orders.values()] != [o.item for o in short.run.orders.values()]
+    for res in (fifo, short):
+        u = res.totals()["utilisation_mean"]
+        assert 0.3 < u <= 1.0 and res.accounted()
+    with pytest.raises(ScenarioError, match="world.dispatch: 'random'"):
+        world_from_dict({"dispatch": "random"})
+
+
 def test_world_config_defaults_are_valid():
     assert world_from_dict({}) == WorldConfig()
