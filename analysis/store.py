@@ -26,6 +26,8 @@ CREATE TABLE IF NOT EXISTS unfinished (sweep TEXT, seed INTEGER, ord INTEGER, ar
 CREATE TABLE IF NOT EXISTS recomputations (sweep TEXT, seed INTEGER, time REAL, cause TEXT,
     robots INTEGER, states INTEGER, rounds INTEGER, seconds REAL, outcome TEXT);
 CREATE TABLE IF NOT EXISTS faults (sweep TEXT, seed INTEGER, kind TEXT, record TEXT);
+CREATE TABLE IF NOT EXISTS robots (sweep TEXT, seed INTEGER, robot INTEGER, utilisation REAL,
+    delivered INTEGER, PRIMARY KEY (sweep, seed, robot));
 """
 
 
@@ -68,6 +70,10 @@ class RunStore:
                 "INSERT INTO recomputations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 [(sw, seed, r["time"], r["cause"], r["robots"], r["states"], r["rounds"],
                   r["seconds"], r["outcome"]) for r in rec["recomputations"]])
+            self.db.executemany(
+                "INSERT INTO robots VALUES (?, ?, ?, ?, ?)",
+                [(sw, seed, x["robot"], x["utilisation"], x["delivered"])
+                 for x in rec.get("robots", [])])
             self.db.executemany(
                 "INSERT INTO faults VALUES (?, ?, ?, ?)",
                 [(sw, seed, "box", json.dumps(b)) for b in rec["boxes"]]

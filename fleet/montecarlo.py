@@ -56,10 +56,16 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     cfg = world_from_dict(dict(sc.world or {}), source)
     res = simulate(sc, cfg, job["seed"], check=True)
     arrivals = res.arrivals
+    totals = res.totals()
+    served: dict[int, int] = {}
+    for o in res.run.orders.values():
+        served[o.robot] = served.get(o.robot, 0) + (o.status == "delivered")
     return {
         "sweep": job["sweep"],
         "seed": job["seed"],
-        "totals": res.totals(),
+        "totals": totals,
+        "robots": [{"robot": r, "utilisation": u, "delivered": served.get(r, 0)}
+                   for r, u in sorted(res.utilisation.items())],
         "orders": [
             {"order": o.order, "robot": o.robot, "item": o.item,
              "arrival": arrivals.get(o.order), "dispatched": o.dispatched, "picked": o.picked,

@@ -88,6 +88,8 @@ class WorldResult:
     """Order id -> arrival time."""
     unfinished: list[dict[str, Any]] = field(default_factory=list)
     total_arrivals: int = 0
+    utilisation: dict[RobotId, float] = field(default_factory=dict)
+    """Share of the horizon each fleet robot spent moving (filled by :meth:`totals`)."""
 
     def accounted(self) -> bool:
         """Every order that arrived is delivered or listed as unfinished with a reason."""
@@ -114,6 +116,7 @@ class WorldResult:
             if mv.robot in moving:
                 moving[mv.robot] += min(mv.report, self.config.horizon) - mv.start
         util = [max(0.0, v) / self.config.horizon for v in moving.values()]
+        self.utilisation = {r: max(0.0, v) / self.config.horizon for r, v in moving.items()}
         return {
             "seed": self.seed,
             "utilisation_mean": sum(util) / len(util) if util else None,
@@ -410,49 +413,64 @@ def simulate(
     return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order)
 
 
-_WORLD_KEYS = {f for f in WorldConfig.__dataclass_fields__}
+def _schema() -> Any:
+    """The pydantic model of a scenario's ``world`` section (built lazily)."""
+    from typing import Literal
+
+    from pydantic import BaseModel, ConfigDict, Field
+
+    class WorldSchema(BaseModel):
+        model_config = ConfigDict(extra="forbid", strict=False)
+        fleet: int = Field(default=10, ge=1)
+        horizon: float = Field(default=3600.0, gt=0)
+        arrival_rate: float = Field(default=60.0, ge=0)
+        rate_table: list[float] = Field(default_factory=list)
+        schedule: list[float] = Field(default_factory=list)
+        popularity: Literal["uniform", "zipf", "abc"] = "uniform"
+        zipf_s: float = Field(default=1.0, ge=0)
+        abc: tuple[float, float, float] = (0.8, 0.15, 0.05)
+        box_rate: float = Field(default=0.0, ge=0)
+        clear_mean: float | None = Field(default=120.0, ge=0)
+        failure_rate: float = Field(default=0.0, ge=0)
+        return_mean: float = Field(default=10.0, ge=0)
+        batching_window: float = Field(default=0.0, ge=0)
+        dispatch: str = "fifo"
+        time_unit_seconds: float = Field(default=1.0, gt=0)
+        policy: Literal["rounds", "dependency"] = "dependency"
+        mode: Literal["default", "faithful"] = "default"
+
+    return WorldSchema
 
 
 def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
-    """Validate a scenario's ``world`` section: unknown keys, negative rates, bad types."""
+    """Validate a scenario's ``world`` section with pydantic; one-line errors name the field,
+    the value and what is allowed (unknown keys, negative rates, an empty fleet, a horizon that
+    is not a number of time units)."""
+    from pydantic import ValidationError
+
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: world: expected a mapping, got {data!r}")
-    unknown = sorted(set(data) - _WORLD_KEYS)
-    if unknown:
-        raise ScenarioError(f"{source}: world: unknown key {unknown[0]!r} "
-                            f"(allowed: {', '.join(sorted(_WORLD_KEYS))})")
-    kw: dict[str, Any] = {}
     for k, v in data.items():
-        default = WorldConfig.__dataclass_fields__[k].default
-        if isinstance(default, tuple):
-            if not isinstance(v, list) or not all(isinstance(x, int | float) for x in v):
-                raise ScenarioError(f"{source}: world.{k}: expected a list of numbers, got {v!r}")
-            if any(x < 0 for x in v):
-                raise ScenarioError(f"{source}: world.{k}: values must be >= 0, got {v!r}")
-            kw[k] = tuple(float(x) for x in v)
-        elif isinstance(default, str):
-            if not isinstance(v, str):
-                raise ScenarioError(f"{source}: world.{k}: expected text, got {v!r}")
-            kw[k] = v
-        elif v is None and k == "clear_mean":
-            kw[k] = None
-        else:
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise ScenarioError(f"{source}: world.{k}: expected a number, got {v!r}")
-            if v < 0:
-                raise ScenarioError(f"{source}: world.{k}: must be >= 0, got {v}")
-            kw[k] = int(v) if k == "fleet" else float(v)
-    cfg = WorldConfig(**kw)
-    if cfg.fleet < 1:
-        raise ScenarioError(f"{source}: world.fleet: must be at least 1, got {cfg.fleet}")
-    if cfg.horizon <= 0:
-        raise ScenarioError(f"{source}: world.horizon: must be positive, got {cfg.horizon}")
-    if cfg.popularity not in ("uniform", "zipf", "abc"):
-        raise ScenarioError(f"{source}: world.popularity: {cfg.popularity!r} is not uniform, "
-                            "zipf or abc")
-    if cfg.dispatch not in DISPATCH_POLICIES:
-        raise ScenarioError(f"{source}: world.dispatch: {cfg.dispatch!r} is not one of "
+        if isinstance(v, bool):  # pydantic would read true as 1
+            raise ScenarioError(f"{source}: world.{k}: expected a number or text, got {v!r}")
+    try:
+        m = _schema()(**data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(x) for x in err["loc"]) or "world"
+        if err["type"] == "extra_forbidden":
+            allowed = ", ".join(sorted(WorldConfig.__dataclass_fields__))
+            raise ScenarioError(
+                f"{source}: world: unknown key {where!r} (allowed: {allowed})") from exc
+        value = err.get("input")
+        raise ScenarioError(f"{source}: world.{where}: {err['msg']}, got {value!r}") from exc
+    for k in ("rate_table", "schedule", "abc"):
+        if any(x < 0 for x in getattr(m, k)):
+            raise ScenarioError(f"{source}: world.{k}: values must be >= 0, got {getattr(m, k)!r}")
+    if m.dispatch not in DISPATCH_POLICIES:
+        raise ScenarioError(f"{source}: world.dispatch: {m.dispatch!r} is not one of "
                             f"{', '.join(DISPATCH_POLICIES)}")
-    if cfg.policy not in ("rounds", "dependency"):
-        raise ScenarioError(f"{source}: world.policy: {cfg.policy!r} is not rounds or dependency")
-    return cfg
+    kw = m.model_dump()
+    kw["rate_table"], kw["schedule"] = tuple(kw["rate_table"]), tuple(kw["schedule"])
+    kw["abc"] = tuple(kw["abc"])
+    return WorldConfig(**kw)

@@ -35,6 +35,12 @@ def test_batch_writes_records_and_a_summary(tmp_path, capsys):
     assert "throughput/h (95% CI)" in text and (out / "summary.csv").is_file()
     runs, orders, recs = _rows(out)
     assert [k for _, k, _ in runs] == [0, 1, 2] and orders and recs
+    db = sqlite3.connect(out / "runs.sqlite")
+    util = db.execute("SELECT COUNT(*), MIN(utilisation), MAX(utilisation) FROM robots").fetchone()
+    served = db.execute("SELECT SUM(delivered) FROM robots").fetchone()[0]
+    db.close()
+    assert util[0] == 3 * 8 and 0 <= util[1] <= util[2] <= 1
+    assert 0 < served <= sum(t["delivered"] for _, _, t in runs)  # replacements are not fleet
 
 
 def test_interrupted_batch_resumed_equals_an_uninterrupted_one(tmp_path, capsys):
@@ -59,8 +65,8 @@ def test_sweep_gives_one_row_per_value(tmp_path, capsys):
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--runs", "0"], "--runs 0 must be at least 1"),
-    (["--set", "world.fleet=0"], "world.fleet: must be at least 1"),
-    (["--set", "world.arrival_rate=-3"], "world.arrival_rate: must be >= 0"),
+    (["--set", "world.fleet=0"], "world.fleet: Input should be greater than or equal to 1"),
+    (["--set", "world.arrival_rate=-3"], "world.arrival_rate: Input should be greater than"),
     (["--set", "layout.colour=red"], "'layout.colour' is not in the scenario"),
     (["--set", "horizon"], "expected key=value"),
     (["--set", "world.colour=1"], "world: unknown key 'colour'"),

@@ -58,11 +58,11 @@ def test_schedule_and_popularity():
 
 
 @pytest.mark.parametrize(("raw", "message"), [
-    ({"fleet": 0}, "world.fleet: must be at least 1"),
-    ({"arrival_rate": -1}, "world.arrival_rate: must be >= 0"),
+    ({"fleet": 0}, "world.fleet: Input should be greater than or equal to 1, got 0"),
+    ({"arrival_rate": -1}, "world.arrival_rate: Input should be greater than or equal to 0"),
     ({"colour": 1}, "world: unknown key 'colour'"),
-    ({"horizon": "8h"}, "world.horizon: expected a number"),
-    ({"popularity": "pareto"}, "world.popularity: 'pareto'"),
+    ({"horizon": "8h"}, "world.horizon: Input should be a valid number.*got '8h'"),
+    ({"popularity": "pareto"}, "world.popularity: Input should be 'uniform', 'zipf' or 'abc'"),
     ({"rate_table": [10, -2]}, "world.rate_table: values must be >= 0"),
 ])
 def test_bad_world_sections(raw, message):
@@ -79,7 +79,7 @@ def test_dispatch_policies_and_utilisation():
     for res in (fifo, short):
         u = res.totals()["utilisation_mean"]
         assert 0.3 < u <= 1.0 and res.accounted()
-    with pytest.raises(ScenarioError, match="world.dispatch: 'random'"):
+    with pytest.raises(ScenarioError, match="world.dispatch: 'random' is not one of fifo"):
         world_from_dict({"dispatch": "random"})
 
 
