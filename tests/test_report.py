@@ -41,3 +41,31 @@ def test_report_bad_input(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main(["report", str(tmp_path / "empty")]) == 2
     assert "not a fleet run folder" in capsys.readouterr().err
+
+
+def test_report_from_a_small_monte_carlo_batch(tmp_path, capsys):
+    import sqlite3
+
+    from fleet.io import SCENARIO_DIR
+
+    out = tmp_path / "mc"
+    assert main(["montecarlo", str(SCENARIO_DIR / "baseline_day.yaml"), "--runs", "3",
+                 "--out", str(out), "--set", "world.horizon=200", "--set", "world.fleet=6",
+                 "--sweep", "world.arrival_rate=120,600"]) == 0
+    assert main(["report", str(out), "--format", "md,html"]) == 0
+    rep = out / "report"
+    for name in ("report.md", "report.html", "batch.csv", "throughput.png", "latency.png",
+                 "recomputation.png"):
+        assert (rep / name).is_file(), name
+    for png in rep.glob("*.png"):
+        assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5000
+    with open(rep / "batch.csv") as f:
+        rows = list(csv.DictReader(f))
+    db = sqlite3.connect(out / "runs.sqlite")
+    for row in rows:
+        tots = [json.loads(t) for (t,) in db.execute(
+            "SELECT totals FROM runs WHERE sweep = ?", (row["world.arrival_rate"],))]
+        mean = sum(t["throughput_per_hour"] for t in tots) / len(tots)
+        assert int(row["runs"]) == 3 and abs(float(row["throughput/h"]) - mean) < 0.06
+    db.close()
+    assert float(rows[1]["throughput/h"]) > float(rows[0]["throughput/h"])
