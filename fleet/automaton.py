@@ -411,7 +411,7 @@ def _leave(b: _Builder, task: Task) -> None:
     b.edge(b.index[(TO_GOAL, task.goal)], SOUTH, done)
 
 
-def _freeze(b: _Builder, task: Task, initial: int) -> RobotModel:
+def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) -> RobotModel:
     return RobotModel(
         robot=task.robot,
         task=task,
@@ -420,7 +420,7 @@ def _freeze(b: _Builder, task: Task, initial: int) -> RobotModel:
         succ=[tuple(s) for s in b.succ],
         remaining=b.remaining,
         initial=initial,
-        marked=b.index[(DELIVERED, b.delivery)],
+        marked=b.index[(DELIVERED, b.delivery)] if marked is None else marked,
         delivery=b.delivery,
     )
 
@@ -594,19 +594,4 @@ def build_detour_model(
                         seen.add((y, k + 1))
                         nxt_layer.append((y, k + 1))
         layer = nxt_layer
-    m = _freeze_detour(b, task, s0, ids[(goal, 0)])
-    return m
-
-
-def _freeze_detour(b: _Builder, task: Task, initial: int, marked: int) -> RobotModel:
-    return RobotModel(
-        robot=task.robot,
-        task=task,
-        cells=b.cells,
-        phases=b.phases,
-        succ=[tuple(s) for s in b.succ],
-        remaining=b.remaining,
-        initial=initial,
-        marked=marked,
-        delivery=b.delivery,
-    )
+    return _freeze(b, task, s0, ids[(goal, 0)])

@@ -45,21 +45,8 @@ def load_scenario_data(path: str | Path) -> object:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; errors are one-line :class:`ScenarioError`\\ s."""
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read scenario ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
-        problem = getattr(exc, "problem", None) or "malformed YAML"
-        raise ScenarioError(f"{p}: malformed YAML at {where}: {problem}") from exc
-    sc = scenario_from_dict(data, source=str(p), base=p.parent)
+    sc = scenario_from_dict(load_scenario_data(p), source=str(p), base=p.parent)
     if sc.world is not None:
         from fleet.world import world_from_dict
 
