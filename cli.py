@@ -155,7 +155,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"\nwriting {out}/ ...", flush=True)
     files = write_run_outputs(
         res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
-        animation=not args.no_animation,
+        animation=not args.no_animation, scenario_path=path,
     )
     print("  " + ", ".join(f.name for f in files))
     tr = res.trajectory

@@ -115,6 +115,37 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
     }
 
 
+def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[list[Any]]]:
+    """Makespan against baselines, for a run of one batch of tasks with no timed events: each
+    baseline plan executed under the same dynamics and the run's policy, in time units."""
+    header = ["method", "status", "steps", "makespan (time units)", "vs this run"]
+    path = run.summary.get("scenario_path")
+    if not path or not Path(path).is_file():
+        return header, []
+    from fleet.automaton import build_models
+    from fleet.baselines import lower_bound, optimal_makespan, prioritized_plan
+    from fleet.dynamics import PointMass
+    from fleet.executor import execute
+    from fleet.io import load_scenario
+
+    sc = load_scenario(path)
+    if len(sc.batches) != 1 or sc.events or sc.world is not None:
+        return header, []
+    models = build_models(sc.layout, sc.tasks())
+    pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
+    span = float(run.summary["makespan"])
+    rows: list[list[Any]] = [["this run", run.summary["policy"], "-", f"{span:.1f}", "1.00"]]
+    for b in (optimal_makespan(models, time_limit=time_limit), prioritized_plan(models)):
+        if not b.steps:
+            rows.append([b.name, b.status, "-", "-", "-"])
+            continue
+        ex = execute(b.supervisor(models), sc.layout, pm, policy=run.summary["policy"])
+        rows.append([b.name, b.status, b.makespan, f"{ex.end_time:.1f}",
+                     f"{ex.end_time / span:.2f}" if span else "-"])
+    rows.append(["lower bound (longest trip)", "bound", lower_bound(models), "-", "-"])
+    return header, rows
+
+
 def _plots(run: RunData, out: Path) -> dict[str, Path]:
     import matplotlib
 
@@ -183,6 +214,7 @@ def write_report(
     out = run.folder / "report"
     out.mkdir(exist_ok=True)
     tables = _tables(run, time_unit_seconds)
+    tables["baselines"] = _baselines(run)
     written: list[Path] = []
     for name, (header, rows) in tables.items():
         p = out / f"{name}.csv"
@@ -195,9 +227,9 @@ def write_report(
     written += plots.values()
     s = run.summary
     title = f"Run report: {s['scenario']} ({s['policy']} policy, seed {s['seed']})"
-    sections = [("Headline", "headline"), ("Faults", "faults"),
-                ("Recomputations", "recomputations"), ("Robot utilisation", "utilisation"),
-                ("Orders", "orders")]
+    sections = [("Headline", "headline"), ("Makespan against baselines", "baselines"),
+                ("Faults", "faults"), ("Recomputations", "recomputations"),
+                ("Robot utilisation", "utilisation"), ("Orders", "orders")]
     if "md" in formats:
         md = [f"# {title}", "",
               f"One time unit = {time_unit_seconds:g} s. Source: `{run.folder}`.", ""]

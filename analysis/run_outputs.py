@@ -66,6 +66,7 @@ def write_run_outputs(
     animation: bool = True,
     dt: float = 0.1,
     max_frames: int = 300,
+    scenario_path: Path | None = None,
 ) -> list[Path]:
     """Write the run's files into the new folder ``out`` (which must not exist)."""
     import matplotlib
@@ -83,6 +84,7 @@ def write_run_outputs(
         doc = summary_document(result)
         doc["layout"] = {"map": layout.to_ascii(), "access": layout.access}
         doc["dynamics"] = {"gain": list(pm.gain), "stop_distance": pm.stop_distance}
+        doc["scenario_path"] = str(Path(scenario_path).resolve()) if scenario_path else None
         (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
         with open(tmp / "log.csv", "w", newline="") as f:
             w = csv.writer(f)

@@ -36,6 +36,24 @@ def test_report_from_a_run(tmp_path, capsys):
     assert "<img" in (rep / "report.html").read_text()
 
 
+def test_report_compares_a_single_batch_with_baselines(tmp_path, capsys):
+    sc = tmp_path / "s.yaml"
+    sc.write_text("layout: {map: \"......\\n.#.#.#\\n......\"}\n"
+                  "tasks: [{robot: 1, start: 1, item: 8, goal: 13}, {robot: 2, start: 3, item: 10, goal: 15},"
+                  " {robot: 3, start: 5, item: 12, goal: 17}]\n")
+    out = tmp_path / "run"
+    assert main(["run", str(sc), "--out", str(out), "--no-animation"]) == 0
+    assert main(["report", str(out)]) == 0
+    with open(out / "report" / "baselines.csv") as f:
+        rows = {r["method"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"this run", "cp-sat optimum", "prioritized planning",
+                         "lower bound (longest trip)"}
+    assert rows["cp-sat optimum"]["status"] == "optimal"
+    lb = int(rows["lower bound (longest trip)"]["steps"])
+    assert lb <= int(rows["cp-sat optimum"]["steps"]) <= int(rows["prioritized planning"]["steps"])
+    assert "Makespan against baselines" in (out / "report" / "report.md").read_text()
+
+
 def test_report_bad_input(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     (tmp_path / "empty").mkdir()
