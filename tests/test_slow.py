@@ -1,0 +1,32 @@
+"""Full-size checks, run separately: `pytest -m slow` (about a minute)."""
+
+from __future__ import annotations
+
+import pytest
+
+from fleet.automaton import build_models
+from fleet.io import SCENARIO_DIR, load_scenario
+from fleet.isupcon import isupcon
+from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.verify import verify_supervisor
+from fleet.world import simulate, world_from_dict
+from tests.conftest import movingai_file
+
+pytestmark = pytest.mark.slow
+
+
+def test_movingai_1000_robots_from_off_the_grid():
+    lay = read_map(movingai_file("warehouse-10-20-10-2-1.map"))
+    ents = read_scen(movingai_file("warehouse-10-20-10-2-1-random-1.scen"))
+    models = build_models(lay, scen_tasks(lay, ents, 1000))
+    sup = isupcon(models)
+    assert verify_supervisor(sup, layout=lay).ok
+    assert sup.makespan_rounds < sum(m.trip_length() for m in models) / 50
+
+
+def test_the_whole_baseline_day():
+    sc = load_scenario(SCENARIO_DIR / "baseline_day.yaml")
+    res = simulate(sc, world_from_dict(dict(sc.world or {})), seed=0)
+    t = res.totals()
+    assert t["collisions"] == 0 and t["deadlocks"] == 0 and res.accounted()
+    assert t["delivered"] > 1500
