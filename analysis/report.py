@@ -146,6 +146,16 @@ def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[
     return header, rows
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _plots(run: RunData, out: Path) -> dict[str, Path]:
     import matplotlib
 
@@ -159,10 +169,7 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
     ax.hist(lat, bins=min(20, max(1, len(lat))), color="#1f77b4")
     ax.set_xlabel("order latency (time units)")
     ax.set_ylabel("orders")
-    fig.tight_layout()
-    files["latency"] = out / "latency.png"
-    fig.savefig(files["latency"], dpi=110)
-    plt.close(fig)
+    files["latency"] = _save(fig, out / "latency.png")
     rows = run.summary.get("layout", {}).get("map")
     if rows:
         h, w = len(rows), len(rows[0])
@@ -182,20 +189,14 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title("where the robots spent their time")
-        fig.tight_layout()
-        files["heatmap"] = out / "occupancy.png"
-        fig.savefig(files["heatmap"], dpi=110)
-        plt.close(fig)
+        files["heatmap"] = _save(fig, out / "occupancy.png")
     recs = run.summary.get("recomputation_log", [])
     if recs:
         fig, ax = plt.subplots(figsize=(5, 3))
         ax.scatter([r["robots"] for r in recs], [r["seconds"] * 1000 for r in recs])
         ax.set_xlabel("robots in the recomputation")
         ax.set_ylabel("compute time (ms)")
-        fig.tight_layout()
-        files["recompute"] = out / "recomputation.png"
-        fig.savefig(files["recompute"], dpi=110)
-        plt.close(fig)
+        files["recompute"] = _save(fig, out / "recomputation.png")
     return files
 
 
@@ -335,10 +336,7 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
                 capsize=3)
     ax.set_xlabel(key)
     ax.set_ylabel("orders per hour (95% CI)")
-    fig.tight_layout()
-    plots["throughput"] = out / "throughput.png"
-    fig.savefig(plots["throughput"], dpi=110)
-    plt.close(fig)
+    plots["throughput"] = _save(fig, out / "throughput.png")
     fig, ax = plt.subplots(figsize=(5, 3))
     for sw in by:
         ax.hist([x for s2, x in lat_rows if s2 == sw], bins=30, alpha=0.6, label=str(sw))
@@ -346,18 +344,12 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
     ax.set_ylabel("orders")
     if len(by) > 1:
         ax.legend(title=key, fontsize=7)
-    fig.tight_layout()
-    plots["latency"] = out / "latency.png"
-    fig.savefig(plots["latency"], dpi=110)
-    plt.close(fig)
+    plots["latency"] = _save(fig, out / "latency.png")
     fig, ax = plt.subplots(figsize=(5, 3))
     ax.scatter([r for r, _, _ in recs], [s * 1000 for _, s, _ in recs], s=6, alpha=0.5)
     ax.set_xlabel("robots in the recomputation")
     ax.set_ylabel("compute time (ms)")
-    fig.tight_layout()
-    plots["recompute"] = out / "recomputation.png"
-    fig.savefig(plots["recompute"], dpi=110)
-    plt.close(fig)
+    plots["recompute"] = _save(fig, out / "recomputation.png")
     written += plots.values()
     title = f"Monte Carlo report: {cfg.get('scenario')} ({len(runs)} runs)"
     if "md" in formats:

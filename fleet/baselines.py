@@ -103,12 +103,6 @@ def order_steps(models: Sequence[RobotModel], steps: Sequence[Sequence[tuple[int
     return out
 
 
-def _steps_from_solution(
-    models: Sequence[RobotModel], moves_at: dict[int, list[tuple[int, Event]]], horizon: int
-) -> list[list[tuple[int, Event]]]:
-    return [moves_at.get(t, []) for t in range(1, horizon + 1) if moves_at.get(t)]
-
-
 def optimal_makespan(
     models: Sequence[RobotModel],
     *,
@@ -246,7 +240,7 @@ def optimal_makespan(
             if solver.Value(var):
                 e = next(ev for ev, x in g.succ[u] if x == w)
                 moves_at.setdefault(t, []).append((r, e))
-    steps = order_steps(models, _steps_from_solution(models, moves_at, H))
+    steps = order_steps(models, [moves_at[t] for t in sorted(moves_at)])
     status = "optimal" if st == cp_model.OPTIMAL else "feasible"
     return BaselineResult("cp-sat optimum", status, span, span if status == "optimal" else bound,
                           secs, steps)

@@ -521,6 +521,20 @@ def _core_search(
             pair_memo[key] = hit
         return hit
 
+    def doomed(idx: list[int], nxt: tuple[int, ...], k: int, t: int, prune: bool) -> bool:
+        """Dead for good: robots blocking each other for ever, or (with ``prune``) the robot
+        that just moved (index k, to state t) and another that can no longer get past it."""
+        if _doomed(models, idx, nxt, delivery):
+            return True
+        i = idx[k]
+        return prune and models[i].cells[t] != delivery and any(
+            shares_cells(i, j)
+            and models[j].cells[nxt[kk]] != delivery
+            and pair_dead(i, t, j, nxt[kk])
+            for kk, j in enumerate(idx)
+            if kk != k
+        )
+
     def search(
         idx: list[int], start: tuple[int, ...], prog: bool, prune: bool
     ) -> list[Event] | None:
@@ -557,17 +571,7 @@ def _core_search(
             states.append(nxt)
             if certified(nxt, idx, prog):
                 return path
-            doomed = _doomed(models, idx, nxt, delivery)
-            if not doomed and prune and models[idx[k]].cells[t] != delivery:
-                i = idx[k]
-                doomed = any(
-                    shares_cells(i, j)
-                    and models[j].cells[nxt[kk]] != delivery
-                    and pair_dead(i, t, j, nxt[kk])
-                    for kk, j in enumerate(idx)
-                    if kk != k
-                )
-            if doomed:
+            if doomed(idx, nxt, k, t, prune):
                 dead.add(nxt)
                 states.pop()
                 path.pop()
@@ -610,17 +614,7 @@ def _core_search(
                             events.append(ev)
                             cur = prev
                         return events[::-1]
-                    i = idx[k]
-                    if _doomed(models, idx, nxt, delivery) or (
-                        models[i].cells[t] != delivery
-                        and any(
-                            shares_cells(i, j)
-                            and models[j].cells[nxt[kk]] != delivery
-                            and pair_dead(i, t, j, nxt[kk])
-                            for kk, j in enumerate(idx)
-                            if kk != k
-                        )
-                    ):
+                    if doomed(idx, nxt, k, t, True):
                         stats.dead_states += 1
                         continue
                     nxt_frontier.append(nxt)

@@ -226,7 +226,7 @@ class Controller:
             res.trajectory = check_trajectories(
                 self.moves, self.pm, res.robots, t_end=makespan, delivery=layout.delivery,
                 initial=self.initial_xy, initial_cells=self.initial_cells,
-                removed=_parked_forever(self, makespan), cols=layout.cols,
+                removed=self.removed, cols=layout.cols,
             )
         return res
 
@@ -298,7 +298,6 @@ class Controller:
     # -- supervisor -------------------------------------------------------------------------
     def recompute(self, t: float, cause: str, affected_cell: Cell | None = None) -> Supervisor | None:
         layout = self.sc.layout
-        old_cells: dict[RobotId, set[Cell]] = {}
         spent = 0.0
         attempts: list[str] = []
         while True:
@@ -325,7 +324,6 @@ class Controller:
                     changed = True
                     break
                 models.append(m)
-                old_cells[r] = m.cell_set()
             if changed:
                 continue
             if not models:
@@ -461,14 +459,6 @@ def _rest(sup: Supervisor, ex: Execution, policy: str) -> Supervisor:
     else:
         rounds = split_rounds(sup.models, plan)
     return Supervisor.from_plan(sup.models, ex.state, plan, rounds, sup.stats)
-
-
-def _parked_forever(w: Controller, end: float) -> dict[RobotId, float]:
-    out = dict(w.removed)
-    for r, rb in w.robots.items():
-        if rb.status == "delivered":
-            out.pop(r, None)  # sampled as off the grid after its delivery move
-    return out
 
 
 def _combined_detector(

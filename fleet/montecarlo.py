@@ -16,6 +16,7 @@ from typing import Any
 
 from fleet.errors import ScenarioError
 from fleet.scenario import scenario_from_dict
+from fleet.stats import mean_ci
 
 __all__ = ["apply_override", "parse_assignment", "run_job", "summarise", "mean_ci"]
 
@@ -82,23 +83,6 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         "failures": res.run.failures,
         "accounted": res.accounted(),
     }
-
-
-def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95 % confidence interval (Student t; 0 for one value).
-
-    >>> mean_ci([1.0, 2.0, 3.0])[0]
-    2.0
-    """
-    xs = [v for v in values if v is not None and not math.isnan(v)]
-    if not xs:
-        return math.nan, math.nan
-    if len(xs) == 1:
-        return xs[0], 0.0
-    from scipy.stats import t
-
-    half = float(t.ppf(0.975, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
-    return statistics.fmean(xs), half
 
 
 def summarise(totals: Sequence[dict[str, Any]]) -> dict[str, Any]:

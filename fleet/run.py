@@ -9,9 +9,7 @@ import math
 import random
 from collections.abc import Callable
 
-from fleet.controller import (
-    Controller,
-)
+from fleet.controller import Controller
 from fleet.dynamics import PointMass
 from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent

@@ -30,7 +30,6 @@ per hour.
 from __future__ import annotations
 
 import bisect
-import math
 import random
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +41,7 @@ from fleet.executor import execute
 from fleet.layout import Layout
 from fleet.records import RunResult
 from fleet.scenario import Scenario, TimedEvent
+from fleet.stats import percentile
 from fleet.tasks import pickable_items
 from fleet.types import Cell, RobotId, Task
 
@@ -89,7 +89,7 @@ class WorldResult:
     unfinished: list[dict[str, Any]] = field(default_factory=list)
     total_arrivals: int = 0
     utilisation: dict[RobotId, float] = field(default_factory=dict)
-    """Share of the horizon each fleet robot spent moving (filled by :meth:`totals`)."""
+    """Share of the horizon each fleet robot spent moving."""
 
     def accounted(self) -> bool:
         """Every order that arrived is delivered or listed as unfinished with a reason."""
@@ -104,19 +104,9 @@ class WorldResult:
         s = self.run.summary()
 
         def q(p: float) -> float | None:
-            if not lat:
-                return None
-            k = (len(lat) - 1) * p
-            lo, hi = math.floor(k), math.ceil(k)
-            return lat[lo] + (lat[hi] - lat[lo]) * (k - lo)
+            return percentile(lat, p) if lat else None
 
-        fleet = range(1, self.config.fleet + 1)
-        moving = {r: 0.0 for r in fleet}
-        for mv in self.run.moves:
-            if mv.robot in moving:
-                moving[mv.robot] += min(mv.report, self.config.horizon) - mv.start
-        util = [max(0.0, v) / self.config.horizon for v in moving.values()]
-        self.utilisation = {r: max(0.0, v) / self.config.horizon for r, v in moving.items()}
+        util = list(self.utilisation.values())
         return {
             "seed": self.seed,
             "utilisation_mean": sum(util) / len(util) if util else None,
@@ -124,8 +114,8 @@ class WorldResult:
             "delivered": len(delivered),
             "throughput_per_hour": len(delivered) / hours if hours > 0 else None,
             "latency_mean": sum(lat) / len(lat) if lat else None,
-            "latency_p50": q(0.5),
-            "latency_p95": q(0.95),
+            "latency_p50": q(50),
+            "latency_p95": q(95),
             "unfinished": len(self.unfinished),
             "recomputations": s["recomputations"],
             "max_recompute_seconds": s["max_recompute_seconds"],
@@ -178,7 +168,6 @@ class _World:
         self.next_order = 0
         self.expect: dict[RobotId, float] = {}
         self.generation: dict[RobotId, int] = {}
-        self._pending_arrivals: list[float] = []
         self.ctrl.id_floor = cfg.fleet  # rescue and replacement robots are numbered above
         self.wake = env.event()
         self.weights = self._popularity()
@@ -229,15 +218,15 @@ class _World:
         if top <= 0:
             return
         while True:
-            yield env.timeout(self.rng['arrivals'].expovariate(top))
+            yield env.timeout(self.rng["arrivals"].expovariate(top))
             if env.now > c.horizon:
                 return
-            if self.rng['arrivals'].random() * top <= self._per_unit(self._rate(env.now)):
+            if self.rng["arrivals"].random() * top <= self._per_unit(self._rate(env.now)):
                 self._arrive()
 
     def _arrive(self) -> None:
         self.next_order += 1
-        item = self.rng['items'].choices(self.items, self.weights)[0] if self.items else None
+        item = self.rng["items"].choices(self.items, self.weights)[0] if self.items else None
         self.queue.append((self.next_order, item, self.env.now))
         self._kick()
 
@@ -257,26 +246,27 @@ class _World:
     def _dispatch(self) -> None:
         lay: Layout = self.sc.layout
         tasks: list[Task] = []
+        arrivals: list[float] = []
         choose = DISPATCH_POLICIES[self.cfg.dispatch]
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
             r = self.idle.pop(0)
             if item is None:  # no shelves (MovingAI maps): a random trip
-                start, goal = self.rng['dispatch'].choice(self.starts), self.rng['dispatch'].choice(self.goals)
+                start, goal = self.rng["dispatch"].choice(self.starts), self.rng["dispatch"].choice(
+                    self.goals)
             else:
                 col = (item - 1) % lay.cols
                 start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
                 goal = min(self.goals, key=lambda g: (abs((g - 1) % lay.cols - col), g))
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
-            self._pending_arrivals.append(arrival)
+            arrivals.append(arrival)
         if tasks:
             self.ctrl.advance(self.env.now)
             oids = self.ctrl.dispatch(tasks, self.env.now, f"dispatch of {len(tasks)} orders")
-            for oid, arrival in zip(oids, self._pending_arrivals, strict=True):
+            for oid, arrival in zip(oids, arrivals, strict=True):
                 if oid is not None:
                     self.arrivals[oid] = arrival
-            self._pending_arrivals = []
             self._watch_returns()
 
     def _watch_returns(self) -> None:
@@ -311,7 +301,7 @@ class _World:
                 self.env.process(self._come_back(r, t, self.generation[r]))
 
     def _come_back(self, r: RobotId, delivered: float, generation: int) -> Any:
-        wait = self.rng['returns'].expovariate(1.0 / self.cfg.return_mean) if self.cfg.return_mean > 0 else 0.0
+        wait = self.rng["returns"].expovariate(1.0 / self.cfg.return_mean) if self.cfg.return_mean > 0 else 0.0
         yield self.env.timeout(max(0.0, delivered - self.env.now) + wait)
         if self.generation.get(r) != generation or r not in self.busy:
             return  # superseded by a later prediction, or the robot failed
@@ -329,28 +319,33 @@ class _World:
         bisect.insort(self.idle, r)
         self._kick()
 
-    def boxes(self) -> Any:
-        env, c = self.env, self.cfg
-        rate = self._per_unit(c.box_rate)
-        if rate <= 0 or not self.box_cells:
+    def poisson(self, stream: str, per_hour: float, act: Any) -> Any:
+        """A Poisson source up to the horizon: at each event the controller is brought up to
+        the present and ``act()`` runs; a change it makes re-predicts the returns."""
+        rate = self._per_unit(per_hour)
+        if rate <= 0:
             return
         while True:
-            yield env.timeout(self.rng['boxes'].expovariate(rate))
-            if env.now > c.horizon:
+            yield self.env.timeout(self.rng[stream].expovariate(rate))
+            if self.env.now > self.cfg.horizon:
                 return
-            self.ctrl.advance(env.now)
-            free = [x for x in self.box_cells
-                    if x not in self.ctrl.boxes and not self.ctrl.robots_in(x)]
-            if not free:
-                continue
-            cell = self.rng['boxes'].choice(free)
-            self.ctrl.apply(TimedEvent(env.now, "box", cell, "immediate"), env.now)
-            self._watch_returns()
-            if c.clear_mean is not None:
-                env.process(self._clear(cell))
+            self.ctrl.advance(self.env.now)
+            if act():
+                self._watch_returns()
+
+    def _drop_box(self) -> bool:
+        free = [x for x in self.box_cells
+                if x not in self.ctrl.boxes and not self.ctrl.robots_in(x)]
+        if not free:
+            return False
+        cell = self.rng["boxes"].choice(free)
+        self.ctrl.apply(TimedEvent(self.env.now, "box", cell, "immediate"), self.env.now)
+        if self.cfg.clear_mean is not None:
+            self.env.process(self._clear(cell))
+        return True
 
     def _clear(self, cell: Cell) -> Any:
-        yield self.env.timeout(self.rng['clears'].expovariate(1.0 / self.cfg.clear_mean)
+        yield self.env.timeout(self.rng["clears"].expovariate(1.0 / self.cfg.clear_mean)
                                if self.cfg.clear_mean else 0.0)
         if self.env.now > self.cfg.horizon:
             return
@@ -358,26 +353,17 @@ class _World:
         self.ctrl.apply(TimedEvent(self.env.now, "clear", cell), self.env.now)
         self._watch_returns()
 
-    def failures(self) -> Any:
-        env, c = self.env, self.cfg
-        rate = self._per_unit(c.failure_rate) * c.fleet
-        if rate <= 0:
-            return
-        while True:
-            yield env.timeout(self.rng['failures'].expovariate(rate))
-            if env.now > c.horizon:
-                return
-            self.ctrl.advance(env.now)
-            lay = self.sc.layout
-            moving = [r for r in sorted(self.busy)
-                      if self.ctrl.robots[r].status == "active"
-                      and 0 < self.ctrl.robots[r].cell < lay.delivery]
-            if not moving:
-                continue
-            r = self.rng['failures'].choice(moving)
-            self.ctrl.apply(TimedEvent(env.now, "failure", r), env.now)
-            self.busy.discard(r)
-            self._watch_returns()
+    def _fail(self) -> bool:
+        lay = self.sc.layout
+        moving = [r for r in sorted(self.busy)
+                  if self.ctrl.robots[r].status == "active"
+                  and 0 < self.ctrl.robots[r].cell < lay.delivery]
+        if not moving:
+            return False
+        r = self.rng["failures"].choice(moving)
+        self.ctrl.apply(TimedEvent(self.env.now, "failure", r), self.env.now)
+        self.busy.discard(r)
+        return True
 
 
 def simulate(
@@ -394,8 +380,9 @@ def simulate(
     w = _World(env, sc, cfg, seed, check)
     env.process(w.orders())
     env.process(w.dispatcher())
-    env.process(w.boxes())
-    env.process(w.failures())
+    if w.box_cells:
+        env.process(w.poisson("boxes", cfg.box_rate, w._drop_box))
+    env.process(w.poisson("failures", cfg.failure_rate * cfg.fleet, w._fail))
     env.run(until=cfg.horizon)
     w.ctrl.advance(cfg.horizon)
     run = w.ctrl.result(sc.name, check=check)
@@ -410,7 +397,12 @@ def simulate(
         elif o.status == "impossible":
             unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),
                                "reason": o.note or "impossible"})
-    return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order)
+    moving = {r: 0.0 for r in range(1, cfg.fleet + 1)}
+    for mv in run.moves:
+        if mv.robot in moving:
+            moving[mv.robot] += min(mv.report, cfg.horizon) - mv.start
+    utilisation = {r: max(0.0, v) / cfg.horizon for r, v in moving.items()}
+    return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order, utilisation)
 
 
 def _schema() -> Any:
