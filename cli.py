@@ -147,6 +147,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("collisions", s["collisions"]),
         ("cell-order violations", s["cell_order_violations"]),
         ("deadlocks", s["deadlocks"]),
+        ("rejected plans", s["rejected_plans"]),
         ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
     ]))
     from analysis.run_outputs import write_run_outputs
@@ -159,7 +160,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     print("  " + ", ".join(f.name for f in files))
     tr = res.trajectory
-    bad = res.deadlocks + (tr.collisions + tr.cell_order_violations if tr is not None else 0)
+    bad = res.deadlocks + len(res.rejected_plans) + (
+        tr.collisions + tr.cell_order_violations if tr is not None else 0
+    )
     return 1 if bad else 0
 
 
@@ -363,7 +366,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 def _bad(rec: dict) -> int:
     t = rec["totals"]
     return int(bool(t["collisions"] or t["cell_order_violations"] or t["deadlocks"]
-                    or not rec["accounted"]))
+                    or t.get("rejected_plans") or not rec["accounted"]))
 
 
 def _build_parser() -> argparse.ArgumentParser:

@@ -18,5 +18,5 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> s
     | 1 | 2 ms |
     """
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    out += ["| " + " | ".join("" if c is None else str(c) for c in row) + " |" for row in rows]
     return "\n".join(out)

@@ -3,14 +3,16 @@
 The public API, re-exported from one module per concept:
 
 - layouts: :class:`Layout`, :func:`parse_ascii`, MovingAI :func:`read_map` / :func:`read_scen`;
-- robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`;
+- robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`,
+  :func:`build_detour_model`; :func:`supervise_with_detours` (iSupCon with detour escalation);
 - supervisors: :func:`isupcon` (default and faithful modes), :class:`Supervisor`,
   :func:`verify_supervisor` (independent checker), :func:`monolithic_supervisor` (libFAUDES);
 - physical level: :class:`PointMass`, :func:`closed_form`, :func:`stop_time`, :func:`integrate`;
 - scenarios: :class:`Scenario`, :func:`scenario_from_dict`.
 """
 
-from fleet.automaton import GridPaths, RobotModel, build_model, build_models
+from fleet.automaton import GridPaths, RobotModel, build_detour_model, build_model, build_models
+from fleet.detours import DetourResult, supervise_with_detours
 from fleet.dynamics import PointMass, closed_form, integrate, stop_time
 from fleet.errors import (
     BudgetExceededError,
@@ -32,6 +34,7 @@ from fleet.verify import VerificationReport, verify_supervisor
 __all__ = [
     "BudgetExceededError",
     "Cell",
+    "DetourResult",
     "Event",
     "FleetError",
     "GridPaths",
@@ -49,6 +52,7 @@ __all__ = [
     "UnreachableError",
     "VerificationError",
     "VerificationReport",
+    "build_detour_model",
     "build_model",
     "build_models",
     "closed_form",
@@ -62,6 +66,7 @@ __all__ = [
     "scen_tasks",
     "split_rounds",
     "stop_time",
+    "supervise_with_detours",
     "verify_supervisor",
 ]
 

@@ -412,6 +412,13 @@ def _leave(b: _Builder, task: Task) -> None:
 
 
 def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) -> RobotModel:
+    for s, out in enumerate(b.succ):
+        # The search, the executor and the verifier read a plan's event as one move: a state
+        # with an event of two targets would let them disagree on where the robot is.
+        if len({e for e, _ in out}) != len(out):  # pragma: no cover - a builder defect
+            raise RuntimeError(
+                f"robot {task.robot}: automaton is nondeterministic at cell {b.cells[s]}"
+            )
     return RobotModel(
         robot=task.robot,
         task=task,
@@ -470,6 +477,10 @@ def build_detour_model(
     automaton stays acyclic even where a detour loops round a block; all delivered states are
     merged into one. ``remaining`` is the *fewest* events left. With ``slack=0`` it has the same
     language as :func:`build_model` but more states; use that instead.
+
+    At its goal cell (after the item) the robot's only event is the delivery: moving on from the
+    goal would give the goal state two "south" transitions, and the search and the executor could
+    then read the same plan differently (see :mod:`fleet.clearance`, "Why the result is sound").
     """
     from collections import deque
 
@@ -507,8 +518,10 @@ def build_detour_model(
         if phase == AT_ITEM:
             down = layout.below(c)
             return [(SOUTH, (TO_GOAL, down, SOUTH))] if down and passable[down] else []
-        if phase == TO_GOAL and c == task.goal and h != 1:
-            out.append((SOUTH, (DELIVERED, D, 0)))
+        if phase == TO_GOAL and c == task.goal:
+            # At its goal the robot leaves the grid, and does nothing else: a move on from the
+            # goal would share the event "south" with the delivery (a nondeterministic model).
+            return [(SOUTH, (DELIVERED, D, 0))]
         for k, d in enumerate((1, 3, 5, 7)):
             if h and d == _REVERSE[h]:
                 continue

@@ -29,6 +29,25 @@ early check for sets of robots that block each other for good, until a certified
 Exhausting that search proves that no collision-free completion exists, because any completion of
 all robots contains one of the core alone. Pairs of core robots are searched first so that an
 impossible pair is named.
+
+Why the result is sound, for shortest-path and detour models alike:
+
+1. every accepted event is a transition of its robot's own automaton onto a cell no other robot
+   holds (or into delivery), so no state of the plan has a collision;
+2. every state reached after the core is certified, and the first robot of a certificate can
+   always take the next step of its path, so the rounds never stall; each automaton is acyclic
+   (shortest paths, or detour states counting the events taken), so they end, with every robot
+   delivered;
+3. the supervisor is the prefix closure of that one plan, so each of its states reaches the
+   all-delivered state: nonblocking; compaction (:func:`fleet.isupcon.compact_plan`) keeps each
+   robot's path and each cell's order of occupants, hence both properties.
+
+All three read an event of the plan as *one* move, which needs deterministic automata: at each
+state an event has at most one target. Detour models once broke this at the goal cell, where a
+robot could both deliver and move on "south"; the search took the delivery and the replay the move,
+so plans looked incomplete or colliding (issue 14). Model construction now refuses a
+nondeterministic automaton, the verifier checks it independently, and the controller replays each
+plan with the verifier before executing it.
 """
 
 from __future__ import annotations
@@ -631,7 +650,7 @@ def _core_search(
                 ri, rj = models[i].robot, models[j].robot
                 raise _with_core(NoSupervisorError(
                     f"no collision-free completion exists: robots {ri} and {rj} cannot get past "
-                    f"each other on their shortest paths (from cells "
+                    f"each other on the paths their models allow (from cells "
                     f"{models[i].cells[pos[i]]} and {models[j].cells[pos[j]]})",
                     (ri, rj),
                 ), names)

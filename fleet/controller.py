@@ -35,6 +35,7 @@ after the largest in use, and start/leave at the start/goal cell nearest to the 
 from __future__ import annotations
 
 import math
+import os
 import random
 import time
 from collections.abc import Callable
@@ -52,7 +53,13 @@ from fleet.automaton import (
     build_model,
 )
 from fleet.dynamics import PointMass
-from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError, UnreachableError
+from fleet.errors import (
+    BudgetExceededError,
+    NoSupervisorError,
+    ScenarioError,
+    UnreachableError,
+    VerificationError,
+)
 from fleet.executor import Execution, Move, execute
 from fleet.isupcon import isupcon, split_rounds
 from fleet.records import OrderRecord, Recomputation, RunResult
@@ -60,6 +67,7 @@ from fleet.scenario import Scenario, TimedEvent
 from fleet.supervisor import Supervisor
 from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
+from fleet.verify import verify_supervisor
 
 __all__ = ["MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "Controller"]
 
@@ -118,6 +126,7 @@ class Controller:
     initial_xy: dict[RobotId, tuple[float, float]] = field(default_factory=dict)
     initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
     say: Callable[[str], None] = field(default=lambda msg: None)
+    rejected_plans: list[dict[str, object]] = field(default_factory=list)
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, until: float = math.inf) -> None:
@@ -130,6 +139,9 @@ class Controller:
         layout = self.sc.layout
         while self.sup is not None:
             sup = self.sup
+            if not self.plan_is_safe(sup):
+                self.sup = None  # the robots hold where they are until the next change
+                return
             detect = _combined_detector(sup, self.pending_box, self.pending_falls)
             ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
                          detect=detect, positions=self.xy,
@@ -221,6 +233,7 @@ class Controller:
             self.recomputations, self.orders, sorted(self.robots), self.removed, self.box_log,
             self.failure_log, makespan, None,
             deadlocks=len(stuck) if self.sup is None else 0,
+            rejected_plans=list(self.rejected_plans),
         )
         if check:
             res.trajectory = check_trajectories(
@@ -229,6 +242,31 @@ class Controller:
                 removed=self.removed, cols=layout.cols,
             )
         return res
+
+    def plan_is_safe(self, sup: Supervisor) -> bool:
+        """The check before any plan is executed: a linear replay by the independent verifier.
+
+        Every event must be a legal move of its robot onto a cell it may enter (no box, no failed
+        robot but the one it rescues), no two robots may share a cell, and the plan must end with
+        every robot delivered. A plan that fails is not executed: it is recorded in
+        :attr:`rejected_plans` and the robots hold (robots waiting for ever are then counted
+        as deadlocks). With the environment variable ``FLEET_STRICT`` set (the test suite sets
+        it) a :class:`~fleet.errors.VerificationError` is raised instead.
+        """
+        rep = verify_supervisor(sup, layout=self.sc.layout, blocked=self.blocked())
+        if rep.ok:
+            return True
+        self.rejected_plans.append(
+            {"time": self.now, "robots": len(sup.models), "problem": rep.problems[0]}
+        )
+        self.say(f"t={self.now:.1f}: plan rejected by the pre-execution check "
+                 f"({rep.problems[0]}); the robots hold")
+        if os.environ.get("FLEET_STRICT"):
+            raise VerificationError(
+                f"t={self.now:g}: a plan for {len(sup.models)} robots failed the pre-execution "
+                f"check: {'; '.join(rep.problems[:3])}"
+            )
+        return False
 
     # -- robots -----------------------------------------------------------------------------
     def add_robot(self, task: Task, t: float, note: str = "") -> int | None:

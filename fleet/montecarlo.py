@@ -103,5 +103,6 @@ def summarise(totals: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "recompute_max_s": max(col("max_recompute_seconds"), default=math.nan),
         "collisions": sum(col("collisions")),
         "deadlocks": sum(col("deadlocks")),
+        "rejected_plans": sum(col("rejected_plans")),
         "min_separation": min(col("min_separation"), default=math.nan),
     }

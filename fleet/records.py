@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from fleet.executor import Move
 from fleet.trajectory import TrajectoryReport
@@ -60,6 +60,8 @@ class RunResult:
     makespan: float
     trajectory: TrajectoryReport | None = None
     deadlocks: int = 0
+    rejected_plans: list[dict[str, object]] = field(default_factory=list)
+    """Plans the pre-execution check refused (time, robots, first problem): robots held instead."""
 
     @property
     def deliveries(self) -> int:
@@ -81,4 +83,5 @@ class RunResult:
             "collisions": None if tr is None else tr.collisions,
             "cell_order_violations": None if tr is None else tr.cell_order_violations,
             "deadlocks": self.deadlocks,
+            "rejected_plans": len(self.rejected_plans),
         }

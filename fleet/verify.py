@@ -4,8 +4,9 @@ It shares no code with the search (:mod:`fleet.clearance`, :mod:`fleet.isupcon`)
 supervisor's own replay (:meth:`Supervisor.joint_state`): it recomputes every joint state from the
 initial one by applying the robots' own transition relations, and checks
 
-1. every transition is one robot's move defined in its own automaton (and, with a layout, a move
-   to the adjacent cell in the event's direction, onto a cell the robot may enter);
+1. every robot's automaton is deterministic, and every transition is one robot's move defined in
+   its own automaton (and, with a layout, a move to the adjacent cell in the event's direction,
+   onto a cell the robot may enter);
 2. the supervisor is deterministic and every state is reachable (trim, forward);
 3. no reachable state has two robots in one cell other than the waiting area and delivery;
 4. every reachable state reaches the marked state, and the marked state is all-delivered;
@@ -63,7 +64,8 @@ def _geometry_problem(
     if cb != expect:
         return f"event {event}: {ca} -> {cb} is not a move in direction {d}"
     kind = int(layout.kinds[cb - 1])
-    if cb in blocked:
+    if cb in blocked and not (model.task.rescue and cb == model.task.item):
+        # A rescue robot drives into the failed robot's (blocked) cell to pick it up.
         return f"event {event}: robot enters blocked cell {cb}"
     if kind == 2 or (kind == 1 and cb != model.task.item):
         return f"event {event}: robot {model.robot} enters cell {cb}, which it may not enter"
@@ -103,9 +105,19 @@ def verify_supervisor(
             rep.add(f"state {s}: nondeterministic (an event has two targets)")
     goal = tuple(m.marked for m in models)
     is_path = all(s + 1 == t for s, _, t in sup.edges) and len(sup.edges) == sup.num_states - 1
-    local_moves = [
-        {(a, e): b for a, outs in enumerate(m.succ) for e, b in outs} for m in models
-    ]
+    local_moves: list[dict[tuple[int, int], int]] = []
+    for m in models:
+        moves: dict[tuple[int, int], int] = {}
+        for a, outs in enumerate(m.succ):
+            for e, b in outs:
+                if moves.setdefault((a, e), b) != b:
+                    # An event with two targets makes a plan's meaning ambiguous: the search and
+                    # the executor may read the same event as different moves.
+                    rep.add(
+                        f"robot {m.robot}'s automaton is nondeterministic: event {e} at its "
+                        f"state {m.label(a)} has two targets"
+                    )
+        local_moves.append(moves)
 
     def advance(state: list[int] | tuple[int, ...], e: int) -> tuple[int, int] | None:
         """(robot index, its new local state) or None with a problem recorded."""

@@ -123,6 +123,7 @@ class WorldResult:
             "collisions": s["collisions"],
             "cell_order_violations": s["cell_order_violations"],
             "deadlocks": s["deadlocks"],
+            "rejected_plans": s["rejected_plans"],
             "boxes": sum(1 for b in self.run.boxes if "detected" in b),
             "failures": len(self.run.failures),
         }

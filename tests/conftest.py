@@ -15,6 +15,10 @@ settings.register_profile("default", max_examples=300)
 settings.register_profile("deep", max_examples=5000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
+# A plan that fails the controller's pre-execution check raises instead of holding the robots,
+# so that no test can pass over an unsafe plan (fleet/controller.py, Controller.plan_is_safe).
+os.environ["FLEET_STRICT"] = "1"
+
 ROOT = Path(__file__).resolve().parent.parent
 MOVINGAI = ROOT.parent / "shared" / "benchmarks" / "movingai"
 CASE_ROWS = [
