@@ -37,22 +37,23 @@ def main() -> None:
             try:
                 res, t_search = timed(lambda tasks=tasks: supervise_with_detours(layout, tasks))
             except NoSupervisorError as exc:
-                rows.append([n, k, "proven infeasible", None, len(exc.robots), None, None, None,
-                             None])
+                rows.append([n, k, "no supervisor (detours up to 8)", None, None, len(exc.robots),
+                             None, None, None, None])
                 continue
             except BudgetExceededError:
-                rows.append([n, k, "out of budget", None, None, None, None, None, None])
+                rows.append([n, k, "out of budget", None, None, None, None, None, None, None])
                 continue
             rep, t_check = timed(lambda res=res: verify_supervisor(res.supervisor, layout=layout))
             rows.append([
                 n, k, "verified" if rep.ok else f"REJECTED: {rep.problems[0]}",
-                len(res.attempts) + 1, len(res.slack), res.supervisor.makespan_rounds,
+                len(res.attempts) + 1, len(res.slack), None, res.supervisor.makespan_rounds,
                 round(t_search, 2), round(t_check * 1000, 1), round(100 * t_check / t_search, 2),
             ])
             print(f"  {n} robots, random-{k}: {rows[-1][2]} in {t_search:.1f} s", flush=True)
     print()
     print(markdown_table(
-        ["robots", "scen (random-k)", "outcome", "attempts", "robots with detours", "rounds",
+        ["robots", "scen (random-k)", "outcome", "attempts", "robots with detours",
+         "robots named by the verdict", "rounds",
          "search incl. models (s)", "check (ms)", "check / search (%)"], rows))
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -105,6 +106,23 @@ class RobotModel:
     def cell_set(self) -> set[Cell]:
         """Grid cells this model can occupy."""
         return {c for c in self.cells if 0 < c < self.delivery}
+
+    @cached_property
+    def required_cells(self) -> list[tuple[int, Cell]]:
+        """``(remaining, cell)`` of the grid states every path crosses, nearest delivery first.
+
+        A state whose ``remaining`` no other state shares is on every path from a state with
+        more remaining events: one event lowers ``remaining`` by at most one (it is a distance
+        to delivery), so every value down to 0 is met. Computed once per model.
+        """
+        count: dict[int, int] = {}
+        for r in self.remaining:
+            count[r] = count.get(r, 0) + 1
+        return sorted(
+            (r, c)
+            for r, c in zip(self.remaining, self.cells, strict=True)
+            if count[r] == 1 and 0 < c < self.delivery
+        )
 
     def trip_length(self) -> int:
         """Events from the initial state to delivery."""

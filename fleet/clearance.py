@@ -173,18 +173,6 @@ def peel(
     return order, paths, remaining
 
 
-def _required_cells(m: RobotModel) -> list[tuple[int, int]]:
-    """``(remaining, cell)`` of the grid states every path crosses, nearest delivery first."""
-    count: dict[int, int] = {}
-    for r in m.remaining:
-        count[r] = count.get(r, 0) + 1
-    return sorted(
-        (r, c)
-        for r, c in zip(m.remaining, m.cells, strict=True)
-        if count[r] == 1 and 0 < c < m.delivery
-    )
-
-
 class _Engine:
     """Incremental state of the certified search (indices are positions in ``models``)."""
 
@@ -205,7 +193,7 @@ class _Engine:
             c = m.cells[pos[i]]
             if 0 < c < self.delivery:
                 self.occ[c] = i
-        self.required = [_required_cells(m) for m in models]
+        self.required = [m.required_cells for m in models]
         self.round = 0
         self.backoff = [0] * self.n
         self.fails = [0] * self.n

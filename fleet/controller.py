@@ -88,6 +88,12 @@ class _Robot:
     status: str = "active"  # active, delivered, failed, parked, waiting-impossible
     speed: float = 1.0
     order: int | None = None
+    model: RobotModel | None = None
+    """The automaton of the last plan, kept while it still describes the robot's task (see
+    :meth:`Controller.model_for`); ``state`` is the robot's local state in it."""
+    state: int = 0
+    model_blocked: frozenset[Cell] = frozenset()
+    model_slack: int = 0
 
 
 @dataclass
@@ -334,34 +340,67 @@ class Controller:
         return draw
 
     # -- supervisor -------------------------------------------------------------------------
+    def model_for(self, r: RobotId, paths: GridPaths) -> tuple[RobotModel, int]:
+        """Robot ``r``'s automaton for the rest of its task, and its local state in it.
+
+        The model of the last plan is kept, with the robot's current state in it, as long as the
+        robot's task and detour allowance are the same and the cells blocked since it was built
+        are none of its cells: a new obstacle off every one of its paths leaves its shortest
+        distance and its set of paths as they were, so the part reachable from the current state
+        is exactly the model :func:`~fleet.automaton.build_model` would build from the robot's
+        cell (a suffix of a shortest path is a shortest path). A cleared cell can make paths
+        shorter, so it rebuilds. Only changed robots pay for model building.
+        """
+        layout = self.sc.layout
+        rb = self.robots[r]
+        blocked = paths.blocked
+        slack = self.slack.get(r, 0)
+        m = rb.model
+        if (
+            m is not None and m.task.robot == r and rb.model_slack == slack
+            and _same_task(m.task, rb.task) and rb.model_blocked <= blocked
+            and (rb.model_blocked == blocked or m.cell_set().isdisjoint(blocked - rb.model_blocked))
+        ):
+            rb.model_blocked = blocked
+            return m, rb.state
+        task = self.current_task(r)
+        if slack > 0:
+            m = build_detour_model(layout, task, blocked=blocked, slack=slack)
+        else:
+            m = build_model(layout, task, blocked=blocked,
+                            paths=None if task.rescue else paths)
+        rb.model, rb.state, rb.model_blocked, rb.model_slack = m, m.initial, blocked, slack
+        return m, m.initial
+
     def recompute(self, t: float, cause: str, affected_cell: Cell | None = None) -> Supervisor | None:
         layout = self.sc.layout
         spent = 0.0
         attempts: list[str] = []
+        # The robots whose current models use the changed cell (recorded before any rebuild).
+        touched = {
+            r for r, rb in self.robots.items()
+            if affected_cell is not None and rb.status == "active" and rb.model is not None
+            and affected_cell in _reachable_cells(rb.model, rb.state)
+        }
         while True:
             blocked = self.blocked()
             paths = GridPaths(layout, blocked)
             models: list[RobotModel] = []
             changed = False
+            initial: list[int] = []
             for r in sorted(self.robots):
                 rb = self.robots[r]
                 if rb.status != "active":
                     continue
-                task = self.current_task(r)
                 try:
-                    if self.slack.get(r, 0) > 0:
-                        m = build_detour_model(layout, task, blocked=blocked, slack=self.slack[r])
-                    else:
-                        m = build_model(
-                            layout, task, blocked=paths.blocked if not task.rescue else blocked,
-                            paths=None if task.rescue else paths,
-                        )
+                    m, q = self.model_for(r, paths)
                 except UnreachableError as exc:
                     if not self._abandon(r, t, paths, f"impossible after {cause}: {exc}"):
                         self._give_up(r, t, f"impossible after {cause}: {exc}")
                     changed = True
                     break
                 models.append(m)
+                initial.append(q)
             if changed:
                 continue
             if not models:
@@ -369,7 +408,7 @@ class Controller:
             t0 = time.perf_counter()
             try:
                 sup = isupcon(models, mode=self.mode, seed=self.seed, max_states=RECOMPUTE_STATES,
-                              time_limit=RECOMPUTE_SECONDS)
+                              time_limit=RECOMPUTE_SECONDS, initial=initial)
             except (NoSupervisorError, BudgetExceededError) as exc:
                 kind = "no supervisor" if isinstance(exc, NoSupervisorError) else "budget"
                 spent += time.perf_counter() - t0
@@ -390,9 +429,7 @@ class Controller:
                     self._give_up(r, t, f"{kind} after {cause}")
                 continue
             dt = spent + time.perf_counter() - t0
-            affected = tuple(
-                m.robot for m in models if affected_cell is not None and affected_cell in m.cell_set()
-            )
+            affected = tuple(sorted(touched)) if affected_cell is not None else ()
             outcome = "ok" if not attempts else (
                 f"ok with detours (slack up to {max(self.slack.values())}) after: {attempts[0]}"
             )
@@ -453,6 +490,8 @@ class Controller:
             after = m.phases[state[i]]
             rb = self.robots[mv.robot]
             rb.cell, rb.phase = mv.dst, after
+            if rb.model is m:
+                rb.state = state[i]
             order = self.orders.get(rb.order) if rb.order is not None else None
             picked = before < AT_ITEM <= after or (before < TO_GOAL <= after < DELIVERED)
             if order and order.item is not None and order.picked is None and picked:
@@ -472,6 +511,23 @@ class Controller:
         self.moves += ex.moves
         self.log += ex.log
 
+
+
+def _same_task(a: Task, b: Task) -> bool:
+    """Same trip (start, item, goal, rescue): the model's position fields may be older."""
+    return (a.start, a.item, a.goal, a.rescue) == (b.start, b.item, b.goal, b.rescue)
+
+
+def _reachable_cells(m: RobotModel, state: int) -> set[Cell]:
+    """Grid cells the robot can still occupy from its local ``state``."""
+    seen = {state}
+    stack = [state]
+    while stack:
+        for _, t in m.succ[stack.pop()]:
+            if t not in seen:
+                seen.add(t)
+                stack.append(t)
+    return {m.cells[s] for s in seen if 0 < m.cells[s] < m.delivery}
 
 
 def _nearest(cells: list[Cell], layout_cols: int, target: Cell) -> Cell:

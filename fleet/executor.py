@@ -23,8 +23,15 @@ interruption time, and moves already commanded finish (their reports arrive), as
 The interruption is a fixed time and/or the first report that meets a condition (for example a
 robot arriving next to a fallen box, which detects it).
 
-Waypoints: a grid cell's centre ``(col - 1, row - 1)`` (cell pitch 1, y downwards); the waiting area
-is one cell above the robot's start cell and delivery one cell below its goal cell.
+Waypoints: a grid cell's centre ``(col - 1, row - 1)`` (cell pitch 1, y downwards). Entry and exit
+(design decision, DESIGN.md is silent for maps without a start and a goal row): a start cell in the
+top row is entered from the waiting area one cell above it, off the grid, and a goal cell in the
+bottom row is left to delivery one cell below it, as in the paper. Any other start or goal cell
+(MovingAI maps, where robots start and leave anywhere) has a *lift*: the robot rises into the cell,
+or sinks out of it, without crossing a neighbouring cell, in the time of a one-cell move. During
+that move it stands at the cell's centre and holds the cell, so the supervisor's cell reservation
+(the entry and delivery events need the cell free, and a follower waits for the report) is the
+whole of its physical path, and the trajectory checker sees it there.
 """
 
 from __future__ import annotations
@@ -42,7 +49,10 @@ from fleet.layout import Layout
 from fleet.supervisor import Supervisor
 from fleet.types import Cell, Event, RobotId
 
-__all__ = ["POLICIES", "Move", "Execution", "waypoint", "execute", "move_position", "apply_moves"]
+__all__ = [
+    "POLICIES", "Move", "Execution", "has_lift", "waypoint", "execute", "move_position",
+    "apply_moves",
+]
 
 POLICIES = ("rounds", "dependency")
 Point = tuple[float, float]
@@ -87,14 +97,22 @@ class Execution:
     log: list[tuple[float, RobotId, str, Event, Cell, Cell]] = field(default_factory=list)
 
 
+def has_lift(layout: Layout, model: RobotModel, cell: Cell) -> bool:
+    """True if this robot enters (``cell`` 0) or leaves (``cell`` delivery) the grid by a lift:
+    its start cell is not in the top row, or its goal cell not in the bottom row."""
+    if cell == 0:
+        return layout.above(model.task.start) != 0
+    return cell == layout.delivery and layout.below(model.task.goal) != 0
+
+
 def waypoint(layout: Layout, model: RobotModel, cell: Cell) -> Point:
     """Waypoint of ``cell`` for this robot (its waiting and delivery points are its own)."""
     if cell == 0:
         x, y = layout.centre(model.task.start)
-        return (x, y - 1.0)
+        return (x, y) if has_lift(layout, model, 0) else (x, y - 1.0)
     if cell == layout.delivery:
         x, y = layout.centre(model.task.goal)
-        return (x, y + 1.0)
+        return (x, y) if has_lift(layout, model, cell) else (x, y + 1.0)
     return layout.centre(cell)
 
 
@@ -166,7 +184,10 @@ def _schedule(
         start = max(command + delay(r, p), hold)
         x0 = pos[r]
         x1 = waypoint(layout, m, dst)
-        dur, stop = timing(x0, x1, k)
+        if (src == 0 or dst == delivery) and has_lift(layout, m, 0 if src == 0 else dst):
+            dur, stop = timing((0.0, 0.0), (0.0, 1.0), k)[0], x1  # in the lift: a one-cell move
+        else:
+            dur, stop = timing(x0, x1, k)
         mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k)
         state[i] = nxt
         pos[r] = stop

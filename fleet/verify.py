@@ -4,8 +4,8 @@ It shares no code with the search (:mod:`fleet.clearance`, :mod:`fleet.isupcon`)
 supervisor's own replay (:meth:`Supervisor.joint_state`): it recomputes every joint state from the
 initial one by applying the robots' own transition relations, and checks
 
-1. every robot's automaton is deterministic, and every transition is one robot's move defined in
-   its own automaton (and, with a layout, a move to the adjacent cell in the event's direction,
+1. every transition is one robot's move defined in its own automaton, with one target there
+   (deterministic) (and, with a layout, a move to the adjacent cell in the event's direction,
    onto a cell the robot may enter);
 2. the supervisor is deterministic and every state is reachable (trim, forward);
 3. no reachable state has two robots in one cell other than the waiting area and delivery;
@@ -105,27 +105,22 @@ def verify_supervisor(
             rep.add(f"state {s}: nondeterministic (an event has two targets)")
     goal = tuple(m.marked for m in models)
     is_path = all(s + 1 == t for s, _, t in sup.edges) and len(sup.edges) == sup.num_states - 1
-    local_moves: list[dict[tuple[int, int], int]] = []
-    for m in models:
-        moves: dict[tuple[int, int], int] = {}
-        for a, outs in enumerate(m.succ):
-            for e, b in outs:
-                if moves.setdefault((a, e), b) != b:
-                    # An event with two targets makes a plan's meaning ambiguous: the search and
-                    # the executor may read the same event as different moves.
-                    rep.add(
-                        f"robot {m.robot}'s automaton is nondeterministic: event {e} at its "
-                        f"state {m.label(a)} has two targets"
-                    )
-        local_moves.append(moves)
-
     def advance(state: list[int] | tuple[int, ...], e: int) -> tuple[int, int] | None:
         """(robot index, its new local state) or None with a problem recorded."""
         i = owner.get(e // 10)
         if i is None:
             rep.add(f"event {e} belongs to no robot of the supervisor")
             return None
-        b = local_moves[i].get((state[i], e))
+        # Only the transitions the supervisor uses are looked up (linear in the plan); an event
+        # with two targets there makes the plan's meaning ambiguous: the search and the executor
+        # could read it as different moves.
+        targets = [b for ee, b in models[i].succ[state[i]] if ee == e]
+        if len(targets) > 1:
+            rep.add(
+                f"robot {models[i].robot}'s automaton is nondeterministic: event {e} at its "
+                f"state {models[i].label(state[i])} has {len(targets)} targets"
+            )
+        b = targets[0] if targets else None
         if b is None:
             rep.add(
                 f"event {e}: not defined in robot {models[i].robot}'s automaton at its state "

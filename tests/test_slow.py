@@ -1,4 +1,4 @@
-"""Full-size checks, run separately: `pytest -m slow` (about a minute)."""
+"""Full-size checks, run separately: `pytest -m slow` (about ten minutes)."""
 
 from __future__ import annotations
 
@@ -30,3 +30,17 @@ def test_the_whole_baseline_day():
     t = res.totals()
     assert t["collisions"] == 0 and t["deadlocks"] == 0 and res.accounted()
     assert t["delivered"] > 1500
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_large_warehouse_seeds_that_collided_at_entry_and_exit(seed):
+    """Issue 8: seeds 0 and 1 of 300 s on the large warehouse had 2 and 4 collisions, robots
+    entering and leaving through neighbouring cells; with lifts at interior cells, none."""
+    import dataclasses
+
+    sc = load_scenario(SCENARIO_DIR / "large_warehouse.yaml")
+    cfg = dataclasses.replace(world_from_dict(dict(sc.world or {})), horizon=300.0)
+    res = simulate(sc, cfg, seed=seed)
+    t = res.totals()
+    assert t["collisions"] == 0 and t["cell_order_violations"] == 0 and t["deadlocks"] == 0
+    assert t["rejected_plans"] == 0 and res.accounted()
