@@ -60,7 +60,7 @@ from fleet.errors import (
     UnreachableError,
     VerificationError,
 )
-from fleet.executor import Execution, Move, execute
+from fleet.executor import Execution, Move, execute, schedule
 from fleet.isupcon import isupcon, split_rounds
 from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
@@ -133,6 +133,8 @@ class Controller:
     initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
     say: Callable[[str], None] = field(default=lambda msg: None)
     rejected_plans: list[dict[str, object]] = field(default_factory=list)
+    _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
+        default=None, repr=False)
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, until: float = math.inf) -> None:
@@ -150,9 +152,7 @@ class Controller:
                 return
             detect = _combined_detector(sup, self.pending_box, self.pending_falls)
             ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
-                         detect=detect, positions=self.xy,
-                         speed={r: rb.speed for r, rb in self.robots.items()},
-                         delay=self.delay(self.stage))
+                         detect=detect, positions=self.xy, planned=self.planned_moves(sup))
             self.absorb(sup, ex)
             self.now = max(self.now, ex.end_time)
             t = self.now
@@ -248,6 +248,18 @@ class Controller:
                 removed=self.removed, cols=layout.cols,
             )
         return res
+
+    def planned_moves(self, sup: Supervisor) -> list[Move]:
+        """The schedule of ``sup`` from now (all its moves, timed), computed once per plan and
+        stage and shared by execution, detection and a world's return predictions."""
+        key = (sup, self.now, self.stage)
+        if self._planned is None or self._planned[0] != key:
+            moves = schedule(sup, self.sc.layout, self.pm, policy=self.policy, t0=self.now,
+                             positions=self.xy,
+                             speed={r: rb.speed for r, rb in self.robots.items()},
+                             delay=self.delay(self.stage))
+            self._planned = (key, moves)
+        return self._planned[1]
 
     def plan_is_safe(self, sup: Supervisor) -> bool:
         """The check before any plan is executed: a linear replay by the independent verifier.

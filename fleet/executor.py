@@ -50,8 +50,8 @@ from fleet.supervisor import Supervisor
 from fleet.types import Cell, Event, RobotId
 
 __all__ = [
-    "POLICIES", "Move", "Execution", "has_lift", "waypoint", "execute", "move_position",
-    "apply_moves",
+    "POLICIES", "Move", "Execution", "has_lift", "waypoint", "schedule", "execute",
+    "move_position", "apply_moves",
 ]
 
 POLICIES = ("rounds", "dependency")
@@ -74,6 +74,8 @@ class Move:
     x0: Point
     x1: Point
     speed: float
+    stop: Point | None = None
+    """Where the robot stopped (within the stop distance of ``x1``); ``None``: at ``x1``."""
 
     @property
     def duration(self) -> float:
@@ -158,11 +160,10 @@ def _schedule(
     timing: _Timing,
     policy: str,
     t0: float,
-    cut: float,
     positions: Mapping[RobotId, Point],
     speed: Mapping[RobotId, float],
     delay: Callable[[RobotId, int], float],
-) -> tuple[list[Move], list[int], dict[RobotId, Point], bool]:
+) -> list[Move]:
     models = sup.models
     index = {m.robot: i for i, m in enumerate(models)}
     state = list(sup.initial)
@@ -188,7 +189,7 @@ def _schedule(
             dur, stop = timing((0.0, 0.0), (0.0, 1.0), k)[0], x1  # in the lift: a one-cell move
         else:
             dur, stop = timing(x0, x1, k)
-        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k)
+        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k, stop)
         state[i] = nxt
         pos[r] = stop
         return mv
@@ -197,8 +198,6 @@ def _schedule(
         t = t0
         p = 0
         for n in sup.rounds:
-            if t >= cut:
-                break
             vacated: dict[Cell, float] = {}
             end = t
             for e in sup.plan[p : p + n]:
@@ -211,38 +210,52 @@ def _schedule(
                 moves.append(mv)
                 p += 1
             t = end
-        return moves, state, pos, p == len(sup.plan)
+        return moves
     if policy != "dependency":
         raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
     ready = {m.robot: t0 for m in models}
     exit_report: dict[Cell, float] = {}
-    # Robots cut off (not commanded again in this execution), with the state they would be in.
-    virtual: dict[RobotId, int] = {}
-    done = 0
     for p, e in enumerate(sup.plan):
         r = e // 10
         i = index[r]
         m = models[i]
-        q = virtual.get(r, state[i])
-        src = m.cells[q]
-        nxt = dict(m.succ[q])[e]
-        dst = m.cells[nxt]
+        src = m.cells[state[i]]
+        dst = m.cells[dict(m.succ[state[i]])[e]]
         command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
-        if r in virtual or command >= cut:
-            # Not commanded: whoever the plan sends through src or dst after this robot must
-            # wait for it, which keeps the executed moves closed under every cell's order.
-            virtual[r] = nxt
-            for c in (src, dst):
-                if 0 < c < delivery:
-                    exit_report[c] = math.inf
-            continue
         mv = make(p, e, command, -math.inf)
         ready[r] = mv.report
         if 0 < src < delivery:
             exit_report[src] = mv.report
         moves.append(mv)
-        done += 1
-    return moves, state, pos, done == len(sup.plan)
+    return moves
+
+
+def schedule(
+    sup: Supervisor,
+    layout: Layout,
+    dynamics: PointMass,
+    *,
+    policy: str = "rounds",
+    t0: float = 0.0,
+    positions: Mapping[RobotId, Point] | None = None,
+    speed: Mapping[RobotId, float] | None = None,
+    delay: Callable[[RobotId, int], float] | None = None,
+) -> list[Move]:
+    """Every move of ``sup``'s whole plan with its times, from ``t0`` (plan order).
+
+    Computed once per plan and shared: :func:`execute` cuts it, a world reads its delivery
+    times off it. Cutting needs no second pass: a move not commanded before the cut delays every
+    move that depends on it (the robot's next move, the next occupant of a cell it leaves) past
+    the cut too, so the moves commanded before a cut are exactly those of the whole schedule.
+    """
+    if policy not in POLICIES:
+        raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
+
+    def no_delay(r: RobotId, p: int) -> float:
+        return 0.0
+
+    return _schedule(sup, layout, _Timing(dynamics), policy, t0, dict(positions or {}),
+                     dict(speed or {}), delay or no_delay)
 
 
 def execute(
@@ -257,6 +270,7 @@ def execute(
     positions: Mapping[RobotId, Point] | None = None,
     speed: Mapping[RobotId, float] | None = None,
     delay: Callable[[RobotId, int], float] | None = None,
+    planned: Sequence[Move] | None = None,
 ) -> Execution:
     """Execute ``sup``'s plan from time ``t0`` on the physical level.
 
@@ -276,39 +290,40 @@ def execute(
     speed, delay
         Per-robot speed factors (default 1) and a delay before each commanded move starts,
         ``delay(robot, plan_index)`` (default 0); draw them from a seeded generator.
+    planned
+        The plan's :func:`schedule` with these arguments, if it is already known.
 
     Returns
     -------
     Execution
         Moves, final state and positions, end time (last report), and the command/report log.
     """
-    if policy not in POLICIES:
-        raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
-    timing = _Timing(dynamics)
-    pos = dict(positions or {})
-    spd = dict(speed or {})
-
-    def no_delay(r: RobotId, p: int) -> float:
-        return 0.0
-
-    dly = delay or no_delay
+    full = list(planned) if planned is not None else schedule(
+        sup, layout, dynamics, policy=policy, t0=t0, positions=positions, speed=speed, delay=delay
+    )
     cut = until
     trigger = None
     if detect is not None:
-        full, _, _, _ = _schedule(sup, layout, timing, policy, t0, until, pos, spd, dly)
         for mv in full:
             if mv.command >= until:
                 continue
             when = detect(mv)
             if when is not None and when < cut:
                 cut, trigger = when, mv
-    moves, state, final, complete = _schedule(sup, layout, timing, policy, t0, cut, pos, spd, dly)
+    moves = [mv for mv in full if mv.command < cut]
+    state = apply_moves(sup.models, sup.initial, moves)
+    final = dict(positions or {})
+    for i, m in enumerate(sup.models):
+        final.setdefault(m.robot, waypoint(layout, m, m.cells[sup.initial[i]]))
+    for mv in moves:
+        final[mv.robot] = mv.stop if mv.stop is not None else mv.x1
     log: list[tuple[float, RobotId, str, Event, Cell, Cell]] = []
     for mv in moves:
         log.append((mv.command, mv.robot, "command", mv.event, mv.src, mv.dst))
         log.append((mv.report, mv.robot, "report", mv.event, mv.src, mv.dst))
     log.sort(key=lambda x: (x[0], 0 if x[2] == "report" else 1, x[1]))
     end = max((mv.report for mv in moves), default=t0)
+    complete = len(moves) == len(sup.plan)
     return Execution(moves, state, final, max(end, t0), cut, complete, trigger, log)
 
 

@@ -22,8 +22,8 @@ Processes:
   controller recompute.
 
 Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
-time a robot delivers is read off a dry run of the current plan, so the dispatcher wakes exactly
-when a robot is back. Times are in the dynamics' time units; ``time_unit_seconds`` converts rates
+time a robot delivers is read off the current plan's schedule (the one the controller executes),
+so the dispatcher wakes exactly when a robot is back. Times are in the dynamics' time units; ``time_unit_seconds`` converts rates
 per hour.
 """
 
@@ -37,7 +37,6 @@ from typing import Any
 from fleet.controller import Controller
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
-from fleet.executor import execute
 from fleet.layout import Layout
 from fleet.records import RunResult
 from fleet.scenario import Scenario, TimedEvent
@@ -273,17 +272,15 @@ class _World:
     def _watch_returns(self) -> None:
         """Schedule each busy robot's return from the time it will deliver.
 
-        The delivery times are read off a dry run of the current plan (the controller executes
-        it only at the next change); a later change makes a new prediction, which supersedes the
-        old one.
+        The delivery times are read off the current plan's schedule (computed once, and executed
+        by the controller at the next change); a later change makes a new prediction, which
+        supersedes the old one.
         """
         ctrl = self.ctrl
         pred: dict[RobotId, float] = {}
         if ctrl.sup is not None:
-            ex = execute(ctrl.sup, self.sc.layout, ctrl.pm, policy=ctrl.policy, t0=ctrl.now,
-                         positions=ctrl.xy, speed={r: rb.speed for r, rb in ctrl.robots.items()},
-                         delay=ctrl.delay(ctrl.stage))
-            pred = {mv.robot: mv.report for mv in ex.moves if mv.dst == self.sc.layout.delivery}
+            pred = {mv.robot: mv.report for mv in ctrl.planned_moves(ctrl.sup)
+                    if mv.dst == self.sc.layout.delivery}
         for r in sorted(self.busy):
             rb = ctrl.robots.get(r)
             if rb is None:
