@@ -117,6 +117,9 @@ class Controller:
     failure_log: list[dict[str, object]] = field(default_factory=list)
     rescuer_of: dict[RobotId, RobotId] = field(default_factory=dict)  # rescuer -> failed robot
     rescue_order: dict[RobotId, int] = field(default_factory=dict)  # rescuer -> order it carries
+    replacement_after: dict[RobotId, tuple[Task, int]] = field(default_factory=dict)
+    """Rescuer -> the replacement task and the order it takes over once the rescuer has docked."""
+    replan: bool = False
     slack: dict[RobotId, int] = field(default_factory=dict)  # detour allowance per robot
     rng: random.Random = field(default_factory=random.Random)
     speed_range: tuple[float, float] | None = None
@@ -150,7 +153,9 @@ class Controller:
             if not self.plan_is_safe(sup):
                 self.sup = None  # the robots hold where they are until the next change
                 return
-            detect = _combined_detector(sup, self.pending_box, self.pending_falls)
+            docking = {rc: self.robots[rc].task.item or 0 for rc in self.replacement_after
+                       if rc in self.robots}
+            detect = _combined_detector(sup, self.pending_box, self.pending_falls, docking)
             ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
                          detect=detect, positions=self.xy, planned=self.planned_moves(sup))
             self.absorb(sup, ex)
@@ -174,12 +179,15 @@ class Controller:
                     self.pending_box = TimedEvent(t, "box", ev.target, "robot")
                     self.box_log.append({"cell": ev.target, "due": ev.at, "fell": t,
                                          "note": "deferred until the cell was free"})
+                    if self.replan:
+                        self.sup = self.recompute(t, "replacement robot after a rescue")
                 else:
                     self.sup = _apply_event(
                         self, TimedEvent(t, "box", ev.target, "immediate"), t, self.sup, self.say
                     )
                 continue
-            if ex.trigger is not None and self.pending_box is not None:
+            docked = ex.trigger is not None and docking.get(ex.trigger.robot) == ex.trigger.dst
+            if ex.trigger is not None and self.pending_box is not None and not docked:
                 box = self.pending_box
                 self.pending_box = None
                 self.boxes.add(box.target)
@@ -192,6 +200,10 @@ class Controller:
                 self.sup = self.recompute(
                     t, f"box on {box.target} (detected by robot {by.robot})", box.target
                 )
+                continue
+            if self.replan:  # a rescuer docked: the replacement robot it waited for joins
+                self.stage += 1
+                self.sup = self.recompute(t, "replacement robot after a rescue")
                 continue
             if rest is not None and until == math.inf:  # pragma: no cover
                 raise RuntimeError("execution stopped with no change due")
@@ -287,9 +299,12 @@ class Controller:
         return False
 
     # -- robots -----------------------------------------------------------------------------
-    def add_robot(self, task: Task, t: float, note: str = "") -> int | None:
+    def add_robot(
+        self, task: Task, t: float, note: str = "", order: OrderRecord | None = None
+    ) -> int | None:
         """Put ``task`` in play: a new robot, or a delivered one dispatched again (its speed
-        factor is kept). Returns the new order's id (``None`` for a rescue task)."""
+        factor is kept). Returns the new order's id (``None`` for a rescue task); with ``order``
+        the robot takes over that order instead, which keeps its id, arrival and dispatch."""
         old = self.robots.get(task.robot)
         if old is not None and old.status not in ("delivered", "waiting-impossible"):
             raise ScenarioError(f"robot id {task.robot} is already in use")
@@ -304,6 +319,11 @@ class Controller:
         self.xy.pop(task.robot, None)  # back in the waiting area, above its new start cell
         if task.rescue:
             return None
+        if order is not None:
+            order.reassigned_from += (order.robot,)
+            order.robot, order.status, order.note = task.robot, "open", note
+            rb.order = order.order
+            return order.order
         oid = len(self.orders) + 1
         self.orders[oid] = OrderRecord(
             oid, task.robot, task.start, task.item, task.goal, dispatched=t, note=note
@@ -319,7 +339,8 @@ class Controller:
 
     def next_id(self) -> RobotId:
         """A robot number for a rescue or replacement robot, above every one in use."""
-        return max(max(self.robots, default=0), self.id_floor) + 1
+        reserved = (task.robot for task, _ in self.replacement_after.values())
+        return max(max(self.robots, default=0), self.id_floor, max(reserved, default=0)) + 1
 
     def robots_in(self, cell: Cell) -> list[RobotId]:
         """Robots holding ``cell`` now (active, failed or parked)."""
@@ -385,6 +406,7 @@ class Controller:
         return m, m.initial
 
     def recompute(self, t: float, cause: str, affected_cell: Cell | None = None) -> Supervisor | None:
+        self.replan = False  # every robot in play, a replacement just released too, is planned
         layout = self.sc.layout
         spent = 0.0
         attempts: list[str] = []
@@ -479,7 +501,18 @@ class Controller:
             order.status, order.note = "impossible", f"{note}; the robot leaves by goal {g}"
         return True
 
+    def release_replacement(self, rescuer: RobotId, t: float) -> bool:
+        """Dispatch the replacement robot waiting for ``rescuer`` (docked, or given up)."""
+        pending = self.replacement_after.pop(rescuer, None)
+        if pending is None:
+            return False
+        task, oid = pending
+        order = self.orders[oid]
+        self.add_robot(task, t, note=f"reassigned from failed robot {order.robot}", order=order)
+        return True
+
     def _give_up(self, r: RobotId, t: float, note: str) -> None:
+        self.release_replacement(r, t)  # a rescue that cannot happen: reassign at once
         rb = self.robots[r]
         on = 0 < rb.cell < self.sc.layout.delivery
         rb.status = "parked" if on else "waiting-impossible"
@@ -514,6 +547,7 @@ class Controller:
                 failed = self.rescuer_of[mv.robot]
                 self.removed.setdefault(failed, mv.start)
                 self.failed_cells.pop(failed, None)
+                self.replan |= self.release_replacement(mv.robot, mv.report)
             if mv.dst == layout.delivery:
                 rb.status = "delivered"
                 order = self.order_of(mv.robot)
@@ -568,19 +602,22 @@ def _rest(sup: Supervisor, ex: Execution, policy: str) -> Supervisor:
 
 
 def _combined_detector(
-    sup: Supervisor, box: TimedEvent | None, falls: list[TimedEvent]
+    sup: Supervisor, box: TimedEvent | None, falls: list[TimedEvent],
+    docking: dict[RobotId, Cell] | None = None,
 ) -> Callable[[Move], float | None] | None:
-    """Interrupt when a robot notices the fallen box, or leaves a cell a box is due on."""
-    if box is None and not falls:
+    """Interrupt when a robot notices the fallen box, leaves a cell a box is due on, or (a
+    rescuer in ``docking``) reaches the failed robot it picks up."""
+    if box is None and not falls and not docking:
         return None
     seen = _detector(sup, box) if box is not None else None
     due = {ev.target for ev in falls}
+    dock = docking or {}
 
     def detect(mv: Move) -> float | None:
         times = []
         if seen is not None and (x := seen(mv)) is not None:
             times.append(x)
-        if mv.src in due:
+        if mv.src in due or dock.get(mv.robot) == mv.dst:
             times.append(mv.report)
         return min(times, default=None)
 
@@ -648,10 +685,12 @@ def _apply_event(
         if carrying:
             order.status, order.note = "carried", f"carried out by rescue robot {rescuer}"
         else:
+            # The order passes to a new robot once the rescuer has cleared the failed robot
+            # away: before that its cell is an obstacle that can cut the way to the item.
             replacement = w.next_id()
-            w.add_robot(Task(replacement, order.start, order.goal, item=order.item), t,
-                        note=f"reassigned from failed robot {r}")
-            order.status, order.note = "reassigned", f"reassigned to robot {replacement}"
+            w.replacement_after[rescuer] = (
+                Task(replacement, order.start, order.goal, item=order.item), order.order)
+            order.note = f"robot {r} failed: reassigned to robot {replacement} after its rescue"
             note["replacement"] = replacement
     w.failure_log.append(note)
     say(f"t={t:.1f}: robot {r} failed in cell {cell}; rescue robot {rescuer}")

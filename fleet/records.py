@@ -39,6 +39,8 @@ class OrderRecord:
     delivered: float | None = None
     status: str = "open"
     note: str = ""
+    reassigned_from: tuple[RobotId, ...] = ()
+    """Failed robots that held this order before ``robot`` (the order keeps its id)."""
 
 
 @dataclass
@@ -74,7 +76,7 @@ class RunResult:
             "policy": self.policy,
             "seed": self.seed,
             "makespan": round(self.makespan, 6),
-            "orders": sum(o.status != "reassigned" for o in self.orders.values()),
+            "orders": len(self.orders),
             "deliveries": self.deliveries,
             "impossible": sum(o.status == "impossible" for o in self.orders.values()),
             "recomputations": len(self.recomputations),

@@ -12,8 +12,8 @@ Processes:
   ABC classes;
 - *boxes* fall at a rate on free aisle cells (not start or goal cells, which would close the
   warehouse), noticed at once, each cleared after an exponential time (or never);
-- *failures* strike a robot moving on the grid at a per-robot rate; rescue and reassignment are
-  the controller's. Rescue robots are service robots outside the fleet;
+- *failures* strike each robot of the fleet on the grid (moving, or standing between moves) at
+  ``failure_rate`` per robot-hour; rescue and reassignment are the controller's. Rescue robots are service robots outside the fleet;
 - the *fleet* of N robots waits in the waiting area; after a delivery a robot returns in an
   exponential return time and is idle again;
 - the *dispatcher* assigns queued orders first in, first out to idle robots (start: the start
@@ -66,7 +66,7 @@ class WorldConfig:
     box_rate: float = 0.0
     clear_mean: float | None = 120.0
     failure_rate: float = 0.0
-    """Per robot and hour while moving."""
+    """Per robot-hour on the grid (thinned from ``failure_rate * fleet``)."""
     return_mean: float = 10.0
     batching_window: float = 0.0
     dispatch: str = "fifo"
@@ -109,6 +109,7 @@ class WorldResult:
         return {
             "seed": self.seed,
             "utilisation_mean": sum(util) / len(util) if util else None,
+            "generated": self.total_arrivals,
             "orders": len(self.arrivals),
             "delivered": len(delivered),
             "throughput_per_hour": len(delivered) / hours if hours > 0 else None,
@@ -352,13 +353,17 @@ class _World:
         self._watch_returns()
 
     def _fail(self) -> bool:
+        """A candidate failure, drawn at ``failure_rate`` times the fleet size: it strikes with
+        probability (robots on the grid) / (fleet), so each robot on the grid fails at
+        ``failure_rate`` per hour (thinning), and one of them is struck at random."""
         lay = self.sc.layout
         moving = [r for r in sorted(self.busy)
                   if self.ctrl.robots[r].status == "active"
                   and 0 < self.ctrl.robots[r].cell < lay.delivery]
-        if not moving:
+        rng = self.rng["failures"]
+        if rng.random() * self.cfg.fleet >= len(moving):
             return False
-        r = self.rng["failures"].choice(moving)
+        r = rng.choice(moving)
         self.ctrl.apply(TimedEvent(self.env.now, "failure", r), self.env.now)
         self.busy.discard(r)
         return True

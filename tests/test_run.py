@@ -226,3 +226,20 @@ def test_fleet_run_animation(tmp_path, capsys):
     assert main(["run", str(sc), "--out", str(out), "--policy", "dependency"]) == 0
     gif = out / "animation.gif"
     assert gif.stat().st_size > 1000 and gif.read_bytes()[:3] == b"GIF"
+
+
+def test_replacement_takes_over_the_order_after_the_rescue():
+    """The failed robot's order keeps its id (and so its arrival), names the failed robot, and
+    passes to the replacement only once the rescuer has picked the failed robot up. (Under the
+    rounds policy robot 3 has not picked its item when it fails.)"""
+    sc = load_scenario(SCENARIO_DIR / "robot_failure.yaml")
+    res = run_scenario(sc, policy="rounds")
+    (fail,) = res.failures
+    replacement = fail["replacement"]
+    (order,) = [o for o in res.orders.values() if o.reassigned_from]
+    assert order.order == 3 and order.reassigned_from == (3,) and order.robot == replacement
+    assert order.status == "delivered" and len(res.orders) == 10
+    docked = next(mv for mv in res.moves if mv.robot == fail["rescuer"] and mv.dst == fail["cell"])
+    first = min(mv.command for mv in res.moves if mv.robot == replacement)
+    assert first >= docked.report
+    assert res.orders[3].dispatched == 0.0  # the original dispatch, not the reassignment

@@ -85,3 +85,19 @@ def test_dispatch_policies_and_utilisation():
 
 def test_world_config_defaults_are_valid():
     assert world_from_dict({}) == WorldConfig()
+
+
+def test_failures_are_per_robot_hour_on_the_grid():
+    """Same orders, three times the fleet: robots that wait in the waiting area do not fail, so
+    the failures hardly grow (they grew about 2.5 x when drawn per fleet robot)."""
+    import dataclasses
+
+    sc = load_scenario(SCENARIO_DIR / "failure_heavy_day.yaml")
+    base = dataclasses.replace(world_from_dict(dict(sc.world)), horizon=1800.0, box_rate=0.0,
+                               arrival_rate=60.0, failure_rate=20.0)
+    count = {}
+    for fleet in (10, 30):
+        cfg = dataclasses.replace(base, fleet=fleet)
+        count[fleet] = sum(simulate(sc, cfg, seed=s).totals()["failures"] for s in range(6))
+    assert count[10] > 0
+    assert count[30] <= 1.5 * count[10], count
