@@ -14,8 +14,13 @@ and the part of its task it has not done, recompute, and resume. Changes:
 - a robot *failure*: the robot stops in its cell when its current move ends; the cell becomes an
   obstacle; a rescue robot leaves the waiting area, drives into that cell (picking the failed
   robot up) and carries it to delivery, together with its item if it had one; a failed robot
-  that had not picked its item yet hands its task to a new robot from the waiting area, so no
-  order is lost.
+  that had not picked its item yet hands its order to a new robot from the waiting area once the
+  rescuer has picked it up (before that its cell can cut the way to the item), so no order is
+  lost; the order keeps its id, arrival and dispatch time and records the failed robot.
+
+Every robot keeps its automaton from one plan to the next while the change blocks none of its
+cells (:meth:`Controller.model_for`), and every plan, fresh or the rest of an interrupted one, is
+replayed by the independent verifier before it is executed (:meth:`Controller.plan_is_safe`).
 
 When the recomputed shortest-path models admit no supervisor (the search names robots that would
 have to pass each other head-on, for example after a box reroutes one of them), the robots of the
@@ -70,8 +75,8 @@ from fleet.types import Cell, RobotId, Task
 from fleet.verify import verify_supervisor
 
 __all__ = [
-    "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "PORTFOLIO_EVENTS",
-    "Controller",
+    "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
+    "PORTFOLIO_EVENTS", "Controller",
 ]
 
 MAX_SLACK = 8
@@ -81,6 +86,9 @@ SLACK_STEP = 4
 RECOMPUTE_STATES = 200_000
 RECOMPUTE_SECONDS = 1.0
 """Search budget of one online recomputation attempt (states and seconds)."""
+EXTENDED_BUDGET = 20
+"""An attempt that runs out of budget is no verdict: it is retried once with this many times the
+budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
 PORTFOLIO_EVENTS = 5_000
 """Online, iSupCon tries every entry rule (its ``entry="auto"``) only while the robots' remaining
 trips add up to at most this many events; beyond, the longest-trip-first rule alone. In a 300 s
@@ -418,6 +426,7 @@ class Controller:
         layout = self.sc.layout
         spent = 0.0
         attempts: list[str] = []
+        scale = 1  # budget multiplier: EXTENDED_BUDGET after an attempt ran out of budget
         # The robots whose current models use the changed cell (recorded before any rebuild).
         touched = {
             r for r, rb in self.robots.items()
@@ -450,13 +459,17 @@ class Controller:
             t0 = time.perf_counter()
             work = sum(m.remaining[q] for m, q in zip(models, initial, strict=True))
             try:
-                sup = isupcon(models, mode=self.mode, seed=self.seed, max_states=RECOMPUTE_STATES,
-                              time_limit=RECOMPUTE_SECONDS, initial=initial,
+                sup = isupcon(models, mode=self.mode, seed=self.seed,
+                              max_states=RECOMPUTE_STATES * scale,
+                              time_limit=RECOMPUTE_SECONDS * scale, initial=initial,
                               entry="auto" if work <= PORTFOLIO_EVENTS else "longest")
             except (NoSupervisorError, BudgetExceededError) as exc:
                 kind = "no supervisor" if isinstance(exc, NoSupervisorError) else "budget"
                 spent += time.perf_counter() - t0
                 attempts.append(f"{kind}: {exc}")
+                if kind == "budget" and scale == 1:
+                    scale = EXTENDED_BUDGET  # no verdict yet: search longer before detours
+                    continue
                 named = exc.robots or tuple(m.robot for m in models)
                 core = tuple(getattr(exc, "core", ())) or named
                 if any(self.slack.get(r, 0) < MAX_SLACK for r in core):
@@ -474,9 +487,13 @@ class Controller:
                 continue
             dt = spent + time.perf_counter() - t0
             affected = tuple(sorted(touched)) if affected_cell is not None else ()
-            outcome = "ok" if not attempts else (
-                f"ok with detours (slack up to {max(self.slack.values())}) after: {attempts[0]}"
-            )
+            if not attempts:
+                outcome = "ok"
+            elif self.slack:
+                outcome = (f"ok with detours (slack up to {max(self.slack.values())}) after: "
+                           f"{attempts[0]}")
+            else:
+                outcome = f"ok with {EXTENDED_BUDGET} x the budget after: {attempts[0]}"
             self.recomputations.append(Recomputation(
                 t, cause, len(models), affected, sup.num_states, sup.makespan_rounds, dt, outcome,
             ))

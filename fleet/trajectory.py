@@ -114,6 +114,67 @@ def sample_positions(
     return times, out
 
 
+_PAIR_SAMPLES = 2_000_000
+"""Samples x pairs compared at once (about 100 MB of positions and distances)."""
+
+
+def _window_pairs(
+    grouped: dict[RobotId, tuple[list[Move], list[float]]],
+    col: Mapping[RobotId, int],
+    a0: float,
+    a1: float,
+    initial_cells: Mapping[RobotId, Cell] | None,
+    delivery: Cell,
+    width: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of robots (column indices) to sample in the window ``[a0, a1]``.
+
+    A robot's cells in the window are the one it stands in at ``a0`` and those of its moves that
+    overlap the window. Each robot stays within the stop distance d of the segments between its
+    cells' centres, so two robots whose window cells are never within one cell of each other
+    stay at least 1 - 2d apart there and are not sampled. Without the grid width (``width`` 0)
+    every pair of robots present in the window is sampled.
+    """
+    cells: dict[int, set[Cell]] = {}
+    for r, (mvs, reports) in grouped.items():
+        here: set[Cell] = set()
+        first = bisect.bisect_left(reports, a0)
+        if first > 0:
+            here.add(mvs[first - 1].dst)
+        elif initial_cells and r in initial_cells:
+            here.add(initial_cells[r])
+        for mv in mvs[first:]:
+            if mv.start > a1:
+                break
+            here.update((mv.src, mv.dst))
+        here = {c for c in here if 0 < c < delivery}
+        if here:
+            cells[col[r]] = here
+    present = sorted(cells)
+    if not width:
+        pairs = [(a, b) for x, a in enumerate(present) for b in present[x + 1 :]]
+    else:
+        holders: dict[Cell, list[int]] = {}
+        for k, cs in cells.items():
+            for c in cs:
+                holders.setdefault(c, []).append(k)
+        found: set[tuple[int, int]] = set()
+        for k, cs in cells.items():
+            for c in cs:
+                x = (c - 1) % width
+                for dx in (-1, 0, 1):
+                    if not 0 <= x + dx < width:
+                        continue
+                    for dy in (-width, 0, width):
+                        for j in holders.get(c + dx + dy, ()):
+                            if j > k:
+                                found.add((k, j))
+        pairs = sorted(found)
+    ci = np.array([a for a, _ in pairs], dtype=int)
+    cj = np.array([b for _, b in pairs], dtype=int)
+    return ci, cj
+
+
 def check_trajectories(
     moves: Sequence[Move],
     pm: PointMass,
@@ -131,63 +192,43 @@ def check_trajectories(
     """Smallest separation, collisions (pairs closer than ``safety``) and cell-order violations.
 
     Robots in the shared waiting area and delivery are off the plane and not compared; a robot
-    moving in from the waiting area or out to delivery is. Pairs of robots whose routes never come
-    within one cell of each other are not sampled: each robot stays within the stop distance d
-    of the segments between its cells' centres, so such a pair is always at least 1 - 2d apart.
-    That pre-selection needs the grid width ``cols``; without it every pair is sampled.
+    moving in from the waiting area or out to delivery is. The run is checked in windows of 4,096
+    samples; in each, pairs of robots whose cells never come within one cell of each other are
+    not sampled (:func:`_window_pairs`), which needs the grid width ``cols`` (without it every
+    pair present is sampled), and pairs are compared in slices, so memory stays bounded.
     """
     best, pair = math.inf, None
     window = 4096 * dt
     grouped = _group(moves, robots)
     close: set[tuple[int, int]] = set()
-    # Only pairs whose routes come within one cell of each other can get closer than 1 - 2d:
-    # elsewhere both robots stay within d of segments between cell centres at least 2 apart.
     col = {r: k for k, r in enumerate(robots)}
-    visited: dict[int, set[int]] = {k: set() for k in range(len(robots))}
-    for mv in moves:
-        for c in (mv.src, mv.dst):
-            if 0 < c < delivery:
-                visited[col[mv.robot]].add(c)
-    for r, c in (initial_cells or {}).items():
-        if r in col and 0 < c < delivery:
-            visited[col[r]].add(c)
     width = cols or 0
-
-    def near(c: int) -> set[int]:
-        x = (c - 1) % width
-        return {c + dx + dy * width for dx in (-1, 0, 1) for dy in (-1, 0, 1)
-                if 0 <= x + dx < width}
-
-    cand_i, cand_j = [], []
-    n = len(robots)
-    halo = {k: set().union(*(near(c) for c in cells)) if cells and width else set()
-            for k, cells in visited.items()}
-    for a in range(n):
-        for b in range(a + 1, n):
-            if not width or halo[a] & visited[b]:
-                cand_i.append(a)
-                cand_j.append(b)
-    ci, cj = np.array(cand_i, dtype=int), np.array(cand_j, dtype=int)
     samples = 0
     a0 = 0.0
-    while len(ci) and a0 <= t_end:
+    while a0 <= t_end:
         a1 = min(t_end, a0 + window)
-        _, chunk = sample_positions(
-            moves, pm, robots, t_end=a1, dt=dt, initial=initial, delivery=delivery,
-            removed=removed, t_start=a0, grouped=grouped,
-        )
-        samples += len(chunk)
+        ci, cj = _window_pairs(grouped, col, a0, a1, initial_cells, delivery, width)
+        if len(ci):
+            _, chunk = sample_positions(
+                moves, pm, robots, t_end=a1, dt=dt, initial=initial, delivery=delivery,
+                removed=removed, t_start=a0, grouped=grouped,
+            )
+            samples += len(chunk)
+            # Pairs in slices, so that memory stays bounded whatever the fleet size.
+            step = max(1, _PAIR_SAMPLES // max(len(chunk), 1))
+            for lo in range(0, len(ci), step):
+                pi, pj = ci[lo : lo + step], cj[lo : lo + step]
+                diff = chunk[:, pi, :] - chunk[:, pj, :]
+                d = np.hypot(diff[..., 0], diff[..., 1])
+                d = np.where(np.isnan(d), np.inf, d)
+                m = float(d.min())
+                if m < best:
+                    best = m
+                    q = int(np.argmin(d.min(axis=0)))
+                    pair = (robots[pi[q]], robots[pj[q]])
+                for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
+                    close.add((int(pi[hit]), int(pj[hit])))
         a0 = a1 + dt
-        diff = chunk[:, ci, :] - chunk[:, cj, :]
-        d = np.hypot(diff[..., 0], diff[..., 1])
-        d = np.where(np.isnan(d), np.inf, d)
-        m = float(d.min())
-        if m < best:
-            best = m
-            q = int(np.argmin(d.min(axis=0)))
-            pair = (robots[ci[q]], robots[cj[q]])
-        for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
-            close.add((int(ci[hit]), int(cj[hit])))
     details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
     # Cell holding intervals.
     holds: dict[Cell, list[tuple[float, float, RobotId]]] = {}

@@ -243,3 +243,17 @@ def test_replacement_takes_over_the_order_after_the_rescue():
     first = min(mv.command for mv in res.moves if mv.robot == replacement)
     assert first >= docked.report
     assert res.orders[3].dispatched == 0.0  # the original dispatch, not the reassignment
+
+
+def test_out_of_budget_is_retried_with_more_budget_not_with_detours(monkeypatch):
+    """Running out of budget is no verdict: the controller searches again with a larger budget
+    before it gives any robot a detour (it used to give every robot one)."""
+    import fleet.controller as controller
+
+    monkeypatch.setattr(controller, "RECOMPUTE_STATES", 40)
+    res = run_scenario(CASE, policy="dependency")
+    first = res.recomputations[0]
+    assert first.outcome.startswith(f"ok with {controller.EXTENDED_BUDGET} x the budget")
+    assert "budget" in first.outcome and "detours" not in first.outcome
+    s = res.summary()
+    assert s["deliveries"] == 30 and s["collisions"] == 0 and s["deadlocks"] == 0
