@@ -11,7 +11,8 @@ Processes:
   schedule; each names an item (a pickable shelf cell) drawn uniformly, by Zipf popularity, or by
   ABC classes;
 - *boxes* fall at a rate on free aisle cells (not start or goal cells, which would close the
-  warehouse), noticed at once, each cleared after an exponential time (or never);
+  warehouse, except on maps where every aisle cell is one), noticed at once, each cleared after
+  an exponential time (or never);
 - *failures* strike each robot of the fleet on the grid (moving, or standing between moves) at
   ``failure_rate`` per robot-hour; rescue and reassignment are the controller's. Rescue robots are service robots outside the fleet;
 - the *fleet* of N robots waits in the waiting area; after a delivery a robot returns in an
@@ -173,7 +174,10 @@ class _World:
         self.wake = env.event()
         self.weights = self._popularity()
         ends = set(self.starts) | set(self.goals)
-        self.box_cells = [c for c in lay.aisle_cells() if c not in ends]
+        # Boxes spare the start and goal cells, which would close the warehouse; on a map where
+        # every aisle cell is one (MovingAI), they fall anywhere, and the dispatcher then draws
+        # starts and goals among the cells free of boxes.
+        self.box_cells = [c for c in lay.aisle_cells() if c not in ends] or lay.aisle_cells()
 
     # -- draws ------------------------------------------------------------------------------
     def _popularity(self) -> list[float]:
@@ -252,9 +256,11 @@ class _World:
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
             r = self.idle.pop(0)
-            if item is None:  # no shelves (MovingAI maps): a random trip
-                start, goal = self.rng["dispatch"].choice(self.starts), self.rng["dispatch"].choice(
-                    self.goals)
+            if item is None:  # no shelves (MovingAI maps): a random trip between free cells
+                blocked = self.ctrl.blocked()
+                rng = self.rng["dispatch"]
+                start = rng.choice([c for c in self.starts if c not in blocked])
+                goal = rng.choice([c for c in self.goals if c not in blocked])
             else:
                 col = (item - 1) % lay.cols
                 start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
