@@ -174,12 +174,15 @@ def _schedule(
     moves: list[Move] = []
     delivery = layout.delivery
 
-    def make(p: int, e: Event, command: float, hold: float) -> Move:
+    def target(i: int, e: Event) -> int:
+        """Robot i's next local state by event e (the models are deterministic)."""
+        return next(t for ee, t in models[i].succ[state[i]] if ee == e)
+
+    def make(p: int, e: Event, command: float, hold: float, nxt: int) -> Move:
         r = e // 10
         i = index[r]
         m = models[i]
         src = m.cells[state[i]]
-        nxt = dict(m.succ[state[i]])[e]
         dst = m.cells[nxt]
         k = float(speed.get(r, 1.0))
         start = max(command + delay(r, p), hold)
@@ -202,8 +205,8 @@ def _schedule(
             end = t
             for e in sup.plan[p : p + n]:
                 i = index[e // 10]
-                dst = models[i].cells[dict(models[i].succ[state[i]])[e]]
-                mv = make(p, e, t, vacated.get(dst, -math.inf))
+                nxt = target(i, e)
+                mv = make(p, e, t, vacated.get(models[i].cells[nxt], -math.inf), nxt)
                 if 0 < mv.src < delivery:
                     vacated[mv.src] = mv.report
                 end = max(end, mv.report)
@@ -220,9 +223,10 @@ def _schedule(
         i = index[r]
         m = models[i]
         src = m.cells[state[i]]
-        dst = m.cells[dict(m.succ[state[i]])[e]]
+        nxt = target(i, e)
+        dst = m.cells[nxt]
         command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
-        mv = make(p, e, command, -math.inf)
+        mv = make(p, e, command, -math.inf, nxt)
         ready[r] = mv.report
         if 0 < src < delivery:
             exit_report[src] = mv.report
