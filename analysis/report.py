@@ -166,7 +166,7 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
     delivered = [o for o in run.orders if o["status"] == "delivered"]
     lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
     fig, ax = plt.subplots(figsize=(5, 3))
-    ax.hist(lat, bins=min(20, max(1, len(lat))), color="#1f77b4")
+    ax.hist(lat, bins=_bin_edges(lat, min(20, max(1, len(lat)))), color="#1f77b4")
     ax.set_xlabel("order latency (time units)")
     ax.set_ylabel("orders")
     files["latency"] = _save(fig, out / "latency.png")
@@ -338,8 +338,9 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
     ax.set_ylabel("orders per hour (95% CI)")
     plots["throughput"] = _save(fig, out / "throughput.png")
     fig, ax = plt.subplots(figsize=(5, 3))
+    edges = _bin_edges([float(x) for _, x in lat_rows], 30)
     for sw in by:
-        ax.hist([x for s2, x in lat_rows if s2 == sw], bins=30, alpha=0.6, label=str(sw))
+        ax.hist([x for s2, x in lat_rows if s2 == sw], bins=edges, alpha=0.6, label=str(sw))
     ax.set_xlabel("order latency (time units)")
     ax.set_ylabel("orders")
     if len(by) > 1:
@@ -376,3 +377,14 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
                      f"{trs}</table>{imgs}</body></html>\n")
         written.append(p)
     return written
+
+
+def _bin_edges(values: list[float], n: int) -> list[float]:
+    """``n`` equal histogram bins over ``values``, shared by every series; one unit-wide bin
+    when the values (nearly) coincide, where numpy cannot make ``n`` finite bins."""
+    if not values:
+        return [0.0, 1.0]
+    lo, hi = min(values), max(values)
+    if hi - lo < 1e-6 * max(1.0, abs(hi)):
+        return [lo - 0.5, hi + 0.5]
+    return [lo + (hi - lo) * k / n for k in range(n + 1)]

@@ -75,14 +75,19 @@ class Budget:
         self.start = time.perf_counter()
         self.used = 0
 
-    def spend(self, n: int = 1) -> bool:
-        """Count ``n`` expansions; ``False`` once the budget is exhausted."""
+    def spend(self, n: int = 1, check_clock: bool = False) -> bool:
+        """Count ``n`` expansions; ``False`` once the budget is exhausted.
+
+        The clock is read every 256 units, or at once with ``check_clock`` (callers that spend
+        many units at a time).
+        """
+        before = self.used
         self.used += n
         if self.max_states is not None and self.used > self.max_states:
             return False
         return not (
             self.seconds is not None
-            and self.used % 256 == 0
+            and (check_clock or before // 256 != self.used // 256)
             and time.perf_counter() - self.start > self.seconds
         )
 

@@ -66,10 +66,12 @@ from fleet.errors import (
     VerificationError,
 )
 from fleet.executor import Execution, Move, execute, schedule
-from fleet.isupcon import isupcon, split_rounds
+from fleet.clearance import Budget
+from fleet.isupcon import compact_plan, isupcon, split_rounds
 from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
-from fleet.supervisor import Supervisor
+from fleet.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervisor import SearchStats, Supervisor
 from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
 from fleet.verify import verify_supervisor
@@ -152,6 +154,11 @@ class Controller:
     initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
     say: Callable[[str], None] = field(default=lambda msg: None)
     rejected_plans: list[dict[str, object]] = field(default_factory=list)
+    busy: dict[RobotId, float] = field(default_factory=dict)
+    """Dependency policy: robots whose last commanded move reports after :attr:`now`, with
+    that report time (a cut does not wait for them)."""
+    vacate: dict[Cell, float] = field(default_factory=dict)
+    """Dependency policy: cells such a move leaves, with its report time."""
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
 
@@ -175,9 +182,10 @@ class Controller:
             ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
                          detect=detect, positions=self.xy, planned=self.planned_moves(sup))
             self.absorb(sup, ex)
-            self.now = max(self.now, ex.end_time)
+            self._settle(ex)
             t = self.now
             rest = None if ex.complete else _rest(sup, ex, self.policy)
+            self.sup = rest
             falling = [
                 ev for ev in self.pending_falls
                 if ex.trigger is not None and ex.trigger.src == ev.target
@@ -187,7 +195,6 @@ class Controller:
                 ev = falling[0]
                 self.pending_falls.remove(ev)
                 self.stage += 1
-                self.sup = rest
                 if self.robots_in(ev.target):  # pragma: no cover - its holder just left
                     self.pending_falls.append(ev)
                     continue
@@ -223,8 +230,37 @@ class Controller:
                 continue
             if rest is not None and until == math.inf:  # pragma: no cover
                 raise RuntimeError("execution stopped with no change due")
-            self.sup = rest
             return
+
+    def _settle(self, ex: Execution) -> None:
+        """Advance :attr:`now` past an execution.
+
+        Under the rounds policy (and at the end of a plan) every commanded move has reported:
+        ``now`` is the last report. Under the dependency policy a cut does not wait for the
+        moves under way: ``now`` is the cut, and those moves go into :attr:`busy` and
+        :attr:`vacate`, so that the next plan's schedule keeps each robot's and each cell's
+        order exactly as if the plan had run on (the robots are planned from the cells these
+        moves reach).
+        """
+        if self.policy != "dependency" or ex.complete or not math.isfinite(ex.interrupted_at):
+            self.now = max(self.now, ex.end_time)
+            self.busy.clear()
+            self.vacate.clear()
+            return
+        self.now = max(self.now, ex.interrupted_at)
+        delivery = self.sc.layout.delivery
+        for mv in ex.moves:
+            if mv.report > self.now:
+                self.busy[mv.robot] = max(self.busy.get(mv.robot, 0.0), mv.report)
+                if 0 < mv.src < delivery:
+                    self.vacate[mv.src] = max(self.vacate.get(mv.src, 0.0), mv.report)
+        now = self.now
+        self.busy = {r: x for r, x in self.busy.items() if x > now}
+        self.vacate = {c: x for c, x in self.vacate.items() if x > now}
+
+    def free_at(self, r: RobotId) -> float:
+        """When robot ``r``'s moves commanded so far have all reported."""
+        return max(self.now, self.busy.get(r, self.now))
 
     def dispatch(self, tasks: list[Task], t: float, cause: str | None = None) -> list[int | None]:
         """Put tasks in play at time ``t`` (after :meth:`advance`) and recompute."""
@@ -285,7 +321,7 @@ class Controller:
             moves = schedule(sup, self.sc.layout, self.pm, policy=self.policy, t0=self.now,
                              positions=self.xy,
                              speed={r: rb.speed for r, rb in self.robots.items()},
-                             delay=self.delay(self.stage))
+                             delay=self.delay(self.stage), busy=self.busy, vacate=self.vacate)
             self._planned = (key, moves)
         return self._planned[1]
 
@@ -422,6 +458,14 @@ class Controller:
         return m, m.initial
 
     def recompute(self, t: float, cause: str, affected_cell: Cell | None = None) -> Supervisor | None:
+        """A new plan for every active robot from the state now (:attr:`sup`: the rest of the
+        previous plan, if any).
+
+        First incrementally (:meth:`_extend`): robots whose model and state are those of the
+        previous plan keep their events and timing, and only the others are planned around
+        them; if that gives up, iSupCon plans every robot afresh, with detour escalation.
+        """
+        prev = self.sup
         self.replan = False  # every robot in play, a replacement just released too, is planned
         layout = self.sc.layout
         spent = 0.0
@@ -457,6 +501,16 @@ class Controller:
             if not models:
                 return None
             t0 = time.perf_counter()
+            if prev is not None and not attempts and self.mode == "default":
+                sup = self._extend(prev, models, initial)
+                if sup is not None:
+                    self.recomputations.append(Recomputation(
+                        t, cause, len(models), tuple(sorted(touched)), sup.num_states,
+                        sup.makespan_rounds, time.perf_counter() - t0, "ok",
+                    ))
+                    return sup
+                spent += time.perf_counter() - t0
+                t0 = time.perf_counter()
             work = sum(m.remaining[q] for m, q in zip(models, initial, strict=True))
             try:
                 sup = isupcon(models, mode=self.mode, seed=self.seed,
@@ -498,6 +552,40 @@ class Controller:
                 t, cause, len(models), affected, sup.num_states, sup.makespan_rounds, dt, outcome,
             ))
             return sup
+
+    def _extend(
+        self, prev: Supervisor, models: list[RobotModel], initial: list[int]
+    ) -> Supervisor | None:
+        """The previous plan kept for the robots it still describes, the others planned around
+        it by space-time search (:func:`~fleet.spacetime.prioritized_plan`); ``None`` if there
+        is nothing to keep or that search gives up.
+
+        A robot is kept when its automaton (:meth:`model_for` keeps it while the change blocks
+        none of its cells) and its local state are those of the previous plan, whose remaining
+        events are then still legal moves on cells that stay free; the robots dropped from the
+        plan (delivered, failed, parked) only free reservations. New robots wait in the waiting
+        area until the kept ones let them through, so a plan for them always exists; robots on
+        the grid that need a new plan may be cut off by kept reservations, and then the whole
+        fleet is planned afresh. The result is one complete plan, so it is nonblocking by
+        construction, and it is verified before execution like every plan.
+        """
+        old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
+        timed = timed_events(prev.rounds, prev.plan)
+        keep: dict[int, list[tuple[int, int]]] = {}
+        for i, (m, q) in enumerate(zip(models, initial, strict=True)):
+            o = old.get(m.robot)
+            if o is not None and o[0] is m and o[1] == q and timed.get(m.robot):
+                keep[i] = timed[m.robot]
+        if not keep:
+            return None
+        budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
+        try:
+            plan, rounds = prioritized_plan(models, initial, keep=keep, budget=budget)
+        except (StuckError, BudgetExceededError):
+            return None
+        plan, rounds = compact_plan(models, initial, plan)
+        return Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
+            mode="default", method="spacetime-incremental", expanded=budget.used))
 
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.

@@ -163,6 +163,8 @@ def _schedule(
     positions: Mapping[RobotId, Point],
     speed: Mapping[RobotId, float],
     delay: Callable[[RobotId, int], float],
+    busy: Mapping[RobotId, float],
+    vacate: Mapping[Cell, float],
 ) -> list[Move]:
     models = sup.models
     index = {m.robot: i for i, m in enumerate(models)}
@@ -216,8 +218,8 @@ def _schedule(
         return moves
     if policy != "dependency":
         raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
-    ready = {m.robot: t0 for m in models}
-    exit_report: dict[Cell, float] = {}
+    ready = {m.robot: max(t0, busy.get(m.robot, t0)) for m in models}
+    exit_report: dict[Cell, float] = dict(vacate)
     for p, e in enumerate(sup.plan):
         r = e // 10
         i = index[r]
@@ -244,8 +246,14 @@ def schedule(
     positions: Mapping[RobotId, Point] | None = None,
     speed: Mapping[RobotId, float] | None = None,
     delay: Callable[[RobotId, int], float] | None = None,
+    busy: Mapping[RobotId, float] | None = None,
+    vacate: Mapping[Cell, float] | None = None,
 ) -> list[Move]:
     """Every move of ``sup``'s whole plan with its times, from ``t0`` (plan order).
+
+    ``busy`` and ``vacate`` (dependency policy) describe moves still under way at ``t0``, from a
+    plan cut before they reported: a robot's next command waits for its report (``busy``), and
+    a robot entering a cell that such a move leaves waits for that report (``vacate``).
 
     Computed once per plan and shared: :func:`execute` cuts it, a world reads its delivery
     times off it. Cutting needs no second pass: a move not commanded before the cut delays every
@@ -258,8 +266,10 @@ def schedule(
     def no_delay(r: RobotId, p: int) -> float:
         return 0.0
 
+    if policy == "rounds" and (busy or vacate):
+        raise ScenarioError("the rounds policy starts from settled robots (no busy or vacate)")
     return _schedule(sup, layout, _Timing(dynamics), policy, t0, dict(positions or {}),
-                     dict(speed or {}), delay or no_delay)
+                     dict(speed or {}), delay or no_delay, busy or {}, vacate or {})
 
 
 def execute(

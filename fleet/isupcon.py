@@ -33,12 +33,18 @@ from collections.abc import Sequence
 from fleet.automaton import RobotModel
 from fleet.clearance import ENTRY_RULES, Budget, certified_plan
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
+from fleet.spacetime import StuckError, prioritized_plan
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.types import Event
 
-__all__ = ["MODES", "isupcon", "lower_bound", "split_rounds", "compact_plan"]
+__all__ = ["MODES", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan"]
 
 MODES = ("default", "faithful")
+SEARCHES = ("auto", "spacetime", "clearance")
+"""Default-mode searches: prioritized space-time planning (:mod:`fleet.spacetime`, falling back
+to the clearance search where it cannot plan the robots on the grid), the sequential-clearance
+search alone (:mod:`fleet.clearance`), or ``auto``: space-time, and for at most
+:data:`PORTFOLIO_ROBOTS` robots also the clearance portfolio, keeping the plan with fewer rounds."""
 PORTFOLIO_ROBOTS = 100
 """Up to this many robots the default mode tries every entry rule and keeps the best plan."""
 
@@ -114,6 +120,7 @@ def isupcon(
     time_limit: float | None = None,
     d_scope: str = "global",
     entry: str = "auto",
+    search: str = "auto",
 ) -> Supervisor:
     """Compute a collision-free, nonblocking supervisor for ``models``.
 
@@ -134,6 +141,8 @@ def isupcon(
         :data:`fleet.clearance.ENTRY_RULES`, or ``"auto"``: with at most
         :data:`PORTFOLIO_ROBOTS` robots every rule is tried and the plan with the fewest rounds
         kept (a few milliseconds each), above that ``"longest"`` (longest trip first).
+    search
+        Default mode only, one of :data:`SEARCHES`.
     d_scope
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
@@ -166,26 +175,49 @@ def isupcon(
     start = list(initial) if initial is not None else [m.initial for m in models]
     budget = Budget(max_states, time_limit)
     if mode == "default":
+        if search not in SEARCHES:
+            raise ScenarioError(f"search {search!r} is not one of {', '.join(SEARCHES)}")
+        best: tuple[list[Event], list[int], SearchStats] | None = None
+        if search != "clearance":
+            t0 = time.perf_counter()
+            try:
+                plan, rounds = prioritized_plan(models, start, budget=budget)
+            except StuckError:
+                pass  # robots on the grid without a clearance order: the core search decides
+            else:
+                plan, rounds = compact_plan(models, start, plan)
+                stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
+                                    seconds=time.perf_counter() - t0, certified_from=0)
+                best = (plan, rounds, stats)
+                if search == "spacetime" or len(models) > PORTFOLIO_ROBOTS:
+                    return Supervisor.from_plan(models, start, plan, rounds, stats)
         if entry == "auto":
             rules = list(ENTRY_RULES) if len(models) <= PORTFOLIO_ROBOTS else ["longest"]
         elif entry in ENTRY_RULES:
             rules = [entry]
         else:
             raise ScenarioError(f"entry rule {entry!r} is not 'auto' or one of {ENTRY_RULES}")
-        best: tuple[list[Event], list[int], SearchStats] | None = None
         waiting = any(m.cells[q] == 0 for m, q in zip(models, start, strict=True))
+        fallback = best is None
         for k, rule in enumerate(rules):
-            if k and (not waiting or best is None or best[2].core):
-                break  # the entry order matters only for robots still waiting, without a core
-            plan, rounds, stats = certified_plan(
-                models, start, seed=seed, budget=budget if k == 0 else Budget(max_states, time_limit),
-                entry=rule,
-            )
+            try:
+                # A fresh budget after the space-time search; the first rule's is the caller's.
+                plan, rounds, stats = certified_plan(
+                    models, start, seed=seed,
+                    budget=budget if k == 0 and fallback else Budget(max_states, time_limit),
+                    entry=rule,
+                )
+            except (NoSupervisorError, BudgetExceededError):
+                if fallback:
+                    raise
+                break  # the space-time plan stands
             # The certified search fixes paths and the order of robots in every cell;
             # compaction then moves each event to the earliest round that order allows.
             plan, rounds = compact_plan(models, start, plan)
             if best is None or len(rounds) < len(best[1]):
                 best = (plan, rounds, stats)
+            if not waiting or stats.core:
+                break  # the entry order matters only for robots still waiting, without a core
         if best is None:  # pragma: no cover - rules is never empty
             raise ScenarioError("no entry rule to try")
         return Supervisor.from_plan(models, start, best[0], best[1], best[2])

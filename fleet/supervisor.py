@@ -28,6 +28,8 @@ class SearchStats:
     """What a search did: for reports and benchmarks."""
 
     mode: str = "default"
+    method: str = "clearance"
+    """Default mode: the search that produced the plan (``spacetime`` or ``clearance``)."""
     expanded: int = 0
     """Joint states expanded (events tried from them)."""
     seconds: float = 0.0

@@ -297,7 +297,7 @@ class _World:
             if rb.status == "waiting-impossible":
                 t: float | None = ctrl.now  # never set out: idle again at once
             elif rb.status == "delivered":
-                t = ctrl.now
+                t = ctrl.free_at(r)  # its delivery move may still be under way
             else:
                 t = pred.get(r)
             if t is not None and self.expect.get(r) != t:

@@ -1,10 +1,12 @@
 # A robot breaks down in an aisle (paper 3.3): on the reconstructed case-study layout, ten robots
-# serve one batch; robot 3 fails at t = 12 in the cell it is then in. Its cell becomes an
+# serve one batch; robot 3 fails at t = 6 in the cell it is then in. Its cell becomes an
 # obstacle, a rescue robot (the next free number) leaves the waiting area, drives into that cell
 # and carries robot 3 to delivery; robot 3's order, not yet picked, goes to another new robot, so
-# no order is lost. The layout is the same reconstruction as case_study.yaml.
+# no order is lost. The layout is the same reconstruction as case_study.yaml. (Later, with more
+# robots in the top corridor, a failure in cell 24 strands robots that would have to reverse past
+# each other, which the models never do: their orders are then reported impossible.)
 name: robot-failure
-description: Robot 3 fails at t=12; a rescue robot removes it and its order is reassigned.
+description: Robot 3 fails at t=6; a rescue robot removes it and its order is reassigned.
 layout:
   map: |
     ..........
@@ -30,4 +32,4 @@ batches:
       - {robot: 9, start: 8, item: 39, goal: 68}
       - {robot: 10, start: 6, item: 15, goal: 65}
 events:
-  - {at: 12.0, failure: 3}
+  - {at: 6.0, failure: 3}

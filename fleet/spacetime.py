@@ -1,0 +1,343 @@
+"""Prioritized space-time planning over the robots' own automata.
+
+The sequential-clearance search (:mod:`fleet.clearance`) lets a robot move only if every robot
+whose path crosses the target cell comes later in its priority order; as the fleet grows that
+serialises it. Here each robot instead reserves *cells over time*: robots are planned one after
+another, each by an A* search over (local state of its own automaton, round), where it may move
+along its automaton or wait, and may not be in a cell another planned robot holds in that round.
+As in the paper's rounds (DESIGN.md), a robot may follow another into the cell that robot leaves
+in the same round; a swap or a rotation around a cycle is refused.
+
+Why every plan is complete, collision-free and nonblocking:
+
+1. A robot in the waiting area can always wait there (it is shared and unbounded). Once the last
+   planned robot has left the grid (round ``H``), the grid is free, so the robot can enter and
+   drive along any path of its automaton: a plan always exists, and the A* search, which tries
+   waiting at every state, finds one or gives up at its budget, in which case that wait-then-go
+   plan is used.
+2. Robots that stand on the grid are planned first, greedily: a robot is planned only when its
+   automaton has a path avoiding the cells of every on-grid robot not yet planned, and its
+   search treats those cells as walls for all time. So nobody planned before a robot ever
+   enters its cell: it can always wait where it stands until round ``H`` and then leave along
+   that path. Removing a robot only frees cells, so if any order of the robots has this property
+   (a sequential-clearance certificate exists), the greedy choice finds one. If none does, the
+   planner stops (:class:`StuckError`) and iSupCon falls back to the exhaustive core search.
+3. Each robot's plan is a path of its own automaton, which is acyclic and ends in delivery; the
+   merged plan is one string of events from the current state to all-delivered in which no two
+   robots hold a cell at once. The supervisor is its prefix closure, so every state it reaches
+   can complete the plan: nonblocking by construction. Every plan is still replayed by the
+   independent verifier before execution.
+
+Incremental use (:func:`prioritized_plan` with ``keep``): the robots of the previous plan keep
+their timed events as reservations and only the others are planned. New robots from the waiting
+area always succeed (1.); a robot on the grid planned around kept reservations has no such
+guarantee, and the caller replans from scratch if that search gives up.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Mapping, Sequence
+
+from fleet.automaton import RobotModel
+from fleet.clearance import Budget, find_path
+from fleet.errors import BudgetExceededError, FleetError
+from fleet.types import Event
+
+__all__ = ["StuckError", "Reservations", "plan_robot", "prioritized_plan", "timed_events"]
+
+EXPANSIONS_PER_EVENT = 64
+"""A* budget of one robot: this many expansions per event of its trip plus per round of the
+reservations; beyond that the wait-then-go plan (always valid for a waiting robot) is used."""
+
+
+class StuckError(FleetError):
+    """The prioritized planner could not plan a robot on the grid (no verdict: fall back)."""
+
+    def __init__(self, message: str, robots: tuple[int, ...] = ()) -> None:
+        super().__init__(message)
+        self.robots = robots
+
+
+class Reservations:
+    """Cells held over rounds by the robots planned so far.
+
+    ``track[i]`` is robot ``i``'s cell at rounds ``0, 1, ...``; after its last entry the robot is
+    delivered (off the grid). :attr:`horizon` is the first round from which no planned robot is
+    on the grid.
+    """
+
+    def __init__(self, delivery: int) -> None:
+        self.delivery = delivery
+        self.stride = delivery + 1
+        self.occ: dict[int, int] = {}
+        self.track: dict[int, list[int]] = {}
+        self.horizon = 0
+
+    def reserve(self, i: int, cells: Sequence[int]) -> None:
+        d, stride, occ = self.delivery, self.stride, self.occ
+        last = 0
+        for t, c in enumerate(cells):
+            if 0 < c < d:
+                occ[t * stride + c] = i
+                last = t + 1
+        self.track[i] = list(cells)
+        self.horizon = max(self.horizon, last)
+
+    def holder(self, cell: int, t: int) -> int | None:
+        return self.occ.get(t * self.stride + cell)
+
+    def cell_of(self, i: int, t: int) -> int:
+        tr = self.track[i]
+        return tr[t] if t < len(tr) else self.delivery
+
+
+def _cycle_free(res: Reservations, src: int, dst: int, t: int) -> bool:
+    """Moving ``src -> dst`` in round ``t -> t+1`` closes no swap or rotation with planned moves.
+
+    Only when a planned robot enters ``src`` in that round can the chain of robots leaving the
+    cells ahead (``dst``, the cell its holder moves to, ...) come back to ``src``.
+    """
+    d, stride, occ = res.delivery, res.stride, res.occ
+    if not (0 < src < d) or (t + 1) * stride + src not in occ:
+        return True
+    cur = dst
+    for _ in range(len(res.track) + 1):
+        j = occ.get(t * stride + cur)
+        if j is None:
+            return True
+        nxt = res.cell_of(j, t + 1)
+        if nxt == src:
+            return False
+        if not (0 < nxt < d):
+            return True
+        cur = nxt
+    return False  # pragma: no cover - a chain longer than the fleet
+
+
+def plan_robot(
+    model: RobotModel,
+    start: int,
+    res: Reservations,
+    walls: frozenset[int] | set[int] = frozenset(),
+    max_expansions: int | None = None,
+) -> tuple[list[int] | None, int]:
+    """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
+    and the number of (state, round) pairs expanded.
+
+    A* over (state, round) with waiting allowed, avoiding cells in ``walls`` and cells other
+    robots hold in ``res`` (following a robot that leaves is allowed, see :func:`_cycle_free`).
+    From round ``res.horizon`` on the grid is free but for ``walls``: the rest is any path of the
+    automaton avoiding them. ``None`` when ``max_expansions`` run out or no path exists.
+    """
+    cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
+    d, stride, occ = res.delivery, res.stride, res.occ
+    horizon = res.horizon
+    big = len(cells)
+    seen: dict[int, int] = {start: -1}  # key t * big + s -> parent key
+    heap = [(rem[start], 0, start, 0)]
+    expanded = 0
+    while heap:
+        _, negt, s, t = heapq.heappop(heap)
+        key = t * big + s
+        if s == marked:
+            return _unwind(seen, key, big), expanded
+        if t >= horizon:
+            tail = find_path(model, s, walls.__contains__, lambda c: 0)
+            if tail is not None:
+                return _unwind(seen, key, big) + tail, expanded
+            continue
+        expanded += 1
+        if max_expansions is not None and expanded > max_expansions:
+            return None, expanded
+        c = cells[s]
+        t1 = t + 1
+        base = t1 * big
+        if not (0 < c < d) or t1 * stride + c not in occ:
+            k2 = base + s
+            if k2 not in seen:
+                seen[k2] = key
+                heapq.heappush(heap, (t1 + rem[s], -t1, s, t1))
+        for _, s2 in succ[s]:
+            c2 = cells[s2]
+            if 0 < c2 < d and (
+                c2 in walls or t1 * stride + c2 in occ or not _cycle_free(res, c, c2, t)
+            ):
+                continue
+            k2 = base + s2
+            if k2 not in seen:
+                seen[k2] = key
+                heapq.heappush(heap, (t1 + rem[s2], -t1, s2, t1))
+    return None, expanded
+
+
+def _unwind(seen: dict[int, int], key: int, big: int) -> list[int]:
+    out = []
+    while key != -1:
+        out.append(key % big)
+        key = seen[key]
+    out.reverse()
+    return out
+
+
+def _replay(model: RobotModel, start: int, timed: Sequence[tuple[int, Event]]) -> list[int]:
+    """States at rounds 0.. of a robot whose events happen at the given rounds."""
+    states = [start]
+    for t, e in timed:
+        while len(states) <= t:
+            states.append(states[-1])
+        nxt = next((b for ee, b in model.succ[states[-1]] if ee == e), None)
+        if nxt is None:
+            raise StuckError(f"kept event {e} is not defined for robot {model.robot}")
+        states.append(nxt)
+    return states
+
+
+def timed_events(rounds: Sequence[int], plan: Sequence[Event]) -> dict[int, list[tuple[int, Event]]]:
+    """Robot number -> its ``(round, event)`` pairs in a plan cut into rounds."""
+    out: dict[int, list[tuple[int, Event]]] = {}
+    k = 0
+    for t, n in enumerate(rounds):
+        for e in plan[k : k + n]:
+            out.setdefault(e // 10, []).append((t, e))
+        k += n
+    return out
+
+
+def prioritized_plan(
+    models: Sequence[RobotModel],
+    initial: Sequence[int] | None = None,
+    *,
+    keep: Mapping[int, Sequence[tuple[int, Event]]] | None = None,
+    budget: Budget | None = None,
+) -> tuple[list[Event], list[int]]:
+    """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
+
+    Parameters
+    ----------
+    models, initial
+        The robots' automata and their local states now.
+    keep
+        Robot index -> timed events ``(round, event)`` of robots whose plan stays as it is
+        (reserved first, in any order); the other robots are planned around them.
+    budget
+        Counts A* expansions; its states and seconds bound the whole call.
+
+    Raises
+    ------
+    BudgetExceededError
+        The budget ran out (no verdict).
+    StuckError
+        A robot on the grid could not be planned (no sequential-clearance order of the robots on
+        the grid exists, or, with ``keep``, kept reservations cut it off): no verdict.
+
+    Examples
+    --------
+    >>> from fleet.layout import parse_ascii
+    >>> from fleet.automaton import build_models
+    >>> from fleet.types import Task
+    >>> lay = parse_ascii(["....", ".#.#", "...."])
+    >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])
+    >>> plan, rounds = prioritized_plan(ms)
+    >>> len(rounds)
+    6
+    """
+    pos = list(initial) if initial is not None else [m.initial for m in models]
+    if not models:
+        return [], []
+    budget = budget or Budget(None)
+    delivery = models[0].delivery
+    res = Reservations(delivery)
+    states: list[list[int] | None] = [None] * len(models)
+    for i, timed in (keep or {}).items():
+        states[i] = _replay(models[i], pos[i], timed)
+        res.reserve(i, [models[i].cells[s] for s in states[i]])
+    todo = [i for i in range(len(models)) if states[i] is None]
+    on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
+    waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
+    key = lambda i: (-models[i].remaining[pos[i]], models[i].robot)  # noqa: E731
+    on_grid.sort(key=key)
+    waiting.sort(key=key)
+    walls = {models[i].cells[pos[i]] for i in on_grid}
+    guaranteed = not keep
+    while on_grid:
+        left = []
+        for i in on_grid:
+            m, own = models[i], models[i].cells[pos[i]]
+            walls.discard(own)
+            if find_path(m, pos[i], walls.__contains__, lambda c: 0) is None:
+                walls.add(own)
+                left.append(i)
+                continue
+            states[i] = _plan_one(m, pos[i], res, walls, budget, guaranteed)
+            res.reserve(i, [m.cells[s] for s in states[i]])
+        if len(left) == len(on_grid):
+            raise StuckError(
+                f"no robot of {len(left)} on the grid can drive out past the others",
+                tuple(models[i].robot for i in left),
+            )
+        on_grid = left
+    for i in waiting:
+        m = models[i]
+        states[i] = _plan_one(m, pos[i], res, walls, budget, True)
+        res.reserve(i, [m.cells[s] for s in states[i]])
+    return _merge(models, states, delivery)
+
+
+def _plan_one(
+    m: RobotModel, start: int, res: Reservations, walls: set[int], budget: Budget,
+    guaranteed: bool,
+) -> list[int]:
+    """One robot's states over rounds; with ``guaranteed``, wait-then-go if A* gives up."""
+    cap = EXPANSIONS_PER_EVENT * (m.remaining[start] + res.horizon + 1)
+    states, used = plan_robot(m, start, res, walls, max_expansions=cap)
+    if not budget.spend(used, check_clock=True):
+        raise BudgetExceededError(
+            f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
+            (m.robot,),
+        )
+    if states is not None:
+        return states
+    if not guaranteed:
+        raise StuckError(f"robot {m.robot} found no way past the kept reservations", (m.robot,))
+    tail = find_path(m, start, walls.__contains__, lambda c: 0)
+    if tail is None:  # pragma: no cover - checked by the caller
+        raise StuckError(f"robot {m.robot} has no path", (m.robot,))
+    return [start] * (res.horizon + 1) + tail
+
+
+def _merge(
+    models: Sequence[RobotModel], states: Sequence[list[int] | None], delivery: int
+) -> tuple[list[Event], list[int]]:
+    """One plan from per-robot states over rounds: leaders before followers in each round."""
+    moves: dict[int, list[tuple[int, Event, int, int]]] = {}
+    for i, st in enumerate(states):
+        if st is None:  # pragma: no cover - every robot is planned
+            continue
+        m = models[i]
+        for t in range(len(st) - 1):
+            a, b = st[t], st[t + 1]
+            if a != b:
+                e = next(ee for ee, bb in m.succ[a] if bb == b)
+                moves.setdefault(t, []).append((i, e, m.cells[a], m.cells[b]))
+    plan: list[Event] = []
+    rounds: list[int] = []
+    for t in sorted(moves):
+        mv = moves[t]
+        leaving = {src: k for k, (_, _, src, _) in enumerate(mv) if 0 < src < delivery}
+        done = [False] * len(mv)
+
+        def emit(k: int, mv: list[tuple[int, Event, int, int]] = mv,
+                 leaving: dict[int, int] = leaving, done: list[bool] = done) -> None:
+            chain = []
+            while k is not None and not done[k]:
+                done[k] = True
+                chain.append(k)
+                k = leaving.get(mv[k][3])  # type: ignore[assignment]
+            for j in reversed(chain):
+                plan.append(mv[j][1])
+
+        for k in range(len(mv)):
+            emit(k)
+        rounds.append(len(mv))
+    return plan, rounds
