@@ -1,8 +1,9 @@
 """The controller of a running fleet: supervisor, execution and online reconfiguration (3.3).
 
 The loop: compute a supervisor for the robots now in play (iSupCon from the current joint state),
-execute it on the point-mass robots until the next change is due, let the moving robots finish
-their current move, apply the change, rebuild the models of the robots from the cell each is in
+execute it on the point-mass robots until the next change is due, cut the plan there (under the
+rounds policy the moving robots finish their current move first; under the dependency policy the
+moves under way carry on into the next plan), apply the change, rebuild the models of the robots from the cell each is in
 and the part of its task it has not done, recompute, and resume. Changes:
 
 - a *batch* of tasks: new robots in the waiting area;
@@ -57,6 +58,7 @@ from fleet.automaton import (
     build_detour_model,
     build_model,
 )
+from fleet.clearance import Budget
 from fleet.dynamics import PointMass
 from fleet.errors import (
     BudgetExceededError,
@@ -65,9 +67,9 @@ from fleet.errors import (
     UnreachableError,
     VerificationError,
 )
-from fleet.executor import Execution, Move, execute, schedule
-from fleet.clearance import Budget
-from fleet.isupcon import compact_plan, isupcon, split_rounds
+from fleet.executor import Move, schedule
+from fleet.isupcon import compact_plan, isupcon
+from fleet.plan_run import PlanRun
 from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, prioritized_plan, timed_events
@@ -112,6 +114,8 @@ class _Robot:
     state: int = 0
     model_blocked: frozenset[Cell] = frozenset()
     model_slack: int = 0
+    free: float = 0.0
+    """Report time of the robot's last commanded move."""
 
 
 @dataclass
@@ -161,36 +165,40 @@ class Controller:
     """Dependency policy: cells such a move leaves, with its report time."""
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
+    _active: PlanRun | None = field(default=None, repr=False)
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, until: float = math.inf) -> None:
         """Execute the current plan; issue no command at or after ``until``.
 
         Box falls and detections on the way are handled (and recomputed) here. On return either
-        the plan is done (``self.sup is None``) or it was cut at ``until`` and the robots have
-        finished their moves at ``self.now``.
+        the plan is done (``self.sup is None``) or the moves due before ``until`` have been
+        commanded and the plan runs on unchanged (:class:`~fleet.plan_run.PlanRun`): looking at
+        the fleet does not cut the plan; a change does (:meth:`_cut`).
         """
-        layout = self.sc.layout
         while self.sup is not None:
-            sup = self.sup
-            if not self.plan_is_safe(sup):
-                self.sup = None  # the robots hold where they are until the next change
+            run = self._run()
+            if run is None:
                 return
             docking = {rc: self.robots[rc].task.item or 0 for rc in self.replacement_after
                        if rc in self.robots}
-            detect = _combined_detector(sup, self.pending_box, self.pending_falls, docking)
-            ex = execute(sup, layout, self.pm, policy=self.policy, t0=self.now, until=until,
-                         detect=detect, positions=self.xy, planned=self.planned_moves(sup))
-            self.absorb(sup, ex)
-            self._settle(ex)
+            detect = _combined_detector(run.sup, self.pending_box, self.pending_falls, docking)
+            chunk, cut, trigger = run.take(until, detect)
+            self.absorb(run, chunk)
+            if run.complete:
+                self.now = max(self.now, run.last_report())
+                self.busy.clear()
+                self.vacate.clear()
+                self.sup = self._active = None
+                return
+            if trigger is None:
+                if until == math.inf:  # pragma: no cover
+                    raise RuntimeError("execution stopped with no change due")
+                return
+            self._cut(cut)
             t = self.now
-            rest = None if ex.complete else _rest(sup, ex, self.policy)
-            self.sup = rest
-            falling = [
-                ev for ev in self.pending_falls
-                if ex.trigger is not None and ex.trigger.src == ev.target
-                and ex.interrupted_at == ex.trigger.report
-            ]
+            falling = [ev for ev in self.pending_falls
+                       if trigger.src == ev.target and cut == trigger.report]
             if falling:
                 ev = falling[0]
                 self.pending_falls.remove(ev)
@@ -209,12 +217,12 @@ class Controller:
                         self, TimedEvent(t, "box", ev.target, "immediate"), t, self.sup, self.say
                     )
                 continue
-            docked = ex.trigger is not None and docking.get(ex.trigger.robot) == ex.trigger.dst
-            if ex.trigger is not None and self.pending_box is not None and not docked:
+            docked = docking.get(trigger.robot) == trigger.dst
+            if self.pending_box is not None and not docked:
                 box = self.pending_box
                 self.pending_box = None
                 self.boxes.add(box.target)
-                by = ex.trigger
+                by = trigger
                 self.box_log.append({"cell": box.target, "fell": box.at, "detected": t,
                                      "by": by.robot,
                                      "at_cell": by.src if by.dst == box.target else by.dst})
@@ -228,43 +236,62 @@ class Controller:
                 self.stage += 1
                 self.sup = self.recompute(t, "replacement robot after a rescue")
                 continue
-            if rest is not None and until == math.inf:  # pragma: no cover
-                raise RuntimeError("execution stopped with no change due")
-            return
+            # pragma: no cover - a detection always leads to one of the branches above
+            raise RuntimeError("execution interrupted with no change to apply")
 
-    def _settle(self, ex: Execution) -> None:
-        """Advance :attr:`now` past an execution.
+    def _run(self) -> PlanRun | None:
+        """The execution of :attr:`sup`, started (and checked, once) if it is new; ``None``
+        if the pre-execution check rejects it (the robots hold)."""
+        if self._active is not None and self._active.sup is self.sup:
+            return self._active
+        sup = self.sup
+        if sup is None or not self.plan_is_safe(sup):
+            self.sup = self._active = None  # the robots hold where they are until the next change
+            return None
+        self._active = PlanRun(sup, self.planned_moves(sup))
+        return self._active
 
-        Under the rounds policy (and at the end of a plan) every commanded move has reported:
-        ``now`` is the last report. Under the dependency policy a cut does not wait for the
-        moves under way: ``now`` is the cut, and those moves go into :attr:`busy` and
-        :attr:`vacate`, so that the next plan's schedule keeps each robot's and each cell's
-        order exactly as if the plan had run on (the robots are planned from the cells these
-        moves reach).
+    def _cut(self, t: float) -> None:
+        """Cut the plan under execution at ``t`` for a change: :attr:`sup` becomes its rest.
+
+        Under the rounds policy every commanded move reports first (the paper's round ends):
+        :attr:`now` is the last report. Under the dependency policy :attr:`now` is ``t`` and
+        the moves under way go into :attr:`busy` and :attr:`vacate`, so the next plan's
+        schedule keeps each robot's and each cell's order as if this plan had run on (the
+        robots are planned from the cells these moves reach).
         """
-        if self.policy != "dependency" or ex.complete or not math.isfinite(ex.interrupted_at):
-            self.now = max(self.now, ex.end_time)
-            self.busy.clear()
-            self.vacate.clear()
+        run = self._active
+        if run is None or run.sup is not self.sup or run.taken == 0:
+            self.now = max(self.now, t)
+            self._expire()
             return
-        self.now = max(self.now, ex.interrupted_at)
-        delivery = self.sc.layout.delivery
-        for mv in ex.moves:
-            if mv.report > self.now:
+        if self.policy == "dependency":
+            self.now = max(self.now, t)
+            delivery = self.sc.layout.delivery
+            for mv in run.in_flight(self.now):
                 self.busy[mv.robot] = max(self.busy.get(mv.robot, 0.0), mv.report)
                 if 0 < mv.src < delivery:
                     self.vacate[mv.src] = max(self.vacate.get(mv.src, 0.0), mv.report)
+            self._expire()
+        else:
+            self.now = max(self.now, t, run.last_report())
+            self.busy.clear()
+            self.vacate.clear()
+        self.sup = run.rest()
+        self._active = None
+
+    def _expire(self) -> None:
         now = self.now
         self.busy = {r: x for r, x in self.busy.items() if x > now}
         self.vacate = {c: x for c, x in self.vacate.items() if x > now}
 
     def free_at(self, r: RobotId) -> float:
         """When robot ``r``'s moves commanded so far have all reported."""
-        return max(self.now, self.busy.get(r, self.now))
+        return self.robots[r].free
 
     def dispatch(self, tasks: list[Task], t: float, cause: str | None = None) -> list[int | None]:
         """Put tasks in play at time ``t`` (after :meth:`advance`) and recompute."""
-        self.now = max(self.now, t)
+        self._cut(t)
         self.stage += 1
         oids = []
         for task in tasks:
@@ -280,7 +307,7 @@ class Controller:
 
     def apply(self, ev: TimedEvent, t: float) -> None:
         """Apply a box fall, clear or failure at time ``t`` (after :meth:`advance`)."""
-        self.now = max(self.now, t)
+        self._cut(t)
         self.stage += 1
         if ev.kind == "box" and self.robots_in(ev.target):
             # A box due on a cell a robot holds falls as soon as the robot has left it.
@@ -638,20 +665,18 @@ class Controller:
             order.status, order.note = "impossible", note
 
     # -- execution results ------------------------------------------------------------------
-    def absorb(self, sup: Supervisor, ex: Execution) -> None:
+    def absorb(self, run: PlanRun, moves: list[Move]) -> None:
+        """Record commanded moves of ``run`` (plan order): robots' cells, phases, orders, the
+        log."""
         layout = self.sc.layout
-        index = {m.robot: i for i, m in enumerate(sup.models)}
-        state = list(sup.initial)
-        for mv in ex.moves:
-            i = index[mv.robot]
-            m = sup.models[i]
-            before = m.phases[state[i]]
-            state[i] = dict(m.succ[state[i]])[mv.event]
-            after = m.phases[state[i]]
+        for mv in moves:
             rb = self.robots[mv.robot]
-            rb.cell, rb.phase = mv.dst, after
+            m = run.model_of(mv.robot)
+            before = rb.phase
+            after = m.phases[mv.after]
+            rb.cell, rb.free, rb.phase = mv.dst, mv.report, after
             if rb.model is m:
-                rb.state = state[i]
+                rb.state = mv.after
             order = self.orders.get(rb.order) if rb.order is not None else None
             picked = before < AT_ITEM <= after or (before < TO_GOAL <= after < DELIVERED)
             if order and order.item is not None and order.picked is None and picked:
@@ -668,9 +693,10 @@ class Controller:
                 order = self.order_of(mv.robot)
                 if order is not None and order.status in ("open", "carried"):
                     order.delivered, order.status = mv.report, "delivered"
-        self.xy.update(ex.positions)
-        self.moves += ex.moves
-        self.log += ex.log
+            self.xy[mv.robot] = mv.stop if mv.stop is not None else mv.x1
+            self.log.append((mv.command, mv.robot, "command", mv.event, mv.src, mv.dst))
+            self.log.append((mv.report, mv.robot, "report", mv.event, mv.src, mv.dst))
+        self.moves += moves
 
 
 
@@ -694,26 +720,6 @@ def _reachable_cells(m: RobotModel, state: int) -> set[Cell]:
 def _nearest(cells: list[Cell], layout_cols: int, target: Cell) -> Cell:
     tc = (target - 1) % layout_cols
     return min(cells, key=lambda c: (abs((c - 1) % layout_cols - tc), c))
-
-
-def _rest(sup: Supervisor, ex: Execution, policy: str) -> Supervisor:
-    """The part of the plan not yet executed, from the state the robots are in now.
-
-    The executed moves are closed under the execution's dependencies (a robot's own order, and
-    each cell's order of occupants), so the remaining events in plan order are a collision-free
-    plan from the current state; under the rounds policy they are whole rounds.
-    """
-    done = {mv.index for mv in ex.moves}
-    plan = [e for p, e in enumerate(sup.plan) if p not in done]
-    if policy == "rounds":
-        k, rounds = 0, []
-        for n in sup.rounds:
-            if k >= len(done):
-                rounds.append(n)
-            k += n
-    else:
-        rounds = split_rounds(sup.models, plan)
-    return Supervisor.from_plan(sup.models, ex.state, plan, rounds, sup.stats)
 
 
 def _combined_detector(

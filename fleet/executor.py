@@ -76,6 +76,8 @@ class Move:
     speed: float
     stop: Point | None = None
     """Where the robot stopped (within the stop distance of ``x1``); ``None``: at ``x1``."""
+    after: int = -1
+    """The robot's local state (in its plan's model) once the move has reported."""
 
     @property
     def duration(self) -> float:
@@ -194,7 +196,7 @@ def _schedule(
             dur, stop = timing((0.0, 0.0), (0.0, 1.0), k)[0], x1  # in the lift: a one-cell move
         else:
             dur, stop = timing(x0, x1, k)
-        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k, stop)
+        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k, stop, nxt)
         state[i] = nxt
         pos[r] = stop
         return mv

@@ -250,8 +250,8 @@ def prioritized_plan(
     res = Reservations(delivery)
     states: list[list[int] | None] = [None] * len(models)
     for i, timed in (keep or {}).items():
-        states[i] = _replay(models[i], pos[i], timed)
-        res.reserve(i, [models[i].cells[s] for s in states[i]])
+        st = states[i] = _replay(models[i], pos[i], timed)
+        res.reserve(i, [models[i].cells[s] for s in st])
     todo = [i for i in range(len(models)) if states[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
@@ -269,8 +269,8 @@ def prioritized_plan(
                 walls.add(own)
                 left.append(i)
                 continue
-            states[i] = _plan_one(m, pos[i], res, walls, budget, guaranteed)
-            res.reserve(i, [m.cells[s] for s in states[i]])
+            st = states[i] = _plan_one(m, pos[i], res, walls, budget, guaranteed)
+            res.reserve(i, [m.cells[s] for s in st])
         if len(left) == len(on_grid):
             raise StuckError(
                 f"no robot of {len(left)} on the grid can drive out past the others",
@@ -279,8 +279,8 @@ def prioritized_plan(
         on_grid = left
     for i in waiting:
         m = models[i]
-        states[i] = _plan_one(m, pos[i], res, walls, budget, True)
-        res.reserve(i, [m.cells[s] for s in states[i]])
+        st = states[i] = _plan_one(m, pos[i], res, walls, budget, True)
+        res.reserve(i, [m.cells[s] for s in st])
     return _merge(models, states, delivery)
 
 

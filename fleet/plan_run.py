@@ -1,0 +1,108 @@
+"""A plan under execution, taken a piece at a time (the controller's view of paper 3.2-3.3).
+
+The schedule of a plan (:func:`fleet.executor.schedule`) is computed once. Bringing the robots up
+to a time ``until`` takes the moves commanded before it, in command order, without touching the
+rest: a look at the fleet that changes nothing does not cut the plan, so the robots run on exactly
+as scheduled. Only a change (an order, a box, a failure) asks for :meth:`PlanRun.rest`, the events
+not yet commanded, as a plan from the state the commanded moves reach.
+
+Why the rest is a collision-free plan: the moves commanded before any time are closed under the
+schedule's dependencies (a robot's own previous move; under the dependency policy the previous
+occupant's exit of the target cell; under the rounds policy every earlier round), so the events
+left, in plan order, are a suffix of a collision-free sequence from the state reached. Each round
+keeps the events it has left, and those are still moves of distinct robots.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+from fleet.automaton import RobotModel
+from fleet.executor import Move
+from fleet.supervisor import Supervisor
+from fleet.types import RobotId
+
+__all__ = ["PlanRun"]
+
+
+class PlanRun:
+    """Execution progress of ``sup`` along its schedule ``moves`` (plan order).
+
+    Parameters
+    ----------
+    sup
+        The plan being executed.
+    moves
+        Its schedule: one :class:`~fleet.executor.Move` per plan event, in plan order.
+    """
+
+    def __init__(self, sup: Supervisor, moves: Sequence[Move]) -> None:
+        if len(moves) != len(sup.plan):
+            raise ValueError(f"a schedule of {len(moves)} moves for a plan of {len(sup.plan)}")
+        self.sup = sup
+        self.moves = list(moves)
+        self.order = sorted(range(len(self.moves)), key=lambda p: (self.moves[p].command, p))
+        self.taken = 0
+        """How many moves (in command order) have been commanded."""
+        self.done = bytearray(len(self.moves))
+        self.state = list(sup.initial)
+        """Local state of each robot (supervisor order) once its commanded moves report."""
+        self._index = {m.robot: i for i, m in enumerate(sup.models)}
+
+    @property
+    def complete(self) -> bool:
+        return self.taken == len(self.moves)
+
+    def take(
+        self, until: float, detect: Callable[[Move], float | None] | None = None
+    ) -> tuple[list[Move], float, Move | None]:
+        """Command every move due before ``until`` or before a change that one of them reveals.
+
+        ``detect(move)`` is the time at which ``move`` reveals a change (or ``None``); the
+        earliest such time cuts the execution there. Returns the moves commanded (plan order),
+        the cut time and the move that revealed a change (``None``: cut at ``until``).
+        """
+        moves, order = self.moves, self.order
+        cut, trigger = until, None
+        k = self.taken
+        while k < len(order) and moves[order[k]].command < cut:
+            mv = moves[order[k]]
+            if detect is not None:
+                when = detect(mv)
+                if when is not None and when < cut:
+                    cut, trigger = when, mv
+            k += 1
+        # A later detection lowered the cut: moves commanded at or after it stay untaken.
+        picked = [p for p in order[self.taken : k] if moves[p].command < cut]
+        picked.sort()
+        for p in picked:
+            self.done[p] = 1
+        self.taken += len(picked)
+        out = [moves[p] for p in picked]
+        index, state = self._index, self.state
+        for mv in out:
+            state[index[mv.robot]] = mv.after
+        return out, cut, trigger
+
+    def in_flight(self, now: float) -> list[Move]:
+        """Commanded moves that report after ``now``."""
+        return [self.moves[p] for p in self.order[: self.taken] if self.moves[p].report > now]
+
+    def last_report(self) -> float:
+        return max((self.moves[p].report for p in self.order[: self.taken]), default=-math.inf)
+
+    def rest(self) -> Supervisor:
+        """The events not yet commanded, as a plan from :attr:`state` (module docstring)."""
+        sup, done = self.sup, self.done
+        plan = [e for p, e in enumerate(sup.plan) if not done[p]]
+        rounds, k = [], 0
+        for n in sup.rounds:
+            left = n - sum(done[k : k + n])
+            if left:
+                rounds.append(left)
+            k += n
+        return Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
+
+    def model_of(self, r: RobotId) -> RobotModel:
+        return self.sup.models[self._index[r]]
