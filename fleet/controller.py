@@ -68,11 +68,11 @@ from fleet.errors import (
     VerificationError,
 )
 from fleet.executor import Move, schedule
-from fleet.isupcon import compact_plan, isupcon
+from fleet.isupcon import isupcon
 from fleet.plan_run import PlanRun
 from fleet.records import OrderRecord, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
-from fleet.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
@@ -166,6 +166,8 @@ class Controller:
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
     _active: PlanRun | None = field(default=None, repr=False)
+    _rest_timed: tuple[Supervisor, dict[RobotId, Timed]] | None = field(default=None, repr=False)
+    """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, until: float = math.inf) -> None:
@@ -277,7 +279,8 @@ class Controller:
             self.now = max(self.now, t, run.last_report())
             self.busy.clear()
             self.vacate.clear()
-        self.sup = run.rest()
+        self.sup, timed = run.rest()
+        self._rest_timed = (self.sup, timed)
         self._active = None
 
     def _expire(self) -> None:
@@ -597,12 +600,13 @@ class Controller:
         construction, and it is verified before execution like every plan.
         """
         old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
-        timed = timed_events(prev.rounds, prev.plan)
-        keep: dict[int, list[tuple[int, int]]] = {}
+        timed = self._rest_timed if self._rest_timed is not None and self._rest_timed[0] is prev \
+            else (prev, timed_events(prev.models, prev.initial, prev.rounds, prev.plan))
+        keep: dict[int, Timed] = {}
         for i, (m, q) in enumerate(zip(models, initial, strict=True)):
             o = old.get(m.robot)
-            if o is not None and o[0] is m and o[1] == q and timed.get(m.robot):
-                keep[i] = timed[m.robot]
+            if o is not None and o[0] is m and o[1] == q and timed[1].get(m.robot):
+                keep[i] = timed[1][m.robot]
         if not keep:
             return None
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
@@ -610,7 +614,6 @@ class Controller:
             plan, rounds = prioritized_plan(models, initial, keep=keep, budget=budget)
         except (StuckError, BudgetExceededError):
             return None
-        plan, rounds = compact_plan(models, initial, plan)
         return Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=budget.used))
 

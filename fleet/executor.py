@@ -139,18 +139,21 @@ class _Timing:
 
     def __call__(self, x0: Point, x1: Point, speed: float) -> tuple[float, Point]:
         e = (x0[0] - x1[0], x0[1] - x1[1])
-        if self.pm.u_max is None:
-            t = stop_time(self.pm, np.array(e))
-            f = np.exp(-self.pm.F * t)
-            return t / speed, (x1[0] + f[0] * e[0], x1[1] + f[1] * e[1])
+        # Moves repeat a handful of offsets (a cell pitch, plus where the last move stopped):
+        # the duration and the stop offset depend only on the offset and the speed.
         key = (round(e[0], 12), round(e[1], 12), speed)
         hit = self._cache.get(key)
         if hit is None:
-            _, traj, stops = integrate(
-                self.pm, np.array([e]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
-            )
-            end = traj[-1, 0]
-            hit = (float(stops[0]), (float(end[0]), float(end[1])))
+            if self.pm.u_max is None:
+                t = stop_time(self.pm, np.array(e))
+                f = np.exp(-self.pm.F * t)
+                hit = (t / speed, (float(f[0] * e[0]), float(f[1] * e[1])))
+            else:
+                _, traj, stops = integrate(
+                    self.pm, np.array([e]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
+                )
+                end = traj[-1, 0]
+                hit = (float(stops[0]), (float(end[0]), float(end[1])))
             self._cache[key] = hit
         dur, rel = hit
         return dur, (x1[0] + rel[0], x1[1] + rel[1])
@@ -177,6 +180,13 @@ def _schedule(
         pos[m.robot] = positions.get(m.robot, waypoint(layout, m, c))
     moves: list[Move] = []
     delivery = layout.delivery
+    cols = layout.cols
+    lifts: dict[tuple[RobotId, Cell], bool] = {}
+
+    def point(m: RobotModel, c: Cell) -> Point:
+        if 0 < c < delivery:
+            return (float((c - 1) % cols), float((c - 1) // cols))
+        return waypoint(layout, m, c)
 
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
@@ -191,8 +201,14 @@ def _schedule(
         k = float(speed.get(r, 1.0))
         start = max(command + delay(r, p), hold)
         x0 = pos[r]
-        x1 = waypoint(layout, m, dst)
-        if (src == 0 or dst == delivery) and has_lift(layout, m, 0 if src == 0 else dst):
+        x1 = point(m, dst)
+        lift = False
+        if src == 0 or dst == delivery:
+            key = (r, 0 if src == 0 else delivery)
+            if key not in lifts:
+                lifts[key] = has_lift(layout, m, key[1])
+            lift = lifts[key]
+        if lift:
             dur, stop = timing((0.0, 0.0), (0.0, 1.0), k)[0], x1  # in the lift: a one-cell move
         else:
             dur, stop = timing(x0, x1, k)

@@ -21,7 +21,7 @@ from collections.abc import Callable, Sequence
 from fleet.automaton import RobotModel
 from fleet.executor import Move
 from fleet.supervisor import Supervisor
-from fleet.types import RobotId
+from fleet.types import Event, RobotId
 
 __all__ = ["PlanRun"]
 
@@ -92,17 +92,26 @@ class PlanRun:
     def last_report(self) -> float:
         return max((self.moves[p].report for p in self.order[: self.taken]), default=-math.inf)
 
-    def rest(self) -> Supervisor:
-        """The events not yet commanded, as a plan from :attr:`state` (module docstring)."""
-        sup, done = self.sup, self.done
-        plan = [e for p, e in enumerate(sup.plan) if not done[p]]
-        rounds, k = [], 0
+    def rest(self) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]]]:
+        """The events not yet commanded, as a plan from :attr:`state` (module docstring), and
+        each robot's moves in it as ``(round, event, local state reached)``."""
+        sup, done, moves = self.sup, self.done, self.moves
+        plan: list[Event] = []
+        rounds: list[int] = []
+        timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
+        k = 0
         for n in sup.rounds:
-            left = n - sum(done[k : k + n])
+            left = 0
+            for p in range(k, k + n):
+                if not done[p]:
+                    mv = moves[p]
+                    plan.append(mv.event)
+                    timed.setdefault(mv.robot, []).append((len(rounds), mv.event, mv.after))
+                    left += 1
             if left:
                 rounds.append(left)
             k += n
-        return Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
+        return Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats), timed
 
     def model_of(self, r: RobotId) -> RobotModel:
         return self.sup.models[self._index[r]]

@@ -180,26 +180,45 @@ def _unwind(seen: dict[int, int], key: int, big: int) -> list[int]:
     return out
 
 
-def _replay(model: RobotModel, start: int, timed: Sequence[tuple[int, Event]]) -> list[int]:
-    """States at rounds 0.. of a robot whose events happen at the given rounds."""
-    states = [start]
-    for t, e in timed:
-        while len(states) <= t:
-            states.append(states[-1])
-        nxt = next((b for ee, b in model.succ[states[-1]] if ee == e), None)
-        if nxt is None:
-            raise StuckError(f"kept event {e} is not defined for robot {model.robot}")
-        states.append(nxt)
-    return states
+Timed = list[tuple[int, Event, int]]
+"""One robot's plan: ``(round, event, local state reached)`` in round order."""
 
 
-def timed_events(rounds: Sequence[int], plan: Sequence[Event]) -> dict[int, list[tuple[int, Event]]]:
-    """Robot number -> its ``(round, event)`` pairs in a plan cut into rounds."""
-    out: dict[int, list[tuple[int, Event]]] = {}
+def _track(model: RobotModel, start: int, timed: Sequence[tuple[int, Event, int]]) -> list[int]:
+    """Cells at rounds ``0, 1, ...`` of a robot whose moves happen at the given rounds."""
+    cells = model.cells
+    out = [cells[start]]
+    for t, _, b in timed:
+        if len(out) <= t:
+            out.extend([out[-1]] * (t + 1 - len(out)))
+        out.append(cells[b])
+    return out
+
+
+def _timed(model: RobotModel, states: Sequence[int]) -> Timed:
+    out: Timed = []
+    for t in range(len(states) - 1):
+        a, b = states[t], states[t + 1]
+        if a != b:
+            out.append((t, next(e for e, bb in model.succ[a] if bb == b), b))
+    return out
+
+
+def timed_events(
+    models: Sequence[RobotModel], initial: Sequence[int], rounds: Sequence[int],
+    plan: Sequence[Event],
+) -> dict[int, Timed]:
+    """Robot number -> its ``(round, event, state reached)`` in a plan cut into rounds."""
+    index = {m.robot: i for i, m in enumerate(models)}
+    state = list(initial)
+    out: dict[int, Timed] = {}
     k = 0
     for t, n in enumerate(rounds):
         for e in plan[k : k + n]:
-            out.setdefault(e // 10, []).append((t, e))
+            i = index[e // 10]
+            b = next(bb for ee, bb in models[i].succ[state[i]] if ee == e)
+            state[i] = b
+            out.setdefault(e // 10, []).append((t, e, b))
         k += n
     return out
 
@@ -208,7 +227,7 @@ def prioritized_plan(
     models: Sequence[RobotModel],
     initial: Sequence[int] | None = None,
     *,
-    keep: Mapping[int, Sequence[tuple[int, Event]]] | None = None,
+    keep: Mapping[int, Timed] | None = None,
     budget: Budget | None = None,
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
@@ -218,8 +237,10 @@ def prioritized_plan(
     models, initial
         The robots' automata and their local states now.
     keep
-        Robot index -> timed events ``(round, event)`` of robots whose plan stays as it is
-        (reserved first, in any order); the other robots are planned around them.
+        Robot index -> timed moves ``(round, event, state reached)`` of robots whose plan
+        stays as it is (reserved first, in any order); the others are planned around them.
+        The caller vouches that these moves are legal and collision-free among themselves
+        (they are the rest of a verified plan); the result is verified before execution.
     budget
         Counts A* expansions; its states and seconds bound the whole call.
 
@@ -248,11 +269,11 @@ def prioritized_plan(
     budget = budget or Budget(None)
     delivery = models[0].delivery
     res = Reservations(delivery)
-    states: list[list[int] | None] = [None] * len(models)
+    plans: list[Timed | None] = [None] * len(models)
     for i, timed in (keep or {}).items():
-        st = states[i] = _replay(models[i], pos[i], timed)
-        res.reserve(i, [models[i].cells[s] for s in st])
-    todo = [i for i in range(len(models)) if states[i] is None]
+        plans[i] = list(timed)
+        res.reserve(i, _track(models[i], pos[i], timed))
+    todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
     key = lambda i: (-models[i].remaining[pos[i]], models[i].robot)  # noqa: E731
@@ -269,7 +290,8 @@ def prioritized_plan(
                 walls.add(own)
                 left.append(i)
                 continue
-            st = states[i] = _plan_one(m, pos[i], res, walls, budget, guaranteed)
+            st = _plan_one(m, pos[i], res, walls, budget, guaranteed)
+            plans[i] = _timed(m, st)
             res.reserve(i, [m.cells[s] for s in st])
         if len(left) == len(on_grid):
             raise StuckError(
@@ -279,9 +301,10 @@ def prioritized_plan(
         on_grid = left
     for i in waiting:
         m = models[i]
-        st = states[i] = _plan_one(m, pos[i], res, walls, budget, True)
+        st = _plan_one(m, pos[i], res, walls, budget, True)
+        plans[i] = _timed(m, st)
         res.reserve(i, [m.cells[s] for s in st])
-    return _merge(models, states, delivery)
+    return _merge(models, pos, plans, delivery)
 
 
 def _plan_one(
@@ -307,37 +330,37 @@ def _plan_one(
 
 
 def _merge(
-    models: Sequence[RobotModel], states: Sequence[list[int] | None], delivery: int
+    models: Sequence[RobotModel], pos: Sequence[int], plans: Sequence[Timed | None], delivery: int
 ) -> tuple[list[Event], list[int]]:
-    """One plan from per-robot states over rounds: leaders before followers in each round."""
-    moves: dict[int, list[tuple[int, Event, int, int]]] = {}
-    for i, st in enumerate(states):
-        if st is None:  # pragma: no cover - every robot is planned
+    """One plan from per-robot timed moves: leaders before followers in each round."""
+    moves: dict[int, list[tuple[Event, int, int]]] = {}
+    for i, timed in enumerate(plans):
+        if not timed:
             continue
-        m = models[i]
-        for t in range(len(st) - 1):
-            a, b = st[t], st[t + 1]
-            if a != b:
-                e = next(ee for ee, bb in m.succ[a] if bb == b)
-                moves.setdefault(t, []).append((i, e, m.cells[a], m.cells[b]))
+        cells = models[i].cells
+        src = cells[pos[i]]
+        for t, e, b in timed:
+            dst = cells[b]
+            moves.setdefault(t, []).append((e, src, dst))
+            src = dst
     plan: list[Event] = []
     rounds: list[int] = []
     for t in sorted(moves):
         mv = moves[t]
-        leaving = {src: k for k, (_, _, src, _) in enumerate(mv) if 0 < src < delivery}
+        if len(mv) == 1:
+            plan.append(mv[0][0])
+            rounds.append(1)
+            continue
+        leaving = {src: k for k, (_, src, _) in enumerate(mv) if 0 < src < delivery}
         done = [False] * len(mv)
-
-        def emit(k: int, mv: list[tuple[int, Event, int, int]] = mv,
-                 leaving: dict[int, int] = leaving, done: list[bool] = done) -> None:
+        for k0 in range(len(mv)):
             chain = []
+            k: int | None = k0
             while k is not None and not done[k]:
                 done[k] = True
                 chain.append(k)
-                k = leaving.get(mv[k][3])  # type: ignore[assignment]
+                k = leaving.get(mv[k][2])  # the robot leaving the cell this one enters
             for j in reversed(chain):
-                plan.append(mv[j][1])
-
-        for k in range(len(mv)):
-            emit(k)
+                plan.append(mv[j][0])
         rounds.append(len(mv))
     return plan, rounds

@@ -59,8 +59,14 @@ def _geometry_problem(
     if not (1 <= cb <= size):
         return f"event {event}: target {cb} is not a grid cell"
     r, c = divmod(ca - 1, cols)
-    expect = {1: ca - cols if r > 0 else -1, 5: ca + cols if r < layout.rows - 1 else -1,
-              3: ca + 1 if c < cols - 1 else -1, 7: ca - 1 if c > 0 else -1}.get(d, -1)
+    if d == 1:
+        expect = ca - cols if r > 0 else -1
+    elif d == 5:
+        expect = ca + cols if r < layout.rows - 1 else -1
+    elif d == 3:
+        expect = ca + 1 if c < cols - 1 else -1
+    else:
+        expect = ca - 1 if c > 0 and d == 7 else -1
     if cb != expect:
         return f"event {event}: {ca} -> {cb} is not a move in direction {d}"
     kind = int(layout.kinds[cb - 1])
