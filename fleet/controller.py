@@ -166,7 +166,12 @@ class Controller:
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
     _active: PlanRun | None = field(default=None, repr=False)
-    _rest_timed: tuple[Supervisor, dict[RobotId, Timed]] | None = field(default=None, repr=False)
+    _rest_timed: tuple[Supervisor, dict[RobotId, Timed], dict[RobotId, list[Move]]] | None = field(
+        default=None, repr=False)
+    _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
+    """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
+    commanded: dict[RobotId, int] = field(default_factory=dict)
+    """Moves commanded so far per robot number (numbers the delays)."""
     """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
 
     # -- stepping ---------------------------------------------------------------------------
@@ -279,8 +284,8 @@ class Controller:
             self.now = max(self.now, t, run.last_report())
             self.busy.clear()
             self.vacate.clear()
-        self.sup, timed = run.rest()
-        self._rest_timed = (self.sup, timed)
+        self.sup, timed, untaken = run.rest()
+        self._rest_timed = (self.sup, timed, untaken)
         self._active = None
 
     def _expire(self) -> None:
@@ -348,10 +353,13 @@ class Controller:
         stage and shared by execution, detection and a world's return predictions."""
         key = (sup, self.now, self.stage)
         if self._planned is None or self._planned[0] != key:
+            prev = self._previous[1] if self._previous and self._previous[0] is sup else None
             moves = schedule(sup, self.sc.layout, self.pm, policy=self.policy, t0=self.now,
                              positions=self.xy,
                              speed={r: rb.speed for r, rb in self.robots.items()},
-                             delay=self.delay(self.stage), busy=self.busy, vacate=self.vacate)
+                             delay=self.delay(), busy=self.busy, vacate=self.vacate,
+                             previous=prev)
+            self._previous = None
             self._planned = (key, moves)
         return self._planned[1]
 
@@ -444,13 +452,18 @@ class Controller:
             carrying=carrying and on, rescue=t.rescue,
         )
 
-    def delay(self, stage: int) -> Callable[[RobotId, int], float]:
+    def delay(self) -> Callable[[RobotId, int], float]:
+        """Delays of a plan's moves: the ``n``-th move of robot ``r`` in the plan is the robot's
+        move number ``commanded[r] + n`` of the run, and each move number has its own seeded
+        draw, so a move keeps its delay when a replan keeps it."""
         if self.delay_mean <= 0:
-            return lambda r, p: 0.0
+            return lambda r, n: 0.0
         mean = self.delay_mean
+        base = dict(self.commanded)
 
-        def draw(r: RobotId, p: int) -> float:
-            return random.Random(hash((self.seed, stage, r, p))).expovariate(1.0 / mean)
+        def draw(r: RobotId, n: int) -> float:
+            k = base.get(r, 0) + n
+            return random.Random(hash((self.seed, r, k))).expovariate(1.0 / mean)
 
         return draw
 
@@ -600,13 +613,16 @@ class Controller:
         construction, and it is verified before execution like every plan.
         """
         old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
-        timed = self._rest_timed if self._rest_timed is not None and self._rest_timed[0] is prev \
-            else (prev, timed_events(prev.models, prev.initial, prev.rounds, prev.plan))
+        if self._rest_timed is not None and self._rest_timed[0] is prev:
+            timed, untaken = self._rest_timed[1], self._rest_timed[2]
+        else:
+            timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
+            untaken = {}
         keep: dict[int, Timed] = {}
         for i, (m, q) in enumerate(zip(models, initial, strict=True)):
             o = old.get(m.robot)
-            if o is not None and o[0] is m and o[1] == q and timed[1].get(m.robot):
-                keep[i] = timed[1][m.robot]
+            if o is not None and o[0] is m and o[1] == q and timed.get(m.robot):
+                keep[i] = timed[m.robot]
         if not keep:
             return None
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
@@ -614,8 +630,11 @@ class Controller:
             plan, rounds = prioritized_plan(models, initial, keep=keep, budget=budget)
         except (StuckError, BudgetExceededError):
             return None
-        return Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
+        sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=budget.used))
+        kept = {models[i].robot for i in keep}
+        self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
+        return sup
 
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.
@@ -678,6 +697,7 @@ class Controller:
             before = rb.phase
             after = m.phases[mv.after]
             rb.cell, rb.free, rb.phase = mv.dst, mv.report, after
+            self.commanded[mv.robot] = self.commanded.get(mv.robot, 0) + 1
             if rb.model is m:
                 rb.state = mv.after
             order = self.orders.get(rb.order) if rb.order is not None else None

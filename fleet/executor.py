@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -58,12 +59,11 @@ POLICIES = ("rounds", "dependency")
 Point = tuple[float, float]
 
 
-@dataclass(frozen=True)
-class Move:
-    """One commanded move and its timing."""
+class Move(NamedTuple):
+    """One commanded move and its timing (a named tuple: a 1,000-robot plan has 10^5)."""
 
-    index: int
-    """Position of the event in the supervisor's plan."""
+    position: int
+    """Position of the event in the plan it was scheduled for (see :func:`schedule`)."""
     robot: RobotId
     event: Event
     src: Cell
@@ -170,6 +170,7 @@ def _schedule(
     delay: Callable[[RobotId, int], float],
     busy: Mapping[RobotId, float],
     vacate: Mapping[Cell, float],
+    previous: Mapping[RobotId, Sequence[Move]],
 ) -> list[Move]:
     models = sup.models
     index = {m.robot: i for i, m in enumerate(models)}
@@ -190,7 +191,12 @@ def _schedule(
 
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
-        return next(t for ee, t in models[i].succ[state[i]] if ee == e)
+        for ee, t in models[i].succ[state[i]]:
+            if ee == e:
+                return t
+        raise ScenarioError(f"event {e} is not defined for robot {e // 10} at its state")
+
+    nth = dict.fromkeys(index, 0)
 
     def make(p: int, e: Event, command: float, hold: float, nxt: int) -> Move:
         r = e // 10
@@ -199,7 +205,8 @@ def _schedule(
         src = m.cells[state[i]]
         dst = m.cells[nxt]
         k = float(speed.get(r, 1.0))
-        start = max(command + delay(r, p), hold)
+        start = max(command + delay(r, nth[r]), hold)
+        nth[r] += 1
         x0 = pos[r]
         x1 = point(m, dst)
         lift = False
@@ -243,6 +250,25 @@ def _schedule(
         i = index[r]
         m = models[i]
         src = m.cells[state[i]]
+        olds = previous.get(r)
+        k = nth[r]
+        if olds is not None and k < len(olds) and olds[k].event == e and olds[k].src == src:
+            # The same move in the plan this one replaces: if what it waits for (its robot's
+            # last report, the previous occupant's exit of its cell) and where it starts are
+            # unchanged, so is its timing (delays are drawn per robot and move number).
+            old = olds[k]
+            dst = old.dst
+            command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
+            if (command == old.command and pos[r] == old.x0
+                    and old.start == command + delay(r, k)):
+                nth[r] = k + 1
+                state[i] = old.after
+                pos[r] = old.stop if old.stop is not None else old.x1
+                ready[r] = old.report
+                if 0 < src < delivery:
+                    exit_report[src] = old.report
+                moves.append(old)
+                continue
         nxt = target(i, e)
         dst = m.cells[nxt]
         command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
@@ -266,8 +292,15 @@ def schedule(
     delay: Callable[[RobotId, int], float] | None = None,
     busy: Mapping[RobotId, float] | None = None,
     vacate: Mapping[Cell, float] | None = None,
+    previous: Mapping[RobotId, Sequence[Move]] | None = None,
 ) -> list[Move]:
     """Every move of ``sup``'s whole plan with its times, from ``t0`` (plan order).
+
+    ``delay(robot, n)`` is the delay before the robot's ``n``-th move of this plan starts.
+    ``previous`` (dependency policy) maps a robot to its moves not yet commanded in the plan
+    this one replaces: a move found there, with the same dependencies and start, is reused as
+    it is (its ``position`` is then the one in that plan), so an incremental replan costs
+    little more than a pass over the plan.
 
     ``busy`` and ``vacate`` (dependency policy) describe moves still under way at ``t0``, from a
     plan cut before they reported: a robot's next command waits for its report (``busy``), and
@@ -287,7 +320,8 @@ def schedule(
     if policy == "rounds" and (busy or vacate):
         raise ScenarioError("the rounds policy starts from settled robots (no busy or vacate)")
     return _schedule(sup, layout, _Timing(dynamics), policy, t0, dict(positions or {}),
-                     dict(speed or {}), delay or no_delay, busy or {}, vacate or {})
+                     dict(speed or {}), delay or no_delay, busy or {}, vacate or {},
+                     previous or {})
 
 
 def execute(

@@ -92,13 +92,17 @@ class PlanRun:
     def last_report(self) -> float:
         return max((self.moves[p].report for p in self.order[: self.taken]), default=-math.inf)
 
-    def rest(self) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]]]:
-        """The events not yet commanded, as a plan from :attr:`state` (module docstring), and
-        each robot's moves in it as ``(round, event, local state reached)``."""
+    def rest(
+        self,
+    ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], dict[RobotId, list[Move]]]:
+        """The events not yet commanded, as a plan from :attr:`state` (module docstring); each
+        robot's moves in it as ``(round, event, local state reached)``; and its scheduled
+        moves not yet commanded (for a schedule that keeps them)."""
         sup, done, moves = self.sup, self.done, self.moves
         plan: list[Event] = []
         rounds: list[int] = []
         timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
+        untaken: dict[RobotId, list[Move]] = {}
         k = 0
         for n in sup.rounds:
             left = 0
@@ -107,11 +111,13 @@ class PlanRun:
                     mv = moves[p]
                     plan.append(mv.event)
                     timed.setdefault(mv.robot, []).append((len(rounds), mv.event, mv.after))
+                    untaken.setdefault(mv.robot, []).append(mv)
                     left += 1
             if left:
                 rounds.append(left)
             k += n
-        return Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats), timed
+        rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
+        return rest, timed, untaken
 
     def model_of(self, r: RobotId) -> RobotModel:
         return self.sup.models[self._index[r]]

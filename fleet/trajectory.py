@@ -236,7 +236,7 @@ def check_trajectories(
     for r, c in (initial_cells or {}).items():
         if 0 < c < delivery:
             entered[r] = (c, 0.0)
-    for mv in sorted(moves, key=lambda m: (m.start, m.index)):
+    for mv in sorted(moves, key=lambda m: (m.start, m.position)):
         if mv.robot in entered and entered[mv.robot][0] == mv.src:
             c, t_in = entered.pop(mv.robot)
             holds.setdefault(c, []).append((t_in, mv.report, mv.robot))

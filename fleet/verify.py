@@ -97,6 +97,12 @@ def verify_supervisor(
     rep = VerificationReport(states=sup.num_states, transitions=len(sup.edges))
     models = sup.models
     blocked_set = frozenset(blocked)
+    if _is_linear(sup):
+        _verify_linear(sup, layout, blocked_set, rep)
+        if raise_on_error and not rep.ok:
+            raise VerificationError(
+                "supervisor verification failed: " + "; ".join(rep.problems[:3]))
+        return rep
     owner = {m.robot: i for i, m in enumerate(models)}
     delivery = models[0].delivery if models else 0
     out: list[list[tuple[int, int]]] = [[] for _ in range(sup.num_states)]
@@ -238,3 +244,77 @@ def verify_supervisor(
     if raise_on_error and not rep.ok:
         raise VerificationError("supervisor verification failed: " + "; ".join(rep.problems[:3]))
     return rep
+
+
+def _is_linear(sup: Supervisor) -> bool:
+    """One path through states ``0..n`` that spells the plan (the default mode's supervisors)."""
+    edges, plan = sup.edges, sup.plan
+    return (
+        len(edges) == len(plan) == sup.num_states - 1 and sup.marked == sup.num_states - 1
+        and all(s == k and t == k + 1 and e == plan[k] for k, (s, e, t) in enumerate(edges))
+    )
+
+
+def _verify_linear(
+    sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], rep: VerificationReport
+) -> None:
+    """Checks 1-5 for a linear supervisor, walked with a mutable state and an occupancy map
+    (a 1,000-robot plan has 10^5 states of 10^3 robots each). Its one path is deterministic
+    and trim, and every state on it reaches the last, so what remains is: each event a legal,
+    deterministic move of its robot on the grid; no two robots in a cell; the last state
+    all-delivered; the rounds a partition into runs of distinct robots."""
+    models = sup.models
+    owner = {m.robot: i for i, m in enumerate(models)}
+    delivery = models[0].delivery if models else 0
+    state = list(sup.initial)
+    occ: dict[int, int] = {}
+    for i, m in enumerate(models):
+        c = m.cells[state[i]]
+        if 0 < c < delivery:
+            if c in occ:
+                rep.add(f"initial state: robots {models[occ[c]].robot} and {m.robot} in {c}")
+            occ[c] = i
+    for k, e in enumerate(sup.plan):
+        if e // 10 not in owner:
+            rep.add(f"event {e} belongs to no robot of the supervisor")
+            break
+        i = owner[e // 10]
+        m = models[i]
+        a = state[i]
+        # An event with two targets would make the plan ambiguous: the search and the
+        # executor could read it as different moves.
+        targets = [b for ee, b in m.succ[a] if ee == e]
+        if len(targets) != 1:
+            rep.add(
+                f"robot {m.robot}'s automaton is nondeterministic: event {e} at its state "
+                f"{m.label(a)} has {len(targets)} targets" if targets else
+                f"event {e}: not defined in robot {m.robot}'s automaton at its state {m.cells[a]}"
+            )
+            if not targets:
+                break
+        b = targets[0]
+        old, new = m.cells[a], m.cells[b]
+        if layout is not None:
+            msg = _geometry_problem(layout, m, a, b, e, blocked)
+            if msg:
+                rep.add(msg)
+        if occ.get(old) == i:
+            del occ[old]
+        if 0 < new < delivery:
+            if new in occ:
+                rep.add(f"state {k + 1}: collision of robots {models[occ[new]].robot} and "
+                        f"{m.robot} in cell {new}")
+            occ[new] = i
+        state[i] = b
+    else:
+        if tuple(state) != tuple(m.marked for m in models):
+            rep.add("the last state of the plan is not the all-delivered state")
+    if sum(sup.rounds) != len(sup.plan) or any(r <= 0 for r in sup.rounds):
+        rep.add(f"rounds sum to {sum(sup.rounds)}, the plan has {len(sup.plan)} events")
+        return
+    k = 0
+    plan = sup.plan
+    for n_r, r in enumerate(sup.rounds):
+        if r > 1 and len({e // 10 for e in plan[k : k + r]}) != r:
+            rep.add(f"round {n_r} moves a robot twice")
+        k += r

@@ -123,7 +123,7 @@ def test_interrupted_execution_leaves_a_valid_rest(n, seed, cut, policy, slow):
     speed = {m.robot: rng.uniform(0.5, 1.5) for m in models} if slow else None
     ex = execute(sup, lay, PointMass(), policy=policy, until=cut, speed=speed)
     assume(not ex.complete)
-    done = {mv.index for mv in ex.moves}
+    done = {mv.position for mv in ex.moves}
     rest = [e for p, e in enumerate(sup.plan) if p not in done]
     state = apply_moves(models, sup.initial, ex.moves)
     assert state == ex.state
@@ -143,7 +143,7 @@ def test_dependency_keeps_each_cells_order():
                  delay=lambda r, p: random.Random(r * 1000 + p).random())
     assert ex.complete
     for cell in range(1, lay.size + 1):
-        plan_order = [mv.robot for mv in sorted(ex.moves, key=lambda m: m.index) if mv.dst == cell]
+        plan_order = [mv.robot for mv in sorted(ex.moves, key=lambda m: m.position) if mv.dst == cell]
         time_order = [mv.robot for mv in sorted(ex.moves, key=lambda m: m.start) if mv.dst == cell]
         assert plan_order == time_order
     rep = check_trajectories(ex.moves, PointMass(), [m.robot for m in models],
