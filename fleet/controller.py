@@ -627,7 +627,8 @@ class Controller:
             return None
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
         try:
-            plan, rounds = prioritized_plan(models, initial, keep=keep, budget=budget)
+            plan, rounds = prioritized_plan(models, initial, keep=keep,
+                                            base=(prev.plan, prev.rounds), budget=budget)
         except (StuckError, BudgetExceededError):
             return None
         sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(

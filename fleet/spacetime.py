@@ -228,6 +228,7 @@ def prioritized_plan(
     initial: Sequence[int] | None = None,
     *,
     keep: Mapping[int, Timed] | None = None,
+    base: tuple[Sequence[Event], Sequence[int]] | None = None,
     budget: Budget | None = None,
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
@@ -241,6 +242,10 @@ def prioritized_plan(
         stays as it is (reserved first, in any order); the others are planned around them.
         The caller vouches that these moves are legal and collision-free among themselves
         (they are the rest of a verified plan); the result is verified before execution.
+    base
+        The plan ``(events, rounds)`` the kept moves were read from, with their rounds as its
+        round numbers: its order is kept for them (its other robots' events are dropped) and
+        only the rounds that gain moves are reordered.
     budget
         Counts A* expansions; its states and seconds bound the whole call.
 
@@ -304,6 +309,8 @@ def prioritized_plan(
         st = _plan_one(m, pos[i], res, walls, budget, True)
         plans[i] = _timed(m, st)
         res.reserve(i, [m.cells[s] for s in st])
+    if keep and base is not None:
+        return _insert(models, pos, plans, keep, base, res)
     return _merge(models, pos, plans, delivery)
 
 
@@ -329,6 +336,101 @@ def _plan_one(
     return [start] * (res.horizon + 1) + tail
 
 
+def _order_round(mv: list[tuple[Event, int, int]], delivery: int) -> list[Event]:
+    """Events ``(event, src, dst)`` of one round, each after the robot leaving its target."""
+    if len(mv) == 1:
+        return [mv[0][0]]
+    leaving = {src: k for k, (_, src, _) in enumerate(mv) if 0 < src < delivery}
+    done = [False] * len(mv)
+    out: list[Event] = []
+    for k0 in range(len(mv)):
+        chain = []
+        k: int | None = k0
+        while k is not None and not done[k]:
+            done[k] = True
+            chain.append(k)
+            k = leaving.get(mv[k][2])  # the robot leaving the cell this one enters
+        out.extend(mv[j][0] for j in reversed(chain))
+    return out
+
+
+def _insert(
+    models: Sequence[RobotModel], pos: Sequence[int], plans: Sequence[Timed | None],
+    keep: Mapping[int, Timed], base: tuple[Sequence[Event], Sequence[int]], res: Reservations,
+) -> tuple[list[Event], list[int]]:
+    """The kept robots' events in ``base``'s order, the others' inserted by round."""
+    delivery = res.delivery
+    kept = {models[i].robot for i in keep}
+    index = {m.robot: i for i, m in enumerate(models)}
+    events, sizes = base
+    rounds: list[list[Event]] = []
+    k = 0
+    for n in sizes:
+        rounds.append([e for e in events[k : k + n] if e // 10 in kept])
+        k += n
+    added: dict[int, list[tuple[Event, int, int]]] = {}
+    for i, timed in enumerate(plans):
+        if not timed or i in keep:
+            continue
+        cells = models[i].cells
+        src = cells[pos[i]]
+        for t, e, b in timed:
+            added.setdefault(t, []).append((e, src, cells[b]))
+            src = cells[b]
+    for t in sorted(added):
+        while len(rounds) <= t:
+            rounds.append([])
+        if not _place_all(rounds[t], added[t], t, res, index):
+            mv = [(e, res.cell_of(index[e // 10], t), res.cell_of(index[e // 10], t + 1))
+                  for e in rounds[t]]
+            rounds[t] = _order_round(mv + added[t], delivery)
+    plan = [e for r in rounds for e in r]
+    return plan, [len(r) for r in rounds if r]
+
+
+def _place_all(
+    lst: list[Event], new: list[tuple[Event, int, int]], t: int, res: Reservations,
+    index: Mapping[int, int],
+) -> bool:
+    """Insert ``new`` moves into round ``t``'s ordered events ``lst`` in place: each right after
+    the robot leaving the cell it enters, and before the robot entering the cell it leaves.
+    ``False`` (``lst`` untouched) if some move has no such position: reorder the round."""
+    d = res.delivery
+    placed = list(lst)
+    todo = list(new)
+    while todo:
+        left = []
+        for e, src, dst in todo:
+            i = index[e // 10]
+            lead = res.holder(dst, t) if 0 < dst < d else None
+            at = 0
+            if lead is not None and lead != i:
+                rl = _robot_number(placed, lead, index)
+                if rl is None:
+                    left.append((e, src, dst))  # its leader is a new move not placed yet
+                    continue
+                at = rl + 1
+            fol = res.holder(src, t + 1) if 0 < src < d else None
+            if fol is not None and fol != i:
+                rf = _robot_number(placed, fol, index)
+                if rf is not None and rf < at:
+                    return False
+            placed.insert(at, e)
+        if len(left) == len(todo):
+            return False
+        todo = left
+    lst[:] = placed
+    return True
+
+
+def _robot_number(lst: list[Event], i: int, index: Mapping[int, int]) -> int | None:
+    """Position in ``lst`` of the event of the robot with index ``i``."""
+    for k, e in enumerate(lst):
+        if index[e // 10] == i:
+            return k
+    return None
+
+
 def _merge(
     models: Sequence[RobotModel], pos: Sequence[int], plans: Sequence[Timed | None], delivery: int
 ) -> tuple[list[Event], list[int]]:
@@ -346,21 +448,6 @@ def _merge(
     plan: list[Event] = []
     rounds: list[int] = []
     for t in sorted(moves):
-        mv = moves[t]
-        if len(mv) == 1:
-            plan.append(mv[0][0])
-            rounds.append(1)
-            continue
-        leaving = {src: k for k, (_, src, _) in enumerate(mv) if 0 < src < delivery}
-        done = [False] * len(mv)
-        for k0 in range(len(mv)):
-            chain = []
-            k: int | None = k0
-            while k is not None and not done[k]:
-                done[k] = True
-                chain.append(k)
-                k = leaving.get(mv[k][2])  # the robot leaving the cell this one enters
-            for j in reversed(chain):
-                plan.append(mv[j][0])
-        rounds.append(len(mv))
+        plan.extend(_order_round(moves[t], delivery))
+        rounds.append(len(moves[t]))
     return plan, rounds
