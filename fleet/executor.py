@@ -141,16 +141,19 @@ class _Timing:
         e = (x0[0] - x1[0], x0[1] - x1[1])
         # Moves repeat a handful of offsets (a cell pitch, plus where the last move stopped):
         # the duration and the stop offset depend only on the offset and the speed.
+        # Computed from the rounded offset, so that a timing never depends on which offset
+        # first filled the cache (a reused schedule equals a fresh one to the last bit).
         key = (round(e[0], 12), round(e[1], 12), speed)
         hit = self._cache.get(key)
         if hit is None:
+            ek = (key[0], key[1])
             if self.pm.u_max is None:
-                t = stop_time(self.pm, np.array(e))
+                t = stop_time(self.pm, np.array(ek))
                 f = np.exp(-self.pm.F * t)
-                hit = (t / speed, (float(f[0] * e[0]), float(f[1] * e[1])))
+                hit = (t / speed, (float(f[0] * ek[0]), float(f[1] * ek[1])))
             else:
                 _, traj, stops = integrate(
-                    self.pm, np.array([e]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
+                    self.pm, np.array([ek]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
                 )
                 end = traj[-1, 0]
                 hit = (float(stops[0]), (float(end[0]), float(end[1])))

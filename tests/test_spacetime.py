@@ -1,0 +1,161 @@
+"""Prioritized space-time planning (fleet.spacetime) against independent oracles.
+
+The verifier replays every plan (collisions, legal moves, all delivered); libFAUDES's monolithic
+supervisor decides small instances; the clearance peel decides whether a sequential-clearance
+order of the robots on the grid exists, which is exactly when the planner must not get stuck.
+"""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from fleet.automaton import build_models
+from fleet.clearance import peel
+from fleet.errors import FleetError
+from fleet.isupcon import isupcon, lower_bound
+from fleet.layout import parse_ascii
+from fleet.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervisor import Supervisor
+from fleet.types import Task
+from fleet.verify import verify_supervisor
+from tests.strategies import instances
+
+SETTINGS = settings(max_examples=200, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+def _models(lay, tasks):
+    try:
+        return build_models(lay, tasks)
+    except FleetError:
+        assume(False)
+
+
+def _check(lay, models, start, plan, rounds):
+    sup = Supervisor.from_plan(models, start, plan, rounds)
+    rep = verify_supervisor(sup, layout=lay)
+    assert rep.ok, rep.problems
+    return sup
+
+
+@SETTINGS
+@given(instances(robots=(2, 4)))
+def test_plans_are_verified_and_stuck_only_without_a_clearance_order(inst):
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    start = [m.initial for m in models]
+    on_grid = [i for i, m in enumerate(models) if 0 < m.cells[start[i]] < m.delivery]
+    try:
+        plan, rounds = prioritized_plan(models, start)
+    except StuckError:
+        _, _, core = peel(models, start, on_grid, models[0].delivery)
+        assert core, "stuck although a sequential-clearance order exists"
+        return
+    _check(lay, models, start, plan, rounds)
+    assert len(rounds) >= lower_bound(models)
+
+
+@SETTINGS
+@given(instances(robots=(2, 5), on_grid_weight=0))
+def test_robots_from_the_waiting_area_always_get_a_plan(inst):
+    """Completeness: with every robot waiting off the grid a plan always exists and is found."""
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    plan, rounds = prioritized_plan(models)
+    _check(lay, models, [m.initial for m in models], plan, rounds)
+
+
+@SETTINGS
+@given(instances(robots=(2, 4), on_grid_weight=1), st.integers(0, 30), st.data())
+def test_incremental_plans_keep_the_kept_robots_moves(inst, cut, data):
+    """A plan cut after some rounds, new robots added in the waiting area: the kept robots keep
+    every remaining move in its round, and each cell its order of kept occupants; the new ones are
+    planned around them, and the merged plan passes the verifier."""
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    start = [m.initial for m in models]
+    try:
+        plan, rounds = prioritized_plan(models, start)
+    except StuckError:
+        assume(False)
+    cut = min(cut, len(rounds))
+    k = sum(rounds[:cut])
+    state = list(start)
+    index = {m.robot: i for i, m in enumerate(models)}
+    for e in plan[:k]:
+        i = index[e // 10]
+        state[i] = next(b for ee, b in models[i].succ[state[i]] if ee == e)
+    rest_plan, rest_rounds = plan[k:], rounds[cut:]
+    extra = data.draw(st.integers(1, 2))
+    new_tasks = []
+    for j in range(extra):
+        src = tasks[j % len(tasks)]
+        new_tasks.append(Task(100 + j, src.start, src.goal, item=src.item))
+    new_models = _models(lay, new_tasks)
+    all_models = models + new_models
+    all_start = state + [m.initial for m in new_models]
+    timed = timed_events(models, state, rest_rounds, rest_plan)
+    keep = {index[r]: ev for r, ev in timed.items()}
+    plan2, rounds2 = prioritized_plan(all_models, all_start, keep=keep,
+                                      base=(rest_plan, rest_rounds))
+    _check(lay, all_models, all_start, plan2, rounds2)
+    old_robots = {m.robot for m in models}
+    assert (_entries(all_models, all_start, plan2, old_robots)
+            == _entries(models, state, rest_plan, old_robots))
+    timed2 = timed_events(all_models, all_start, rounds2, plan2)
+    for r, ev in timed.items():
+        assert [(t, e) for t, e, _ in timed2[r]] == [(t, e) for t, e, _ in ev]
+
+
+def _entries(models, start, plan, robots):
+    """Each cell's sequence of entering robots among ``robots`` (what the dependency policy
+    executes in order)."""
+    index = {m.robot: i for i, m in enumerate(models)}
+    state = list(start)
+    out: dict[int, list[int]] = {}
+    for e in plan:
+        i = index[e // 10]
+        state[i] = next(b for ee, b in models[i].succ[state[i]] if ee == e)
+        if e // 10 in robots:
+            out.setdefault(models[i].cells[state[i]], []).append(e // 10)
+    return out
+
+
+def test_a_follower_moves_in_the_same_round_as_its_leader():
+    """Two robots going the same way move together, the follower entering the cell its leader
+    leaves in the same round (the plan's rounds meet the lower bound)."""
+    lay = parse_ascii(["....", "....", "...."])
+    same = build_models(lay, [Task(1, 1, 9, position=5), Task(2, 1, 9, position=1)])
+    plan, rounds = prioritized_plan(same)
+    sup = _check(lay, same, [m.initial for m in same], plan, rounds)
+    assert sup.makespan_rounds == lower_bound(same)  # robot 2 follows robot 1 down column 1
+
+
+def test_space_time_beats_the_clearance_search_on_a_crowded_warehouse():
+    """The reason for the default: on 40 robots entering a 7 x 10 warehouse the space-time plan
+    is shorter in rounds than the sequential-clearance plan (both verified)."""
+    from fleet.io import SCENARIO_DIR, load_scenario
+    from fleet.tasks import random_tasks
+
+    lay = load_scenario(SCENARIO_DIR / "case_study.yaml").layout
+    tasks = random_tasks(lay, 40, seed=3)
+    models = build_models(lay, tasks)
+    st_sup = isupcon(models, search="spacetime")
+    cl_sup = isupcon(models, search="clearance")
+    for sup in (st_sup, cl_sup):
+        assert verify_supervisor(sup, layout=lay).ok
+    assert st_sup.stats.method == "spacetime"
+    assert st_sup.makespan_rounds < cl_sup.makespan_rounds
+
+
+@pytest.mark.parametrize("search", ["auto", "spacetime", "clearance"])
+def test_every_search_agrees_with_the_verifier_on_the_case_study(search):
+    from fleet.io import SCENARIO_DIR, load_scenario
+
+    sc = load_scenario(SCENARIO_DIR / "case_study.yaml")
+    models = build_models(sc.layout, sc.tasks(1))
+    sup = isupcon(models, search=search)
+    assert verify_supervisor(sup, layout=sc.layout).ok
+    assert sup.makespan_rounds >= lower_bound(models)
