@@ -16,7 +16,7 @@ from typing import NoReturn
 from fleet.automaton import build_models
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
 from fleet.io import builtin_scenario, load_scenario
-from fleet.isupcon import MODES, isupcon, lower_bound
+from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound
 
 __all__ = ["main"]
 
@@ -43,7 +43,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     rows: list[tuple[str, object]] = [
         ("scenario", f"{sc.name} ({path})"),
         ("robots", len(models)),
-        ("mode", args.mode if args.mode == "default" else f"faithful (D {args.d_scope})"),
+        ("mode", f"default ({args.search})" if args.mode == "default"
+         else f"faithful (D {args.d_scope})"),
         ("seed", args.seed),
         ("model building", f"{t_build * 1000:.1f} ms"),
     ]
@@ -58,6 +59,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             max_states=args.max_states,
             time_limit=args.time_limit,
             d_scope=args.d_scope,
+            search=args.search,
         )
         outcome = "supervisor found"
     except NoSupervisorError as exc:
@@ -377,6 +379,9 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mode", choices=MODES, default="default")
     s.add_argument("--d-scope", choices=("global", "local"), default="global",
                    help="faithful mode: D as one variable (as printed) or per activation")
+    s.add_argument("--search", choices=SEARCHES, default="auto",
+                   help="default mode: space-time planning, the clearance search, or auto "
+                        "(space-time; with <= 100 robots the better of both)")
     s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
     s.add_argument("--batches", type=int, default=None, help="use only the first N batches")
     s.add_argument("--max-states", type=int, default=2_000_000, help="search budget (states)")

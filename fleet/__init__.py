@@ -5,7 +5,8 @@ The public API, re-exported from one module per concept:
 - layouts: :class:`Layout`, :func:`parse_ascii`, MovingAI :func:`read_map` / :func:`read_scen`;
 - robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`,
   :func:`build_detour_model`; :func:`supervise_with_detours` (iSupCon with detour escalation);
-- supervisors: :func:`isupcon` (default and faithful modes), :class:`Supervisor`,
+- supervisors: :func:`isupcon` (default and faithful modes), :func:`prioritized_plan` (the
+  default mode's space-time planner, incremental with ``keep``), :class:`Supervisor`,
   :func:`verify_supervisor` (independent checker), :func:`monolithic_supervisor` (libFAUDES);
 - physical level: :class:`PointMass`, :func:`closed_form`, :func:`stop_time`, :func:`integrate`;
 - scenarios: :class:`Scenario`, :func:`scenario_from_dict`.
@@ -23,9 +24,10 @@ from fleet.errors import (
     UnreachableError,
     VerificationError,
 )
-from fleet.isupcon import MODES, isupcon, lower_bound, split_rounds
+from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound, split_rounds
 from fleet.layout import Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.spacetime import StuckError, prioritized_plan
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.tasks import random_tasks
 from fleet.types import Cell, Event, RobotId, Task
@@ -45,8 +47,10 @@ __all__ = [
     "NoSupervisorError",
     "RobotId",
     "RobotModel",
+    "SEARCHES",
     "ScenarioError",
     "SearchStats",
+    "StuckError",
     "Supervisor",
     "Task",
     "UnreachableError",
@@ -60,6 +64,7 @@ __all__ = [
     "isupcon",
     "lower_bound",
     "parse_ascii",
+    "prioritized_plan",
     "random_tasks",
     "read_map",
     "read_scen",

@@ -42,7 +42,9 @@ class PlanRun:
             raise ValueError(f"a schedule of {len(moves)} moves for a plan of {len(sup.plan)}")
         self.sup = sup
         self.moves = list(moves)
-        self.order = sorted(range(len(self.moves)), key=lambda p: (self.moves[p].command, p))
+        commands = [mv.command for mv in self.moves]
+        self.order = sorted(range(len(self.moves)), key=commands.__getitem__)  # stable: ties
+        # keep plan order
         self.taken = 0
         """How many moves (in command order) have been commanded."""
         self.done = bytearray(len(self.moves))
@@ -105,17 +107,21 @@ class PlanRun:
         untaken: dict[RobotId, list[Move]] = {}
         k = 0
         for n in sup.rounds:
-            left = 0
-            for p in range(k, k + n):
-                if not done[p]:
-                    mv = moves[p]
-                    plan.append(mv.event)
-                    timed.setdefault(mv.robot, []).append((len(rounds), mv.event, mv.after))
-                    untaken.setdefault(mv.robot, []).append(mv)
-                    left += 1
-            if left:
-                rounds.append(left)
+            left = [moves[p] for p in range(k, k + n) if not done[p]]
             k += n
+            if not left:
+                continue
+            t = len(rounds)
+            rounds.append(len(left))
+            for mv in left:
+                plan.append(mv.event)
+                r = mv.robot
+                if r in timed:
+                    timed[r].append((t, mv.event, mv.after))
+                    untaken[r].append(mv)
+                else:
+                    timed[r] = [(t, mv.event, mv.after)]
+                    untaken[r] = [mv]
         rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
         return rest, timed, untaken
 

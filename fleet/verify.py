@@ -16,6 +16,7 @@ initial one by applying the robots' own transition relations, and checks
 
 from __future__ import annotations
 
+import weakref
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -51,31 +52,57 @@ class VerificationReport:
 def _geometry_problem(
     layout: Layout, model: RobotModel, a: int, b: int, event: int, blocked: frozenset[Cell]
 ) -> str | None:
-    ca, cb = model.cells[a], model.cells[b]
-    d = event % 10
-    size, cols = layout.size, layout.cols
-    if ca == 0 or cb == size + 1:
-        return None if d == 5 else f"event {event}: entering/leaving the grid must be south"
-    if not (1 <= cb <= size):
-        return f"event {event}: target {cb} is not a grid cell"
-    r, c = divmod(ca - 1, cols)
-    if d == 1:
-        expect = ca - cols if r > 0 else -1
-    elif d == 5:
-        expect = ca + cols if r < layout.rows - 1 else -1
-    elif d == 3:
-        expect = ca + 1 if c < cols - 1 else -1
-    else:
-        expect = ca - 1 if c > 0 and d == 7 else -1
-    if cb != expect:
-        return f"event {event}: {ca} -> {cb} is not a move in direction {d}"
-    kind = int(layout.kinds[cb - 1])
+    """What is wrong with ``model``'s move ``a -> b`` by ``event`` on the grid, or ``None``."""
+    msg = _move_problem(layout, model, a, b, event)
+    if msg is not None:
+        return msg
+    cb = model.cells[b]
     if cb in blocked and not (model.task.rescue and cb == model.task.item):
         # A rescue robot drives into the failed robot's (blocked) cell to pick it up.
         return f"event {event}: robot enters blocked cell {cb}"
-    if kind == 2 or (kind == 1 and cb != model.task.item):
-        return f"event {event}: robot {model.robot} enters cell {cb}, which it may not enter"
     return None
+
+
+_MOVES: weakref.WeakKeyDictionary[RobotModel, tuple[Layout, dict[int, str | None]]] = (
+    weakref.WeakKeyDictionary())
+"""Per model, the verdicts of :func:`_move_problem` already computed (models outlive plans)."""
+
+
+def _move_problem(layout: Layout, model: RobotModel, a: int, b: int, event: int) -> str | None:
+    """The obstacle-independent checks of a move: the event's direction leads from ``a``'s cell
+    to ``b``'s, entry and exit are southward, and ``b``'s cell may be entered by this robot."""
+    seen = _MOVES.get(model)
+    if seen is None or seen[0] is not layout:
+        seen = (layout, {})
+        _MOVES[model] = seen
+    key = (a * len(model.cells) + b) * 10 + event % 10
+    if key in seen[1]:
+        return seen[1][key]
+    ca, cb = model.cells[a], model.cells[b]
+    d = event % 10
+    size, cols = layout.size, layout.cols
+    msg: str | None = None
+    if ca == 0 or cb == size + 1:
+        msg = None if d == 5 else f"event {event}: entering/leaving the grid must be south"
+    elif not (1 <= cb <= size):
+        msg = f"event {event}: target {cb} is not a grid cell"
+    else:
+        r, c = divmod(ca - 1, cols)
+        if d == 1:
+            expect = ca - cols if r > 0 else -1
+        elif d == 5:
+            expect = ca + cols if r < layout.rows - 1 else -1
+        elif d == 3:
+            expect = ca + 1 if c < cols - 1 else -1
+        else:
+            expect = ca - 1 if c > 0 and d == 7 else -1
+        kind = int(layout.kinds[cb - 1])
+        if cb != expect:
+            msg = f"event {event}: {ca} -> {cb} is not a move in direction {d}"
+        elif kind == 2 or (kind == 1 and cb != model.task.item):
+            msg = f"event {event}: robot {model.robot} enters cell {cb}, which it may not enter"
+    seen[1][key] = msg
+    return msg
 
 
 def verify_supervisor(
