@@ -7,6 +7,11 @@ the run's wall time scaled by ``3600 / horizon``: with a horizon shorter than an
 the start-up transient (the whole fleet dispatched at once) at a larger share than a full hour.
 
     python benchmarks/bench_scale.py [--sizes 50,100,200,500,1000] [--horizon 3600] [--seed 0]
+        [--batching SECONDS] [--warmup 600]
+
+Throughput is given over the whole run and over the steady part after ``--warmup`` seconds
+(deliveries then, per hour, against the orders that arrived then): an hour that starts with an
+empty fleet and ends with orders under way delivers less than arrives even when it keeps up.
 """
 
 from __future__ import annotations
@@ -28,13 +33,19 @@ def main() -> None:
     ap.add_argument("--horizon", type=float, default=3600.0, help="simulated seconds per run")
     ap.add_argument("--per-robot", type=float, default=10.0, help="orders per robot-hour")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batching", type=float, default=None,
+                    help="dispatch batching window in seconds (default: the scenario's)")
+    ap.add_argument("--warmup", type=float, default=600.0, help="seconds before steady state")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     sc = load_scenario(ROOT / "scenarios" / "large_warehouse.yaml")
     base = world_from_dict(dict(sc.world or {}))
+    if args.batching is not None:
+        base = dataclasses.replace(base, batching_window=args.batching)
     print(f"world: large_warehouse.yaml, horizon {args.horizon:g} s, {args.per_robot:g} orders per "
           f"robot-hour, box_rate {base.box_rate:g}/h, failure_rate {base.failure_rate:g} per "
-          f"robot-hour, seed {args.seed}\n", flush=True)
+          f"robot-hour, dispatch batching window {base.batching_window:g} s, seed {args.seed}\n",
+          flush=True)
     rows = []
     for n in [int(s) for s in args.sizes.split(",")]:
         cfg = dataclasses.replace(base, fleet=n, horizon=args.horizon,
@@ -44,13 +55,21 @@ def main() -> None:
         wall = time.perf_counter() - t0
         t = res.totals()
         secs = [r.seconds for r in res.run.recomputations]
+        span = args.horizon - args.warmup
+        late = [o for o in res.run.orders.values() if o.delivered is not None
+                and args.warmup <= o.delivered <= args.horizon]
+        times = list(res.arrivals.values()) + [u["arrival"] for u in res.unfinished
+                                               if u.get("order") is None]
+        arrived = [a for a in times if args.warmup <= a <= args.horizon]
+        steady = round(len(late) * 3600 / span) if span > 0 else None
+        steady_in = round(len(arrived) * 3600 / span) if span > 0 else None
 
         def ms(p: float, secs: list[float] = secs) -> float | None:
             return round(percentile(secs, p) * 1000, 1) if secs else None
 
         rows.append([
             n, round(cfg.arrival_rate), round(wall, 1), round(wall * 3600 / args.horizon, 1),
-            t["orders"], t["delivered"], round(t["throughput_per_hour"] or 0.0),
+            t["orders"], t["delivered"], round(t["throughput_per_hour"] or 0.0), steady_in, steady,
             None if t["latency_p50"] is None else round(t["latency_p50"], 1),
             None if t["latency_p95"] is None else round(t["latency_p95"], 1),
             len(secs), ms(50), ms(99), ms(100), t["collisions"], t["deadlocks"],
@@ -60,7 +79,8 @@ def main() -> None:
     print()
     print(markdown_table(
         ["robots", "arrivals (/h)", "wall (s)", "wall per simulated hour (s)", "orders",
-         "delivered", "throughput (/h)", "latency p50 (s)", "latency p95 (s)", "recomputations",
+         "delivered", "throughput (/h)", "arrivals after warm-up (/h)",
+         "throughput after warm-up (/h)", "latency p50 (s)", "latency p95 (s)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)", "collisions",
          "deadlocks", "rejected plans", "unfinished", "all accounted"], rows))
 

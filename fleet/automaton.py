@@ -159,8 +159,14 @@ class GridPaths:
         self._rows: dict[Cell, np.ndarray] = {}
 
     def prefetch(self, sources: Iterable[Cell]) -> None:
-        """Compute and cache the distance rows of ``sources`` in one batched call."""
+        """Compute and cache the distance rows of ``sources`` in one batched call.
+
+        The cache keeps at most about 32 MB of rows (the oldest go first), so that one instance
+        can serve a long run of model building."""
         todo = sorted({int(c) for c in sources} - self._rows.keys())
+        cap = max(256, 2**25 // (4 * len(self.passable)))
+        while self._rows and len(self._rows) + len(todo) > cap:
+            del self._rows[next(iter(self._rows))]
         for i in range(0, len(todo), 256):
             chunk = todo[i : i + 256]
             d = shortest_path(self._graph, directed=False, unweighted=True, indices=chunk)
@@ -269,15 +275,20 @@ def _segment(
     # Order nodes by distance from src so that index order is topological along the leg.
     nodes = nodes[np.argsort(da[nodes], kind="stable")]
     idx = {}
-    for c in nodes.tolist():
+    node, index = b.node, b.index
+    rem = (db[nodes].astype(np.int64) + offset).tolist()
+    for c, r in zip(nodes.tolist(), rem, strict=True):
         key = end_key if (end_key is not None and c == dst) else (phase, c)
-        idx[c] = b.node(key[0], key[1], int(db[c]) + offset)
+        i = index.get(key)
+        idx[c] = i if i is not None else node(key[0], key[1], r)
     nbr = layout.neighbour_table
+    succ, base = b.succ, 10 * b.robot
     for k, direction in enumerate((1, 3, 5, 7)):
         v = nbr[k, nodes]
         ok = (v > 0) & on[v] & (da[v] == da[nodes] + 1)
+        e = base + direction
         for u, w in zip(nodes[ok].tolist(), v[ok].tolist(), strict=True):
-            b.edge(idx[u], direction, idx[w])
+            succ[idx[u]].append((e, idx[w]))
 
 
 def build_model(

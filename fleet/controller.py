@@ -170,6 +170,7 @@ class Controller:
         default=None, repr=False)
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
+    _paths: GridPaths | None = field(default=None, repr=False)
     commanded: dict[RobotId, int] = field(default_factory=dict)
     """Moves commanded so far per robot number (numbers the delays)."""
     """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
@@ -510,7 +511,6 @@ class Controller:
         """
         prev = self.sup
         self.replan = False  # every robot in play, a replacement just released too, is planned
-        layout = self.sc.layout
         spent = 0.0
         attempts: list[str] = []
         scale = 1  # budget multiplier: EXTENDED_BUDGET after an attempt ran out of budget
@@ -522,7 +522,7 @@ class Controller:
         }
         while True:
             blocked = self.blocked()
-            paths = GridPaths(layout, blocked)
+            paths = self._grid_paths(frozenset(blocked))
             models: list[RobotModel] = []
             changed = False
             initial: list[int] = []
@@ -636,6 +636,13 @@ class Controller:
         kept = {models[i].robot for i in keep}
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
         return sup
+
+    def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
+        """Distances over the grid with ``blocked`` impassable, kept while that set is the same
+        (most changes are new orders: their models reuse the distance rows already computed)."""
+        if self._paths is None or self._paths.blocked != blocked:
+            self._paths = GridPaths(self.sc.layout, blocked)
+        return self._paths
 
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.
