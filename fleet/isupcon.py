@@ -181,11 +181,10 @@ def isupcon(
         if search != "clearance":
             t0 = time.perf_counter()
             try:
-                plan, rounds = prioritized_plan(models, start, budget=budget)
+                plan, rounds = _reordered(models, start, budget)
             except StuckError:
                 pass  # robots on the grid without a clearance order: the core search decides
             else:
-                plan, rounds = compact_plan(models, start, plan)
                 stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
                                     seconds=time.perf_counter() - t0, certified_from=0)
                 best = (plan, rounds, stats)
@@ -224,6 +223,44 @@ def isupcon(
     if d_scope not in ("global", "local"):
         raise ScenarioError(f"d_scope {d_scope!r} is not 'global' or 'local'")
     return _faithful(models, start, seed, budget, d_scope == "local")
+
+
+REORDER_PASSES = {200: 6, 500: 3}
+"""Space-time passes by fleet size (at most this many robots: passes); beyond, one pass."""
+
+
+def _reordered(
+    models: Sequence[RobotModel], start: list[int], budget: Budget
+) -> tuple[list[Event], list[int]]:
+    """Prioritized space-time plans, each pass with the robots still moving in the last tenth
+    of the rounds moved to the front of the priority order (the order hurt the robots that set
+    the makespan);
+    the plan with the fewest rounds is kept. Every pass is a complete plan, so stopping early
+    (the budget) keeps the best so far."""
+    passes = next((k for n, k in sorted(REORDER_PASSES.items()) if len(models) <= n), 1)
+    best: tuple[list[Event], list[int]] | None = None
+    first: list[int] = []
+    index = {m.robot: i for i, m in enumerate(models)}
+    for k in range(passes):
+        try:
+            plan, rounds = prioritized_plan(models, start, budget=budget, first=first)
+        except BudgetExceededError:
+            if best is None:
+                raise
+            break
+        plan, rounds = compact_plan(models, start, plan)
+        if best is None or len(rounds) < len(best[1]):
+            best = (plan, rounds)
+        if k + 1 < passes and rounds:
+            # The robots still moving in the last tenth of the rounds.
+            tail = max(1, len(rounds) // 10)
+            last = {e // 10 for e in plan[len(plan) - sum(rounds[-tail:]):]}
+            lead = [index[r] for r in sorted(last) if index[r] not in first]
+            if not lead:
+                break
+            first = lead + first
+    assert best is not None
+    return best
 
 
 def _faithful(

@@ -230,6 +230,7 @@ def prioritized_plan(
     keep: Mapping[int, Timed] | None = None,
     base: tuple[Sequence[Event], Sequence[int]] | None = None,
     budget: Budget | None = None,
+    first: Sequence[int] = (),
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
 
@@ -246,6 +247,9 @@ def prioritized_plan(
         The plan ``(events, rounds)`` the kept moves were read from, with their rounds as its
         round numbers: its order is kept for them (its other robots' events are dropped) and
         only the rounds that gain moves are reordered.
+    first
+        Robot indices planned before the others of their kind (on the grid, waiting), in this
+        order; the rest go longest remaining trip first.
     budget
         Counts A* expansions; its states and seconds bound the whole call.
 
@@ -281,7 +285,9 @@ def prioritized_plan(
     todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
-    key = lambda i: (-models[i].remaining[pos[i]], models[i].robot)  # noqa: E731
+    front = {i: k for k, i in enumerate(first)}
+    key = lambda i: (front.get(i, len(front)), -models[i].remaining[pos[i]],  # noqa: E731
+                     models[i].robot)
     on_grid.sort(key=key)
     waiting.sort(key=key)
     walls = {models[i].cells[pos[i]] for i in on_grid}
