@@ -45,6 +45,21 @@ def _move_samples(pm: PointMass, mv: Move, ts: np.ndarray) -> np.ndarray:
     return x1 + np.stack([np.interp(tau, times, traj[:, 0, k]) for k in (0, 1)], axis=1)
 
 
+def _at(times: list[float], t: float, right: bool = False) -> int:
+    """Index of the first sample at or after ``t`` (after, with ``right``)."""
+    return bisect.bisect_right(times, t) if right else bisect.bisect_left(times, t)
+
+
+def _end(pm: PointMass, mv: Move) -> np.ndarray:
+    """Where ``mv`` leaves its robot: the closed form at the report (scalar maths, it runs once
+    per move), or the integrated trajectory's end under saturation."""
+    if pm.u_max is not None:
+        return _move_samples(pm, mv, np.array([mv.report]))[0]
+    tau = mv.duration * mv.speed
+    fx, fy = math.exp(-pm.gain[0] * tau), math.exp(-pm.gain[1] * tau)
+    return np.array((mv.x1[0] + fx * (mv.x0[0] - mv.x1[0]), mv.x1[1] + fy * (mv.x0[1] - mv.x1[1])))
+
+
 def _group(
     moves: Sequence[Move], robots: Sequence[RobotId]
 ) -> dict[RobotId, tuple[list[Move], list[float]]]:
@@ -81,6 +96,7 @@ def sample_positions(
     its rescuer).
     """
     times = np.arange(t_start, t_end + dt / 2, dt)
+    tl = times.tolist()
     out = np.full((len(times), len(robots), 2), np.nan)
     col = {r: k for k, r in enumerate(robots)}
     groups = grouped if grouped is not None else _group(moves, robots)
@@ -93,24 +109,22 @@ def sample_positions(
         first = bisect.bisect_left(reports, t_start)
         if first > 0:  # before the window only where the robot ended up matters
             prev = mvs[first - 1]
-            here = None if prev.dst == delivery else _move_samples(
-                pm, prev, np.array([prev.report]))[0]
+            here = None if prev.dst == delivery else _end(pm, prev)
             t_here = prev.report
         for mv in mvs[first:]:
             if mv.start > t_end:
                 break
             if here is not None:
-                idle = (times >= t_here) & (times < mv.start)
-                out[idle, k] = here
-            seg = (times >= mv.start) & (times <= mv.report)
-            if seg.any():
-                out[seg, k] = _move_samples(pm, mv, times[seg])
-            here = None if mv.dst == delivery else _move_samples(pm, mv, np.array([mv.report]))[0]
+                out[_at(tl, t_here) : _at(tl, mv.start), k] = here
+            a, b = _at(tl, mv.start), _at(tl, mv.report, right=True)
+            if b > a:
+                out[a:b, k] = _move_samples(pm, mv, times[a:b])
+            here = None if mv.dst == delivery else _end(pm, mv)
             t_here = mv.report
         if here is not None:
-            out[times >= t_here, k] = here
+            out[_at(tl, t_here) :, k] = here
         if removed and r in removed:
-            out[times >= removed[r], k] = np.nan
+            out[_at(tl, removed[r]) :, k] = np.nan
     return times, out
 
 
