@@ -22,9 +22,25 @@ import time
 
 from _common import ROOT, machine
 
+import fleet.controller
 from analysis.tables import markdown_table, percentile
 from fleet.io import load_scenario
 from fleet.world import simulate, world_from_dict
+
+_CHECK = {"seconds": 0.0}
+_check = fleet.controller.check_trajectories
+
+
+def _timed_check(*a, **kw):  # type: ignore[no-untyped-def]
+    """The controller's trajectory check, timed (to report the simulation without it)."""
+    t0 = time.perf_counter()
+    try:
+        return _check(*a, **kw)
+    finally:
+        _CHECK["seconds"] += time.perf_counter() - t0
+
+
+fleet.controller.check_trajectories = _timed_check  # type: ignore[assignment]
 
 
 def main() -> None:
@@ -50,9 +66,11 @@ def main() -> None:
     for n in [int(s) for s in args.sizes.split(",")]:
         cfg = dataclasses.replace(base, fleet=n, horizon=args.horizon,
                                   arrival_rate=args.per_robot * n)
+        _CHECK["seconds"] = 0.0
         t0 = time.perf_counter()
         res = simulate(sc, cfg, seed=args.seed)
         wall = time.perf_counter() - t0
+        check = _CHECK["seconds"]
         t = res.totals()
         secs = [r.seconds for r in res.run.recomputations]
         span = args.horizon - args.warmup
@@ -69,6 +87,7 @@ def main() -> None:
 
         rows.append([
             n, round(cfg.arrival_rate), round(wall, 1), round(wall * 3600 / args.horizon, 1),
+            round((wall - check) * 3600 / args.horizon, 1), round(check * 3600 / args.horizon, 1),
             t["orders"], t["delivered"], round(t["throughput_per_hour"] or 0.0), steady_in, steady,
             None if t["latency_p50"] is None else round(t["latency_p50"], 1),
             None if t["latency_p95"] is None else round(t["latency_p95"], 1),
@@ -78,7 +97,8 @@ def main() -> None:
         print(f"  {n} robots: {wall:.1f} s wall", flush=True)
     print()
     print(markdown_table(
-        ["robots", "arrivals (/h)", "wall (s)", "wall per simulated hour (s)", "orders",
+        ["robots", "arrivals (/h)", "wall (s)", "wall per simulated hour (s)",
+         "of which simulation (s/h)", "of which trajectory check (s/h)", "orders",
          "delivered", "throughput (/h)", "arrivals after warm-up (/h)",
          "throughput after warm-up (/h)", "latency p50 (s)", "latency p95 (s)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)", "collisions",
