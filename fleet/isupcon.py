@@ -135,7 +135,8 @@ def isupcon(
     seed
         Tie-breaking seed; ``None`` is deterministic in robot order.
     max_states, time_limit
-        Budget: joint states expanded and seconds.
+        Budget of each search (the space-time planner, then the clearance search where it falls
+        back or competes): states expanded and seconds.
     entry
         Default mode only: the order in which robots leave the waiting area, one of
         :data:`fleet.clearance.ENTRY_RULES`, or ``"auto"``: with at most
@@ -182,8 +183,11 @@ def isupcon(
             t0 = time.perf_counter()
             try:
                 plan, rounds = _reordered(models, start, budget)
-            except StuckError:
-                pass  # robots on the grid without a clearance order: the core search decides
+            except (StuckError, BudgetExceededError):
+                # Robots on the grid without a clearance order, or a search that ran out of
+                # budget (no verdict either way): the clearance search decides, with a budget
+                # of its own.
+                budget = Budget(max_states, time_limit)
             else:
                 stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
                                     seconds=time.perf_counter() - t0, certified_from=0)
@@ -200,7 +204,8 @@ def isupcon(
         fallback = best is None
         for k, rule in enumerate(rules):
             try:
-                # A fresh budget after the space-time search; the first rule's is the caller's.
+                # The first rule's budget is the one left by a space-time search that fell back
+                # (a fresh one), the others get their own.
                 plan, rounds, stats = certified_plan(
                     models, start, seed=seed,
                     budget=budget if k == 0 and fallback else Budget(max_states, time_limit),

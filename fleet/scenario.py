@@ -12,8 +12,10 @@ Schema (all keys besides ``layout`` optional)::
       map: |            # ASCII: '.' aisle, '#' shelf, '@'/'T'/'X' wall
         ..........
       movingai: path/to/file.map       # instead of map
+      shelves: true                    # MovingAI: inner obstacles next to an aisle are shelves
       start_cells: [1, 2]              # default: aisle cells of the top row (any aisle: MovingAI)
-      goal_cells: [61, 62]             # default: aisle cells of the bottom row
+      goal_cells: [61, 62]             # default: aisle cells of the bottom row; either may be a
+                                       # side: left | right | top | bottom (its aisle cells)
       access: above-below | adjacent   # item access rule
     tasks: [...]                       # one batch at time 0, or:
     batches:
@@ -49,16 +51,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fleet.automaton import validate_task
 from fleet.errors import FleetError, ScenarioError
-from fleet.layout import ACCESS_RULES, Layout, parse_ascii
+from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
 from fleet.types import Task
 
 __all__ = ["Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
 
 _TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics", "world"}
-_LAYOUT_KEYS = {"map", "movingai", "start_cells", "goal_cells", "access"}
+_LAYOUT_KEYS = {"map", "movingai", "shelves", "start_cells", "goal_cells", "access"}
+SIDES = ("left", "right", "top", "bottom")
+"""Names of a layout side for ``start_cells`` / ``goal_cells``: the aisle cells of the outermost
+column or row on that side that has any (workstations along the map's edge)."""
 _TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
 _EVENT_KINDS = ("box", "clear", "failure")
 _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
@@ -155,8 +162,22 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
         raise ctx.fail("layout.access", f"{access!r} is not one of {', '.join(ACCESS_RULES)}")
     starts = d.get("start_cells")
     goals = d.get("goal_cells")
+    shelves = d.get("shelves", False)
+    if not isinstance(shelves, bool):
+        raise ctx.fail("layout.shelves", f"expected true or false, got {shelves!r}")
+    if shelves and "movingai" not in d:
+        raise ctx.fail("layout.shelves", "applies to MovingAI maps only ('#' marks ASCII shelves)")
+    if shelves and access == "above-below":
+        raise ctx.fail("layout.access", "shelves of a MovingAI map are picked from an adjacent "
+                                        "aisle: access must be adjacent")
+    sides = {}
     for key, cells in (("start_cells", starts), ("goal_cells", goals)):
-        if cells is not None:
+        if isinstance(cells, str):
+            if cells not in SIDES:
+                raise ctx.fail(f"layout.{key}", f"{cells!r} is not a list of cells or one of "
+                                                f"{', '.join(SIDES)}")
+            sides[key] = cells
+        elif cells is not None:
             for k, c in enumerate(ctx.seq(cells, f"layout.{key}")):
                 ctx.integer(c, f"layout.{key}[{k}]", minimum=1)
     if ("map" in d) == ("movingai" in d):
@@ -175,12 +196,17 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
             )
         path = _resolve(ctx, d["movingai"], "layout.movingai", base)
         lay = read_map(path)
-        if starts is None and goals is None and access is None:
+        if starts is None and goals is None and access is None and not shelves:
             return lay
+        kinds = _shelves(lay) if shelves else lay.kinds
+        if "start_cells" in sides:
+            starts = _side(lay, kinds, sides["start_cells"])
+        if "goal_cells" in sides:
+            goals = _side(lay, kinds, sides["goal_cells"])
         return Layout(
             lay.rows,
             lay.cols,
-            lay.kinds,
+            kinds,
             frozenset(starts) if starts is not None else None,
             frozenset(goals) if goals is not None else None,
             access=access or lay.access,
@@ -189,6 +215,37 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
     except ScenarioError as exc:
         msg = str(exc)
         raise ScenarioError(msg if msg.startswith(ctx.source) else f"{ctx.source}: {msg}") from exc
+
+
+def _shelves(lay: Layout) -> Any:
+    """Kinds with every obstacle cell off the map's border that touches an aisle cell made a
+    shelf (MovingAI maps mark shelves and walls alike)."""
+    k = lay.kinds.reshape(lay.rows, lay.cols).copy()
+    aisle = k == AISLE
+    near = np.zeros_like(aisle)
+    near[1:, :] |= aisle[:-1, :]
+    near[:-1, :] |= aisle[1:, :]
+    near[:, 1:] |= aisle[:, :-1]
+    near[:, :-1] |= aisle[:, 1:]
+    inner = np.zeros_like(aisle)
+    inner[1:-1, 1:-1] = True
+    k[(k == WALL) & near & inner] = SHELF
+    return k.reshape(-1)
+
+
+def _side(lay: Layout, kinds: Any, side: str) -> list[int]:
+    """Aisle cells of the outermost column or row on ``side`` that has any."""
+    grid = np.asarray(kinds).reshape(lay.rows, lay.cols) == AISLE
+    lines = range(lay.cols) if side in ("left", "right") else range(lay.rows)
+    order = list(lines) if side in ("left", "top") else list(reversed(lines))
+    for j in order:
+        line = grid[:, j] if side in ("left", "right") else grid[j, :]
+        if line.any():
+            idx = np.flatnonzero(line)
+            if side in ("left", "right"):
+                return [int(r) * lay.cols + j + 1 for r in idx]
+            return [j * lay.cols + int(c) + 1 for c in idx]
+    raise ScenarioError(f"layout {lay.name!r} has no aisle cell on its {side} side")
 
 
 def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:

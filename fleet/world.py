@@ -18,9 +18,9 @@ Processes:
 - the *fleet* of N robots waits in the waiting area; after a delivery a robot returns in an
   exponential return time and is idle again;
 - the *dispatcher* assigns queued orders first in, first out to idle robots (start: the start
-  cell nearest to the item's column; goal: the goal cell nearest to it; on a map without shelves
-  a random start and goal), optionally gathering changes for a batching window, and has the
-  controller recompute.
+  cell nearest to the item, by grid distance; goal: the goal cell nearest to it; on a map without
+  shelves a random start and goal), optionally gathering changes for a batching window, and has
+  the controller recompute.
 
 Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
 time a robot delivers is read off the current plan's schedule (the one the controller executes),
@@ -261,10 +261,9 @@ class _World:
                 rng = self.rng["dispatch"]
                 start = rng.choice([c for c in self.starts if c not in blocked])
                 goal = rng.choice([c for c in self.goals if c not in blocked])
-            else:
-                col = (item - 1) % lay.cols
-                start = min(self.starts, key=lambda s: (abs((s - 1) % lay.cols - col), s))
-                goal = min(self.goals, key=lambda g: (abs((g - 1) % lay.cols - col), g))
+            else:  # the workstations nearest the item (grid distance; ties: lowest cell)
+                start = min(self.starts, key=lambda s: (_manhattan(lay, s, item), s))
+                goal = min(self.goals, key=lambda g: (_manhattan(lay, g, item), g))
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
             arrivals.append(arrival)
@@ -373,6 +372,11 @@ class _World:
         self.ctrl.apply(TimedEvent(self.env.now, "failure", r), self.env.now)
         self.busy.discard(r)
         return True
+
+
+def _manhattan(lay: Layout, a: Cell, b: Cell) -> int:
+    (ra, ca), (rb, cb) = divmod(a - 1, lay.cols), divmod(b - 1, lay.cols)
+    return abs(ra - rb) + abs(ca - cb)
 
 
 def simulate(

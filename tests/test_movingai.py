@@ -45,3 +45,79 @@ def test_on_grid_variant_gives_a_verdict():
         pytest.fail("50 robots should get a verdict within the budget")
     else:
         assert verify_supervisor(sup, layout=lay).ok
+
+
+def _shelf_scenario(tmp_path, **layout):
+    from fleet.io import SCENARIO_DIR
+
+    doc = {"movingai": str(SCENARIO_DIR / "maps" / "warehouse-10-20-10-2-1.map"), **layout}
+    import yaml
+
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump({"layout": doc, "world": {"fleet": 5, "horizon": 60}}))
+    return p
+
+
+def test_movingai_shelves_and_side_workstations(tmp_path):
+    """Inner obstacle blocks become shelves picked from an adjacent aisle; the border stays
+    wall; 'left'/'right' name the aisle cells of the outermost open column."""
+    from fleet.io import load_scenario
+    from fleet.layout import SHELF, WALL
+    from fleet.tasks import pickable_items
+
+    lay = load_scenario(_shelf_scenario(tmp_path, shelves=True, start_cells="left",
+                                        goal_cells="right")).layout
+    kinds = lay.kinds.reshape(lay.rows, lay.cols)
+    assert (kinds[0, :] == WALL).all() and (kinds[:, 0] == WALL).all()
+    assert (kinds == SHELF).sum() == 4000 and len(pickable_items(lay)) == 4000
+    assert all((c - 1) % lay.cols == 1 for c in lay.allowed_starts())
+    assert all((c - 1) % lay.cols == lay.cols - 2 for c in lay.allowed_goals())
+    assert len(lay.allowed_starts()) == lay.rows - 2
+
+
+@pytest.mark.parametrize("layout, message", [
+    ({"shelves": "yes"}, "expected true or false"),
+    ({"shelves": True, "access": "above-below"}, "access must be adjacent"),
+    ({"start_cells": "north"}, "is not a list of cells or one of"),
+])
+def test_movingai_layout_options_fail_in_one_line(tmp_path, layout, message):
+    from fleet.errors import ScenarioError
+    from fleet.io import load_scenario
+
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(_shelf_scenario(tmp_path, **layout))
+    assert "\n" not in str(err.value)
+
+
+def test_shelves_only_on_movingai_maps():
+    from fleet.errors import ScenarioError
+    from fleet.scenario import scenario_from_dict
+
+    with pytest.raises(ScenarioError, match="MovingAI maps only"):
+        scenario_from_dict({"layout": {"map": "...\n.#.\n...", "shelves": True}})
+
+
+def test_shelf_world_sends_robots_from_the_nearest_workstation():
+    """In the shelf warehouse every order's trip starts at the left workstation and ends at the
+    right one nearest its item (grid distance), and the run is safe and complete."""
+    import dataclasses
+
+    from fleet.io import SCENARIO_DIR, load_scenario
+    from fleet.world import simulate, world_from_dict
+
+    sc = load_scenario(SCENARIO_DIR / "warehouse_shelves.yaml")
+    cfg = dataclasses.replace(world_from_dict(dict(sc.world)), fleet=20, horizon=120.0,
+                              arrival_rate=600, box_rate=0, failure_rate=0)
+    res = simulate(sc, cfg, seed=1)
+    lay = sc.layout
+    orders = list(res.run.orders.values())
+    assert orders and res.accounted() and res.totals()["collisions"] == 0
+
+    def dist(a, b):
+        (ra, ca), (rb, cb) = divmod(a - 1, lay.cols), divmod(b - 1, lay.cols)
+        return abs(ra - rb) + abs(ca - cb)
+
+    for o in orders:
+        assert o.item in set(lay.shelf_cells())
+        assert dist(o.start, o.item) == min(dist(s, o.item) for s in lay.allowed_starts())
+        assert dist(o.goal, o.item) == min(dist(g, o.item) for g in lay.allowed_goals())
