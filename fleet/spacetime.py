@@ -263,14 +263,16 @@ def prioritized_plan(
 
     Examples
     --------
+    Two robots on a 3 x 3 grid, robot 1 in cell 4 and robot 2 above it in cell 1, both leaving
+    by goal 7: robot 2 follows robot 1 down the column, each round moving both.
+
     >>> from fleet.layout import parse_ascii
     >>> from fleet.automaton import build_models
     >>> from fleet.types import Task
-    >>> lay = parse_ascii(["....", ".#.#", "...."])
-    >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])
-    >>> plan, rounds = prioritized_plan(ms)
-    >>> len(rounds)
-    6
+    >>> ms = build_models(parse_ascii(["..."] * 3),
+    ...                   [Task(1, 1, 7, position=4), Task(2, 1, 7, position=1)])
+    >>> prioritized_plan(ms)
+    ([15, 25, 15, 25, 25], [2, 2, 1])
     """
     pos = list(initial) if initial is not None else [m.initial for m in models]
     if not models:

@@ -143,7 +143,6 @@ def verify_supervisor(
         if len(evs) != len(set(evs)):
             rep.add(f"state {s}: nondeterministic (an event has two targets)")
     goal = tuple(m.marked for m in models)
-    is_path = all(s + 1 == t for s, _, t in sup.edges) and len(sup.edges) == sup.num_states - 1
     def advance(state: list[int] | tuple[int, ...], e: int) -> tuple[int, int] | None:
         """(robot index, its new local state) or None with a problem recorded."""
         i = owner.get(e // 10)
@@ -172,82 +171,52 @@ def verify_supervisor(
                 rep.add(msg)
         return i, b
 
-    if is_path:
-        # Linear supervisors (default mode) can have 10^5 states of 10^3 robots: walk them with a
-        # mutable state and an occupancy map instead of storing tuples.
-        state = list(sup.initial)
-        occ: dict[int, int] = {}
-        for i, m in enumerate(models):
-            c = m.cells[state[i]]
-            if 0 < c < delivery:
-                if c in occ:
-                    rep.add(f"initial state: robots {models[occ[c]].robot} and {m.robot} in {c}")
-                occ[c] = i
-        for k, (_, e, _) in enumerate(sup.edges):
-            step = advance(state, e)
+    # Any other supervisor: joint states by breadth-first replay.
+    joint: list[tuple[int, ...] | None] = [None] * sup.num_states
+    joint[0] = tuple(sup.initial)
+    queue = deque([0])
+    while queue:
+        s = queue.popleft()
+        js = joint[s]
+        if js is None:  # pragma: no cover - set before enqueuing
+            continue
+        cells = [m.cells[q] for m, q in zip(models, js, strict=True)]
+        grid = [c for c in cells if 0 < c < delivery]
+        if len(grid) != len(set(grid)):
+            dup = sorted({c for c in grid if grid.count(c) > 1})
+            rep.add(f"state {s}: two robots in cell(s) {dup}")
+        for e, t in out[s]:
+            step = advance(js, e)
             if step is None:
-                break
-            i, b = step
-            old, new = models[i].cells[state[i]], models[i].cells[b]
-            if occ.get(old) == i:
-                del occ[old]
-            if 0 < new < delivery:
-                if new in occ:
-                    rep.add(
-                        f"state {k + 1}: collision of robots {models[occ[new]].robot} and "
-                        f"{models[i].robot} in cell {new}"
-                    )
-                occ[new] = i
-            state[i] = b
-        final = tuple(state)
-        if sup.marked != sup.num_states - 1 or final != goal:
-            rep.add("the last state of the plan is not the all-delivered state")
-    else:
-        joint: list[tuple[int, ...] | None] = [None] * sup.num_states
-        joint[0] = tuple(sup.initial)
-        queue = deque([0])
-        while queue:
-            s = queue.popleft()
-            js = joint[s]
-            if js is None:  # pragma: no cover - set before enqueuing
                 continue
-            cells = [m.cells[q] for m, q in zip(models, js, strict=True)]
-            grid = [c for c in cells if 0 < c < delivery]
-            if len(grid) != len(set(grid)):
-                dup = sorted({c for c in grid if grid.count(c) > 1})
-                rep.add(f"state {s}: two robots in cell(s) {dup}")
-            for e, t in out[s]:
-                step = advance(js, e)
-                if step is None:
-                    continue
-                i, b = step
-                nxt = js[:i] + (b,) + js[i + 1 :]
-                if joint[t] is None:
-                    joint[t] = nxt
-                    queue.append(t)
-                elif joint[t] != nxt:
-                    rep.add(f"state {t} is reached with two different joint states")
-        unreachable = [s for s in range(sup.num_states) if joint[s] is None]
-        if unreachable:
-            rep.add(f"{len(unreachable)} state(s) unreachable from the initial state (not trim)")
-        if joint[sup.marked] != goal:
-            rep.add("the marked state is not the all-delivered state")
-        # Coreachability: every reachable state reaches the marked state.
-        back: list[list[int]] = [[] for _ in range(sup.num_states)]
-        for s, lst in enumerate(out):
-            for _, t in lst:
-                back[t].append(s)
-        co = {sup.marked}
-        queue = deque([sup.marked])
-        while queue:
-            t = queue.popleft()
-            for s in back[t]:
-                if s not in co:
-                    co.add(s)
-                    queue.append(s)
-        blocking = [s for s in range(sup.num_states) if joint[s] is not None and s not in co]
-        if blocking:
-            rep.add(f"{len(blocking)} reachable state(s) cannot reach all-delivered (blocking)")
+            i, b = step
+            nxt = js[:i] + (b,) + js[i + 1 :]
+            if joint[t] is None:
+                joint[t] = nxt
+                queue.append(t)
+            elif joint[t] != nxt:
+                rep.add(f"state {t} is reached with two different joint states")
+    unreachable = [s for s in range(sup.num_states) if joint[s] is None]
+    if unreachable:
+        rep.add(f"{len(unreachable)} state(s) unreachable from the initial state (not trim)")
+    if joint[sup.marked] != goal:
+        rep.add("the marked state is not the all-delivered state")
+    # Coreachability: every reachable state reaches the marked state.
+    back: list[list[int]] = [[] for _ in range(sup.num_states)]
+    for s, lst in enumerate(out):
+        for _, t in lst:
+            back[t].append(s)
+    co = {sup.marked}
+    queue = deque([sup.marked])
+    while queue:
+        t = queue.popleft()
+        for s in back[t]:
+            if s not in co:
+                co.add(s)
+                queue.append(s)
+    blocking = [s for s in range(sup.num_states) if joint[s] is not None and s not in co]
+    if blocking:
+        rep.add(f"{len(blocking)} reachable state(s) cannot reach all-delivered (blocking)")
     # The plan and its rounds.
     s = 0
     for k, e in enumerate(sup.plan):
