@@ -7,7 +7,7 @@ the run's wall time scaled by ``3600 / horizon``: with a horizon shorter than an
 the start-up transient (the whole fleet dispatched at once) at a larger share than a full hour.
 
     python benchmarks/bench_scale.py [--sizes 50,100,200,500,1000] [--horizon 3600] [--seed 0]
-        [--batching SECONDS] [--warmup 600]
+        [--batching SECONDS] [--warmup 600] [--scenario large_warehouse.yaml] [--per-robot 10]
 
 Throughput is given over the whole run and over the steady part after ``--warmup`` seconds
 (deliveries then, per hour, against the orders that arrived then): an hour that starts with an
@@ -45,6 +45,7 @@ fleet.controller.check_trajectories = _timed_check  # type: ignore[assignment]
 
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--scenario", default="large_warehouse.yaml", help="a file in scenarios/")
     ap.add_argument("--sizes", default="50,100,200,500,1000")
     ap.add_argument("--horizon", type=float, default=3600.0, help="simulated seconds per run")
     ap.add_argument("--per-robot", type=float, default=10.0, help="orders per robot-hour")
@@ -54,11 +55,11 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=600.0, help="seconds before steady state")
     args = ap.parse_args()
     print(f"machine: {machine()}")
-    sc = load_scenario(ROOT / "scenarios" / "large_warehouse.yaml")
+    sc = load_scenario(ROOT / "scenarios" / args.scenario)
     base = world_from_dict(dict(sc.world or {}))
     if args.batching is not None:
         base = dataclasses.replace(base, batching_window=args.batching)
-    print(f"world: large_warehouse.yaml, horizon {args.horizon:g} s, {args.per_robot:g} orders per "
+    print(f"world: {args.scenario}, horizon {args.horizon:g} s, {args.per_robot:g} orders per "
           f"robot-hour, box_rate {base.box_rate:g}/h, failure_rate {base.failure_rate:g} per "
           f"robot-hour, dispatch batching window {base.batching_window:g} s, seed {args.seed}\n",
           flush=True)
