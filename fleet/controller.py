@@ -46,6 +46,7 @@ import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
@@ -79,6 +80,7 @@ from fleet.types import Cell, RobotId, Task
 from fleet.verify import verify_supervisor
 
 __all__ = [
+    "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
     "PORTFOLIO_EVENTS", "Controller",
 ]
@@ -100,12 +102,29 @@ run of the large warehouse (200 robots, seed 0) the portfolio made the run 1.6 x
 the same deliveries and latencies."""
 
 
+class RobotStatus(Enum):
+    """Where a robot of the controller stands."""
+
+    ACTIVE = "active"
+    """In play: waiting to enter, or on its way."""
+    DELIVERED = "delivered"
+    FAILED = "failed"
+    """Broken down in its cell (an obstacle until its rescuer docks)."""
+    PARKED = "parked"
+    """Gave up on the grid with no goal reachable: its cell is an obstacle."""
+    WAITING_IMPOSSIBLE = "waiting-impossible"
+    """Gave up before leaving the waiting area."""
+
+
+_OFF = (RobotStatus.DELIVERED, RobotStatus.WAITING_IMPOSSIBLE)
+
+
 @dataclass
 class _Robot:
     task: Task
     cell: Cell = 0
     phase: int = 0
-    status: str = "active"  # active, delivered, failed, parked, waiting-impossible
+    status: RobotStatus = RobotStatus.ACTIVE
     speed: float = 1.0
     order: int | None = None
     model: RobotModel | None = None
@@ -332,7 +351,7 @@ class Controller:
         layout = self.sc.layout
         makespan = max((o.delivered or 0.0 for o in self.orders.values()), default=0.0)
         makespan = max([makespan] + [mv.report for mv in self.moves])
-        stuck = [r for r, rb in self.robots.items() if rb.status == "active"]
+        stuck = [r for r, rb in self.robots.items() if rb.status is RobotStatus.ACTIVE]
         res = RunResult(
             name, self.policy, self.seed, self.moves,
             sorted(self.log, key=lambda x: (x[0], x[2] != "report", x[1])),
@@ -397,7 +416,7 @@ class Controller:
         factor is kept). Returns the new order's id (``None`` for a rescue task); with ``order``
         the robot takes over that order instead, which keeps its id, arrival and dispatch."""
         old = self.robots.get(task.robot)
-        if old is not None and old.status not in ("delivered", "waiting-impossible"):
+        if old is not None and old.status not in _OFF:
             raise ScenarioError(f"robot id {task.robot} is already in use")
         if old is not None and task.position is not None:
             raise ScenarioError(f"robot {task.robot} is back in the waiting area, not on the grid")
@@ -436,7 +455,7 @@ class Controller:
     def robots_in(self, cell: Cell) -> list[RobotId]:
         """Robots holding ``cell`` now (active, failed or parked)."""
         return [r for r, rb in self.robots.items()
-                if rb.cell == cell and rb.status not in ("delivered", "waiting-impossible")]
+                if rb.cell == cell and rb.status not in _OFF]
 
     def blocked(self) -> set[Cell]:
         out = set(self.boxes) | set(self.failed_cells.values())
@@ -517,7 +536,7 @@ class Controller:
         # The robots whose current models use the changed cell (recorded before any rebuild).
         touched = {
             r for r, rb in self.robots.items()
-            if affected_cell is not None and rb.status == "active" and rb.model is not None
+            if affected_cell is not None and rb.status is RobotStatus.ACTIVE and rb.model is not None
             and affected_cell in _reachable_cells(rb.model, rb.state)
         }
         while True:
@@ -528,7 +547,7 @@ class Controller:
             initial: list[int] = []
             for r in sorted(self.robots):
                 rb = self.robots[r]
-                if rb.status != "active":
+                if rb.status is not RobotStatus.ACTIVE:
                     continue
                 try:
                     m, q = self.model_for(r, paths)
@@ -687,7 +706,7 @@ class Controller:
         self.release_replacement(r, t)  # a rescue that cannot happen: reassign at once
         rb = self.robots[r]
         on = 0 < rb.cell < self.sc.layout.delivery
-        rb.status = "parked" if on else "waiting-impossible"
+        rb.status = RobotStatus.PARKED if on else RobotStatus.WAITING_IMPOSSIBLE
         if on:
             self.parked.add(r)
         order = self.order_of(r)
@@ -720,7 +739,7 @@ class Controller:
                 self.failed_cells.pop(failed, None)
                 self.replan |= self.release_replacement(mv.robot, mv.report)
             if mv.dst == layout.delivery:
-                rb.status = "delivered"
+                rb.status = RobotStatus.DELIVERED
                 order = self.order_of(mv.robot)
                 if order is not None and order.status in ("open", "carried"):
                     order.delivered, order.status = mv.report, "delivered"
@@ -817,10 +836,10 @@ def _apply_event(
     rb = w.robots.get(r)
     if rb is None:
         raise ScenarioError(f"failure at t={ev.at:g}: robot {r} does not exist")
-    if rb.status != "active" or not (0 < rb.cell < lay.delivery):
+    if rb.status is not RobotStatus.ACTIVE or not (0 < rb.cell < lay.delivery):
         w.failure_log.append({"robot": r, "time": t, "cell": rb.cell, "note": "not on the grid"})
         return sup
-    rb.status = "failed"
+    rb.status = RobotStatus.FAILED
     cell = rb.cell
     w.failed_cells[r] = cell
     order = w.order_of(r)

@@ -35,7 +35,7 @@ import random
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet.controller import Controller
+from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
 from fleet.layout import Layout
@@ -291,11 +291,12 @@ class _World:
             rb = ctrl.robots.get(r)
             if rb is None:
                 continue
-            if r in self.expect and rb.status in ("delivered", "waiting-impossible"):
+            if r in self.expect and rb.status in (
+                    RobotStatus.DELIVERED, RobotStatus.WAITING_IMPOSSIBLE):
                 continue  # its return is already on its way
-            if rb.status == "waiting-impossible":
-                t: float | None = ctrl.now  # never set out: idle again at once
-            elif rb.status == "delivered":
+            if rb.status is RobotStatus.WAITING_IMPOSSIBLE:
+                t: float | None = self.env.now  # never set out: idle again at once
+            elif rb.status is RobotStatus.DELIVERED:
                 t = ctrl.free_at(r)  # its delivery move may still be under way
             else:
                 t = pred.get(r)
@@ -311,10 +312,10 @@ class _World:
             return  # superseded by a later prediction, or the robot failed
         self.ctrl.advance(self.env.now)
         status = self.ctrl.robots[r].status
-        if status in ("failed", "parked"):
+        if status in (RobotStatus.FAILED, RobotStatus.PARKED):
             self.busy.discard(r)  # out of service for the rest of the run
             return
-        if status not in ("delivered", "waiting-impossible"):
+        if status not in (RobotStatus.DELIVERED, RobotStatus.WAITING_IMPOSSIBLE):
             self.expect.pop(r, None)  # not done yet: the next prediction reschedules it
             self._watch_returns()
             return
@@ -363,7 +364,7 @@ class _World:
         ``failure_rate`` per hour (thinning), and one of them is struck at random."""
         lay = self.sc.layout
         moving = [r for r in sorted(self.busy)
-                  if self.ctrl.robots[r].status == "active"
+                  if self.ctrl.robots[r].status is RobotStatus.ACTIVE
                   and 0 < self.ctrl.robots[r].cell < lay.delivery]
         rng = self.rng["failures"]
         if rng.random() * self.cfg.fleet >= len(moving):

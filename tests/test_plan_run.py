@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from fleet.controller import Controller
+from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.executor import schedule
 from fleet.io import SCENARIO_DIR, load_scenario
@@ -45,7 +45,8 @@ def test_looking_at_the_fleet_does_not_cut_the_plan(policy):
         assert looked.sup is not None
     looked.advance(math.inf)
     assert _timings(looked.moves) == _timings(once.moves)
-    assert looked.sup is None and all(rb.status == "delivered" for rb in looked.robots.values())
+    assert looked.sup is None
+    assert all(rb.status is RobotStatus.DELIVERED for rb in looked.robots.values())
 
 
 def test_a_change_cuts_the_plan_and_the_moves_under_way_carry_on():
