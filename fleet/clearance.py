@@ -52,12 +52,13 @@ plan with the verifier before executing it.
 
 from __future__ import annotations
 
+import math
 import random
 import time
 from collections.abc import Callable, Sequence
 
 from fleet.automaton import RobotModel
-from fleet.errors import BudgetExceededError, NoSupervisorError
+from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.supervisor import SearchStats
 from fleet.types import Event
 
@@ -70,6 +71,10 @@ class Budget:
     """A search budget: joint states expanded and wall-clock seconds (``None``: unlimited)."""
 
     def __init__(self, max_states: int | None = 2_000_000, seconds: float | None = None) -> None:
+        if max_states is not None and (isinstance(max_states, bool) or max_states < 0):
+            raise ScenarioError(f"state budget {max_states!r} must be a non-negative integer")
+        if seconds is not None and not (seconds >= 0 and math.isfinite(seconds)):
+            raise ScenarioError(f"time budget {seconds!r} must be a finite number of seconds >= 0")
         self.max_states = max_states
         self.seconds = seconds
         self.start = time.perf_counter()

@@ -44,11 +44,9 @@ def run_scenario(
     check
         Run the trajectory checker over the whole run (``result.trajectory``).
     """
-    w = Controller(sc, policy, mode, seed, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance))
-    w.rng = random.Random(seed)
-    w.speed_range = speed_range
-    w.delay_mean = delay_mean
-    w.say = progress or (lambda msg: None)
+    w = Controller(sc, policy, mode, seed, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance),
+                   rng=random.Random(seed), speed_range=speed_range, delay_mean=delay_mean,
+                   say=progress or (lambda msg: None))
     changes: list[tuple[float, int, object]] = []
     for k, b in enumerate(sc.batches):
         changes.append((b.at, k, b))

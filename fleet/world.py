@@ -159,8 +159,10 @@ class _World:
         self.rng = {name: random.Random(f"{seed}:{name}") for name in (
             "arrivals", "items", "dispatch", "returns", "boxes", "clears", "failures")}
         lay = sc.layout
+        # Rescue and replacement robots are numbered above the fleet's 1..N.
         self.ctrl = Controller(sc, cfg.policy, cfg.mode, seed,
-                               PointMass(sc.dynamics.gain, sc.dynamics.stop_distance))
+                               PointMass(sc.dynamics.gain, sc.dynamics.stop_distance),
+                               id_floor=cfg.fleet)
         self.items = pickable_items(lay) if lay.shelf_cells() else []
         self.starts, self.goals = lay.allowed_starts(), lay.allowed_goals()
         self.queue: list[tuple[int, Cell | None, float]] = []  # (order number, item, arrival)
@@ -170,7 +172,6 @@ class _World:
         self.next_order = 0
         self.expect: dict[RobotId, float] = {}
         self.generation: dict[RobotId, int] = {}
-        self.ctrl.id_floor = cfg.fleet  # rescue and replacement robots are numbered above
         self.wake = env.event()
         self.weights = self._popularity()
         ends = set(self.starts) | set(self.goals)

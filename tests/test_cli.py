@@ -112,3 +112,14 @@ def test_unknown_option_and_format(tmp_path, capsys):
     assert main(["supervise", str(CASE), "--export", str(tmp_path / "x.png")]) == 2
     assert "unknown format" in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--time-limit=nan"], "time budget nan must be a finite number"),
+    (["--time-limit=-1"], "time budget -1.0 must be a finite number"),
+    (["--max-states=-5"], "state budget -5 must be a non-negative integer"),
+])
+def test_bad_budgets_are_one_line_errors(args, message, capsys):
+    assert main(["supervise", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err

@@ -22,10 +22,8 @@ CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 
 
 def _controller(policy: str, delay: float = 0.0) -> Controller:
-    c = Controller(CASE, policy, "default", 3,
-                   PointMass(CASE.dynamics.gain, CASE.dynamics.stop_distance))
-    c.delay_mean = delay
-    return c
+    return Controller(CASE, policy, "default", 3,
+                      PointMass(CASE.dynamics.gain, CASE.dynamics.stop_distance), delay_mean=delay)
 
 
 def _timings(moves):
