@@ -230,7 +230,7 @@ def isupcon(
     return _faithful(models, start, seed, budget, d_scope == "local")
 
 
-REORDER_PASSES = {200: 6, 500: 3}
+REORDER_PASSES = {200: 6, 500: 4}
 """Space-time passes by fleet size (at most this many robots: passes); beyond, one pass."""
 
 

@@ -158,10 +158,13 @@ def plan_robot(
             if k2 not in seen:
                 seen[k2] = key
                 heapq.heappush(heap, (t1 + rem[s], -t1, s, t1))
+        # Someone entering this cell next round makes a move a possible swap or rotation.
+        entered = 0 < c < d and t1 * stride + c in occ
         for _, s2 in succ[s]:
             c2 = cells[s2]
             if 0 < c2 < d and (
-                c2 in walls or t1 * stride + c2 in occ or not _cycle_free(res, c, c2, t)
+                c2 in walls or t1 * stride + c2 in occ
+                or (entered and not _cycle_free(res, c, c2, t))
             ):
                 continue
             k2 = base + s2
