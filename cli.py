@@ -37,8 +37,13 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     sc = load_scenario(path)
     tasks = sc.tasks(args.batches)
+    # Boxes known from the start (t = 0, detected at once) are obstacles for the supervisor;
+    # later events are the controller's (fleet run).
+    at_start = [ev for ev in sc.events if ev.at <= 0]
+    blocked = {ev.target for ev in at_start if ev.kind == "box" and ev.detect == "immediate"}
+    blocked -= {ev.target for ev in at_start if ev.kind == "clear"}
     t0 = time.perf_counter()
-    models = build_models(sc.layout, tasks)
+    models = build_models(sc.layout, tasks, blocked=blocked)
     t_build = time.perf_counter() - t0
     rows: list[tuple[str, object]] = [
         ("scenario", f"{sc.name} ({path})"),
@@ -48,6 +53,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         ("seed", args.seed),
         ("model building", f"{t_build * 1000:.1f} ms"),
     ]
+    if blocked:
+        rows.insert(2, ("boxes at t=0", ", ".join(str(c) for c in sorted(blocked))))
     code = 0
     sup = None
     t1 = time.perf_counter()
@@ -82,7 +89,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     if sup is not None and args.verify:
         from fleet.verify import verify_supervisor
 
-        rep = verify_supervisor(sup, layout=sc.layout)
+        rep = verify_supervisor(sup, layout=sc.layout, blocked=blocked)
         rows.append(("verified", "yes" if rep.ok else "NO: " + "; ".join(rep.problems[:3])))
         if not rep.ok:
             code = 1

@@ -123,3 +123,25 @@ def test_bad_budgets_are_one_line_errors(args, message, capsys):
     assert main(["supervise", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys):
+    """A box at t = 0 detected at once is an obstacle for the supervisor: the verification, which
+    checks every move against the obstacles, passes, so no robot is driven through it (without
+    the box the case study's plan does use cell 54; a box found later is the controller's)."""
+    import yaml
+
+    from fleet.automaton import build_models
+    from fleet.io import load_scenario, load_scenario_data
+    from fleet.isupcon import isupcon
+
+    sc = load_scenario(CASE)
+    free = isupcon(build_models(sc.layout, sc.tasks()))
+    assert any(54 in cells for cells in free.plan_cells())
+    doc = load_scenario_data(CASE)
+    doc["events"] = [{"at": 0.0, "box": 54, "detect": "immediate"}]
+    p = tmp_path / "box_at_start.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    assert main(["supervise", str(p), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "boxes at t=0" in out and "verified           yes" in out
