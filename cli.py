@@ -70,8 +70,10 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         )
         outcome = "supervisor found"
     except NoSupervisorError as exc:
-        outcome = f"no supervisor: {exc}"
-        code = 1
+        if getattr(exc, "proven", True):
+            outcome, code = f"no supervisor: {exc}", 1
+        else:  # Algorithm 1 as printed gave up: that proves nothing
+            outcome, code = f"gave up (no verdict): {exc}", 3
     except BudgetExceededError as exc:
         outcome = f"budget exhausted (no verdict): {exc}"
         code = 3

@@ -145,3 +145,11 @@ def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys):
     assert main(["supervise", str(p), "--verify"]) == 0
     out = capsys.readouterr().out
     assert "boxes at t=0" in out and "verified           yes" in out
+
+
+def test_faithful_giving_up_is_no_verdict(capsys):
+    """Algorithm 1 as printed returns to the initial state on the case study without a proof:
+    exit 3 (no verdict), never 1 (which says that no supervisor exists)."""
+    assert main(["supervise", "--mode", "faithful"]) == 3
+    out = capsys.readouterr().out
+    assert "gave up (no verdict)" in out and "does not prove" in out
