@@ -177,11 +177,9 @@ class Controller:
     initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
     say: Callable[[str], None] = field(default=lambda msg: None)
     rejected_plans: list[dict[str, object]] = field(default_factory=list)
-    busy: dict[RobotId, float] = field(default_factory=dict)
-    """Dependency policy: robots whose last commanded move reports after :attr:`now`, with
-    that report time (a cut does not wait for them)."""
     vacate: dict[Cell, float] = field(default_factory=dict)
-    """Dependency policy: cells such a move leaves, with its report time."""
+    """Dependency policy: cells that moves still under way at :attr:`now` leave (a cut does not
+    wait for them), with their report times; see :meth:`busy`."""
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
     _active: PlanRun | None = field(default=None, repr=False)
@@ -214,7 +212,6 @@ class Controller:
             self.absorb(run, chunk)
             if run.complete:
                 self.now = max(self.now, run.last_report())
-                self.busy.clear()
                 self.vacate.clear()
                 self.sup = self._active = None
                 return
@@ -283,7 +280,7 @@ class Controller:
 
         Under the rounds policy every commanded move reports first (the paper's round ends):
         :attr:`now` is the last report. Under the dependency policy :attr:`now` is ``t`` and
-        the moves under way go into :attr:`busy` and :attr:`vacate`, so the next plan's
+        the moves under way stay busy (:meth:`busy`) and go into :attr:`vacate`, so the next plan's
         schedule keeps each robot's and each cell's order as if this plan had run on (the
         robots are planned from the cells these moves reach).
         """
@@ -296,13 +293,11 @@ class Controller:
             self.now = max(self.now, t)
             delivery = self.sc.layout.delivery
             for mv in run.in_flight(self.now):
-                self.busy[mv.robot] = max(self.busy.get(mv.robot, 0.0), mv.report)
                 if 0 < mv.src < delivery:
                     self.vacate[mv.src] = max(self.vacate.get(mv.src, 0.0), mv.report)
             self._expire()
         else:
             self.now = max(self.now, t, run.last_report())
-            self.busy.clear()
             self.vacate.clear()
         self.sup, timed, untaken = run.rest()
         self._rest_timed = (self.sup, timed, untaken)
@@ -310,12 +305,17 @@ class Controller:
 
     def _expire(self) -> None:
         now = self.now
-        self.busy = {r: x for r, x in self.busy.items() if x > now}
         self.vacate = {c: x for c, x in self.vacate.items() if x > now}
 
     def free_at(self, r: RobotId) -> float:
         """When robot ``r``'s moves commanded so far have all reported."""
         return self.robots[r].free
+
+    def busy(self) -> dict[RobotId, float]:
+        """Robots whose last commanded move reports after :attr:`now`, with that time: a plan
+        cut under the dependency policy does not wait for them."""
+        now = self.now
+        return {r: rb.free for r, rb in self.robots.items() if rb.free > now}
 
     def dispatch(self, tasks: list[Task], t: float, cause: str | None = None) -> list[int | None]:
         """Put tasks in play at time ``t`` (after :meth:`advance`) and recompute."""
@@ -377,7 +377,7 @@ class Controller:
             moves = schedule(sup, self.sc.layout, self.pm, policy=self.policy, t0=self.now,
                              positions=self.xy,
                              speed={r: rb.speed for r, rb in self.robots.items()},
-                             delay=self.delay(), busy=self.busy, vacate=self.vacate,
+                             delay=self.delay(), busy=self.busy(), vacate=self.vacate,
                              previous=prev)
             self._previous = None
             self._planned = (key, moves)
@@ -423,7 +423,8 @@ class Controller:
         spd = old.speed if old is not None else (
             self.rng.uniform(*self.speed_range) if self.speed_range else 1.0
         )
-        rb = _Robot(task, cell=task.position or 0, speed=spd)
+        # A robot dispatched again keeps its speed and the report time of its last move.
+        rb = _Robot(task, cell=task.position or 0, speed=spd, free=old.free if old else 0.0)
         self.robots[task.robot] = rb
         self.slack.pop(task.robot, None)
         self.xy.pop(task.robot, None)  # back in the waiting area, above its new start cell
