@@ -27,6 +27,7 @@ from fleet.errors import (
 from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound, split_rounds
 from fleet.layout import Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
 from fleet.spacetime import StuckError, prioritized_plan
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.tasks import random_tasks
@@ -45,6 +46,10 @@ __all__ = [
     "LayoutError",
     "MODES",
     "NoSupervisorError",
+    "OrderRecord",
+    "OrderStatus",
+    "Recomputation",
+    "RunResult",
     "RobotId",
     "RobotModel",
     "SEARCHES",

@@ -71,7 +71,7 @@ from fleet.errors import (
 from fleet.executor import Move, schedule
 from fleet.isupcon import isupcon
 from fleet.plan_run import PlanRun
-from fleet.records import OrderRecord, Recomputation, RunResult
+from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
@@ -117,6 +117,7 @@ class RobotStatus(Enum):
 
 
 _OFF = (RobotStatus.DELIVERED, RobotStatus.WAITING_IMPOSSIBLE)
+_UNDER_WAY = (OrderStatus.OPEN, OrderStatus.CARRIED)
 
 
 @dataclass
@@ -432,7 +433,7 @@ class Controller:
             return None
         if order is not None:
             order.reassigned_from += (order.robot,)
-            order.robot, order.status, order.note = task.robot, "open", note
+            order.robot, order.status, order.note = task.robot, OrderStatus.OPEN, note
             rb.order = order.order
             return order.order
         oid = len(self.orders) + 1
@@ -689,8 +690,8 @@ class Controller:
         if not in_shelf:
             rb.phase = TO_GOAL
         order = self.order_of(r)
-        if order is not None and order.status == "open":
-            order.status, order.note = "impossible", f"{note}; the robot leaves by goal {g}"
+        if order is not None and order.status is OrderStatus.OPEN:
+            order.status, order.note = OrderStatus.IMPOSSIBLE, f"{note}; the robot leaves by goal {g}"
         return True
 
     def release_replacement(self, rescuer: RobotId, t: float) -> bool:
@@ -711,8 +712,8 @@ class Controller:
         if on:
             self.parked.add(r)
         order = self.order_of(r)
-        if order is not None and order.status in ("open", "carried"):
-            order.status, order.note = "impossible", note
+        if order is not None and order.status in _UNDER_WAY:
+            order.status, order.note = OrderStatus.IMPOSSIBLE, note
 
     # -- execution results ------------------------------------------------------------------
     def absorb(self, run: PlanRun, moves: list[Move]) -> None:
@@ -742,8 +743,8 @@ class Controller:
             if mv.dst == layout.delivery:
                 rb.status = RobotStatus.DELIVERED
                 order = self.order_of(mv.robot)
-                if order is not None and order.status in ("open", "carried"):
-                    order.delivered, order.status = mv.report, "delivered"
+                if order is not None and order.status in _UNDER_WAY:
+                    order.delivered, order.status = mv.report, OrderStatus.DELIVERED
             self.xy[mv.robot] = mv.stop if mv.stop is not None else mv.x1
             self.log.append((mv.command, mv.robot, "command", mv.event, mv.src, mv.dst))
             self.log.append((mv.report, mv.robot, "report", mv.event, mv.src, mv.dst))
@@ -850,12 +851,12 @@ def _apply_event(
     goal = _nearest(lay.allowed_goals(), lay.cols, cell)
     w.add_robot(Task(rescuer, start, goal, item=cell, rescue=True), t)
     w.rescuer_of[rescuer] = r
-    if order is not None and order.status == "open" and carrying:
+    if order is not None and order.status is OrderStatus.OPEN and carrying:
         w.rescue_order[rescuer] = order.order
     note: dict[str, object] = {"robot": r, "time": t, "cell": cell, "rescuer": rescuer}
-    if order is not None and order.status == "open":
+    if order is not None and order.status is OrderStatus.OPEN:
         if carrying:
-            order.status, order.note = "carried", f"carried out by rescue robot {rescuer}"
+            order.status, order.note = OrderStatus.CARRIED, f"carried out by rescue robot {rescuer}"
         else:
             # The order passes to a new robot once the rescuer has cleared the failed robot
             # away: before that its cell is an obstacle that can cut the way to the item.

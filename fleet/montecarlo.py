@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fleet.errors import ScenarioError
+from fleet.records import OrderStatus
 from fleet.scenario import scenario_from_dict
 from fleet.stats import mean_ci
 
@@ -60,7 +61,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     totals = res.totals()
     served: dict[int, int] = {}
     for o in res.run.orders.values():
-        served[o.robot] = served.get(o.robot, 0) + (o.status == "delivered")
+        served[o.robot] = served.get(o.robot, 0) + (o.status is OrderStatus.DELIVERED)
     return {
         "sweep": job["sweep"],
         "seed": job["seed"],
@@ -70,7 +71,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         "orders": [
             {"order": o.order, "robot": o.robot, "item": o.item,
              "arrival": arrivals.get(o.order), "dispatched": o.dispatched, "picked": o.picked,
-             "delivered": o.delivered, "status": o.status, "note": o.note}
+             "delivered": o.delivered, "status": o.status.value, "note": o.note}
             for o in res.run.orders.values()
         ],
         "unfinished": res.unfinished,

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 
 from fleet.executor import Move
 from fleet.trajectory import TrajectoryReport
 from fleet.types import Cell, RobotId
 
-__all__ = ["Recomputation", "OrderRecord", "RunResult"]
+__all__ = ["Recomputation", "OrderStatus", "OrderRecord", "RunResult"]
 
 
 @dataclass
@@ -25,6 +26,24 @@ class Recomputation:
     outcome: str
 
 
+class OrderStatus(str, Enum):
+    """What became of an order. A ``str`` enum: it compares equal to, serialises and prints as
+    its value (``"delivered"``) in CSV, JSON and SQLite outputs."""
+
+    OPEN = "open"
+    """Dispatched, not delivered yet."""
+    CARRIED = "carried"
+    """Its robot failed carrying the item: a rescue robot carries both to delivery."""
+    DELIVERED = "delivered"
+    IMPOSSIBLE = "impossible"
+    """Given up: no supervisor with the models tried, or no way left to the item or goal."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    __format__ = str.__format__
+
+
 @dataclass
 class OrderRecord:
     """One task (order) and what became of it."""
@@ -37,7 +56,7 @@ class OrderRecord:
     dispatched: float
     picked: float | None = None
     delivered: float | None = None
-    status: str = "open"
+    status: OrderStatus = OrderStatus.OPEN
     note: str = ""
     reassigned_from: tuple[RobotId, ...] = ()
     """Failed robots that held this order before ``robot`` (the order keeps its id)."""
@@ -67,7 +86,7 @@ class RunResult:
 
     @property
     def deliveries(self) -> int:
-        return sum(o.status == "delivered" for o in self.orders.values())
+        return sum(o.status is OrderStatus.DELIVERED for o in self.orders.values())
 
     def summary(self) -> dict[str, object]:
         tr = self.trajectory
@@ -78,7 +97,7 @@ class RunResult:
             "makespan": round(self.makespan, 6),
             "orders": len(self.orders),
             "deliveries": self.deliveries,
-            "impossible": sum(o.status == "impossible" for o in self.orders.values()),
+            "impossible": sum(o.status is OrderStatus.IMPOSSIBLE for o in self.orders.values()),
             "recomputations": len(self.recomputations),
             "max_recompute_seconds": max((r.seconds for r in self.recomputations), default=0.0),
             "min_separation": None if tr is None else round(tr.min_separation, 6),

@@ -39,7 +39,7 @@ from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
 from fleet.layout import Layout
-from fleet.records import RunResult
+from fleet.records import OrderStatus, RunResult
 from fleet.scenario import Scenario, TimedEvent
 from fleet.stats import percentile
 from fleet.tasks import pickable_items
@@ -93,11 +93,11 @@ class WorldResult:
 
     def accounted(self) -> bool:
         """Every order that arrived is delivered or listed as unfinished with a reason."""
-        done = sum(o.status == "delivered" for o in self.run.orders.values())
+        done = sum(o.status is OrderStatus.DELIVERED for o in self.run.orders.values())
         return done + len(self.unfinished) == self.total_arrivals
 
     def totals(self) -> dict[str, Any]:
-        delivered = [o for o in self.run.orders.values() if o.status == "delivered"]
+        delivered = [o for o in self.run.orders.values() if o.status is OrderStatus.DELIVERED]
         lat = sorted(o.delivered - self.arrivals.get(o.order, o.dispatched)  # type: ignore[operator]
                      for o in delivered)
         hours = self.config.horizon * self.config.time_unit_seconds / 3600.0
@@ -406,10 +406,10 @@ def simulate(
         for _, _, a in w.queue
     ]
     for o in run.orders.values():
-        if o.status in ("open", "carried"):
+        if o.status in (OrderStatus.OPEN, OrderStatus.CARRIED):
             unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),
                                "reason": "in progress at the horizon"})
-        elif o.status == "impossible":
+        elif o.status is OrderStatus.IMPOSSIBLE:
             unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),
                                "reason": o.note or "impossible"})
     moving = {r: 0.0 for r in range(1, cfg.fleet + 1)}
