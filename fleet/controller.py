@@ -25,9 +25,12 @@ replayed by the independent verifier before it is executed (:meth:`Controller.pl
 
 When the recomputed shortest-path models admit no supervisor (the search names robots that would
 have to pass each other head-on, for example after a box reroutes one of them), the robots of the
-search's uncertified core are given detour models (paths up to 4, then :data:`MAX_SLACK` events longer, never reversing) and
-iSupCon runs again; only then are their tasks reported impossible. The paper keeps shortest
-paths only; without detours such a box can strand robots for good.
+search's uncertified core are given detour models (paths up to 4, then :data:`MAX_SLACK` events
+longer, never reversing) and iSupCon runs again; only when the widest models have no supervisor
+are their tasks reported impossible. The paper keeps shortest paths only; without detours such a
+box can strand robots for good. A search that runs out of budget (also with
+:data:`EXTENDED_BUDGET` times the budget) is no verdict: no task is reported impossible, the
+robots hold where they are with no plan, and the next change plans them again.
 
 Decisions where the paper is silent: recomputation takes no simulated time (its wall-clock time is
 reported); a robot whose task becomes impossible (a box cutting the only way) is reported for that
@@ -82,7 +85,7 @@ from fleet.verify import verify_supervisor
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "Controller",
+    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WIDEN_STEPS", "Controller",
 ]
 
 MAX_SLACK = 8
@@ -95,6 +98,13 @@ RECOMPUTE_SECONDS = 1.0
 EXTENDED_BUDGET = 20
 """An attempt that runs out of budget is no verdict: it is retried once with this many times the
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
+DETOUR_CORE = 32
+"""A search out of budget escalates detours only for an uncertified core of at most this many
+robots (building and searching detour models for hundreds of robots costs minutes and rarely
+helps); beyond, the recomputation gives up without a verdict and the robots hold."""
+WIDEN_STEPS = 3
+"""How many times an incremental replan whose robot on the grid is cut off by kept reservations
+plans the kept robots in its way again, before the whole fleet is planned afresh."""
 PORTFOLIO_EVENTS = 5_000
 """Online, iSupCon tries every entry rule (its ``entry="auto"``) only while the robots' remaining
 trips add up to at most this many events; beyond, the longest-trip-first rule alone. In a 300 s
@@ -499,7 +509,9 @@ class Controller:
         distance and its set of paths as they were, so the part reachable from the current state
         is exactly the model :func:`~fleet.automaton.build_model` would build from the robot's
         cell (a suffix of a shortest path is a shortest path). A cleared cell can make paths
-        shorter, so it rebuilds. Only changed robots pay for model building.
+        shorter or add paths of the same length: the model is rebuilt unless every path through
+        the cleared cell is longer than the model allows (:func:`_clears_off_paths`). Only
+        changed robots pay for model building.
         """
         layout = self.sc.layout
         rb = self.robots[r]
@@ -508,8 +520,10 @@ class Controller:
         m = rb.model
         if (
             m is not None and m.task.robot == r and rb.model_slack == slack
-            and _same_task(m.task, rb.task) and rb.model_blocked <= blocked
-            and (rb.model_blocked == blocked or m.cell_set().isdisjoint(blocked - rb.model_blocked))
+            and _same_task(m.task, rb.task)
+            and (rb.model_blocked == blocked or (
+                m.cell_set().isdisjoint(blocked - rb.model_blocked)
+                and _clears_off_paths(m, rb.state, rb.model_blocked - blocked, slack, paths)))
         ):
             rb.model_blocked = blocked
             return m, rb.state
@@ -590,12 +604,22 @@ class Controller:
                     continue
                 named = exc.robots or tuple(m.robot for m in models)
                 core = tuple(getattr(exc, "core", ())) or named
-                if any(self.slack.get(r, 0) < MAX_SLACK for r in core):
+                if any(self.slack.get(r, 0) < MAX_SLACK for r in core) and (
+                        kind == "no supervisor" or len(core) <= DETOUR_CORE):
                     # Shortest paths cannot get these robots past each other: allow the whole
                     # uncertified core detours (escalating), then retry.
                     for r in core:
                         self.slack[r] = min(self.slack.get(r, 0) + SLACK_STEP, MAX_SLACK)
                     continue
+                if kind == "budget":
+                    # No verdict: nobody's task is impossible. The robots hold where they are
+                    # (no plan) and the next change plans them again.
+                    self.recomputations.append(Recomputation(
+                        t, cause, len(models), tuple(named), 0, 0, spent,
+                        f"gave up (no verdict), the robots hold until the next change: "
+                        f"{attempts[-1]}",
+                    ))
+                    return None
                 self.recomputations.append(Recomputation(
                     t, cause, len(models), tuple(named), 0, 0, spent, attempts[-1],
                 ))
@@ -624,14 +648,20 @@ class Controller:
         it by space-time search (:func:`~fleet.spacetime.prioritized_plan`); ``None`` if there
         is nothing to keep or that search gives up.
 
-        A robot is kept when its automaton (:meth:`model_for` keeps it while the change blocks
-        none of its cells) and its local state are those of the previous plan, whose remaining
-        events are then still legal moves on cells that stay free; the robots dropped from the
-        plan (delivered, failed, parked) only free reservations. New robots wait in the waiting
-        area until the kept ones let them through, so a plan for them always exists; robots on
-        the grid that need a new plan may be cut off by kept reservations, and then the whole
-        fleet is planned afresh. The result is one complete plan, so it is nonblocking by
-        construction, and it is verified before execution like every plan.
+        A robot keeps its timed events when its automaton and local state are those of the
+        previous plan (:meth:`model_for` keeps the automaton while the change blocks none of its
+        cells), or when its automaton was rebuilt but still has those events from its state to
+        delivery (a box beside the robot's route, not on it): they are then legal moves on cells
+        that stay free. The robots dropped from the plan (delivered, failed, parked) only free
+        reservations. New robots wait in the waiting area until the kept ones let them through,
+        so a plan for them always exists; robots on the grid that need a new plan may be cut off
+        by kept reservations: then the kept robots that hold or will enter the cells that robot
+        can still use are planned again too (up to :data:`WIDEN_STEPS` times). If that fails,
+        robots whose automaton was rebuilt although the old one is still valid (a box cleared:
+        the old routes stay free, only shorter ones appeared) take back the old automaton and
+        plan, and the search is repeated; if that fails too, the whole fleet is planned afresh.
+        The result is one complete plan, so it is nonblocking by construction, and it is
+        verified before execution like every plan.
         """
         old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
         if self._rest_timed is not None and self._rest_timed[0] is prev:
@@ -640,23 +670,65 @@ class Controller:
             timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
             untaken = {}
         keep: dict[int, Timed] = {}
+        same: set[RobotId] = set()  # kept with the very same automaton: scheduled moves reusable
+        revert: dict[int, tuple[RobotModel, int]] = {}
+        blocked = self.blocked()
         for i, (m, q) in enumerate(zip(models, initial, strict=True)):
-            o = old.get(m.robot)
-            if o is not None and o[0] is m and o[1] == q and timed.get(m.robot):
-                keep[i] = timed[m.robot]
-        if not keep:
-            return None
+            o, t_old = old.get(m.robot), timed.get(m.robot)
+            if o is None or not t_old:
+                continue
+            if o[0] is m and o[1] == q:
+                keep[i] = t_old
+                same.add(m.robot)
+            elif (replayed := _replay(m, q, t_old)) is not None:
+                keep[i] = replayed
+            elif _same_task(o[0].task, self.robots[m.robot].task) and (
+                    o[0].cell_set().isdisjoint(blocked)):
+                revert[i] = o
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-        try:
-            plan, rounds = prioritized_plan(models, initial, keep=keep,
-                                            base=(prev.plan, prev.rounds), budget=budget)
-        except (StuckError, BudgetExceededError):
+        got = self._plan_around(models, initial, dict(keep), prev, budget)
+        if got is None and revert:
+            for i, (m, q) in revert.items():
+                models[i], initial[i] = m, q
+                rb = self.robots[m.robot]
+                rb.model, rb.state, rb.model_blocked = m, q, frozenset(blocked)
+                keep[i] = timed[m.robot]
+                same.add(m.robot)
+            got = self._plan_around(models, initial, keep, prev,
+                                    Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS))
+        if got is None:
             return None
+        plan, rounds, keep = got
         sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=budget.used))
-        kept = {models[i].robot for i in keep}
+        kept = {models[i].robot for i in keep} & same
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
         return sup
+
+    @staticmethod
+    def _plan_around(
+        models: list[RobotModel], initial: list[int], keep: dict[int, Timed], prev: Supervisor,
+        budget: Budget,
+    ) -> tuple[list[int], list[int], dict[int, Timed]] | None:
+        """The robots not in ``keep`` planned around the kept ones: ``(plan, rounds, kept)``,
+        where ``kept`` is ``keep`` less the robots re-planned by widening; ``None`` if the
+        search gives up."""
+        for step in range(WIDEN_STEPS + 1):
+            if not keep:
+                return None
+            try:
+                plan, rounds = prioritized_plan(models, initial, keep=keep,
+                                                base=(prev.plan, prev.rounds), budget=budget)
+                return plan, rounds, keep
+            except BudgetExceededError:
+                return None
+            except StuckError as exc:
+                drop = _crossing(keep, exc.robots, models, initial) if exc.by_kept else set()
+                if step == WIDEN_STEPS or not drop:
+                    return None
+                for i in drop:  # they made way for the stuck robot before: plan them again
+                    del keep[i]
+        return None  # pragma: no cover - the loop returns
 
     def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
         """Distances over the grid with ``blocked`` impassable, kept while that set is the same
@@ -755,6 +827,72 @@ class Controller:
 def _same_task(a: Task, b: Task) -> bool:
     """Same trip (start, item, goal, rescue): the model's position fields may be older."""
     return (a.start, a.item, a.goal, a.rescue) == (b.start, b.item, b.goal, b.rescue)
+
+
+def _clears_off_paths(
+    m: RobotModel, state: int, cleared: frozenset[Cell], slack: int, paths: GridPaths
+) -> bool:
+    """No path through a ``cleared`` cell fits robot ``m``'s model from ``state``.
+
+    A model from ``state`` holds every path of at most ``remaining[state] + slack`` events
+    (the fewest events left, plus its detour allowance). A path from the robot's cell ``c`` (or
+    its start, from the waiting area) through ``x`` to its goal takes at least
+    ``d(c, x) + d(x, goal) + 1`` events (the item only adds to it; the grid is undirected, so
+    one distance row from ``x`` serves every robot). If that exceeds the allowance for every
+    cleared ``x``, the cleared cells add no path and shorten none (a shorter path would pass
+    through one of them), so a model built now would be this one. Conservative: a robot in a
+    cell the grid cannot reach (inside a shelf) and a rescue robot (its item, the failed
+    robot's cell, is a wall of ``paths``) are rebuilt.
+    """
+    c = m.cells[state]
+    if c == m.delivery:
+        return True
+    if m.task.rescue:
+        return False
+    here = c if c != 0 else m.task.start
+    goal = m.task.goal
+    if not (paths.passable[here] and paths.passable[goal]):
+        return False
+    allowed = m.remaining[state] + slack
+    for x in cleared:
+        row = paths.dist(x)
+        # Unreachable (the int32 maximum) from here or the goal: on no path at all.
+        if int(row[here]) + int(row[goal]) + 1 <= allowed:
+            return False
+    return True
+
+
+def _replay(m: RobotModel, q: int, timed: Timed) -> Timed | None:
+    """``timed``'s events replayed in automaton ``m`` from state ``q``, with ``m``'s states;
+    ``None`` unless every event is defined there and the last one delivers."""
+    out: Timed = []
+    s = q
+    for t, e, _ in timed:
+        nxt = next((b for ee, b in m.succ[s] if ee == e), None)
+        if nxt is None:
+            return None
+        out.append((t, e, nxt))
+        s = nxt
+    return out if s == m.marked else None
+
+
+def _crossing(
+    keep: dict[int, Timed], stuck: tuple[RobotId, ...], models: list[RobotModel],
+    initial: list[int],
+) -> set[int]:
+    """Indices of kept robots that hold or will enter a cell a ``stuck`` robot may use."""
+    index = {m.robot: i for i, m in enumerate(models)}
+    cells: set[Cell] = set()
+    for r in stuck:
+        i = index.get(r)
+        if i is not None and i not in keep:
+            cells |= _reachable_cells(models[i], initial[i])
+    out = set()
+    for i, timed in keep.items():
+        m = models[i]
+        if m.cells[initial[i]] in cells or any(m.cells[b] in cells for _, _, b in timed):
+            out.add(i)
+    return out
 
 
 def _reachable_cells(m: RobotModel, state: int) -> set[Cell]:

@@ -52,11 +52,16 @@ reservations; beyond that the wait-then-go plan (always valid for a waiting robo
 
 
 class StuckError(FleetError):
-    """The prioritized planner could not plan a robot on the grid (no verdict: fall back)."""
+    """The prioritized planner could not plan a robot on the grid (no verdict: fall back).
 
-    def __init__(self, message: str, robots: tuple[int, ...] = ()) -> None:
+    ``robots`` are the robots it could not plan; ``by_kept`` says that kept reservations (not
+    the robots still to plan) cut the robot off, so re-planning kept robots can help.
+    """
+
+    def __init__(self, message: str, robots: tuple[int, ...] = (), by_kept: bool = False) -> None:
         super().__init__(message)
         self.robots = robots
+        self.by_kept = by_kept
 
 
 class Reservations:
@@ -340,7 +345,8 @@ def _plan_one(
     if states is not None:
         return states
     if not guaranteed:
-        raise StuckError(f"robot {m.robot} found no way past the kept reservations", (m.robot,))
+        raise StuckError(f"robot {m.robot} found no way past the kept reservations", (m.robot,),
+                         by_kept=True)
     tail = find_path(m, start, walls.__contains__, lambda c: 0)
     if tail is None:  # pragma: no cover - checked by the caller
         raise StuckError(f"robot {m.robot} has no path", (m.robot,))

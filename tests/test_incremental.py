@@ -1,0 +1,79 @@
+"""Incremental reconfiguration keeps the plans a change does not touch (fleet.controller).
+
+Oracles: the plan cut at the change (its rest, read off the run), the independent verifier
+(every plan passes it before execution; the suite runs with FLEET_STRICT=1, so a plan that fails
+raises), and the search's own count of expansions (zero when nobody is planned again).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from fleet.controller import Controller, RobotStatus
+from fleet.dynamics import PointMass
+from fleet.io import SCENARIO_DIR, load_scenario
+from fleet.scenario import TimedEvent
+from fleet.spacetime import timed_events
+
+CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
+
+
+def _controller(policy: str) -> Controller:
+    return Controller(CASE, policy, "default", 0,
+                      PointMass(CASE.dynamics.gain, CASE.dynamics.stop_distance))
+
+
+def _plans(sup):
+    """Robot -> its ``(round, event)`` moves in ``sup``."""
+    return {r: [(t, e) for t, e, _ in tm]
+            for r, tm in timed_events(sup.models, sup.initial, sup.rounds, sup.plan).items()}
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
+@pytest.mark.parametrize("at", [6.0, 12.0, 20.0])
+@pytest.mark.parametrize("robots", [4, 8])
+def test_a_box_beside_every_route_keeps_every_plan(policy, at, robots):
+    """A box on a cell that some robots' automata contain but no robot's planned route uses:
+    those automata are rebuilt, yet every robot keeps its moves and rounds, and nobody is
+    searched for (zero expansions)."""
+    c = _controller(policy)
+    c.dispatch(CASE.tasks()[:robots], 0.0)
+    c.advance(at)
+    assert c.sup is not None
+    run = c._run()
+    rest, _, _ = run.rest()
+    before = _plans(rest)
+    route = {rest.models[i].cells[s] for i, m in enumerate(rest.models)
+             for s in _states(m, rest.initial[i], rest.plan)}
+    held = {rb.cell for rb in c.robots.values() if rb.status is RobotStatus.ACTIVE}
+    lay = CASE.layout
+    candidates = sorted(
+        x for m in rest.models for x in m.cell_set()
+        if x not in route and x not in held and x not in lay.allowed_starts()
+        and x not in lay.allowed_goals()
+    )
+    if not candidates:
+        pytest.skip("every cell of every automaton is on a planned route")
+    x = candidates[0]
+    old_models = {m.robot: m for m in rest.models if x in m.cell_set()}
+    c.apply(TimedEvent(at, "box", x, "immediate"), at)
+    after = _plans(c.sup)
+    assert after == before
+    assert c.sup.stats.expanded == 0
+    rebuilt = [m for m in c.sup.models if m.robot in old_models]
+    assert rebuilt and all(m is not old_models[m.robot] and x not in m.cell_set()
+                           for m in rebuilt)
+    c.advance(math.inf)
+    assert all(rb.status is RobotStatus.DELIVERED for rb in c.robots.values())
+
+
+def _states(m, q, plan):
+    """States robot ``m`` passes from ``q`` along its events in ``plan``."""
+    out = [q]
+    for e in plan:
+        if e // 10 == m.robot:
+            q = next(b for ee, b in m.succ[q] if ee == e)
+            out.append(q)
+    return out

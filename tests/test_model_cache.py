@@ -1,0 +1,81 @@
+"""The controller keeps a robot's automaton across a cleared box only when a rebuild would not
+change it (``fleet.controller._clears_off_paths``), checked against rebuilding by brute force."""
+
+from __future__ import annotations
+
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from strategies import instances
+
+from fleet.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
+from fleet.controller import _clears_off_paths
+from fleet.errors import UnreachableError
+from fleet.types import Task
+
+
+def _paths(m, q):
+    """Every event string from local state ``q`` to delivery, with the cells it visits."""
+    out = []
+
+    def walk(s, events, cells):
+        if s == m.marked:
+            out.append((tuple(events), frozenset(cells)))
+            return
+        for e, t in m.succ[s]:
+            walk(t, events + [e], cells + [m.cells[t]])
+
+    walk(q, [], [m.cells[q]])
+    return out
+
+
+def _build(lay, task, blocked, slack):
+    if slack:
+        return build_detour_model(lay, task, blocked=blocked, slack=slack)
+    return build_model(lay, task, blocked=blocked)
+
+
+@settings(max_examples=300, deadline=None)
+@given(instances(robots=(1, 1), rows=(3, 6), cols=(3, 6), access=("above-below", "adjacent")),
+       st.data())
+def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):
+    lay, [task] = inst
+    ends = {task.start, task.goal, task.position, task.item}
+    free = [c for c in lay.aisle_cells() if c not in ends]
+    assume(free)
+    x = data.draw(st.sampled_from(free), label="box cell, then cleared")
+    slack = data.draw(st.sampled_from([0, 0, 2, 4]), label="slack")
+    try:
+        old = _build(lay, task, frozenset({x}), slack)
+    except UnreachableError:
+        assume(False)
+    q = old.initial
+    for _ in range(data.draw(st.integers(0, 8), label="moves taken")):
+        nxt = [t for _, t in old.succ[q] if t != old.marked]
+        if not nxt:
+            break
+        q = data.draw(st.sampled_from(nxt))
+    c, phase = old.cells[q], old.phases[q]
+    assume(0 < c < lay.delivery or c == 0)
+    now = Task(task.robot, task.start, task.goal, item=task.item,
+               position=c if c else None, carrying=bool(c) and phase >= TO_GOAL)
+    if c and phase < AT_ITEM and task.item is not None and c == task.item:
+        assume(False)  # reaching an aisle item cell counts as picked: not a state to resume in
+    paths = GridPaths(lay, frozenset())
+    kept = _clears_off_paths(old, q, frozenset({x}), slack, paths)
+    try:
+        new = _build(lay, now, frozenset(), slack)
+    except UnreachableError:  # a detour model that may not reverse can lose its way back
+        assume(False)
+    allowed = old.remaining[q] + slack
+    through_x = [ev for ev, cells in _paths(new, new.initial) if x in cells and len(ev) <= allowed]
+    if kept:
+        # No path through the cleared cell fits, and the shortest trip is as long as before.
+        assert through_x == []
+        assert new.remaining[new.initial] == old.remaining[q]
+        if slack == 0:
+            assert {ev for ev, _ in _paths(new, new.initial)} == {ev for ev, _ in _paths(old, q)}
+    elif slack == 0 and c:
+        # The bound is tight up to the item's detour: a path through x of at most the model's
+        # length exists whenever the test rebuilds a robot with no item left to pick.
+        if phase >= TO_GOAL or task.item is None:
+            assert through_x
