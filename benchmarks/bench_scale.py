@@ -12,6 +12,8 @@ the start-up transient (the whole fleet dispatched at once) at a larger share th
 Throughput is given over the whole run and over the steady part after ``--warmup`` seconds
 (deliveries then, per hour, against the orders that arrived then): an hour that starts with an
 empty fleet and ends with orders under way delivers less than arrives even when it keeps up.
+The saturation fleet size is the smallest fleet whose steady throughput falls below 95 % of its
+steady arrivals.
 """
 
 from __future__ import annotations
@@ -97,6 +99,7 @@ def main() -> None:
         ])
         print(f"  {n} robots: {wall:.1f} s wall", flush=True)
     print()
+    _saturation(rows)
     print(markdown_table(
         ["robots", "arrivals (/h)", "wall (s)", "wall per simulated hour (s)",
          "of which simulation (s/h)", "of which trajectory check (s/h)", "orders",
@@ -104,6 +107,22 @@ def main() -> None:
          "throughput after warm-up (/h)", "latency p50 (s)", "latency p95 (s)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)", "collisions",
          "deadlocks", "rejected plans", "unfinished", "all accounted"], rows))
+
+
+def _saturation(rows: list[list]) -> None:
+    """Print the saturation fleet size: the smallest fleet whose steady throughput falls below
+    95 % of its steady arrivals (arrivals scale with the fleet, so below it the warehouse keeps
+    up and from it on congestion or planning cannot)."""
+    for row in rows:
+        n, arrived, delivered = row[0], row[9], row[10]
+        if arrived and delivered is not None and delivered < 0.95 * arrived:
+            print(f"saturation fleet size: {n} robots (steady throughput {delivered}/h against "
+                  f"{arrived}/h arriving, {delivered / arrived:.0%})\n")
+            return
+    sizes = [row[0] for row in rows if row[9]]
+    if sizes:
+        print(f"saturation fleet size: not reached up to {max(sizes)} robots (steady throughput "
+              f"at least 95 % of arrivals at every size)\n")
 
 
 if __name__ == "__main__":

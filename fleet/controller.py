@@ -85,7 +85,7 @@ from fleet.verify import verify_supervisor
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WIDEN_STEPS", "Controller",
+    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WAY_WINDOW", "WIDEN_STEPS", "Controller",
 ]
 
 MAX_SLACK = 8
@@ -98,6 +98,9 @@ RECOMPUTE_SECONDS = 1.0
 EXTENDED_BUDGET = 20
 """An attempt that runs out of budget is no verdict: it is retried once with this many times the
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
+WAY_WINDOW = 16
+"""Rounds either side of a stuck robot's earliest arrival at a cell within which a kept robot
+holding that cell counts as in its way (see :func:`_in_the_way`)."""
 DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
@@ -655,8 +658,8 @@ class Controller:
         that stay free. The robots dropped from the plan (delivered, failed, parked) only free
         reservations. New robots wait in the waiting area until the kept ones let them through,
         so a plan for them always exists; robots on the grid that need a new plan may be cut off
-        by kept reservations: then the kept robots that hold or will enter the cells that robot
-        can still use are planned again too (up to :data:`WIDEN_STEPS` times). If that fails,
+        by kept reservations: then that robot is planned first and the kept robots in its way
+        (:func:`_in_the_way`) are planned again after it (up to :data:`WIDEN_STEPS` times). If that fails,
         robots whose automaton was rebuilt although the old one is still valid (a box cleared:
         the old routes stay free, only shorter ones appeared) take back the old automaton and
         plan, and the search is repeated; if that fails too, the whole fleet is planned afresh.
@@ -713,21 +716,25 @@ class Controller:
         """The robots not in ``keep`` planned around the kept ones: ``(plan, rounds, kept)``,
         where ``kept`` is ``keep`` less the robots re-planned by widening; ``None`` if the
         search gives up."""
+        first: list[int] = []
+        index = {m.robot: i for i, m in enumerate(models)}
         for step in range(WIDEN_STEPS + 1):
             if not keep:
                 return None
             try:
-                plan, rounds = prioritized_plan(models, initial, keep=keep,
+                plan, rounds = prioritized_plan(models, initial, keep=keep, first=first,
                                                 base=(prev.plan, prev.rounds), budget=budget)
                 return plan, rounds, keep
             except BudgetExceededError:
                 return None
             except StuckError as exc:
-                drop = _crossing(keep, exc.robots, models, initial) if exc.by_kept else set()
+                drop = _in_the_way(keep, exc.robots, models, initial) if exc.by_kept else set()
                 if step == WIDEN_STEPS or not drop:
                     return None
                 for i in drop:  # they made way for the stuck robot before: plan them again
                     del keep[i]
+                # The stuck robots go first, the robots dropped for them after.
+                first += [index[r] for r in exc.robots if index[r] not in first]
         return None  # pragma: no cover - the loop returns
 
     def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
@@ -876,22 +883,71 @@ def _replay(m: RobotModel, q: int, timed: Timed) -> Timed | None:
     return out if s == m.marked else None
 
 
-def _crossing(
+def _in_the_way(
     keep: dict[int, Timed], stuck: tuple[RobotId, ...], models: list[RobotModel],
     initial: list[int],
 ) -> set[int]:
-    """Indices of kept robots that hold or will enter a cell a ``stuck`` robot may use."""
-    index = {m.robot: i for i, m in enumerate(models)}
-    cells: set[Cell] = set()
-    for r in stuck:
-        i = index.get(r)
-        if i is not None and i not in keep:
-            cells |= _reachable_cells(models[i], initial[i])
-    out = set()
+    """Indices of kept robots in the way of the ``stuck`` robots.
+
+    A stuck robot's least contested route is the path of its automaton through the fewest cells
+    that a kept robot holds within :data:`WAY_WINDOW` rounds of the stuck robot's earliest
+    arrival there (its own cell from round 0); the kept robots holding a cell of that route then
+    are in the way.
+    """
+    spans: dict[Cell, list[tuple[int, int, int]]] = {}
     for i, timed in keep.items():
         m = models[i]
-        if m.cells[initial[i]] in cells or any(m.cells[b] in cells for _, _, b in timed):
-            out.add(i)
+        c, since = m.cells[initial[i]], 0
+        for t, _, b in timed:
+            if 0 < c < m.delivery:
+                spans.setdefault(c, []).append((since, t + 1, i))
+            c, since = m.cells[b], t + 1
+    index = {m.robot: i for i, m in enumerate(models)}
+    out: set[int] = set()
+    for r in stuck:
+        k = index.get(r)
+        if k is not None and k not in keep:
+            out |= _least_contested(models[k], initial[k], spans)
+    return out
+
+
+def _least_contested(
+    m: RobotModel, q: int, spans: dict[Cell, list[tuple[int, int, int]]]
+) -> set[int]:
+    """The kept robots on the least contested route of ``m`` from ``q`` (see
+    :func:`_in_the_way`), by dynamic programming over the acyclic automaton; the round of a
+    state is estimated as the fewest events taken to reach it."""
+    def holders(s: int) -> set[int]:
+        k = m.remaining[q] - m.remaining[s]
+        return {j for a, b, j in spans.get(m.cells[s], ())
+                if a <= k + WAY_WINDOW and b >= k - WAY_WINDOW}
+
+    order: list[int] = []  # reverse topological order, by depth-first search
+    seen = {q}
+    stack = [(q, iter(m.succ[q]))]
+    while stack:
+        s, it = stack[-1]
+        nxt = next(it, None)
+        if nxt is None:
+            order.append(s)
+            stack.pop()
+        elif nxt[1] not in seen:
+            seen.add(nxt[1])
+            stack.append((nxt[1], iter(m.succ[nxt[1]])))
+    cost: dict[int, int] = {}
+    best: dict[int, int] = {}
+    held: dict[int, set[int]] = {}
+    for s in order:
+        held[s] = holders(s)
+        options = [(cost[t], t) for _, t in m.succ[s]]
+        cost[s] = len(held[s]) + (min(options)[0] if options else 0)
+        if options:
+            best[s] = min(options)[1]
+    out: set[int] = set()
+    at: int | None = q
+    while at is not None:
+        out |= held[at]
+        at = best.get(at)
     return out
 
 

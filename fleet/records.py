@@ -39,9 +39,10 @@ class OrderStatus(str, Enum):
     """Given up: no supervisor with the models tried, or no way left to the item or goal."""
 
     def __str__(self) -> str:
-        return self.value
+        return str(self.value)
 
-    __format__ = str.__format__
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
 
 
 @dataclass

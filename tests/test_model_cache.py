@@ -74,8 +74,7 @@ def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):
         assert new.remaining[new.initial] == old.remaining[q]
         if slack == 0:
             assert {ev for ev, _ in _paths(new, new.initial)} == {ev for ev, _ in _paths(old, q)}
-    elif slack == 0 and c:
+    elif slack == 0 and c and (phase >= TO_GOAL or task.item is None):
         # The bound is tight up to the item's detour: a path through x of at most the model's
         # length exists whenever the test rebuilds a robot with no item left to pick.
-        if phase >= TO_GOAL or task.item is None:
-            assert through_x
+        assert through_x
