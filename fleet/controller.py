@@ -75,6 +75,7 @@ from fleet.executor import Move, schedule
 from fleet.isupcon import isupcon
 from fleet.plan_run import PlanRun
 from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
+from fleet.reroute import continuation_model, turn_points
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
@@ -100,12 +101,13 @@ EXTENDED_BUDGET = 20
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
 WAY_WINDOW = 16
 """Rounds either side of a stuck robot's earliest arrival at a cell within which a kept robot
-holding that cell counts as in its way (see :func:`_in_the_way`)."""
+holding that cell counts as in its way (see :func:`_in_the_way`); doubled each time the same
+robot is stuck again."""
 DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
 helps); beyond, the recomputation gives up without a verdict and the robots hold."""
-WIDEN_STEPS = 3
+WIDEN_STEPS = 8
 """How many times an incremental replan whose robot on the grid is cut off by kept reservations
 plans the kept robots in its way again, before the whole fleet is planned afresh."""
 PORTFOLIO_EVENTS = 5_000
@@ -202,6 +204,8 @@ class Controller:
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
     _paths: GridPaths | None = field(default=None, repr=False)
+    _gave_up_on: frozenset[tuple[RobotId, int, Cell]] | None = field(default=None, repr=False)
+    """The grid state (:meth:`_grid_state`) on which a search last gave up, if any."""
     commanded: dict[RobotId, int] = field(default_factory=dict)
     """Moves commanded so far per robot number (numbers the delays)."""
     """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
@@ -582,6 +586,16 @@ class Controller:
             if not models:
                 return None
             t0 = time.perf_counter()
+            held = self._grid_state(models, initial, blocked)
+            if prev is None and held == self._gave_up_on:
+                # Nothing on the grid changed since a search gave up on this very state (new
+                # robots only wait in the waiting area): it would give up again.
+                self.recomputations.append(Recomputation(
+                    t, cause, len(models), (), 0, 0, time.perf_counter() - t0,
+                    "gave up (no verdict), the robots hold: the grid is as when the last "
+                    "search gave up",
+                ))
+                return None
             if prev is not None and not attempts and self.mode == "default":
                 sup = self._extend(prev, models, initial)
                 if sup is not None:
@@ -622,6 +636,7 @@ class Controller:
                         f"gave up (no verdict), the robots hold until the next change: "
                         f"{attempts[-1]}",
                     ))
+                    self._gave_up_on = held
                     return None
                 self.recomputations.append(Recomputation(
                     t, cause, len(models), tuple(named), 0, 0, spent, attempts[-1],
@@ -675,6 +690,8 @@ class Controller:
         keep: dict[int, Timed] = {}
         same: set[RobotId] = set()  # kept with the very same automaton: scheduled moves reusable
         revert: dict[int, tuple[RobotModel, int]] = {}
+        prefix: dict[int, Timed] = {}
+        routes: dict[int, tuple[list[Cell], Timed]] = {}
         blocked = self.blocked()
         for i, (m, q) in enumerate(zip(models, initial, strict=True)):
             o, t_old = old.get(m.robot), timed.get(m.robot)
@@ -685,11 +702,16 @@ class Controller:
                 same.add(m.robot)
             elif (replayed := _replay(m, q, t_old)) is not None:
                 keep[i] = replayed
-            elif _same_task(o[0].task, self.robots[m.robot].task) and (
-                    o[0].cell_set().isdisjoint(blocked)):
-                revert[i] = o
+            else:
+                # Its new route starts like the old one: follow that part as planned.
+                prefix[i] = _replay(m, q, t_old, whole=False) or []
+                if 0 < m.cells[q] < m.delivery:
+                    routes[i] = ([m.cells[q]] + [o[0].cells[b] for _, _, b in t_old], t_old)
+                if _same_task(o[0].task, self.robots[m.robot].task) and (
+                        o[0].cell_set().isdisjoint(blocked)):
+                    revert[i] = o
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-        got = self._plan_around(models, initial, dict(keep), prev, budget)
+        got = self._plan_around(models, initial, dict(keep), prev, budget, prefix, routes)
         if got is None and revert:
             for i, (m, q) in revert.items():
                 models[i], initial[i] = m, q
@@ -698,7 +720,7 @@ class Controller:
                 keep[i] = timed[m.robot]
                 same.add(m.robot)
             got = self._plan_around(models, initial, keep, prev,
-                                    Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS))
+                                    Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS), prefix)
         if got is None:
             return None
         plan, rounds, keep = got
@@ -708,34 +730,102 @@ class Controller:
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
         return sup
 
-    @staticmethod
     def _plan_around(
-        models: list[RobotModel], initial: list[int], keep: dict[int, Timed], prev: Supervisor,
-        budget: Budget,
+        self, models: list[RobotModel], initial: list[int], keep: dict[int, Timed],
+        prev: Supervisor, budget: Budget, prefix: dict[int, Timed],
+        routes: dict[int, tuple[list[Cell], Timed]] | None = None,
     ) -> tuple[list[int], list[int], dict[int, Timed]] | None:
         """The robots not in ``keep`` planned around the kept ones: ``(plan, rounds, kept)``,
         where ``kept`` is ``keep`` less the robots re-planned by widening; ``None`` if the
-        search gives up."""
+        search gives up.
+
+        A stuck robot with an old route in ``routes`` (its cells and timed moves) is first
+        rerouted (:mod:`fleet.reroute`): it carries on along that route, as planned, to the
+        route's first turn before the obstacle and takes the shortest paths from there; only a
+        robot stuck again widens the search."""
+        routes = dict(routes or {})
         first: list[int] = []
+        tries: dict[RobotId, int] = {}
+        kept_before = dict(keep)
         index = {m.robot: i for i, m in enumerate(models)}
         for step in range(WIDEN_STEPS + 1):
             if not keep:
                 return None
             try:
+                # Robots dropped from keep start by following their plan as far as it fits.
+                starts = {**prefix, **{i: t for i, t in kept_before.items() if i not in keep}}
                 plan, rounds = prioritized_plan(models, initial, keep=keep, first=first,
-                                                base=(prev.plan, prev.rounds), budget=budget)
+                                                base=(prev.plan, prev.rounds), budget=budget,
+                                                prefix=starts)
                 return plan, rounds, keep
             except BudgetExceededError:
                 return None
             except StuckError as exc:
-                drop = _in_the_way(keep, exc.robots, models, initial) if exc.by_kept else set()
-                if step == WIDEN_STEPS or not drop:
+                if not exc.by_kept or step == WIDEN_STEPS:
                     return None
+                rerouted = [index[r] for r in exc.robots if index[r] in routes
+                            and self._reroute(index[r], models, initial, prefix, routes)]
+                if rerouted:
+                    first += [i for i in rerouted if i not in first]
+                    continue
+                # A robot stuck again looks further ahead and behind in time for robots in
+                # its way.
+                for r in exc.robots:
+                    tries[r] = tries.get(r, 0) + 1
+                window = WAY_WINDOW * 2 ** (max(tries[r] for r in exc.robots) - 1)
+                drop = _in_the_way(keep, exc.robots, models, initial, window)
+                while not drop and window < WAY_WINDOW * 64:
+                    window *= 2
+                    drop = _in_the_way(keep, exc.robots, models, initial, window)
+                stuck = [index[r] for r in exc.robots]
+                if not drop:
+                    # Robots planned before it in this search are in its way: it goes first.
+                    if first[: len(stuck)] == stuck:
+                        return None
+                    first = stuck + [i for i in first if i not in stuck]
+                    continue
                 for i in drop:  # they made way for the stuck robot before: plan them again
                     del keep[i]
                 # The stuck robots go first, the robots dropped for them after.
-                first += [index[r] for r in exc.robots if index[r] not in first]
+                first += [i for i in stuck if i not in first]
         return None  # pragma: no cover - the loop returns
+
+    def _reroute(
+        self, i: int, models: list[RobotModel], initial: list[int], prefix: dict[int, Timed],
+        routes: dict[int, tuple[list[Cell], Timed]],
+    ) -> bool:
+        """Give robot ``models[i]`` a continuation automaton along its old route (once);
+        ``False`` if it has none to give (not carrying, no turn, goal unreachable)."""
+        route, timed = routes.pop(i)
+        m = models[i]
+        rb = self.robots[m.robot]
+        if m.phases[initial[i]] != TO_GOAL or rb.task.rescue:
+            return False
+        blocked = frozenset(self.blocked())
+        ks = turn_points(route, blocked, m.delivery)
+        if not ks:
+            return False
+        try:
+            new = continuation_model(self.sc.layout, self.current_task(m.robot), route,
+                                     [e for _, e, _ in timed], ks[0], blocked=blocked,
+                                     paths=self._grid_paths(blocked))
+        except UnreachableError:
+            return False
+        models[i], initial[i] = new, new.initial
+        rb.model, rb.state, rb.model_blocked = new, new.initial, blocked
+        # Along the old route it keeps the old timing (which fits the kept robots).
+        prefix[i] = [(t, e, j + 1) for j, (t, e, _) in enumerate(timed[: ks[0]])]
+        return True
+
+    @staticmethod
+    def _grid_state(
+        models: list[RobotModel], initial: list[int], blocked: set[Cell]
+    ) -> frozenset[tuple[RobotId, int, Cell]]:
+        """What a search from scratch sees on the grid: each robot there with its cell and
+        model size, and the blocked cells (robots in the waiting area can always wait)."""
+        out = {(m.robot, m.num_states, m.cells[q]) for m, q in zip(models, initial, strict=True)
+               if 0 < m.cells[q] < m.delivery}
+        return frozenset(out | {(0, 0, c) for c in blocked})
 
     def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
         """Distances over the grid with ``blocked`` impassable, kept while that set is the same
@@ -847,14 +937,17 @@ def _clears_off_paths(
     ``d(c, x) + d(x, goal) + 1`` events (the item only adds to it; the grid is undirected, so
     one distance row from ``x`` serves every robot). If that exceeds the allowance for every
     cleared ``x``, the cleared cells add no path and shorten none (a shorter path would pass
-    through one of them), so a model built now would be this one. Conservative: a robot in a
-    cell the grid cannot reach (inside a shelf) and a rescue robot (its item, the failed
-    robot's cell, is a wall of ``paths``) are rebuilt.
+    through one of them), so a shortest-path model built now would be this one (a detour model
+    built now would differ only in forgetting the robot's heading). The bound holds for a robot
+    with no item left to pick; a robot still heading for its item (a shelf item is picked by
+    passing through the shelf cell, which the aisle distances do not see), a robot in a cell
+    the grid cannot reach (inside a shelf) and a rescue robot (its item, the failed robot's
+    cell, is a wall of ``paths``) are rebuilt.
     """
     c = m.cells[state]
     if c == m.delivery:
         return True
-    if m.task.rescue:
+    if m.task.rescue or (m.task.item is not None and m.phases[state] < TO_GOAL):
         return False
     here = c if c != 0 else m.task.start
     goal = m.task.goal
@@ -869,30 +962,31 @@ def _clears_off_paths(
     return True
 
 
-def _replay(m: RobotModel, q: int, timed: Timed) -> Timed | None:
+def _replay(m: RobotModel, q: int, timed: Timed, *, whole: bool = True) -> Timed | None:
     """``timed``'s events replayed in automaton ``m`` from state ``q``, with ``m``'s states;
-    ``None`` unless every event is defined there and the last one delivers."""
+    ``None`` unless every event is defined there and the last one delivers. With ``whole``
+    false: the longest prefix defined there."""
     out: Timed = []
     s = q
     for t, e, _ in timed:
         nxt = next((b for ee, b in m.succ[s] if ee == e), None)
         if nxt is None:
-            return None
+            return None if whole else out
         out.append((t, e, nxt))
         s = nxt
-    return out if s == m.marked else None
+    return out if s == m.marked or not whole else None
 
 
 def _in_the_way(
     keep: dict[int, Timed], stuck: tuple[RobotId, ...], models: list[RobotModel],
-    initial: list[int],
+    initial: list[int], window: int = 16,
 ) -> set[int]:
     """Indices of kept robots in the way of the ``stuck`` robots.
 
     A stuck robot's least contested route is the path of its automaton through the fewest cells
-    that a kept robot holds within :data:`WAY_WINDOW` rounds of the stuck robot's earliest
-    arrival there (its own cell from round 0); the kept robots holding a cell of that route then
-    are in the way.
+    that a kept robot holds within ``window`` rounds of the stuck robot's earliest arrival
+    there (its own cell from round 0); the kept robots holding a cell of that route then are in
+    the way.
     """
     spans: dict[Cell, list[tuple[int, int, int]]] = {}
     for i, timed in keep.items():
@@ -907,12 +1001,12 @@ def _in_the_way(
     for r in stuck:
         k = index.get(r)
         if k is not None and k not in keep:
-            out |= _least_contested(models[k], initial[k], spans)
+            out |= _least_contested(models[k], initial[k], spans, window)
     return out
 
 
 def _least_contested(
-    m: RobotModel, q: int, spans: dict[Cell, list[tuple[int, int, int]]]
+    m: RobotModel, q: int, spans: dict[Cell, list[tuple[int, int, int]]], window: int
 ) -> set[int]:
     """The kept robots on the least contested route of ``m`` from ``q`` (see
     :func:`_in_the_way`), by dynamic programming over the acyclic automaton; the round of a
@@ -920,7 +1014,7 @@ def _least_contested(
     def holders(s: int) -> set[int]:
         k = m.remaining[q] - m.remaining[s]
         return {j for a, b, j in spans.get(m.cells[s], ())
-                if a <= k + WAY_WINDOW and b >= k - WAY_WINDOW}
+                if a <= k + window and b >= k - window}
 
     order: list[int] = []  # reverse topological order, by depth-first search
     seen = {q}

@@ -126,6 +126,7 @@ def plan_robot(
     res: Reservations,
     walls: frozenset[int] | set[int] = frozenset(),
     max_expansions: int | None = None,
+    t0: int = 0,
 ) -> tuple[list[int] | None, int]:
     """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
     and the number of (state, round) pairs expanded.
@@ -133,14 +134,16 @@ def plan_robot(
     A* over (state, round) with waiting allowed, avoiding cells in ``walls`` and cells other
     robots hold in ``res`` (following a robot that leaves is allowed, see :func:`_cycle_free`).
     From round ``res.horizon`` on the grid is free but for ``walls``: the rest is any path of the
-    automaton avoiding them. ``None`` when ``max_expansions`` run out or no path exists.
+    automaton avoiding them. ``None`` when ``max_expansions`` run out or no path exists. With
+    ``t0`` the robot is in ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 +
+    1, ...``.
     """
     cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
     d, stride, occ = res.delivery, res.stride, res.occ
     horizon = res.horizon
     big = len(cells)
-    seen: dict[int, int] = {start: -1}  # key t * big + s -> parent key
-    heap = [(rem[start], 0, start, 0)]
+    seen: dict[int, int] = {t0 * big + start: -1}  # key t * big + s -> parent key
+    heap = [(t0 + rem[start], -t0, start, t0)]
     expanded = 0
     while heap:
         _, negt, s, t = heapq.heappop(heap)
@@ -239,6 +242,7 @@ def prioritized_plan(
     base: tuple[Sequence[Event], Sequence[int]] | None = None,
     budget: Budget | None = None,
     first: Sequence[int] = (),
+    prefix: Mapping[int, Timed] | None = None,
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
 
@@ -260,6 +264,10 @@ def prioritized_plan(
         order; the rest go longest remaining trip first.
     budget
         Counts A* expansions; its states and seconds bound the whole call.
+    prefix
+        Robot index -> timed moves to start its plan with (the start of its previous plan):
+        followed as far as they fit the reservations made before it, then searched on from
+        there (or from its start, if that fails).
 
     Raises
     ------
@@ -311,7 +319,8 @@ def prioritized_plan(
                 walls.add(own)
                 left.append(i)
                 continue
-            st = _plan_one(m, pos[i], res, walls, budget, guaranteed)
+            st = _plan_one(m, pos[i], res, walls, budget, guaranteed,
+                           (prefix or {}).get(i, ()))
             plans[i] = _timed(m, st)
             res.reserve(i, [m.cells[s] for s in st])
         if len(left) == len(on_grid):
@@ -322,7 +331,7 @@ def prioritized_plan(
         on_grid = left
     for i in waiting:
         m = models[i]
-        st = _plan_one(m, pos[i], res, walls, budget, True)
+        st = _plan_one(m, pos[i], res, walls, budget, True, (prefix or {}).get(i, ()))
         plans[i] = _timed(m, st)
         res.reserve(i, [m.cells[s] for s in st])
     if keep and base is not None:
@@ -332,9 +341,29 @@ def prioritized_plan(
 
 def _plan_one(
     m: RobotModel, start: int, res: Reservations, walls: set[int], budget: Budget,
-    guaranteed: bool,
+    guaranteed: bool, prefix: Sequence[tuple[int, Event, int]] = (),
 ) -> list[int]:
-    """One robot's states over rounds; with ``guaranteed``, wait-then-go if A* gives up."""
+    """One robot's states over rounds; with ``guaranteed``, wait-then-go if A* gives up.
+
+    With a ``prefix`` (timed moves that fit the reservations: the start of the robot's previous
+    plan) the search starts where the prefix ends, and on failure from its start."""
+    if prefix:
+        head = [start]
+        for t, _, b in prefix:
+            head.extend([head[-1]] * (t + 1 - len(head)))
+            head.append(b)
+        head = head[: _fitting(m, head, res, walls)]
+    if prefix and len(head) > 1:
+        t0 = len(head) - 1
+        cap = EXPANSIONS_PER_EVENT * (m.remaining[head[-1]] + res.horizon + 1)
+        states, used = plan_robot(m, head[-1], res, walls, max_expansions=cap, t0=t0)
+        if not budget.spend(used, check_clock=True):
+            raise BudgetExceededError(
+                f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
+                (m.robot,),
+            )
+        if states is not None:
+            return head[:-1] + states
     cap = EXPANSIONS_PER_EVENT * (m.remaining[start] + res.horizon + 1)
     states, used = plan_robot(m, start, res, walls, max_expansions=cap)
     if not budget.spend(used, check_clock=True):
@@ -351,6 +380,19 @@ def _plan_one(
     if tail is None:  # pragma: no cover - checked by the caller
         raise StuckError(f"robot {m.robot} has no path", (m.robot,))
     return [start] * (res.horizon + 1) + tail
+
+
+def _fitting(m: RobotModel, head: Sequence[int], res: Reservations, walls: set[int]) -> int:
+    """How many rounds of the states ``head`` (rounds 0, 1, ...) fit the reservations: no cell
+    held by another robot or a wall, no swap or rotation."""
+    cells, d, stride, occ = m.cells, res.delivery, res.stride, res.occ
+    for t, s in enumerate(head):
+        c = cells[s]
+        if 0 < c < d and (c in walls or t * stride + c in occ):
+            return t
+        if t and cells[head[t - 1]] != c and not _cycle_free(res, cells[head[t - 1]], c, t - 1):
+            return t
+    return len(head)
 
 
 def _order_round(mv: list[tuple[Event, int, int]], delivery: int) -> list[Event]:

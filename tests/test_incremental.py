@@ -77,3 +77,32 @@ def _states(m, q, plan):
             q = next(b for ee, b in m.succ[q] if ee == e)
             out.append(q)
     return out
+
+
+def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
+    """When every search runs out of budget nobody's order is reported impossible: the robots
+    hold with no plan, and a later change that leaves the grid as it was does not search again."""
+    import fleet.controller as fc
+    from fleet.errors import BudgetExceededError
+    from fleet.records import OrderStatus
+
+    calls = []
+
+    def out_of_budget(models, **kw):
+        calls.append(len(models))
+        raise BudgetExceededError("search budget exhausted (test)", (models[0].robot,))
+
+    monkeypatch.setattr(fc, "isupcon", out_of_budget)
+    c = _controller("rounds")
+    tasks = CASE.tasks()
+    c.dispatch(tasks[:5], 0.0)
+    assert c.sup is None
+    assert calls  # searched (extended budget, then detours for the one robot named)
+    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
+    assert c.recomputations[-1].outcome.startswith("gave up (no verdict)")
+    assert all(rb.status is RobotStatus.ACTIVE for rb in c.robots.values())
+    searched = len(calls)
+    c.dispatch(tasks[5:7], 1.0)  # new robots wait off the grid: the grid is unchanged
+    assert len(calls) == searched
+    assert "the grid is as when the last search gave up" in c.recomputations[-1].outcome
+    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())

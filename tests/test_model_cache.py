@@ -69,10 +69,13 @@ def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):
     allowed = old.remaining[q] + slack
     through_x = [ev for ev, cells in _paths(new, new.initial) if x in cells and len(ev) <= allowed]
     if kept:
-        # No path through the cleared cell fits, and the shortest trip is as long as before.
+        # No path through the cleared cell fits the allowance.
         assert through_x == []
-        assert new.remaining[new.initial] == old.remaining[q]
         if slack == 0:
+            # Shortest paths: the rebuilt model is the kept one, path for path. (A detour model
+            # rebuilt from the cell forgets the robot's heading and may reverse: it differs for
+            # that reason alone, clear or no clear.)
+            assert new.remaining[new.initial] == old.remaining[q]
             assert {ev for ev, _ in _paths(new, new.initial)} == {ev for ev, _ in _paths(old, q)}
     elif slack == 0 and c and (phase >= TO_GOAL or task.item is None):
         # The bound is tight up to the item's detour: a path through x of at most the model's

@@ -159,3 +159,27 @@ def test_every_search_agrees_with_the_verifier_on_the_case_study(search):
     sup = isupcon(models, search=search)
     assert verify_supervisor(sup, layout=sc.layout).ok
     assert sup.makespan_rounds >= lower_bound(models)
+
+
+def test_a_robot_with_a_prefix_follows_it_as_far_as_it_fits():
+    """A robot planned again with a given start of its plan (``prefix``: here its old first
+    moves, four rounds late) follows it where it fits the others' reservations and plans on from
+    there; where it does not fit it is cut, and every plan still verifies."""
+    from fleet.io import SCENARIO_DIR, load_scenario
+
+    case = load_scenario(SCENARIO_DIR / "case_study.yaml")
+    models = build_models(case.layout, case.tasks()[:10])
+    initial = [m.initial for m in models]
+    plan, rounds = prioritized_plan(models, initial)
+    timed = timed_events(models, initial, rounds, plan)
+    followed = 0
+    for robot, m in enumerate(models):
+        keep = {i: timed[mm.robot] for i, mm in enumerate(models) if i != robot}
+        late = [(t + 4, e, b) for t, e, b in timed[m.robot][:3]]
+        plan2, rounds2 = prioritized_plan(models, initial, keep=keep, base=(plan, rounds),
+                                          prefix={robot: late})
+        again = timed_events(models, initial, rounds2, plan2)[m.robot]
+        followed += again[:3] == late
+        sup = Supervisor.from_plan(models, initial, plan2, rounds2)
+        assert verify_supervisor(sup, layout=case.layout).ok
+    assert followed >= 3  # the search alone never starts four rounds late
