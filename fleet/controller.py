@@ -20,8 +20,10 @@ and the part of its task it has not done, recompute, and resume. Changes:
   lost; the order keeps its id, arrival and dispatch time and records the failed robot.
 
 Every robot keeps its automaton from one plan to the next while the change blocks none of its
-cells (:meth:`Controller.model_for`), and every plan, fresh or the rest of an interrupted one, is
-replayed by the independent verifier before it is executed (:meth:`Controller.plan_is_safe`).
+cells and a cleared cell adds none of its paths (:meth:`Controller.model_for`); robots keep their
+planned moves where those stay legal, and only the others are planned around them
+(:meth:`Controller._extend`). Every plan, fresh or the rest of an interrupted one, is replayed by
+the independent verifier before it is executed (:meth:`Controller.plan_is_safe`).
 
 When the recomputed shortest-path models admit no supervisor (the search names robots that would
 have to pass each other head-on, for example after a box reroutes one of them), the robots of the
@@ -63,6 +65,7 @@ from fleet.automaton import (
     build_model,
 )
 from fleet.clearance import Budget
+from fleet.detection import box_detector
 from fleet.dynamics import PointMass
 from fleet.errors import (
     BudgetExceededError,
@@ -75,6 +78,14 @@ from fleet.executor import Move, schedule
 from fleet.isupcon import isupcon
 from fleet.plan_run import PlanRun
 from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
+from fleet.replan import (
+    WAY_WINDOW,
+    clears_off_paths,
+    in_the_way,
+    reachable_cells,
+    replay,
+    same_task,
+)
 from fleet.reroute import continuation_model, turn_points
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
@@ -86,7 +97,7 @@ from fleet.verify import verify_supervisor
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WAY_WINDOW", "WIDEN_STEPS", "Controller",
+    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WIDEN_STEPS", "Controller",
 ]
 
 MAX_SLACK = 8
@@ -99,10 +110,6 @@ RECOMPUTE_SECONDS = 1.0
 EXTENDED_BUDGET = 20
 """An attempt that runs out of budget is no verdict: it is retried once with this many times the
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
-WAY_WINDOW = 16
-"""Rounds either side of a stuck robot's earliest arrival at a cell within which a kept robot
-holding that cell counts as in its way (see :func:`_in_the_way`); doubled each time the same
-robot is stuck again."""
 DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
@@ -225,7 +232,7 @@ class Controller:
                 return
             docking = {rc: self.robots[rc].task.item or 0 for rc in self.replacement_after
                        if rc in self.robots}
-            detect = _combined_detector(run.sup, self.pending_box, self.pending_falls, docking)
+            detect = box_detector(run.sup, self.pending_box, self.pending_falls, docking)
             chunk, cut, trigger = run.take(until, detect)
             self.absorb(run, chunk)
             if run.complete:
@@ -517,7 +524,7 @@ class Controller:
         is exactly the model :func:`~fleet.automaton.build_model` would build from the robot's
         cell (a suffix of a shortest path is a shortest path). A cleared cell can make paths
         shorter or add paths of the same length: the model is rebuilt unless every path through
-        the cleared cell is longer than the model allows (:func:`_clears_off_paths`). Only
+        the cleared cell is longer than the model allows (:func:`~fleet.replan.clears_off_paths`). Only
         changed robots pay for model building.
         """
         layout = self.sc.layout
@@ -527,10 +534,10 @@ class Controller:
         m = rb.model
         if (
             m is not None and m.task.robot == r and rb.model_slack == slack
-            and _same_task(m.task, rb.task)
+            and same_task(m.task, rb.task)
             and (rb.model_blocked == blocked or (
                 m.cell_set().isdisjoint(blocked - rb.model_blocked)
-                and _clears_off_paths(m, rb.state, rb.model_blocked - blocked, slack, paths)))
+                and clears_off_paths(m, rb.state, rb.model_blocked - blocked, slack, paths)))
         ):
             rb.model_blocked = blocked
             return m, rb.state
@@ -560,7 +567,7 @@ class Controller:
         touched = {
             r for r, rb in self.robots.items()
             if affected_cell is not None and rb.status is RobotStatus.ACTIVE and rb.model is not None
-            and affected_cell in _reachable_cells(rb.model, rb.state)
+            and affected_cell in reachable_cells(rb.model, rb.state)
         }
         while True:
             blocked = self.blocked()
@@ -673,9 +680,10 @@ class Controller:
         that stay free. The robots dropped from the plan (delivered, failed, parked) only free
         reservations. New robots wait in the waiting area until the kept ones let them through,
         so a plan for them always exists; robots on the grid that need a new plan may be cut off
-        by kept reservations: then that robot is planned first and the kept robots in its way
-        (:func:`_in_the_way`) are planned again after it (up to :data:`WIDEN_STEPS` times). If that fails,
-        robots whose automaton was rebuilt although the old one is still valid (a box cleared:
+        by kept reservations: then such a robot is first rerouted (:meth:`_reroute`), then
+        planned first with the kept robots in its way (:func:`~fleet.replan.in_the_way`)
+        planned again after it (up to :data:`WIDEN_STEPS` times). If that fails, robots whose
+        automaton was rebuilt although the old one is still valid (a box cleared:
         the old routes stay free, only shorter ones appeared) take back the old automaton and
         plan, and the search is repeated; if that fails too, the whole fleet is planned afresh.
         The result is one complete plan, so it is nonblocking by construction, and it is
@@ -700,14 +708,14 @@ class Controller:
             if o[0] is m and o[1] == q:
                 keep[i] = t_old
                 same.add(m.robot)
-            elif (replayed := _replay(m, q, t_old)) is not None:
+            elif (replayed := replay(m, q, t_old)) is not None:
                 keep[i] = replayed
             else:
                 # Its new route starts like the old one: follow that part as planned.
-                prefix[i] = _replay(m, q, t_old, whole=False) or []
+                prefix[i] = replay(m, q, t_old, whole=False) or []
                 if 0 < m.cells[q] < m.delivery:
                     routes[i] = ([m.cells[q]] + [o[0].cells[b] for _, _, b in t_old], t_old)
-                if _same_task(o[0].task, self.robots[m.robot].task) and (
+                if same_task(o[0].task, self.robots[m.robot].task) and (
                         o[0].cell_set().isdisjoint(blocked)):
                     revert[i] = o
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
@@ -773,10 +781,10 @@ class Controller:
                 for r in exc.robots:
                     tries[r] = tries.get(r, 0) + 1
                 window = WAY_WINDOW * 2 ** (max(tries[r] for r in exc.robots) - 1)
-                drop = _in_the_way(keep, exc.robots, models, initial, window)
+                drop = in_the_way(keep, exc.robots, models, initial, window)
                 while not drop and window < WAY_WINDOW * 64:
                     window *= 2
-                    drop = _in_the_way(keep, exc.robots, models, initial, window)
+                    drop = in_the_way(keep, exc.robots, models, initial, window)
                 stuck = [index[r] for r in exc.robots]
                 if not drop:
                     # Robots planned before it in this search are in its way: it goes first.
@@ -921,187 +929,9 @@ class Controller:
 
 
 
-def _same_task(a: Task, b: Task) -> bool:
-    """Same trip (start, item, goal, rescue): the model's position fields may be older."""
-    return (a.start, a.item, a.goal, a.rescue) == (b.start, b.item, b.goal, b.rescue)
-
-
-def _clears_off_paths(
-    m: RobotModel, state: int, cleared: frozenset[Cell], slack: int, paths: GridPaths
-) -> bool:
-    """No path through a ``cleared`` cell fits robot ``m``'s model from ``state``.
-
-    A model from ``state`` holds every path of at most ``remaining[state] + slack`` events
-    (the fewest events left, plus its detour allowance). A path from the robot's cell ``c`` (or
-    its start, from the waiting area) through ``x`` to its goal takes at least
-    ``d(c, x) + d(x, goal) + 1`` events (the item only adds to it; the grid is undirected, so
-    one distance row from ``x`` serves every robot). If that exceeds the allowance for every
-    cleared ``x``, the cleared cells add no path and shorten none (a shorter path would pass
-    through one of them), so a shortest-path model built now would be this one (a detour model
-    built now would differ only in forgetting the robot's heading). The bound holds for a robot
-    with no item left to pick; a robot still heading for its item (a shelf item is picked by
-    passing through the shelf cell, which the aisle distances do not see), a robot in a cell
-    the grid cannot reach (inside a shelf) and a rescue robot (its item, the failed robot's
-    cell, is a wall of ``paths``) are rebuilt.
-    """
-    c = m.cells[state]
-    if c == m.delivery:
-        return True
-    if m.task.rescue or (m.task.item is not None and m.phases[state] < TO_GOAL):
-        return False
-    here = c if c != 0 else m.task.start
-    goal = m.task.goal
-    if not (paths.passable[here] and paths.passable[goal]):
-        return False
-    allowed = m.remaining[state] + slack
-    for x in cleared:
-        row = paths.dist(x)
-        # Unreachable (the int32 maximum) from here or the goal: on no path at all.
-        if int(row[here]) + int(row[goal]) + 1 <= allowed:
-            return False
-    return True
-
-
-def _replay(m: RobotModel, q: int, timed: Timed, *, whole: bool = True) -> Timed | None:
-    """``timed``'s events replayed in automaton ``m`` from state ``q``, with ``m``'s states;
-    ``None`` unless every event is defined there and the last one delivers. With ``whole``
-    false: the longest prefix defined there."""
-    out: Timed = []
-    s = q
-    for t, e, _ in timed:
-        nxt = next((b for ee, b in m.succ[s] if ee == e), None)
-        if nxt is None:
-            return None if whole else out
-        out.append((t, e, nxt))
-        s = nxt
-    return out if s == m.marked or not whole else None
-
-
-def _in_the_way(
-    keep: dict[int, Timed], stuck: tuple[RobotId, ...], models: list[RobotModel],
-    initial: list[int], window: int = 16,
-) -> set[int]:
-    """Indices of kept robots in the way of the ``stuck`` robots.
-
-    A stuck robot's least contested route is the path of its automaton through the fewest cells
-    that a kept robot holds within ``window`` rounds of the stuck robot's earliest arrival
-    there (its own cell from round 0); the kept robots holding a cell of that route then are in
-    the way.
-    """
-    spans: dict[Cell, list[tuple[int, int, int]]] = {}
-    for i, timed in keep.items():
-        m = models[i]
-        c, since = m.cells[initial[i]], 0
-        for t, _, b in timed:
-            if 0 < c < m.delivery:
-                spans.setdefault(c, []).append((since, t + 1, i))
-            c, since = m.cells[b], t + 1
-    index = {m.robot: i for i, m in enumerate(models)}
-    out: set[int] = set()
-    for r in stuck:
-        k = index.get(r)
-        if k is not None and k not in keep:
-            out |= _least_contested(models[k], initial[k], spans, window)
-    return out
-
-
-def _least_contested(
-    m: RobotModel, q: int, spans: dict[Cell, list[tuple[int, int, int]]], window: int
-) -> set[int]:
-    """The kept robots on the least contested route of ``m`` from ``q`` (see
-    :func:`_in_the_way`), by dynamic programming over the acyclic automaton; the round of a
-    state is estimated as the fewest events taken to reach it."""
-    def holders(s: int) -> set[int]:
-        k = m.remaining[q] - m.remaining[s]
-        return {j for a, b, j in spans.get(m.cells[s], ())
-                if a <= k + window and b >= k - window}
-
-    order: list[int] = []  # reverse topological order, by depth-first search
-    seen = {q}
-    stack = [(q, iter(m.succ[q]))]
-    while stack:
-        s, it = stack[-1]
-        nxt = next(it, None)
-        if nxt is None:
-            order.append(s)
-            stack.pop()
-        elif nxt[1] not in seen:
-            seen.add(nxt[1])
-            stack.append((nxt[1], iter(m.succ[nxt[1]])))
-    cost: dict[int, int] = {}
-    best: dict[int, int] = {}
-    held: dict[int, set[int]] = {}
-    for s in order:
-        held[s] = holders(s)
-        options = [(cost[t], t) for _, t in m.succ[s]]
-        cost[s] = len(held[s]) + (min(options)[0] if options else 0)
-        if options:
-            best[s] = min(options)[1]
-    out: set[int] = set()
-    at: int | None = q
-    while at is not None:
-        out |= held[at]
-        at = best.get(at)
-    return out
-
-
-def _reachable_cells(m: RobotModel, state: int) -> set[Cell]:
-    """Grid cells the robot can still occupy from its local ``state``."""
-    seen = {state}
-    stack = [state]
-    while stack:
-        for _, t in m.succ[stack.pop()]:
-            if t not in seen:
-                seen.add(t)
-                stack.append(t)
-    return {m.cells[s] for s in seen if 0 < m.cells[s] < m.delivery}
-
-
 def _nearest(cells: list[Cell], layout_cols: int, target: Cell) -> Cell:
     tc = (target - 1) % layout_cols
     return min(cells, key=lambda c: (abs((c - 1) % layout_cols - tc), c))
-
-
-def _combined_detector(
-    sup: Supervisor, box: TimedEvent | None, falls: list[TimedEvent],
-    docking: dict[RobotId, Cell] | None = None,
-) -> Callable[[Move], float | None] | None:
-    """Interrupt when a robot notices the fallen box, leaves a cell a box is due on, or (a
-    rescuer in ``docking``) reaches the failed robot it picks up."""
-    if box is None and not falls and not docking:
-        return None
-    seen = _detector(sup, box) if box is not None else None
-    due = {ev.target for ev in falls}
-    dock = docking or {}
-
-    def detect(mv: Move) -> float | None:
-        times = []
-        if seen is not None and (x := seen(mv)) is not None:
-            times.append(x)
-        if mv.src in due or dock.get(mv.robot) == mv.dst:
-            times.append(mv.report)
-        return min(times, default=None)
-
-    return detect
-
-
-def _detector(sup: Supervisor, box: TimedEvent) -> Callable[[Move], float | None]:
-    """A robot notices the box on reaching the cell before it on its own route (the paper's
-    robot travelling to 44, above 54), or when it is about to enter the box cell."""
-    before: dict[RobotId, set[Cell]] = {}
-    for m in sup.models:
-        before[m.robot] = {
-            m.cells[s] for s, _, t in m.transitions() if m.cells[t] == box.target
-        }
-
-    def detect(mv: Move) -> float | None:
-        if mv.dst == box.target and mv.report > box.at:
-            return max(mv.command, box.at)
-        if mv.dst in before[mv.robot] and mv.report >= box.at:
-            return mv.report
-        return None
-
-    return detect
 
 
 def _apply_event(

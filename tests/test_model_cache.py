@@ -1,5 +1,5 @@
 """The controller keeps a robot's automaton across a cleared box only when a rebuild would not
-change it (``fleet.controller._clears_off_paths``), checked against rebuilding by brute force."""
+change it (``fleet.replan.clears_off_paths``), checked against rebuilding by brute force."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from strategies import instances
 
 from fleet.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
-from fleet.controller import _clears_off_paths
+from fleet.replan import clears_off_paths
 from fleet.errors import UnreachableError
 from fleet.types import Task
 
@@ -61,7 +61,7 @@ def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):
     if c and phase < AT_ITEM and task.item is not None and c == task.item:
         assume(False)  # reaching an aisle item cell counts as picked: not a state to resume in
     paths = GridPaths(lay, frozenset())
-    kept = _clears_off_paths(old, q, frozenset({x}), slack, paths)
+    kept = clears_off_paths(old, q, frozenset({x}), slack, paths)
     try:
         new = _build(lay, now, frozenset(), slack)
     except UnreachableError:  # a detour model that may not reverse can lose its way back
