@@ -159,6 +159,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("cell-order violations", s["cell_order_violations"]),
         ("deadlocks", s["deadlocks"]),
         ("rejected plans", s["rejected_plans"]),
+        ("searches that gave up", s["gave_up"]),
         ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
     ]))
     from analysis.run_outputs import write_run_outputs
@@ -171,10 +172,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     print("  " + ", ".join(f.name for f in files))
     tr = res.trajectory
-    bad = res.deadlocks + len(res.rejected_plans) + (
+    unsafe = len(res.rejected_plans) + (
         tr.collisions + tr.cell_order_violations if tr is not None else 0
     )
-    return 1 if bad else 0
+    if unsafe:
+        return 1
+    if res.deadlocks and s["gave_up"]:
+        print(f"  {res.deadlocks} robots hold with no plan: a search gave up (no verdict)")
+        return 3
+    return 1 if res.deadlocks else 0
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:

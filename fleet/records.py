@@ -100,6 +100,7 @@ class RunResult:
             "deliveries": self.deliveries,
             "impossible": sum(o.status is OrderStatus.IMPOSSIBLE for o in self.orders.values()),
             "recomputations": len(self.recomputations),
+            "gave_up": sum(r.outcome.startswith("gave up") for r in self.recomputations),
             "max_recompute_seconds": max((r.seconds for r in self.recomputations), default=0.0),
             "min_separation": None if tr is None else round(tr.min_separation, 6),
             "collisions": None if tr is None else tr.collisions,

@@ -125,6 +125,7 @@ class WorldResult:
             "cell_order_violations": s["cell_order_violations"],
             "deadlocks": s["deadlocks"],
             "rejected_plans": s["rejected_plans"],
+            "gave_up": s["gave_up"],
             "boxes": sum(1 for b in self.run.boxes if "detected" in b),
             "failures": len(self.run.failures),
         }

@@ -153,3 +153,20 @@ def test_faithful_giving_up_is_no_verdict(capsys):
     assert main(["supervise", "--mode", "faithful"]) == 3
     out = capsys.readouterr().out
     assert "gave up (no verdict)" in out and "does not prove" in out
+
+
+def test_run_exits_3_when_robots_hold_because_a_search_gave_up(tmp_path, monkeypatch, capsys):
+    """Robots left with no plan because every search ran out of budget are no deadlock of a
+    supervisor and no proof of anything: fleet run says so and exits 3."""
+    import fleet.controller as fc
+    from fleet.errors import BudgetExceededError
+
+    def out_of_budget(models, **kw):
+        raise BudgetExceededError("search budget exhausted (test)", (models[0].robot,))
+
+    monkeypatch.setattr(fc, "isupcon", out_of_budget)
+    monkeypatch.delenv("FLEET_STRICT", raising=False)
+    assert main(["run", str(CASE), "--out", str(tmp_path / "out"), "--no-animation"]) == 3
+    out = capsys.readouterr().out
+    assert "gave up (no verdict)" in out
+    assert "impossible tasks       0" in out
