@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from strategies import instances
 
 from fleet.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
-from fleet.replan import clears_off_paths
 from fleet.errors import UnreachableError
+from fleet.replan import clears_off_paths
 from fleet.types import Task
 
 
