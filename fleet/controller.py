@@ -211,6 +211,8 @@ class Controller:
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
     _paths: GridPaths | None = field(default=None, repr=False)
+    _cut_off: list[RobotId] = field(default_factory=list, repr=False)
+    """Robots on the grid whose planned moves the last change made illegal (:meth:`_extend`)."""
     _gave_up_on: frozenset[tuple[RobotId, int, Cell]] | None = field(default=None, repr=False)
     """The grid state (:meth:`_grid_state`) on which a search last gave up, if any."""
     commanded: dict[RobotId, int] = field(default_factory=dict)
@@ -562,6 +564,7 @@ class Controller:
         self.replan = False  # every robot in play, a replacement just released too, is planned
         spent = 0.0
         attempts: list[str] = []
+        detoured: list[RobotId] = []  # cut-off robots given detours for the incremental replan
         scale = 1  # budget multiplier: EXTENDED_BUDGET after an attempt ran out of budget
         # The robots whose current models use the changed cell (recorded before any rebuild).
         touched = {
@@ -608,11 +611,23 @@ class Controller:
                 if sup is not None:
                     self.recomputations.append(Recomputation(
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
-                        sup.makespan_rounds, time.perf_counter() - t0, "ok",
+                        sup.makespan_rounds, spent + time.perf_counter() - t0,
+                        f"ok with detours for {len(detoured)} cut-off robots" if detoured
+                        else "ok",
                     ))
                     return sup
                 spent += time.perf_counter() - t0
                 t0 = time.perf_counter()
+                cut_off = [r for r in self._cut_off if self.slack.get(r, 0) < MAX_SLACK]
+                if cut_off and not detoured:
+                    # The robots whose routes the change cut, stuck among the kept plans, get
+                    # detour models (the widest at once: in dense traffic narrower ones rarely
+                    # help) and the incremental replan is tried once more before a replan of
+                    # the whole fleet.
+                    for r in cut_off:
+                        self.slack[r] = MAX_SLACK
+                    detoured = cut_off
+                    continue
             work = sum(m.remaining[q] for m, q in zip(models, initial, strict=True))
             try:
                 sup = isupcon(models, mode=self.mode, seed=self.seed,
@@ -696,6 +711,7 @@ class Controller:
             timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
             untaken = {}
         keep: dict[int, Timed] = {}
+        self._cut_off = []  # robots on the grid whose planned moves the change made illegal
         same: set[RobotId] = set()  # kept with the very same automaton: scheduled moves reusable
         revert: dict[int, tuple[RobotModel, int]] = {}
         prefix: dict[int, Timed] = {}
@@ -715,6 +731,8 @@ class Controller:
                 prefix[i] = replay(m, q, t_old, whole=False) or []
                 if 0 < m.cells[q] < m.delivery:
                     routes[i] = ([m.cells[q]] + [o[0].cells[b] for _, _, b in t_old], t_old)
+                    if not self.robots[m.robot].task.rescue:
+                        self._cut_off.append(m.robot)
                 if same_task(o[0].task, self.robots[m.robot].task) and (
                         o[0].cell_set().isdisjoint(blocked)):
                     revert[i] = o
