@@ -334,6 +334,24 @@ class Controller:
         now = self.now
         self.vacate = {c: x for c, x in self.vacate.items() if x > now}
 
+    def status(self, r: RobotId) -> RobotStatus | None:
+        """Robot ``r``'s status (``None`` if it was never put in play)."""
+        rb = self.robots.get(r)
+        return rb.status if rb is not None else None
+
+    def on_grid(self, r: RobotId) -> bool:
+        """Robot ``r`` stands in a grid cell now (not waiting, not delivered)."""
+        rb = self.robots.get(r)
+        return rb is not None and 0 < rb.cell < self.sc.layout.delivery
+
+    def predicted_deliveries(self) -> dict[RobotId, float]:
+        """When each robot of the current plan delivers, read off its schedule (computed once
+        per plan and shared with execution)."""
+        if self.sup is None:
+            return {}
+        delivery = self.sc.layout.delivery
+        return {mv.robot: mv.report for mv in self.planned_moves(self.sup) if mv.dst == delivery}
+
     def free_at(self, r: RobotId) -> float:
         """When robot ``r``'s moves commanded so far have all reported."""
         return self.robots[r].free

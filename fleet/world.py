@@ -285,20 +285,17 @@ class _World:
         supersedes the old one.
         """
         ctrl = self.ctrl
-        pred: dict[RobotId, float] = {}
-        if ctrl.sup is not None:
-            pred = {mv.robot: mv.report for mv in ctrl.planned_moves(ctrl.sup)
-                    if mv.dst == self.sc.layout.delivery}
+        pred = ctrl.predicted_deliveries()
         for r in sorted(self.busy):
-            rb = ctrl.robots.get(r)
-            if rb is None:
+            status = ctrl.status(r)
+            if status is None:
                 continue
-            if r in self.expect and rb.status in (
+            if r in self.expect and status in (
                     RobotStatus.DELIVERED, RobotStatus.WAITING_IMPOSSIBLE):
                 continue  # its return is already on its way
-            if rb.status is RobotStatus.WAITING_IMPOSSIBLE:
+            if status is RobotStatus.WAITING_IMPOSSIBLE:
                 t: float | None = self.env.now  # never set out: idle again at once
-            elif rb.status is RobotStatus.DELIVERED:
+            elif status is RobotStatus.DELIVERED:
                 t = ctrl.free_at(r)  # its delivery move may still be under way
             else:
                 t = pred.get(r)
@@ -313,7 +310,7 @@ class _World:
         if self.generation.get(r) != generation or r not in self.busy:
             return  # superseded by a later prediction, or the robot failed
         self.ctrl.advance(self.env.now)
-        status = self.ctrl.robots[r].status
+        status = self.ctrl.status(r)
         if status in (RobotStatus.FAILED, RobotStatus.PARKED):
             self.busy.discard(r)  # out of service for the rest of the run
             return
@@ -364,10 +361,8 @@ class _World:
         """A candidate failure, drawn at ``failure_rate`` times the fleet size: it strikes with
         probability (robots on the grid) / (fleet), so each robot on the grid fails at
         ``failure_rate`` per hour (thinning), and one of them is struck at random."""
-        lay = self.sc.layout
         moving = [r for r in sorted(self.busy)
-                  if self.ctrl.robots[r].status is RobotStatus.ACTIVE
-                  and 0 < self.ctrl.robots[r].cell < lay.delivery]
+                  if self.ctrl.status(r) is RobotStatus.ACTIVE and self.ctrl.on_grid(r)]
         rng = self.rng["failures"]
         if rng.random() * self.cfg.fleet >= len(moving):
             return False
