@@ -360,9 +360,11 @@ class _World:
     def _fail(self) -> bool:
         """A candidate failure, drawn at ``failure_rate`` times the fleet size: it strikes with
         probability (robots on the grid) / (fleet), so each robot on the grid fails at
-        ``failure_rate`` per hour (thinning), and one of them is struck at random."""
-        moving = [r for r in sorted(self.busy)
-                  if self.ctrl.status(r) is RobotStatus.ACTIVE and self.ctrl.on_grid(r)]
+        ``failure_rate`` per hour (thinning), and one of them is struck at random. Robots
+        holding with no plan (a search gave up) stand still and do not fail."""
+        moving = [] if self.ctrl.sup is None else [
+            r for r in sorted(self.busy)
+            if self.ctrl.status(r) is RobotStatus.ACTIVE and self.ctrl.on_grid(r)]
         rng = self.rng["failures"]
         if rng.random() * self.cfg.fleet >= len(moving):
             return False
