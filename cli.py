@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 no supervisor exists (search exhausted) or verification
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -356,14 +357,23 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
                     bad += _bad(rec)
                     bar.update()
     totals = store.totals()
-    rows = []
+    rows: list[list[object]] = []
+    numeric: list[list[object]] = []
     for v in values:
         sm = summarise(totals.get(v, []))
-        rows.append([v, sm["runs"], f"{sm['throughput_per_hour']:.1f} ± {sm['throughput_ci95']:.1f}",
-                     f"{sm['latency_mean']:.1f} ± {sm['latency_ci95']:.1f}",
-                     f"{sm['latency_p95']:.1f}", f"{sm['utilisation']:.0%}",
-                     f"{sm['unfinished_mean']:.1f}",
-                     f"{sm['recompute_max_s'] * 1000:.1f} ms", sm["collisions"], sm["deadlocks"]])
+        rows.append([v, sm["runs"], _pm(sm["throughput_per_hour"], sm["throughput_ci95"]),
+                     _pm(sm["latency_mean"], sm["latency_ci95"]), _num(sm["latency_p95"]),
+                     "-" if math.isnan(sm["utilisation"]) else f"{sm['utilisation']:.0%}",
+                     _num(sm["unfinished_mean"]),
+                     _num(sm["recompute_max_s"] * 1000) + " ms",
+                     sm["collisions"], sm["deadlocks"]])
+        # The file holds numbers only (empty where nothing was delivered), units in headers.
+        numeric.append([v, sm["runs"]] + [
+            "" if x is None or (isinstance(x, float) and math.isnan(x)) else round(x, 6)
+            for x in (sm["throughput_per_hour"], sm["throughput_ci95"], sm["latency_mean"],
+                      sm["latency_ci95"], sm["latency_p95"], sm["utilisation"],
+                      sm["unfinished_mean"], sm["recompute_max_s"] * 1000)
+        ] + [sm["collisions"], sm["deadlocks"]])
     header = [sweep_key or "scenario", "runs", "throughput/h (95% CI)", "latency mean (95% CI)",
               "latency p95", "utilisation", "unfinished", "slowest recompute", "collisions",
               "deadlocks"]
@@ -373,11 +383,27 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
+        w.writerow([sweep_key or "scenario", "runs", "throughput (/h)",
+                     "throughput 95% CI half-width (/h)", "latency mean (time units)",
+                     "latency 95% CI half-width (time units)", "latency p95 (time units)",
+                     "utilisation (fraction)", "unfinished (mean per run)",
+                     "slowest recompute (ms)", "collisions", "deadlocks"])
+        w.writerows(numeric)
     tmp.replace(out / "summary.csv")
     store.close()
     return 1 if bad else 0
+
+
+def _num(x: float) -> str:
+    """A number for the console, or "-" where there is none (nothing delivered)."""
+    return "-" if math.isnan(x) else f"{x:.1f}"
+
+
+def _pm(x: float, ci: float) -> str:
+    """``x ± ci`` for the console; "-" where there is no value, no interval from one run."""
+    if math.isnan(x):
+        return "-"
+    return f"{x:.1f}" if math.isnan(ci) else f"{x:.1f} ± {ci:.1f}"
 
 
 def _bad(rec: dict) -> int:

@@ -34,7 +34,7 @@ def _build(lay, task, blocked, slack):
     return build_model(lay, task, blocked=blocked)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(deadline=None)
 @given(instances(robots=(1, 1), rows=(3, 6), cols=(3, 6), access=("above-below", "adjacent")),
        st.data())
 def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):

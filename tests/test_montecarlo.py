@@ -110,3 +110,21 @@ def test_dask_unreachable_scheduler(tmp_path, capsys):
                  "tcp://127.0.0.1:9", *SHORT]) == 2
     assert "cannot reach the scheduler" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_summary_is_numbers_and_says_nothing_was_delivered_without_nan(tmp_path, capsys):
+    """A batch too short to deliver anything: the console shows "-", never "nan ± nan", and
+    summary.csv holds numbers only (empty cells where there is no value)."""
+    import csv
+
+    out = tmp_path / "short"
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out),
+                 "--set", "world.horizon=2"]) == 0
+    text = capsys.readouterr().out
+    assert "nan" not in text
+    with open(out / "summary.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][2] == "throughput (/h)" and len(rows) == 2
+    for cell in rows[1][1:]:
+        assert cell == "" or float(cell) == float(cell)  # a number (not NaN) or empty
+    assert float(rows[1][2]) == 0.0  # nothing delivered: throughput 0 per hour

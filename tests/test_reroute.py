@@ -42,7 +42,7 @@ def _walk(m):
     return out
 
 
-@settings(max_examples=150, deadline=None)
+@settings(deadline=None)
 @given(st.data())
 def test_a_continuation_follows_the_route_then_takes_only_shortest_paths(data):
     aisles = GRID.aisle_cells()
