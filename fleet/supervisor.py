@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fleet.automaton import RobotModel
+from fleet.automaton import TO_GOAL, TO_ITEM, RobotModel
 from fleet.types import Event, RobotId
 
 __all__ = ["Supervisor", "SearchStats"]
@@ -195,13 +195,44 @@ class Supervisor:
         js = self.joint_state(state)
         return "_".join(m.label(q) for m, q in zip(self.models, js, strict=True))
 
+    def state_names(self) -> list[str]:
+        """:meth:`state_name` of every state, in one pass over the breadth-first spanning tree
+        (each state's joint state is its parent's with one robot moved), with every robot's
+        state labels computed once: linear in the size of the output."""
+        tree = self._spanning_tree()
+        labels = [_labels(m) for m in self.models]
+        index = {m.robot: i for i, m in enumerate(self.models)}
+        children: list[list[int]] = [[] for _ in range(self.num_states)]
+        for t in range(1, self.num_states):
+            parent = tree[t][0]
+            if parent < 0:
+                raise KeyError(f"supervisor state {t} is not reachable")
+            children[parent].append(t)
+        joint: list[list[int] | None] = [None] * self.num_states
+        joint[0] = list(self.initial)
+        names = [""] * self.num_states
+        order = [0]
+        for s in order:  # breadth-first: a parent before its children
+            js = joint[s]
+            assert js is not None
+            names[s] = "_".join(lab[q] for lab, q in zip(labels, js, strict=True))
+            for t in children[s]:
+                e = tree[t][1]
+                i = index[e // 10]
+                nxt = list(js)
+                nxt[i] = next(b for ee, b in self.models[i].succ[js[i]] if ee == e)
+                joint[t] = nxt
+                order.append(t)
+            joint[s] = None  # only the frontier's joint states are kept
+        return names
+
     def to_gen(self, name: str = "SUP") -> str:
         """The supervisor in libFAUDES ``.gen`` format (all events controllable)."""
         alphabet = sorted(e for m in self.models for e in m.events)
         lines = [f'<Generator name="{name}" ftype="System">', "<Alphabet>"]
         lines += [f'"{e}" +C+' for e in alphabet]
         lines += ["</Alphabet>", "<States>"]
-        names = [self.state_name(s) for s in range(self.num_states)]
+        names = self.state_names()
         lines += [f'"{n}"' for n in names]
         lines += ["</States>", "<TransRel>"]
         lines += [f'"{names[s]}" "{e}" "{names[t]}"' for s, e, t in self.edges]
@@ -213,9 +244,10 @@ class Supervisor:
         """The supervisor as a Graphviz digraph; states are labelled with the robots' cells."""
         lines = [f'digraph "{name}" {{', "  rankdir=LR;", '  node [shape=circle, fontsize=9];']
         lines.append('  init [shape=point];')
+        names = self.state_names()
         for s in range(self.num_states):
             shape = ', shape=doublecircle' if s == self.marked else ""
-            lines.append(f'  s{s} [label="{self.state_name(s)}"{shape}];')
+            lines.append(f'  s{s} [label="{names[s]}"{shape}];')
         lines.append("  init -> s0;")
         lines += [f'  s{s} -> s{t} [label="{e}"];' for s, e, t in self.edges]
         lines.append("}")
@@ -235,3 +267,10 @@ class Supervisor:
         tmp = p.with_name(p.name + ".part")
         tmp.write_text(text)
         tmp.replace(p)
+
+
+def _labels(m: RobotModel) -> list[str]:
+    """:meth:`RobotModel.label` of every state of ``m``, computed together."""
+    to_item = {c for c, p in zip(m.cells, m.phases, strict=True) if p == TO_ITEM}
+    return [f"{c}'" if p == TO_GOAL and c in to_item else str(c)
+            for c, p in zip(m.cells, m.phases, strict=True)]

@@ -1,13 +1,15 @@
 import pytest
+from hypothesis import assume, given, settings
 
 from fleet.automaton import build_models
-from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
+from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError, UnreachableError
 from fleet.io import builtin_scenario, load_scenario
 from fleet.isupcon import isupcon, lower_bound, split_rounds
 from fleet.layout import parse_ascii
 from fleet.tasks import random_tasks
 from fleet.types import Task
 from fleet.verify import verify_supervisor
+from tests.strategies import instances
 
 
 def _check(sup, layout):
@@ -129,3 +131,18 @@ def test_verifier_catches_a_collision(case_layout):
     # A round that moves a robot twice.
     twice = type(sup).from_plan(models, sup.initial, sup.plan, [len(sup.plan)])
     assert any("moves a robot twice" in p for p in verify_supervisor(twice).problems)
+
+
+@settings(deadline=None, max_examples=100)
+@given(instances())
+def test_state_names_in_one_pass_equal_replayed_names(inst):
+    """The .gen/.dot export names every state in one pass; each name must be the one a replay
+    from the initial state gives (the exported file is read by libFAUDES and by people)."""
+    lay, tasks = inst
+    try:
+        sup = isupcon(build_models(lay, tasks))
+    except (NoSupervisorError, UnreachableError):
+        assume(False)
+    assert sup.state_names() == [sup.state_name(s) for s in range(sup.num_states)]
+    gen = sup.to_gen()
+    assert all(f'"{n}"' in gen for n in sup.state_names())
