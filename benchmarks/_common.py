@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import platform
 import sys
 import time
@@ -27,6 +28,17 @@ def machine() -> str:
     import os
 
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
+
+
+def movingai_args(sizes: str) -> argparse.Namespace:
+    """``--sizes`` (comma-separated fleet sizes) and ``--scen`` (MovingAI scenario suffix), and
+    print the machine: the start of the scripts that run first-N-agents instances."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default=sizes)
+    ap.add_argument("--scen", default="random-1", help="MovingAI scenario suffix")
+    args = ap.parse_args()
+    print(f"machine: {machine()}\n", flush=True)
+    return args
 
 
 def timed(fn: Callable[[], T]) -> tuple[T, float]:

@@ -9,12 +9,11 @@ temporary folder (what ``fleet supervise --export`` does).
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
 
-from _common import MOVINGAI, machine
+from _common import MOVINGAI, movingai_args
 
 from analysis.tables import markdown_table
 from fleet.automaton import build_models
@@ -25,11 +24,7 @@ MAP = "warehouse-10-20-10-2-1"
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="100,200,500")
-    ap.add_argument("--scen", default="random-1", help="MovingAI scenario suffix")
-    args = ap.parse_args()
-    print(f"machine: {machine()}\n", flush=True)
+    args = movingai_args("100,200,500")
     lay = read_map(MOVINGAI / f"{MAP}.map")
     entries = read_scen(MOVINGAI / f"{MAP}-{args.scen}.scen")
     rows = []

@@ -10,7 +10,6 @@ the run printed (deliveries, collisions, deadlocks).
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import subprocess
 import sys
@@ -18,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import MOVINGAI, ROOT, machine
+from _common import MOVINGAI, ROOT, movingai_args
 
 from analysis.tables import markdown_table
 
@@ -58,11 +57,7 @@ def _totals(out: str) -> dict[str, int | None]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="200,500,1000")
-    ap.add_argument("--scen", default="random-1", help="MovingAI scenario suffix")
-    args = ap.parse_args()
-    print(f"machine: {machine()}\n", flush=True)
+    args = movingai_args("200,500,1000")
     rows = []
     for n in [int(s) for s in args.sizes.split(",")]:
         with tempfile.TemporaryDirectory() as tmp:
