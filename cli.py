@@ -7,12 +7,13 @@ Exit codes: 0 success; 1 no supervisor exists (search exhausted) or verification
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from fleet.automaton import build_models
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
@@ -470,8 +471,50 @@ def _build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _Tolerant:
+    """Standard output that keeps the command running when its reader goes away (``fleet run
+    ... | head``): once a write fails with a broken pipe, further output is dropped, so the run
+    still finishes and writes its files."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream, self._broken = stream, False
+
+    def write(self, text: str) -> int:
+        if not self._broken:
+            try:
+                return int(self._stream.write(text))
+            except BrokenPipeError:
+                self._broken = True
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._broken = True
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fleet`` console script."""
+    saved = sys.stdout
+    if not isinstance(saved, _Tolerant):
+        sys.stdout = _Tolerant(saved)
+    try:
+        return _main(argv)
+    finally:
+        if sys.stdout is not saved and isinstance(sys.stdout, _Tolerant):
+            broken = sys.stdout._broken
+            sys.stdout = saved
+            if broken:  # the reader is gone: nothing more to flush at exit
+                with contextlib.suppress(OSError):
+                    saved.close()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -170,3 +170,20 @@ def test_run_exits_3_when_robots_hold_because_a_search_gave_up(tmp_path, monkeyp
     out = capsys.readouterr().out
     assert "gave up (no verdict)" in out
     assert "impossible tasks       0" in out
+
+
+def test_run_finishes_and_writes_its_files_when_its_reader_goes_away(tmp_path):
+    """``fleet run ... | head -1``: the pipe closes after the first line; the run must still
+    finish, write every output file and exit 0, with no traceback."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "cli.py"), "run", str(CASE), "--out", str(out),
+         "--no-animation"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT,
+    )
+    assert proc.stdout is not None and proc.stdout.readline().startswith(b"fleet run:")
+    proc.stdout.close()  # the reader goes away
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    assert proc.wait(timeout=300) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
+    assert {p.name for p in out.iterdir()} >= {"summary.json", "orders.csv", "log.csv"}
