@@ -653,7 +653,11 @@ class Controller:
                               time_limit=RECOMPUTE_SECONDS * scale, initial=initial,
                               entry="auto" if work <= PORTFOLIO_EVENTS else "longest")
             except (NoSupervisorError, BudgetExceededError) as exc:
-                kind = "no supervisor" if isinstance(exc, NoSupervisorError) else "budget"
+                if isinstance(exc, NoSupervisorError):
+                    # Faithful Algorithm 1 "giving up" proves nothing (exc.proven is False).
+                    kind = "no supervisor" if getattr(exc, "proven", True) else "gave up"
+                else:
+                    kind = "budget"
                 spent += time.perf_counter() - t0
                 attempts.append(f"{kind}: {exc}")
                 if kind == "budget" and scale == 1:
@@ -662,13 +666,13 @@ class Controller:
                 named = exc.robots or tuple(m.robot for m in models)
                 core = tuple(getattr(exc, "core", ())) or named
                 if any(self.slack.get(r, 0) < MAX_SLACK for r in core) and (
-                        kind == "no supervisor" or len(core) <= DETOUR_CORE):
+                        kind != "budget" or len(core) <= DETOUR_CORE):
                     # Shortest paths cannot get these robots past each other: allow the whole
                     # uncertified core detours (escalating), then retry.
                     for r in core:
                         self.slack[r] = min(self.slack.get(r, 0) + SLACK_STEP, MAX_SLACK)
                     continue
-                if kind == "budget":
+                if kind != "no supervisor":
                     # No verdict: nobody's task is impossible. The robots hold where they are
                     # (no plan) and the next change plans them again.
                     self.recomputations.append(Recomputation(

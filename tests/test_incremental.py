@@ -106,3 +106,23 @@ def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
     assert len(calls) == searched
     assert "the grid is as when the last search gave up" in c.recomputations[-1].outcome
     assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
+
+
+def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
+    """Algorithm 1 as printed can give up without proving anything (``proven`` false): the run
+    must not report orders impossible on that; the robots hold, as after a budget give-up."""
+    import fleet.controller as fc
+    from fleet.errors import NoSupervisorError
+    from fleet.records import OrderStatus
+
+    def gives_up(models, **kw):
+        exc = NoSupervisorError("faithful iSupCon gave up (test)", (models[0].robot,))
+        exc.proven = False  # type: ignore[attr-defined]
+        raise exc
+
+    monkeypatch.setattr(fc, "isupcon", gives_up)
+    c = _controller("rounds")
+    c.dispatch(CASE.tasks()[:5], 0.0)
+    assert c.sup is None
+    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
+    assert c.recomputations[-1].outcome.startswith("gave up (no verdict)")
