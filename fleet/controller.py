@@ -211,9 +211,8 @@ class Controller:
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
     _paths: GridPaths | None = field(default=None, repr=False)
-    _cut_off: list[RobotId] = field(default_factory=list, repr=False)
-    """Robots on the grid whose planned moves the last change made illegal (:meth:`_extend`)."""
-    _gave_up_on: frozenset[tuple[RobotId, int, Cell]] | None = field(default=None, repr=False)
+    _gave_up_on: tuple[frozenset[tuple[RobotId, int, Cell]], frozenset[Cell]] | None = field(
+        default=None, repr=False)
     """The grid state (:meth:`_grid_state`) on which a search last gave up, if any."""
     commanded: dict[RobotId, int] = field(default_factory=dict)
     """Moves commanded so far per robot number (numbers the delays)."""
@@ -625,7 +624,7 @@ class Controller:
                 ))
                 return None
             if prev is not None and not attempts and self.mode == "default":
-                sup = self._extend(prev, models, initial)
+                sup, cut = self._extend(prev, models, initial)
                 if sup is not None:
                     self.recomputations.append(Recomputation(
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
@@ -636,7 +635,7 @@ class Controller:
                     return sup
                 spent += time.perf_counter() - t0
                 t0 = time.perf_counter()
-                cut_off = [r for r in self._cut_off if self.slack.get(r, 0) < MAX_SLACK]
+                cut_off = [r for r in cut if self.slack.get(r, 0) < MAX_SLACK]
                 if cut_off and not detoured:
                     # The robots whose routes the change cut, stuck among the kept plans, get
                     # detour models (the widest at once: in dense traffic narrower ones rarely
@@ -705,10 +704,11 @@ class Controller:
 
     def _extend(
         self, prev: Supervisor, models: list[RobotModel], initial: list[int]
-    ) -> Supervisor | None:
+    ) -> tuple[Supervisor | None, list[RobotId]]:
         """The previous plan kept for the robots it still describes, the others planned around
-        it by space-time search (:func:`~fleet.spacetime.prioritized_plan`); ``None`` if there
-        is nothing to keep or that search gives up.
+        it by space-time search (:func:`~fleet.spacetime.prioritized_plan`), ``None`` if there
+        is nothing to keep or that search gives up; and the robots on the grid whose planned
+        moves the change made illegal (cut off).
 
         A robot keeps its timed events when its automaton and local state are those of the
         previous plan (:meth:`model_for` keeps the automaton while the change blocks none of its
@@ -733,7 +733,7 @@ class Controller:
             timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
             untaken = {}
         keep: dict[int, Timed] = {}
-        self._cut_off = []  # robots on the grid whose planned moves the change made illegal
+        cut: list[RobotId] = []  # robots on the grid whose planned moves the change made illegal
         same: set[RobotId] = set()  # kept with the very same automaton: scheduled moves reusable
         revert: dict[int, tuple[RobotModel, int]] = {}
         prefix: dict[int, Timed] = {}
@@ -754,12 +754,13 @@ class Controller:
                 if 0 < m.cells[q] < m.delivery:
                     routes[i] = ([m.cells[q]] + [o[0].cells[b] for _, _, b in t_old], t_old)
                     if not self.robots[m.robot].task.rescue:
-                        self._cut_off.append(m.robot)
+                        cut.append(m.robot)
                 if same_task(o[0].task, self.robots[m.robot].task) and (
                         o[0].cell_set().isdisjoint(blocked)):
                     revert[i] = o
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
         got = self._plan_around(models, initial, dict(keep), prev, budget, prefix, routes)
+        expanded = budget.used
         if got is None and revert:
             for i, (m, q) in revert.items():
                 models[i], initial[i] = m, q
@@ -767,16 +768,17 @@ class Controller:
                 rb.model, rb.state, rb.model_blocked = m, q, frozenset(blocked)
                 keep[i] = timed[m.robot]
                 same.add(m.robot)
-            got = self._plan_around(models, initial, keep, prev,
-                                    Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS), prefix)
+            budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
+            got = self._plan_around(models, initial, keep, prev, budget, prefix)
+            expanded += budget.used
         if got is None:
-            return None
+            return None, cut
         plan, rounds, keep = got
         sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
-            mode="default", method="spacetime-incremental", expanded=budget.used))
+            mode="default", method="spacetime-incremental", expanded=expanded))
         kept = {models[i].robot for i in keep} & same
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
-        return sup
+        return sup, cut
 
     def _plan_around(
         self, models: list[RobotModel], initial: list[int], keep: dict[int, Timed],
@@ -822,9 +824,6 @@ class Controller:
                     tries[r] = tries.get(r, 0) + 1
                 window = WAY_WINDOW * 2 ** (max(tries[r] for r in exc.robots) - 1)
                 drop = in_the_way(keep, exc.robots, models, initial, window)
-                while not drop and window < WAY_WINDOW * 64:
-                    window *= 2
-                    drop = in_the_way(keep, exc.robots, models, initial, window)
                 stuck = [index[r] for r in exc.robots]
                 if not drop:
                     # Robots planned before it in this search are in its way: it goes first.
@@ -868,12 +867,13 @@ class Controller:
     @staticmethod
     def _grid_state(
         models: list[RobotModel], initial: list[int], blocked: set[Cell]
-    ) -> frozenset[tuple[RobotId, int, Cell]]:
-        """What a search from scratch sees on the grid: each robot there with its cell and
-        model size, and the blocked cells (robots in the waiting area can always wait)."""
-        out = {(m.robot, m.num_states, m.cells[q]) for m, q in zip(models, initial, strict=True)
-               if 0 < m.cells[q] < m.delivery}
-        return frozenset(out | {(0, 0, c) for c in blocked})
+    ) -> tuple[frozenset[tuple[RobotId, int, Cell]], frozenset[Cell]]:
+        """What a search from scratch sees on the grid: each robot there with its model size and
+        cell, and the blocked cells (robots in the waiting area can always wait)."""
+        robots = frozenset((m.robot, m.num_states, m.cells[q])
+                           for m, q in zip(models, initial, strict=True)
+                           if 0 < m.cells[q] < m.delivery)
+        return robots, frozenset(blocked)
 
     def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
         """Distances over the grid with ``blocked`` impassable, kept while that set is the same

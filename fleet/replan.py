@@ -80,14 +80,14 @@ def replay(m: RobotModel, q: int, timed: Timed, *, whole: bool = True) -> Timed 
 
 def in_the_way(
     keep: dict[int, Timed], stuck: tuple[RobotId, ...], models: list[RobotModel],
-    initial: list[int], window: int = WAY_WINDOW,
+    initial: list[int], window: int = WAY_WINDOW, widest: int = WAY_WINDOW * 64,
 ) -> set[int]:
     """Indices of kept robots in the way of the ``stuck`` robots.
 
     A stuck robot's least contested route is the path of its automaton through the fewest cells
     that a kept robot holds within ``window`` rounds of the stuck robot's earliest arrival
     there (its own cell from round 0); the kept robots holding a cell of that route then are in
-    the way.
+    the way. If none is, the window doubles, up to ``widest`` rounds.
     """
     spans: dict[Cell, list[tuple[int, int, int]]] = {}
     for i, timed in keep.items():
@@ -98,12 +98,14 @@ def in_the_way(
                 spans.setdefault(c, []).append((since, t + 1, i))
             c, since = m.cells[b], t + 1
     index = {m.robot: i for i, m in enumerate(models)}
-    out: set[int] = set()
-    for r in stuck:
-        k = index.get(r)
-        if k is not None and k not in keep:
+    todo = [k for r in stuck if (k := index.get(r)) is not None and k not in keep]
+    while True:
+        out: set[int] = set()
+        for k in todo:
             out |= _least_contested(models[k], initial[k], spans, window)
-    return out
+        if out or window >= widest:
+            return out
+        window *= 2
 
 
 def _least_contested(

@@ -195,15 +195,19 @@ Timed = list[tuple[int, Event, int]]
 """One robot's plan: ``(round, event, local state reached)`` in round order."""
 
 
+def _per_round(start: int, timed: Sequence[tuple[int, Event, int]]) -> list[int]:
+    """Local states at rounds ``0, 1, ...`` of a robot whose moves happen at the given rounds."""
+    out = [start]
+    for t, _, b in timed:
+        out.extend([out[-1]] * (t + 1 - len(out)))
+        out.append(b)
+    return out
+
+
 def _track(model: RobotModel, start: int, timed: Sequence[tuple[int, Event, int]]) -> list[int]:
     """Cells at rounds ``0, 1, ...`` of a robot whose moves happen at the given rounds."""
     cells = model.cells
-    out = [cells[start]]
-    for t, _, b in timed:
-        if len(out) <= t:
-            out.extend([out[-1]] * (t + 1 - len(out)))
-        out.append(cells[b])
-    return out
+    return [cells[s] for s in _per_round(start, timed)]
 
 
 def _timed(model: RobotModel, states: Sequence[int]) -> Timed:
@@ -347,30 +351,22 @@ def _plan_one(
 
     With a ``prefix`` (timed moves that fit the reservations: the start of the robot's previous
     plan) the search starts where the prefix ends, and on failure from its start."""
-    if prefix:
-        head = [start]
-        for t, _, b in prefix:
-            head.extend([head[-1]] * (t + 1 - len(head)))
-            head.append(b)
-        head = head[: _fitting(m, head, res, walls)]
-    if prefix and len(head) > 1:
-        t0 = len(head) - 1
-        cap = EXPANSIONS_PER_EVENT * (m.remaining[head[-1]] + res.horizon + 1)
-        states, used = plan_robot(m, head[-1], res, walls, max_expansions=cap, t0=t0)
+    def search(state: int, t0: int) -> list[int] | None:
+        cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
+        states, used = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
         if not budget.spend(used, check_clock=True):
             raise BudgetExceededError(
                 f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
                 (m.robot,),
             )
-        if states is not None:
+        return states
+
+    if prefix:
+        head = _per_round(start, prefix)
+        head = head[: _fitting(m, head, res, walls)]
+        if len(head) > 1 and (states := search(head[-1], len(head) - 1)) is not None:
             return head[:-1] + states
-    cap = EXPANSIONS_PER_EVENT * (m.remaining[start] + res.horizon + 1)
-    states, used = plan_robot(m, start, res, walls, max_expansions=cap)
-    if not budget.spend(used, check_clock=True):
-        raise BudgetExceededError(
-            f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
-            (m.robot,),
-        )
+    states = search(start, 0)
     if states is not None:
         return states
     if not guaranteed:
