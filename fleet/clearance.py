@@ -62,7 +62,7 @@ from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.supervisor import SearchStats
 from fleet.types import Event
 
-__all__ = ["Budget", "ENTRY_RULES", "certified_plan", "find_path", "peel"]
+__all__ = ["Budget", "ENTRY_RULES", "certified_plan", "find_path", "peel", "postorder"]
 
 _INF = float("inf")
 
@@ -141,6 +141,26 @@ def find_path(
         path.append(t)
         stack.append(options(t))
     return None
+
+
+def postorder(model: RobotModel, start: int) -> list[int]:
+    """The local states reachable from ``start``, every state after all its successors (a
+    reverse topological order of the acyclic automaton, by depth-first search): the order in
+    which dynamic programming over paths to the marked state visits them."""
+    succ = model.succ
+    order: list[int] = []
+    seen = {start}
+    stack = [(start, iter(succ[start]))]
+    while stack:
+        s, it = stack[-1]
+        nxt = next(it, None)
+        if nxt is None:
+            order.append(s)
+            stack.pop()
+        elif nxt[1] not in seen:
+            seen.add(nxt[1])
+            stack.append((nxt[1], iter(succ[nxt[1]])))
+    return order
 
 
 def peel(

@@ -12,8 +12,8 @@ and the part of its task it has not done, recompute, and resume. Changes:
   obstacle. A box due on a cell that a robot holds falls when that robot has left it (a box on a
   robot is not modelled; which cell is held at a given time depends on the policy and the seed);
 - a *clear*: the box is removed;
-- a robot *failure*: the robot stops in its cell when its current move ends; the cell becomes an
-  obstacle; a rescue robot leaves the waiting area, drives into that cell (picking the failed
+- a robot *failure*: the robot stops in its cell when its current move ends; the cell is an
+  obstacle until the rescue (see below); a rescue robot leaves the waiting area, drives into that cell (picking the failed
   robot up) and carries it to delivery, together with its item if it had one; a failed robot
   that had not picked its item yet hands its order to a new robot from the waiting area once the
   rescuer has picked it up (before that its cell can cut the way to the item), so no order is
@@ -39,7 +39,13 @@ reported); a robot whose task becomes impossible (a box cutting the only way) is
 task, drops it and leaves the grid by the nearest goal cell it can still reach, while the rest go
 on; with no goal reachable it parks where it is, its cell becoming an obstacle (a robot still in
 the waiting area simply does not set out); rescue and replacement robots get new robot numbers
-after the largest in use, and start/leave at the start/goal cell nearest to the failed robot.
+after the largest in use; a rescuer starts and leaves at the start and goal cells nearest to the
+failed robot on the grid (:func:`~fleet.rescue.rescue_ends`).
+
+A failed robot's cell is an obstacle only until its rescuer docks: robots whose plans cross it
+keep their automata and wait for the rescue (:meth:`Controller._extend`; the verifier checks that
+nobody but the rescuer enters the cell before). Only when that cannot be planned does the cell
+become an obstacle for good and the robots crossing it get new automata, as for a box.
 """
 
 
@@ -87,6 +93,7 @@ from fleet.replan import (
     same_task,
 )
 from fleet.reroute import continuation_model, turn_points
+from fleet.rescue import rescue_ends, rescue_first
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
@@ -210,7 +217,7 @@ class Controller:
         default=None, repr=False)
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
-    _paths: GridPaths | None = field(default=None, repr=False)
+    _paths: dict[frozenset[Cell], GridPaths] = field(default_factory=dict, repr=False)
     _gave_up_on: tuple[frozenset[tuple[RobotId, int, Cell]], frozenset[Cell]] | None = field(
         default=None, repr=False)
     """The grid state (:meth:`_grid_state`) on which a search last gave up, if any."""
@@ -437,7 +444,9 @@ class Controller:
         as deadlocks). With the environment variable ``FLEET_STRICT`` set (the test suite sets
         it) a :class:`~fleet.errors.VerificationError` is raised instead.
         """
-        rep = verify_supervisor(sup, layout=self.sc.layout, blocked=self.blocked())
+        waiting = self.awaiting_rescue()
+        rep = verify_supervisor(sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
+                                until_docked=waiting)
         if rep.ok:
             return True
         self.rejected_plans.append(
@@ -503,9 +512,16 @@ class Controller:
                 if rb.cell == cell and rb.status not in _OFF]
 
     def blocked(self) -> set[Cell]:
+        """Cells no robot may enter: boxes, failed and parked robots."""
         out = set(self.boxes) | set(self.failed_cells.values())
         out |= {self.robots[r].cell for r in self.parked}
         return out
+
+    def awaiting_rescue(self) -> dict[Cell, RobotId]:
+        """Cell of each failed robot whose rescuer is on its way -> that rescuer: an obstacle
+        only until the rescuer docks (see :meth:`recompute`)."""
+        return {self.failed_cells[f]: r for r, f in self.rescuer_of.items()
+                if f in self.failed_cells and self.robots[r].status is RobotStatus.ACTIVE}
 
     def current_task(self, r: RobotId) -> Task:
         rb = self.robots[r]
@@ -589,8 +605,11 @@ class Controller:
             if affected_cell is not None and rb.status is RobotStatus.ACTIVE and rb.model is not None
             and affected_cell in reachable_cells(rb.model, rb.state)
         }
+        # First the failed robots' cells as obstacles only until their rescuers dock: the robots
+        # keep their automata and wait for the rescue where their plans cross such a cell.
+        waiting = self.awaiting_rescue() if prev is not None and self.mode == "default" else {}
         while True:
-            blocked = self.blocked()
+            blocked = self.blocked() - waiting.keys()
             paths = self._grid_paths(frozenset(blocked))
             models: list[RobotModel] = []
             changed = False
@@ -624,17 +643,23 @@ class Controller:
                 ))
                 return None
             if prev is not None and not attempts and self.mode == "default":
-                sup, cut = self._extend(prev, models, initial)
+                sup, cut = self._extend(prev, models, initial, waiting)
                 if sup is not None:
                     self.recomputations.append(Recomputation(
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
                         sup.makespan_rounds, spent + time.perf_counter() - t0,
                         f"ok with detours for {len(detoured)} cut-off robots" if detoured
-                        else "ok",
+                        else "ok, the rescuer first and every other plan kept"
+                        if sup.stats.method == "rescue-first" else "ok",
                     ))
                     return sup
                 spent += time.perf_counter() - t0
                 t0 = time.perf_counter()
+                if waiting:
+                    # Waiting for the rescues did not fit: the failed robots' cells become
+                    # obstacles for good (the robots crossing them get new automata).
+                    waiting = {}
+                    continue
                 cut_off = [r for r in cut if self.slack.get(r, 0) < MAX_SLACK]
                 if cut_off and not detoured:
                     # The robots whose routes the change cut, stuck among the kept plans, get
@@ -703,7 +728,8 @@ class Controller:
             return sup
 
     def _extend(
-        self, prev: Supervisor, models: list[RobotModel], initial: list[int]
+        self, prev: Supervisor, models: list[RobotModel], initial: list[int],
+        waiting: dict[Cell, RobotId],
     ) -> tuple[Supervisor | None, list[RobotId]]:
         """The previous plan kept for the robots it still describes, the others planned around
         it by space-time search (:func:`~fleet.spacetime.prioritized_plan`), ``None`` if there
@@ -723,9 +749,24 @@ class Controller:
         automaton was rebuilt although the old one is still valid (a box cleared:
         the old routes stay free, only shorter ones appeared) take back the old automaton and
         plan, and the search is repeated; if that fails too, the whole fleet is planned afresh.
+        With ``waiting`` (failed robots' cells -> their rescuers, left out of the models'
+        obstacles) a failed robot holds its cell only until its rescuer docks: a rescuer not in
+        the plan yet is planned first, and the kept robots that would enter the cell before
+        it docks follow their plan up to there and are planned again after it.
         The result is one complete plan, so it is nonblocking by construction, and it is
         verified before execution like every plan.
         """
+        index = {m.robot: i for i, m in enumerate(models)}
+        new = [index[r] for r in waiting.values() if r in index and r not in prev.robots]
+        if len(new) == 1:
+            # A robot just failed: its rescuer first, everyone else as planned, if it can.
+            cells = {m.cells[q] for m, q in zip(models, initial, strict=True)}
+            mine = next(c for c, r in waiting.items() if r == models[new[0]].robot)
+            avoid = cells | (set(waiting) - {mine})
+            first = rescue_first(prev, models, initial, new[0], avoid)
+            if first is not None:
+                return Supervisor.from_plan(models, initial, *first, SearchStats(
+                    mode="default", method="rescue-first")), []
         old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
         if self._rest_timed is not None and self._rest_timed[0] is prev:
             timed, untaken = self._rest_timed[1], self._rest_timed[2]
@@ -758,8 +799,10 @@ class Controller:
                 if same_task(o[0].task, self.robots[m.robot].task) and (
                         o[0].cell_set().isdisjoint(blocked)):
                     revert[i] = o
+        rescues = self._wait_for_rescues(waiting, models, initial, keep, prefix)
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-        got = self._plan_around(models, initial, dict(keep), prev, budget, prefix, routes)
+        got = self._plan_around(models, initial, dict(keep), prev, budget, prefix, routes,
+                                rescues)
         expanded = budget.used
         if got is None and revert:
             for i, (m, q) in revert.items():
@@ -769,7 +812,8 @@ class Controller:
                 keep[i] = timed[m.robot]
                 same.add(m.robot)
             budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-            got = self._plan_around(models, initial, keep, prev, budget, prefix)
+            got = self._plan_around(models, initial, keep, prev, budget, prefix,
+                                    rescues=rescues)
             expanded += budget.used
         if got is None:
             return None, cut
@@ -780,10 +824,34 @@ class Controller:
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
         return sup, cut
 
+    @staticmethod
+    def _wait_for_rescues(
+        waiting: dict[Cell, RobotId], models: list[RobotModel], initial: list[int],
+        keep: dict[int, Timed], prefix: dict[int, Timed],
+    ) -> dict[int, Cell]:
+        """Rescuer index -> failed robot's cell, for the rescuers among ``models``; kept robots
+        holding such a cell before its rescuer docks (per the kept plans) are taken out of
+        ``keep`` and follow their plans up to it (``prefix``)."""
+        index = {m.robot: i for i, m in enumerate(models)}
+        rescues = {index[r]: c for c, r in waiting.items() if r in index}
+        for ir, c in rescues.items():
+            docked = math.inf
+            if ir in keep:
+                rm = models[ir]
+                docked = next((t + 1 for t, _, b in keep[ir] if rm.cells[b] == c), math.inf)
+            for i in [i for i in keep if i != ir]:
+                m = models[i]
+                k = next((k for k, (t, _, b) in enumerate(keep[i])
+                          if m.cells[b] == c and t + 1 < docked), None)
+                if k is not None:
+                    prefix[i] = keep.pop(i)[:k]
+        return rescues
+
     def _plan_around(
         self, models: list[RobotModel], initial: list[int], keep: dict[int, Timed],
         prev: Supervisor, budget: Budget, prefix: dict[int, Timed],
         routes: dict[int, tuple[list[Cell], Timed]] | None = None,
+        rescues: dict[int, Cell] | None = None,
     ) -> tuple[list[int], list[int], dict[int, Timed]] | None:
         """The robots not in ``keep`` planned around the kept ones: ``(plan, rounds, kept)``,
         where ``kept`` is ``keep`` less the robots re-planned by widening; ``None`` if the
@@ -795,22 +863,44 @@ class Controller:
         robot stuck again widens the search."""
         routes = dict(routes or {})
         first: list[int] = []
+        ahead: list[int] = []  # robots in a rescuer's way, planned before it
         tries: dict[RobotId, int] = {}
         kept_before = dict(keep)
         index = {m.robot: i for i, m in enumerate(models)}
         for step in range(WIDEN_STEPS + 1):
-            if not keep:
-                return None
+            if not keep and not rescues:
+                return None  # nothing to keep: the fleet-wide search plans them all
             try:
                 # Robots dropped from keep start by following their plan as far as it fits.
                 starts = {**prefix, **{i: t for i, t in kept_before.items() if i not in keep}}
                 plan, rounds = prioritized_plan(models, initial, keep=keep, first=first,
                                                 base=(prev.plan, prev.rounds), budget=budget,
-                                                prefix=starts)
+                                                prefix=starts, rescues=rescues, ahead=ahead)
                 return plan, rounds, keep
             except BudgetExceededError:
                 return None
             except StuckError as exc:
+                if exc.rescuer is not None and step < WIDEN_STEPS:
+                    # Robots on every way of a rescue robot to its failed robot. First the
+                    # rescuer may take detours (round them, into the failed robot's cell from
+                    # another side); then they drive off first, along new automata around the
+                    # failed robot's cell.
+                    k = index[exc.rescuer]
+                    if self.slack.get(exc.rescuer, 0) < MAX_SLACK:
+                        self.slack[exc.rescuer] = MAX_SLACK
+                        soft = frozenset(self.blocked() - set((rescues or {}).values()))
+                        models[k], initial[k] = self.model_for(exc.rescuer, self._grid_paths(soft))
+                        prefix.pop(k, None)
+                        kept_before.pop(k, None)
+                        continue
+                    moved = [index[r] for r in exc.robots if index[r] not in ahead]
+                    if not moved or not all(self._around_failed(i, models, initial, prefix)
+                                            for i in moved):
+                        return None
+                    for i in moved:
+                        kept_before.pop(i, None)
+                    ahead += moved
+                    continue
                 if not exc.by_kept or step == WIDEN_STEPS:
                     return None
                 rerouted = [index[r] for r in exc.robots if index[r] in routes
@@ -823,7 +913,8 @@ class Controller:
                 for r in exc.robots:
                     tries[r] = tries.get(r, 0) + 1
                 window = WAY_WINDOW * 2 ** (max(tries[r] for r in exc.robots) - 1)
-                drop = in_the_way(keep, exc.robots, models, initial, window)
+                # (A kept rescuer stays: the robots after it rely on its docking time.)
+                drop = in_the_way(keep, exc.robots, models, initial, window) - set(rescues or ())
                 stuck = [index[r] for r in exc.robots]
                 if not drop:
                     # Robots planned before it in this search are in its way: it goes first.
@@ -836,6 +927,23 @@ class Controller:
                 # The stuck robots go first, the robots dropped for them after.
                 first += [i for i in stuck if i not in first]
         return None  # pragma: no cover - the loop returns
+
+    def _around_failed(
+        self, i: int, models: list[RobotModel], initial: list[int], prefix: dict[int, Timed],
+    ) -> bool:
+        """Give robot ``models[i]`` an automaton that avoids every failed robot's cell (from its
+        cell now, with the start of its plan as far as the new automaton has it); ``False`` if
+        none reaches its goal."""
+        r = models[i].robot
+        try:
+            m, q = self.model_for(r, self._grid_paths(frozenset(self.blocked())))
+        except UnreachableError:
+            return False
+        old = prefix.pop(i, None)
+        if old:
+            prefix[i] = replay(m, q, old, whole=False) or []
+        models[i], initial[i] = m, q
+        return True
 
     def _reroute(
         self, i: int, models: list[RobotModel], initial: list[int], prefix: dict[int, Timed],
@@ -878,9 +986,12 @@ class Controller:
     def _grid_paths(self, blocked: frozenset[Cell]) -> GridPaths:
         """Distances over the grid with ``blocked`` impassable, kept while that set is the same
         (most changes are new orders: their models reuse the distance rows already computed)."""
-        if self._paths is None or self._paths.blocked != blocked:
-            self._paths = GridPaths(self.sc.layout, blocked)
-        return self._paths
+        if blocked not in self._paths:
+            # Two kept: a recomputation may use both the failed robots' cells as obstacles and
+            # not (robots waiting for their rescue), with the distance rows computed so far.
+            self._paths = {**dict(list(self._paths.items())[-1:]),
+                           blocked: GridPaths(self.sc.layout, blocked)}
+        return self._paths[blocked]
 
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.
@@ -969,11 +1080,6 @@ class Controller:
 
 
 
-def _nearest(cells: list[Cell], layout_cols: int, target: Cell) -> Cell:
-    tc = (target - 1) % layout_cols
-    return min(cells, key=lambda c: (abs((c - 1) % layout_cols - tc), c))
-
-
 def _apply_event(
     w: Controller, ev: TimedEvent, t: float, sup: Supervisor | None, say: Callable[[str], None]
 ) -> Supervisor | None:
@@ -1005,8 +1111,8 @@ def _apply_event(
     order = w.order_of(r)
     carrying = w.current_task(r).carrying
     rescuer = w.next_id()
-    start = _nearest(lay.allowed_starts(), lay.cols, cell)
-    goal = _nearest(lay.allowed_goals(), lay.cols, cell)
+    start, goal = rescue_ends(lay, cell, w.blocked() - {cell},
+                               {rb.cell for rb in w.robots.values() if 0 < rb.cell < lay.delivery})
     w.add_robot(Task(rescuer, start, goal, item=cell, rescue=True), t)
     w.rescuer_of[rescuer] = r
     if order is not None and order.status is OrderStatus.OPEN and carrying:

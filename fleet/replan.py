@@ -9,6 +9,7 @@ search could not plan (:func:`in_the_way`).
 from __future__ import annotations
 
 from fleet.automaton import TO_GOAL, GridPaths, RobotModel
+from fleet.clearance import postorder
 from fleet.spacetime import Timed
 from fleet.types import Cell, RobotId, Task
 
@@ -119,18 +120,7 @@ def _least_contested(
         return {j for a, b, j in spans.get(m.cells[s], ())
                 if a <= k + window and b >= k - window}
 
-    order: list[int] = []  # reverse topological order, by depth-first search
-    seen = {q}
-    stack = [(q, iter(m.succ[q]))]
-    while stack:
-        s, it = stack[-1]
-        nxt = next(it, None)
-        if nxt is None:
-            order.append(s)
-            stack.pop()
-        elif nxt[1] not in seen:
-            seen.add(nxt[1])
-            stack.append((nxt[1], iter(m.succ[nxt[1]])))
+    order = postorder(m, q)
     cost: dict[int, int] = {}
     best: dict[int, int] = {}
     held: dict[int, set[int]] = {}

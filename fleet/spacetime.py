@@ -32,6 +32,13 @@ Incremental use (:func:`prioritized_plan` with ``keep``): the robots of the prev
 their timed events as reservations and only the others are planned. New robots from the waiting
 area always succeed (1.); a robot on the grid planned around kept reservations has no such
 guarantee, and the caller replans from scratch if that search gives up.
+
+Failed robots (``rescues``): a failed robot holds its cell until its rescuer docks there, and
+the cell is an ordinary one afterwards. Each rescuer not kept is planned before every other robot
+(the cells of the robots on the grid still to plan and of the other failed robots are walls to
+it); then its failed robot's cell is reserved for the rounds before the rescuer enters it, so
+the robots planned after it pass there only once the rescuer has docked (or wait). A kept
+rescuer's docking round is read off its kept moves.
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ import heapq
 from collections.abc import Mapping, Sequence
 
 from fleet.automaton import RobotModel
-from fleet.clearance import Budget, find_path
+from fleet.clearance import Budget, find_path, postorder
 from fleet.errors import BudgetExceededError, FleetError
 from fleet.types import Event
 
@@ -58,10 +65,16 @@ class StuckError(FleetError):
     the robots still to plan) cut the robot off, so re-planning kept robots can help.
     """
 
-    def __init__(self, message: str, robots: tuple[int, ...] = (), by_kept: bool = False) -> None:
+    def __init__(
+        self, message: str, robots: tuple[int, ...] = (), by_kept: bool = False,
+        rescuer: int | None = None,
+    ) -> None:
         super().__init__(message)
         self.robots = robots
         self.by_kept = by_kept
+        self.rescuer = rescuer
+        """With ``rescuer``: ``robots`` stand on the grid on every way of that rescue robot to
+        its failed robot (they have to move first, around the failed robot)."""
 
 
 class Reservations:
@@ -247,6 +260,8 @@ def prioritized_plan(
     budget: Budget | None = None,
     first: Sequence[int] = (),
     prefix: Mapping[int, Timed] | None = None,
+    rescues: Mapping[int, int] | None = None,
+    ahead: Sequence[int] = (),
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
 
@@ -272,6 +287,13 @@ def prioritized_plan(
         Robot index -> timed moves to start its plan with (the start of its previous plan):
         followed as far as they fit the reservations made before it, then searched on from
         there (or from its start, if that fails).
+    rescues
+        Robot index of a rescuer -> the cell of the failed robot it docks with: that cell is held
+        until the rescuer enters it (see the module docstring). The caller vouches that no kept
+        robot enters the cell before then (none at all if the rescuer is not kept).
+    ahead
+        Robot indices on the grid planned before the rescuers, in this order (robots in a
+        rescuer's way; their automata should avoid the failed robots' cells).
 
     Raises
     ------
@@ -304,6 +326,10 @@ def prioritized_plan(
     for i, timed in (keep or {}).items():
         plans[i] = list(timed)
         res.reserve(i, _track(models[i], pos[i], timed))
+    pending = {i: c for i, c in (rescues or {}).items() if plans[i] is None}
+    for i, c in (rescues or {}).items():
+        if i not in pending:
+            _hold_until_docked(res, i, c, [models[i].cells[s] for s in _per_round(pos[i], plans[i] or [])])
     todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
@@ -314,6 +340,52 @@ def prioritized_plan(
     waiting.sort(key=key)
     walls = {models[i].cells[pos[i]] for i in on_grid}
     guaranteed = not keep
+    # Robots in a rescuer's way first, around the failed robots not picked up yet.
+    held = set(pending.values()) - walls
+    walls |= held
+    _plan_on_grid([i for i in ahead if plans[i] is None], models, pos, plans, res, walls, budget,
+                  guaranteed, prefix or {},
+                  rescuer=models[min(pending)].robot if pending else None)
+    walls -= held
+    on_grid = [j for j in on_grid if plans[j] is None]
+    for i in sorted(pending, key=key):
+        # A rescuer first, around everyone standing on the grid and the other failed robots.
+        m, own, c = models[i], models[i].cells[pos[i]], pending.pop(i)
+        walls.discard(own)
+        walls_i = walls | set(pending.values())
+        if find_path(m, pos[i], walls_i.__contains__, lambda c: 0) is None:
+            at = {models[j].cells[pos[j]]: j for j in on_grid if j != i}
+            way = _least_walled(m, pos[i], set(at), set(pending.values()))
+            raise StuckError(f"rescue robot {m.robot} has no way to the failed robot in {c}",
+                             tuple(models[at[x]].robot for x in way or ()), rescuer=m.robot)
+        on_grid = [j for j in on_grid if j != i]
+        waiting = [j for j in waiting if j != i]
+        st = _plan_one(m, pos[i], res, walls_i, budget, guaranteed or not 0 < own < delivery,
+                       (prefix or {}).get(i, ()))
+        plans[i] = _timed(m, st)
+        track = [m.cells[s] for s in st]
+        res.reserve(i, track)
+        _hold_until_docked(res, i, c, track)
+    _plan_on_grid(on_grid, models, pos, plans, res, walls, budget, guaranteed, prefix or {})
+    for i in waiting:
+        m = models[i]
+        st = _plan_one(m, pos[i], res, walls, budget, True, (prefix or {}).get(i, ()))
+        plans[i] = _timed(m, st)
+        res.reserve(i, [m.cells[s] for s in st])
+    if keep and base is not None:
+        return _insert(models, pos, plans, keep, base, res)
+    return _merge(models, pos, plans, delivery)
+
+
+def _plan_on_grid(
+    on_grid: list[int], models: Sequence[RobotModel], pos: Sequence[int],
+    plans: list[Timed | None], res: Reservations, walls: set[int], budget: Budget,
+    guaranteed: bool, prefix: Mapping[int, Timed], rescuer: int | None = None,
+) -> None:
+    """Plan the robots ``on_grid`` greedily (2. of the module docstring): a robot once its
+    automaton has a path avoiding the cells of the others still to plan (``walls``), in the given
+    order as far as possible. With ``rescuer`` (they are in its way) a :class:`StuckError` names
+    the robots on their least obstructed ways instead."""
     while on_grid:
         left = []
         for i in on_grid:
@@ -323,24 +395,57 @@ def prioritized_plan(
                 walls.add(own)
                 left.append(i)
                 continue
-            st = _plan_one(m, pos[i], res, walls, budget, guaranteed,
-                           (prefix or {}).get(i, ()))
+            st = _plan_one(m, pos[i], res, walls, budget, guaranteed, prefix.get(i, ()))
             plans[i] = _timed(m, st)
             res.reserve(i, [m.cells[s] for s in st])
         if len(left) == len(on_grid):
-            raise StuckError(
-                f"no robot of {len(left)} on the grid can drive out past the others",
-                tuple(models[i].robot for i in left),
-            )
+            msg = f"no robot of {len(left)} on the grid can drive out past the others"
+            if rescuer is None:
+                raise StuckError(msg, tuple(models[i].robot for i in left))
+            at = {models[j].cells[pos[j]]: j for j in range(len(models))
+                  if plans[j] is None and models[j].cells[pos[j]] in walls}
+            way = {c for i in left for c in _least_walled(models[i], pos[i], walls, set()) or ()}
+            raise StuckError(msg, tuple(models[at[c]].robot for c in sorted(way) if c in at),
+                             rescuer=rescuer)
         on_grid = left
-    for i in waiting:
-        m = models[i]
-        st = _plan_one(m, pos[i], res, walls, budget, True, (prefix or {}).get(i, ()))
-        plans[i] = _timed(m, st)
-        res.reserve(i, [m.cells[s] for s in st])
-    if keep and base is not None:
-        return _insert(models, pos, plans, keep, base, res)
-    return _merge(models, pos, plans, delivery)
+
+
+def _least_walled(
+    m: RobotModel, start: int, walls: set[int], forbidden: set[int]
+) -> list[int] | None:
+    """The cells in ``walls`` on the path of ``m`` from ``start`` to its marked state through
+    the fewest of them and none of ``forbidden`` (``None``: no such path); dynamic programming
+    over the acyclic automaton."""
+    cells, succ = m.cells, m.succ
+    order = postorder(m, start)
+    big = len(cells) + 1
+    cost: dict[int, int] = {}
+    best: dict[int, int] = {}
+    for s in order:
+        here = big if cells[s] in forbidden else int(cells[s] in walls and s != start)
+        if s == m.marked:
+            cost[s] = here
+            continue
+        opts = [(cost[t], t) for _, t in succ[s]]
+        c, t = min(opts) if opts else (big, -1)
+        cost[s], best[s] = min(big, here + c), t
+    if cost[start] >= big:
+        return None
+    out, at = [], start
+    while at in best:
+        at = best[at]
+        if cells[at] in walls:
+            out.append(cells[at])
+    return out
+
+
+def _hold_until_docked(res: Reservations, i: int, cell: int, track: Sequence[int]) -> None:
+    """Reserve ``cell`` for the failed robot that rescuer ``i`` (cells ``track`` per round)
+    picks up, for the rounds before the rescuer enters it (under the key ``-1 - i``)."""
+    docked = next((t for t, c in enumerate(track) if c == cell), None)
+    if docked is None:
+        raise StuckError(f"the plan of rescuer {i} never reaches the failed robot in {cell}", ())
+    res.reserve(-1 - i, [cell] * docked)
 
 
 def _plan_one(
@@ -373,7 +478,7 @@ def _plan_one(
         raise StuckError(f"robot {m.robot} found no way past the kept reservations", (m.robot,),
                          by_kept=True)
     tail = find_path(m, start, walls.__contains__, lambda c: 0)
-    if tail is None:  # pragma: no cover - checked by the caller
+    if tail is None:  # pragma: no cover - checked by the callers
         raise StuckError(f"robot {m.robot} has no path", (m.robot,))
     return [start] * (res.horizon + 1) + tail
 
@@ -459,14 +564,14 @@ def _place_all(
             i = index[e // 10]
             lead = res.holder(dst, t) if 0 < dst < d else None
             at = 0
-            if lead is not None and lead != i:
+            if lead is not None and lead != i and lead >= 0:  # (not a failed robot's hold)
                 rl = _robot_number(placed, lead, index)
                 if rl is None:
                     left.append((e, src, dst))  # its leader is a new move not placed yet
                     continue
                 at = rl + 1
             fol = res.holder(src, t + 1) if 0 < src < d else None
-            if fol is not None and fol != i:
+            if fol is not None and fol != i and fol >= 0:
                 rf = _robot_number(placed, fol, index)
                 if rf is not None and rf < at:
                     return False

@@ -11,14 +11,17 @@ initial one by applying the robots' own transition relations, and checks
 3. no reachable state has two robots in one cell other than the waiting area and delivery;
 4. every reachable state reaches the marked state, and the marked state is all-delivered;
 5. the plan is a path from the initial to the marked state and its rounds partition it into runs
-   of events of distinct robots.
+   of events of distinct robots;
+6. (``until_docked``) no robot but its rescuer enters the cell of a failed robot before the
+   rescuer has docked there: such a cell is an obstacle until then, and an ordinary cell after
+   (the rescuer, carrying the failed robot, holds it until it leaves).
 """
 
 from __future__ import annotations
 
 import weakref
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from fleet.automaton import RobotModel
@@ -110,6 +113,7 @@ def verify_supervisor(
     *,
     layout: Layout | None = None,
     blocked: Iterable[Cell] = (),
+    until_docked: Mapping[Cell, int] | None = None,
     raise_on_error: bool = False,
 ) -> VerificationReport:
     """Check ``sup`` against its robots' models (see the module docstring).
@@ -118,14 +122,19 @@ def verify_supervisor(
     ----------
     layout, blocked
         If given, transitions are also checked against the grid geometry and obstacles.
+    until_docked
+        Cell of a failed robot -> the robot number of its rescuer: the cell is an obstacle to
+        every other robot until the rescuer has entered it (for ever if the rescuer is not in
+        the supervisor or never enters it), and an ordinary cell afterwards.
     raise_on_error
         Raise :class:`VerificationError` with the first problems instead of returning them.
     """
     rep = VerificationReport(states=sup.num_states, transitions=len(sup.edges))
     models = sup.models
     blocked_set = frozenset(blocked)
+    docks = _docks(models, until_docked or {})
     if _is_linear(sup):
-        _verify_linear(sup, layout, blocked_set, rep)
+        _verify_linear(sup, layout, blocked_set, rep, docks)
         if raise_on_error and not rep.ok:
             raise VerificationError(
                 "supervisor verification failed: " + "; ".join(rep.problems[:3]))
@@ -169,11 +178,17 @@ def verify_supervisor(
             msg = _geometry_problem(layout, models[i], state[i], b, e, blocked_set)
             if msg:
                 rep.add(msg)
+        dock = docks.get(models[i].cells[b])
+        if dock is not None and dock[0] != i and (
+                dock[0] < 0 or state[dock[0]] in dock[1]):
+            rep.add(f"event {e}: robot {models[i].robot} enters the failed robot's cell "
+                    f"{models[i].cells[b]} before its rescuer has docked")
         return i, b
 
     # Any other supervisor: joint states by breadth-first replay.
     joint: list[tuple[int, ...] | None] = [None] * sup.num_states
     joint[0] = tuple(sup.initial)
+    _initial_docks(models, sup.initial, docks, rep)
     queue = deque([0])
     while queue:
         s = queue.popleft()
@@ -242,6 +257,49 @@ def verify_supervisor(
     return rep
 
 
+Docks = dict[Cell, tuple[int, frozenset[int]]]
+"""Failed robot's cell -> (index of its rescuer among the models or -1, the rescuer's local
+states before docking there)."""
+
+
+def _docks(models: Sequence[RobotModel], until_docked: Mapping[Cell, int]) -> Docks:
+    """For check 6: per failed robot's cell, its rescuer and the rescuer's local states from
+    which it has still to enter the cell (it has not docked yet)."""
+    out: Docks = {}
+    index = {m.robot: i for i, m in enumerate(models)}
+    for c, r in until_docked.items():
+        i = index.get(r, -1)
+        if i < 0:
+            out[c] = (-1, frozenset())
+            continue
+        m = models[i]
+        # Backward closure over the automaton from the states in the cell: the states that can
+        # still reach it, less those in it.
+        pred: dict[int, list[int]] = {}
+        for a, lst in enumerate(m.succ):
+            for _, b in lst:
+                pred.setdefault(b, []).append(a)
+        todo = [s for s in range(m.num_states) if m.cells[s] == c]
+        seen = set(todo)
+        while todo:
+            for a in pred.get(todo.pop(), ()):
+                if a not in seen:
+                    seen.add(a)
+                    todo.append(a)
+        out[c] = (i, frozenset(s for s in seen if m.cells[s] != c))
+    return out
+
+
+def _initial_docks(
+    models: Sequence[RobotModel], state: Iterable[int], docks: Docks, rep: VerificationReport
+) -> None:
+    """Check 6 in the initial state: nobody but the rescuer stands in a failed robot's cell."""
+    for i, (m, q) in enumerate(zip(models, state, strict=True)):
+        if m.cells[q] in docks and docks[m.cells[q]][0] != i:
+            rep.add(f"initial state: robot {m.robot} stands in the failed robot's cell "
+                    f"{m.cells[q]}")
+
+
 def _is_linear(sup: Supervisor) -> bool:
     """One path through states ``0..n`` that spells the plan (the default mode's supervisors)."""
     edges, plan = sup.edges, sup.plan
@@ -252,7 +310,8 @@ def _is_linear(sup: Supervisor) -> bool:
 
 
 def _verify_linear(
-    sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], rep: VerificationReport
+    sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], rep: VerificationReport,
+    docks: Docks,
 ) -> None:
     """Checks 1-5 for a linear supervisor, walked with a mutable state and an occupancy map
     (a 1,000-robot plan has 10^5 states of 10^3 robots each). Its one path is deterministic
@@ -270,6 +329,7 @@ def _verify_linear(
             if c in occ:
                 rep.add(f"initial state: robots {models[occ[c]].robot} and {m.robot} in {c}")
             occ[c] = i
+    _initial_docks(models, state, docks, rep)
     for k, e in enumerate(sup.plan):
         if e // 10 not in owner:
             rep.add(f"event {e} belongs to no robot of the supervisor")
@@ -294,6 +354,10 @@ def _verify_linear(
             msg = _geometry_problem(layout, m, a, b, e, blocked)
             if msg:
                 rep.add(msg)
+        dock = docks.get(new)
+        if dock is not None and dock[0] != i and (dock[0] < 0 or state[dock[0]] in dock[1]):
+            rep.add(f"event {e}: robot {m.robot} enters the failed robot's cell {new} before "
+                    "its rescuer has docked")
         if occ.get(old) == i:
             del occ[old]
         if 0 < new < delivery:
