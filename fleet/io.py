@@ -1,46 +1,103 @@
 """File I/O at the edge: reading scenario YAML files.
 
 The only module of the package that imports ``yaml`` (lazily); the core works on plain data.
+
+YAML is read with a safe loader that bounds the document: anchors and aliases are allowed (to
+share a block), but the document with every alias written out may weigh at most
+:data:`~fleet.inputs.MAX_INPUT_BYTES` (nodes plus scalar characters, about the length of its
+text), it may not refer to itself, and it may nest at most :data:`MAX_DEPTH` levels. So an
+alias bomb of a few hundred bytes is refused before any value is built or printed.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from fleet.errors import ScenarioError
+from fleet.inputs import MAX_INPUT_BYTES, read_text, shorten
 from fleet.scenario import Scenario, scenario_from_dict
 
-__all__ = ["load_scenario", "load_scenario_data", "yaml_value", "builtin_scenario", "SCENARIO_DIR"]
+__all__ = [
+    "MAX_DEPTH",
+    "load_scenario",
+    "load_scenario_data",
+    "yaml_value",
+    "builtin_scenario",
+    "SCENARIO_DIR",
+]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+MAX_DEPTH = 64
+"""The deepest nesting of lists and mappings a YAML document may have."""
+
+
+def _weigh(node: Any, depth: int, memo: dict[int, int], open_: set[int]) -> int:
+    """The weight of ``node`` with every alias written out: one per node plus the characters of
+    each scalar; shared (aliased) nodes are weighed once and counted at every use."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    if key in open_:
+        raise ValueError("an alias refers to the node that contains it (a recursive document)")
+    if depth > MAX_DEPTH:
+        raise ValueError(f"nested more than {MAX_DEPTH} levels deep")
+    value = node.value
+    if isinstance(value, str):  # a scalar
+        weight = 1 + len(value)
+    else:
+        open_.add(key)
+        children = [c for pair in value for c in pair] if node.id == "mapping" else value
+        weight = 1
+        for child in children:
+            weight += _weigh(child, depth + 1, memo, open_)
+            if weight > MAX_INPUT_BYTES:
+                break
+        open_.discard(key)
+    memo[key] = weight
+    return weight
+
+
+def _parse(text: str, where: str) -> object:
+    """Parse ``text`` with the bounded safe loader; errors name ``where``, never the text."""
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        def compose_document(self) -> Any:
+            node = super().compose_document()
+            if node is not None and _weigh(node, 0, {}, set()) > MAX_INPUT_BYTES:
+                raise ValueError(f"with its aliases written out the document exceeds "
+                                 f"{MAX_INPUT_BYTES // 2**20} MiB (an alias bomb?)")
+            return node
+
+    loader = _Loader(text)
+    try:
+        return loader.get_single_data()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{where}: malformed YAML{at}: {exc.problem or exc.context}") from exc
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{where}: malformed YAML: {shorten(str(exc), 80)}") from exc
+    except RecursionError as exc:
+        raise ScenarioError(f"{where}: malformed YAML: nested too deeply") from exc
+    except (ValueError, TypeError, AttributeError, OverflowError) as exc:
+        # A constructor refused a scalar (a 5000-digit integer, month 13 of a date, ...).
+        msg = str(exc).split("\n", 1)[0].split(";", 1)[0]
+        raise ScenarioError(f"{where}: malformed YAML: {msg[:100]}") from exc
+    finally:
+        loader.dispose()
 
 
 def yaml_value(text: str) -> object:
     """A command-line value read as a YAML scalar or list (``600``, ``zipf``, ``[1, 2]``)."""
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"value {text!r} is not valid YAML") from exc
+    return _parse(text, f"value {shorten(text)}")
 
 
 def load_scenario_data(path: str | Path) -> object:
     """The parsed YAML document of a scenario file (not validated)."""
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read scenario ({exc.strerror})") from exc
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "somewhere"
-        problem = getattr(exc, "problem", None) or "malformed YAML"
-        raise ScenarioError(f"{p}: malformed YAML at {where}: {problem}") from exc
+    return _parse(read_text(p, "scenario"), str(p))
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -24,6 +24,7 @@ __all__ = [
     "SHELF",
     "WALL",
     "ACCESS_RULES",
+    "MAX_CELLS",
     "Layout",
     "parse_ascii",
 ]
@@ -34,6 +35,8 @@ _KIND_CHARS = {AISLE: ".", SHELF: "#", WALL: "@"}
 ACCESS_RULES = ("above-below", "adjacent")
 """How a robot picks an item: the paper's rule (enter the shelf cell from the cell above, leave to
 the cell below), or from an adjacent aisle cell without entering the shelf."""
+MAX_CELLS = 2**22
+"""The most cells a layout may have (2048 x 2048; the neighbour table takes 32 bytes a cell)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +77,9 @@ class Layout:
     def __post_init__(self) -> None:
         if self.rows < 1 or self.cols < 1:
             raise LayoutError(f"layout {self.name!r}: size {self.rows}x{self.cols} is empty")
+        if self.rows * self.cols > MAX_CELLS:
+            raise LayoutError(f"layout {self.name!r}: size {self.rows}x{self.cols} is more than "
+                              f"{MAX_CELLS:,} cells")
         if self.kinds.shape != (self.rows * self.cols,):
             raise LayoutError(
                 f"layout {self.name!r}: {self.kinds.shape[0]} cell kinds for a "

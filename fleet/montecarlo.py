@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from fleet.errors import ScenarioError
+from fleet.inputs import shorten
 from fleet.records import OrderStatus
 from fleet.scenario import scenario_from_dict
 from fleet.stats import mean_ci
@@ -25,10 +26,10 @@ __all__ = ["apply_override", "parse_assignment", "run_job", "summarise", "mean_c
 def parse_assignment(text: str, what: str = "--set") -> tuple[str, str]:
     """Split ``key=value``; the key is a dotted path into the scenario (``world.horizon``)."""
     if "=" not in text:
-        raise ScenarioError(f"{what} {text!r}: expected key=value")
+        raise ScenarioError(f"{what} {shorten(text)}: expected key=value")
     key, value = text.split("=", 1)
     if not key or any(not part for part in key.split(".")):
-        raise ScenarioError(f"{what} {text!r}: bad key {key!r}")
+        raise ScenarioError(f"{what} {shorten(text)}: bad key {shorten(key)}")
     return key, value
 
 
@@ -39,12 +40,12 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]
     parts = key.split(".")
     for k, part in enumerate(parts[:-1]):
         if not isinstance(node, dict) or part not in node:
-            raise ScenarioError(f"--set {key}: {'.'.join(parts[: k + 1])!r} is not in the scenario")
+            raise ScenarioError(f"--set {key}: {shorten('.'.join(parts[: k + 1]))} is not in the scenario")
         node = node[part]
     if not isinstance(node, dict):
-        raise ScenarioError(f"--set {key}: {'.'.join(parts[:-1])!r} is not a section")
+        raise ScenarioError(f"--set {key}: {shorten('.'.join(parts[:-1]))} is not a section")
     if parts[-1] not in node and not (parts[0] == "world"):
-        raise ScenarioError(f"--set {key}: {key!r} is not in the scenario")
+        raise ScenarioError(f"--set {key}: {shorten(key)} is not in the scenario")
     node[parts[-1]] = value
     return out
 

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from fleet.errors import ScenarioError
-from fleet.layout import AISLE, WALL, Layout
+from fleet.inputs import read_text, shorten
+from fleet.layout import AISLE, MAX_CELLS, WALL, Layout
 from fleet.types import Cell, Task
 
 __all__ = ["read_map", "parse_map", "read_scen", "parse_scen", "scen_tasks"]
@@ -40,17 +41,25 @@ def parse_map(text: str, *, name: str = "movingai") -> Layout:
         i += 1
     if i == len(lines):
         raise ScenarioError(f"{name}: no 'map' line in the MovingAI header")
-    try:
-        height, width = int(header["height"]), int(header["width"])
-    except (KeyError, ValueError) as exc:
-        raise ScenarioError(f"{name}: MovingAI header needs integer height and width") from exc
+    given = {key: header.get(key, "") for key in ("height", "width")}
+    for key, value in given.items():
+        # Checked before anything is allocated: the header alone must not cost memory.
+        if not (value.isascii() and value.isdigit()):
+            raise ScenarioError(f"{name}: MovingAI header needs a positive integer {key}, "
+                                f"got {shorten(value)}")
+    height, width = (int(given[k]) if len(given[k]) <= 12 else MAX_CELLS + 1
+                     for k in ("height", "width"))
+    if not 1 <= height * width <= MAX_CELLS:
+        raise ScenarioError(f"{name}: MovingAI header says height {shorten(given['height'])}, "
+                            f"width {shorten(given['width'])}: a map has 1 to {MAX_CELLS:,} cells")
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + height]]
     if len(rows) != height:
         raise ScenarioError(f"{name}: header says height {height}, found {len(rows)} rows")
-    kinds = np.empty(height * width, dtype=np.int8)
     for r, row in enumerate(rows):
         if len(row) < width:
             raise ScenarioError(f"{name}: row {r + 1} has {len(row)} characters, width is {width}")
+    kinds = np.empty(height * width, dtype=np.int8)
+    for r, row in enumerate(rows):
         for c, ch in enumerate(row[:width]):
             if ch in _FREE:
                 kinds[r * width + c] = AISLE
@@ -66,11 +75,7 @@ def parse_map(text: str, *, name: str = "movingai") -> Layout:
 def read_map(path: str | Path) -> Layout:
     """Read a MovingAI ``.map`` file."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read map file ({exc.strerror})") from exc
-    return parse_map(text, name=p.name)
+    return parse_map(read_text(p, "map file"), name=p.name)
 
 
 def parse_scen(text: str, *, name: str = "scen") -> list[tuple[int, int, int, int]]:
@@ -93,11 +98,7 @@ def parse_scen(text: str, *, name: str = "scen") -> list[tuple[int, int, int, in
 def read_scen(path: str | Path) -> list[tuple[int, int, int, int]]:
     """Read a MovingAI ``.scen`` file."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"{p}: cannot read scenario file ({exc.strerror})") from exc
-    return parse_scen(text, name=p.name)
+    return parse_scen(read_text(p, "scenario file"), name=p.name)
 
 
 def scen_tasks(

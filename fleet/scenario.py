@@ -55,6 +55,7 @@ import numpy as np
 
 from fleet.automaton import validate_task
 from fleet.errors import FleetError, ScenarioError
+from fleet.inputs import shorten
 from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
 from fleet.types import Task
@@ -70,6 +71,8 @@ _TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
 _EVENT_KINDS = ("box", "clear", "failure")
 _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
 _DETECT = ("robot", "immediate")
+_MAX_NAME = 100
+_MAX_DESCRIPTION = 10_000
 
 
 @dataclass(frozen=True)
@@ -127,31 +130,41 @@ class _Ctx:
 
     def mapping(self, value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
-            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {value!r}")
+            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {shorten(value)}")
         unknown = sorted(set(map(str, value)) - allowed)
         if unknown:
             raise self.fail(
-                where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})"
+                where, f"unknown key {shorten(unknown[0])} (allowed: {', '.join(sorted(allowed))})"
             )
         return value
 
     def integer(self, value: Any, where: str, *, minimum: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"expected an integer, got {value!r}")
+            raise self.fail(where, f"expected an integer, got {shorten(value)}")
         if minimum is not None and value < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value}")
         return value
 
     def number(self, value: Any, where: str, *, minimum: float | None = None) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(where, f"expected a number, got {value!r}")
+            raise self.fail(where, f"expected a number, got {shorten(value)}")
         if minimum is not None and value < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value}")
         return float(value)
 
+    def text(self, value: Any, where: str, longest: int) -> str:
+        # Numbers are fine as names (``name: 2024``); anything else is never str()-ed, since a
+        # list can be huge once its aliases are written out.
+        if isinstance(value, bool) or not isinstance(value, str | int | float):
+            raise self.fail(where, f"expected text, got {type(value).__name__} {shorten(value)}")
+        text = str(value)
+        if len(text) > longest:
+            raise self.fail(where, f"at most {longest} characters, got {len(text)}: {shorten(text)}")
+        return text
+
     def seq(self, value: Any, where: str) -> list[Any]:
         if not isinstance(value, list):
-            raise self.fail(where, f"expected a list, got {type(value).__name__} {value!r}")
+            raise self.fail(where, f"expected a list, got {type(value).__name__} {shorten(value)}")
         return value
 
 
@@ -159,12 +172,12 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
     d = ctx.mapping(raw, "layout", _LAYOUT_KEYS)
     access = d.get("access")
     if access is not None and access not in ACCESS_RULES:
-        raise ctx.fail("layout.access", f"{access!r} is not one of {', '.join(ACCESS_RULES)}")
+        raise ctx.fail("layout.access", f"{shorten(access)} is not one of {', '.join(ACCESS_RULES)}")
     starts = d.get("start_cells")
     goals = d.get("goal_cells")
     shelves = d.get("shelves", False)
     if not isinstance(shelves, bool):
-        raise ctx.fail("layout.shelves", f"expected true or false, got {shelves!r}")
+        raise ctx.fail("layout.shelves", f"expected true or false, got {shorten(shelves)}")
     if shelves and "movingai" not in d:
         raise ctx.fail("layout.shelves", "applies to MovingAI maps only ('#' marks ASCII shelves)")
     if shelves and access == "above-below":
@@ -174,7 +187,7 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
     for key, cells in (("start_cells", starts), ("goal_cells", goals)):
         if isinstance(cells, str):
             if cells not in SIDES:
-                raise ctx.fail(f"layout.{key}", f"{cells!r} is not a list of cells or one of "
+                raise ctx.fail(f"layout.{key}", f"{shorten(cells)} is not a list of cells or one of "
                                                 f"{', '.join(SIDES)}")
             sides[key] = cells
         elif cells is not None:
@@ -186,7 +199,7 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
         if "map" in d:
             text = d["map"]
             if not isinstance(text, str):
-                raise ctx.fail("layout.map", f"expected a multi-line string, got {text!r}")
+                raise ctx.fail("layout.map", f"expected a multi-line string, got {shorten(text)}")
             return parse_ascii(
                 text,
                 start_cells=starts,
@@ -250,12 +263,12 @@ def _side(lay: Layout, kinds: Any, side: str) -> list[int]:
 
 def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
     if not isinstance(value, str):
-        raise ctx.fail(where, f"expected a file path, got {value!r}")
+        raise ctx.fail(where, f"expected a file path, got {shorten(value)}")
     p = Path(value)
     if not p.is_absolute() and base is not None:
         p = base / p
     if not p.is_file():
-        raise ctx.fail(where, f"file {value!r} does not exist")
+        raise ctx.fail(where, f"file {shorten(value, 100)} does not exist")
     return p
 
 
@@ -263,12 +276,12 @@ def _task(ctx: _Ctx, raw: Any, where: str) -> Task:
     d = ctx.mapping(raw, where, _TASK_KEYS)
     for key in ("robot", "start", "goal"):
         if key not in d:
-            raise ctx.fail(where, f"missing key {key!r}")
+            raise ctx.fail(where, f"missing key {shorten(key)}")
     item = d.get("item")
     pos = d.get("position")
     carrying = d.get("carrying", False)
     if not isinstance(carrying, bool):
-        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {carrying!r}")
+        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {shorten(carrying)}")
     return Task(
         robot=ctx.integer(d["robot"], f"{where}.robot", minimum=1),
         start=ctx.integer(d["start"], f"{where}.start"),
@@ -293,7 +306,7 @@ def _batch(
         count = ctx.integer(s.get("count"), f"{where}.movingai_scen.count", minimum=1)
         on_grid = s.get("on_grid", False)
         if not isinstance(on_grid, bool):
-            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {on_grid!r}")
+            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {shorten(on_grid)}")
         try:
             tasks += scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
                                 first_robot=next_robot + len(tasks))
@@ -310,7 +323,7 @@ def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
     kind = kinds[0]
     detect = d.get("detect", "robot")
     if detect not in _DETECT:
-        raise ctx.fail(f"{where}.detect", f"{detect!r} is not one of {', '.join(_DETECT)}")
+        raise ctx.fail(f"{where}.detect", f"{shorten(detect)} is not one of {', '.join(_DETECT)}")
     return TimedEvent(
         at=ctx.number(d.get("at"), f"{where}.at", minimum=0.0),
         kind=kind,
@@ -345,6 +358,8 @@ def scenario_from_dict(
     if "layout" not in d:
         raise ctx.fail("top level", "missing key 'layout'")
     layout = _layout(ctx, d["layout"], base)
+    if not layout.aisle_cells():
+        raise ctx.fail("layout", "the map has no free (aisle) cell: no robot can move")
     batches: list[Batch] = []
     if "tasks" in d and "batches" in d:
         raise ctx.fail("top level", "give 'tasks' or 'batches', not both")
@@ -382,18 +397,18 @@ def scenario_from_dict(
         gain = dd.get("gain", [1.0, 1.0])
         g = ctx.seq(gain, "dynamics.gain")
         if len(g) != 2:
-            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {gain!r}")
+            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {shorten(gain)}")
         gx = ctx.number(g[0], "dynamics.gain[0]")
         gy = ctx.number(g[1], "dynamics.gain[1]")
         if gx <= 0 or gy <= 0:
-            raise ctx.fail("dynamics.gain", f"entries must be positive, got {gain!r}")
+            raise ctx.fail("dynamics.gain", f"entries must be positive, got {shorten(gain)}")
         sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance")
         if not 0 < sd < 0.5:
             raise ctx.fail("dynamics.stop_distance", f"must be in (0, 0.5), got {sd}")
         dyn = Dynamics((gx, gy), sd)
-    name = d.get("name", Path(source).stem)
-    desc = d.get("description", "")
+    name = ctx.text(d.get("name", Path(source).stem), "name", _MAX_NAME)
+    desc = ctx.text(d.get("description", ""), "description", _MAX_DESCRIPTION)
     world = d.get("world")
     if world is not None and not isinstance(world, Mapping):
-        raise ctx.fail("world", f"expected a mapping, got {world!r}")
-    return Scenario(str(name), layout, tuple(batches), events, dyn, str(desc), world)
+        raise ctx.fail("world", f"expected a mapping, got {shorten(world)}")
+    return Scenario(name, layout, tuple(batches), events, dyn, desc, world)

@@ -38,6 +38,7 @@ from typing import Any
 from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
+from fleet.inputs import shorten
 from fleet.layout import Layout
 from fleet.records import OrderStatus, RunResult
 from fleet.scenario import Scenario, TimedEvent
@@ -454,10 +455,11 @@ def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
     from pydantic import ValidationError
 
     if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: world: expected a mapping, got {data!r}")
+        raise ScenarioError(f"{source}: world: expected a mapping, got {shorten(data)}")
     for k, v in data.items():
         if isinstance(v, bool):  # pydantic would read true as 1
-            raise ScenarioError(f"{source}: world.{k}: expected a number or text, got {v!r}")
+            raise ScenarioError(f"{source}: world.{str(k)[:40]}: expected a number or text, "
+                                f"got {shorten(v)}")
     try:
         m = _schema()(**data)
     except ValidationError as exc:
@@ -466,14 +468,15 @@ def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
         if err["type"] == "extra_forbidden":
             allowed = ", ".join(sorted(WorldConfig.__dataclass_fields__))
             raise ScenarioError(
-                f"{source}: world: unknown key {where!r} (allowed: {allowed})") from exc
+                f"{source}: world: unknown key {shorten(where)} (allowed: {allowed})") from exc
         value = err.get("input")
-        raise ScenarioError(f"{source}: world.{where}: {err['msg']}, got {value!r}") from exc
+        raise ScenarioError(f"{source}: world.{where}: {err['msg']}, got {shorten(value)}") from exc
     for k in ("rate_table", "schedule", "abc"):
         if any(x < 0 for x in getattr(m, k)):
-            raise ScenarioError(f"{source}: world.{k}: values must be >= 0, got {getattr(m, k)!r}")
+            raise ScenarioError(
+                f"{source}: world.{k}: values must be >= 0, got {shorten(getattr(m, k))}")
     if m.dispatch not in DISPATCH_POLICIES:
-        raise ScenarioError(f"{source}: world.dispatch: {m.dispatch!r} is not one of "
+        raise ScenarioError(f"{source}: world.dispatch: {shorten(m.dispatch)} is not one of "
                             f"{', '.join(DISPATCH_POLICIES)}")
     kw = m.model_dump()
     kw["rate_table"], kw["schedule"] = tuple(kw["rate_table"]), tuple(kw["schedule"])
