@@ -11,12 +11,13 @@ import contextlib
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from fleet.automaton import build_models
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
+from fleet.inputs import shorten
 from fleet.io import builtin_scenario, load_scenario
 from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound
 
@@ -26,6 +27,29 @@ __all__ = ["main"]
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2
         self.exit(2, f"fleet: error: {message} (see 'fleet --help')\n")
+
+
+def _within(low: float, high: float, cast: type = float) -> Callable[[str], Any]:
+    """An argparse type: a finite number (``cast`` int: a whole one) from ``low`` to ``high``.
+
+    Bad values become argparse's one-line usage error (exit 2), before any work starts."""
+
+    def parse(text: str) -> Any:
+        kind = "a whole number" if cast is int else "a finite number"
+        try:
+            value = cast(text)
+        except (ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(f"expected {kind}, got {shorten(text)}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"expected {kind} from {low:g} to {high:g}, got "
+                                             f"{shorten(text)}")
+        return value
+
+    return parse
+
+
+SPEEDS = _within(0.01, 100.0)
+"""Robot speed factors: slower ones make runs (and their trajectories) endless."""
 
 
 def _table(rows: Sequence[tuple[str, object]]) -> str:
@@ -134,8 +158,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         speed: tuple[float, float] | None = (lo, hi)
     else:
         speed = None
-    if args.delay < 0:
-        raise FleetError(f"--delay {args.delay} must be >= 0")
     out = Path(args.out) if args.out else Path(f"fleet-run-{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
     if out.exists():
         raise FleetError(f"--out {out}: the folder already exists")
@@ -194,8 +216,6 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
     sc = load_scenario(path)
     tasks = sc.tasks(args.batches)
-    if args.time_limit <= 0:
-        raise FleetError(f"--time-limit {args.time_limit} must be positive")
     models = build_models(sc.layout, tasks)
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     lb = lower_bound(models)
@@ -425,7 +445,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="default mode: space-time planning, the clearance search, or auto "
                         "(space-time; with <= 100 robots the better of both)")
     s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
-    s.add_argument("--batches", type=int, default=None, help="use only the first N batches")
+    s.add_argument("--batches", type=_within(1, 10**9, int), default=None,
+                   help="use only the first N batches")
     s.add_argument("--max-states", type=int, default=2_000_000, help="search budget (states)")
     s.add_argument("--time-limit", type=float, default=None, help="search budget (seconds)")
     s.add_argument("--verify", action="store_true", help="check with the independent verifier")
@@ -438,22 +459,26 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--policy", choices=("rounds", "dependency"), default="rounds")
     r.add_argument("--mode", choices=MODES, default="default")
     r.add_argument("--seed", type=int, default=0, help="seed of speed factors and delays")
-    r.add_argument("--speed-min", type=float, default=None, help="robot speed factors from ...")
-    r.add_argument("--speed-max", type=float, default=None, help="... to (uniform per robot)")
-    r.add_argument("--delay", type=float, default=0.0, help="mean random delay before each move")
+    r.add_argument("--speed-min", type=SPEEDS, default=None, help="robot speed factors from ...")
+    r.add_argument("--speed-max", type=SPEEDS, default=None, help="... to (uniform per robot)")
+    r.add_argument("--delay", type=_within(0.0, 100.0), default=0.0,
+                   help="mean random delay before each move (0 to 100 time units)")
     r.add_argument("--out", help="output folder (new; default fleet-run-NAME-TIMESTAMP)")
     r.add_argument("--no-animation", action="store_true", help="skip the GIF")
     r.set_defaults(func=_cmd_run)
     b = sub.add_parser("baseline", help="iSupCon's makespan against OR-Tools and other baselines")
     b.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
-    b.add_argument("--batches", type=int, default=1, help="use the first N batches (default 1)")
-    b.add_argument("--time-limit", type=float, default=10.0, help="CP-SAT time limit (seconds)")
+    b.add_argument("--batches", type=_within(1, 10**9, int), default=1,
+                   help="use the first N batches (default 1)")
+    b.add_argument("--time-limit", type=_within(0.001, 86_400.0), default=10.0,
+                   help="CP-SAT time limit (seconds)")
     b.add_argument("--max-states", type=int, default=200_000, help="faithful mode's budget")
     b.set_defaults(func=_cmd_baseline)
     rp = sub.add_parser("report", help="the planner's report of a `fleet run` output folder")
     rp.add_argument("results", help="output folder of fleet run")
     rp.add_argument("--format", default="md", help="md, html or md,html")
-    rp.add_argument("--time-unit", type=float, default=1.0, help="seconds per time unit")
+    rp.add_argument("--time-unit", type=_within(1e-6, 86_400.0), default=1.0,
+                    help="seconds per time unit")
     rp.set_defaults(func=_cmd_report)
     mc = sub.add_parser("montecarlo", help="seeded runs of a stochastic world, in parallel")
     mc.add_argument("scenario", help="scenario YAML with a 'world' section")
@@ -516,7 +541,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, 2) or --help (0): returned like any code
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

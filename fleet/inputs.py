@@ -17,10 +17,13 @@ from pathlib import Path
 
 from fleet.errors import ScenarioError
 
-__all__ = ["MAX_INPUT_BYTES", "read_text", "shorten"]
+__all__ = ["MAX_INPUT_BYTES", "MAX_TIME", "read_text", "shorten"]
 
 MAX_INPUT_BYTES = 16 * 2**20
 """The largest input file read (16 MiB: the largest MovingAI maps are a few MiB)."""
+
+MAX_TIME = 1e9
+"""The latest time (in time units) an input may name: a horizon, a batch, an event."""
 
 _SHORT = 40
 _DEPTH = 8

@@ -46,6 +46,7 @@ Schema (all keys besides ``layout`` optional)::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,12 +56,12 @@ import numpy as np
 
 from fleet.automaton import validate_task
 from fleet.errors import FleetError, ScenarioError
-from fleet.inputs import shorten
+from fleet.inputs import MAX_TIME, shorten
 from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
 from fleet.types import Task
 
-__all__ = ["Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
+__all__ = ["GAIN_RANGE", "Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
 
 _TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics", "world"}
 _LAYOUT_KEYS = {"map", "movingai", "shelves", "start_cells", "goal_cells", "access"}
@@ -72,6 +73,10 @@ _EVENT_KINDS = ("box", "clear", "failure")
 _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
 _DETECT = ("robot", "immediate")
 _MAX_NAME = 100
+_MAX_INT = 10**9
+"""No robot id, cell or count of a scenario is larger."""
+GAIN_RANGE = (0.01, 100.0)
+"""Allowed diagonal entries of ``dynamics.gain`` (smaller ones make moves take ages to integrate)."""
 _MAX_DESCRIPTION = 10_000
 
 
@@ -138,18 +143,23 @@ class _Ctx:
             )
         return value
 
-    def integer(self, value: Any, where: str, *, minimum: int | None = None) -> int:
+    def integer(self, value: Any, where: str, *, minimum: int | None = None,
+                maximum: int = _MAX_INT) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(where, f"expected an integer, got {shorten(value)}")
         if minimum is not None and value < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value}")
+        if value > maximum:
+            raise self.fail(where, f"must be <= {maximum:,}, got {shorten(value)}")
         return value
 
-    def number(self, value: Any, where: str, *, minimum: float | None = None) -> float:
+    def number(self, value: Any, where: str, low: float, high: float) -> float:
+        """A finite number in ``[low, high]`` (NaN and infinities are never in range)."""
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(where, f"expected a number, got {shorten(value)}")
-        if minimum is not None and value < minimum:
-            raise self.fail(where, f"must be >= {minimum}, got {value}")
+        if not (math.isfinite(value) and low <= value <= high):
+            raise self.fail(where, f"must be a finite number from {low:g} to {high:g}, "
+                                   f"got {shorten(value)}")
         return float(value)
 
     def text(self, value: Any, where: str, longest: int) -> str:
@@ -296,10 +306,11 @@ def _batch(
     ctx: _Ctx, raw: Any, where: str, layout: Layout, base: Path | None, next_robot: int
 ) -> Batch:
     d = ctx.mapping(raw, where, {"at", "tasks", "movingai_scen"})
-    at = ctx.number(d.get("at", 0.0), f"{where}.at", minimum=0.0)
+    at = ctx.number(d.get("at", 0.0), f"{where}.at", 0.0, MAX_TIME)
     tasks: list[Task] = []
     for k, t in enumerate(ctx.seq(d.get("tasks", []), f"{where}.tasks")):
-        tasks.append(_task(ctx, t, f"{where}.tasks[{k}]"))
+        # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
+        tasks.append(_task(ctx, t, f"tasks[{k}]" if where == "tasks" else f"{where}.tasks[{k}]"))
     if "movingai_scen" in d:
         s = ctx.mapping(d["movingai_scen"], f"{where}.movingai_scen", {"file", "count", "on_grid"})
         path = _resolve(ctx, s.get("file"), f"{where}.movingai_scen.file", base)
@@ -325,7 +336,7 @@ def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
     if detect not in _DETECT:
         raise ctx.fail(f"{where}.detect", f"{shorten(detect)} is not one of {', '.join(_DETECT)}")
     return TimedEvent(
-        at=ctx.number(d.get("at"), f"{where}.at", minimum=0.0),
+        at=ctx.number(d.get("at"), f"{where}.at", 0.0, MAX_TIME),
         kind=kind,
         target=ctx.integer(d[kind], f"{where}.{kind}", minimum=1),
         detect=detect,
@@ -398,11 +409,9 @@ def scenario_from_dict(
         g = ctx.seq(gain, "dynamics.gain")
         if len(g) != 2:
             raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {shorten(gain)}")
-        gx = ctx.number(g[0], "dynamics.gain[0]")
-        gy = ctx.number(g[1], "dynamics.gain[1]")
-        if gx <= 0 or gy <= 0:
-            raise ctx.fail("dynamics.gain", f"entries must be positive, got {shorten(gain)}")
-        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance")
+        gx = ctx.number(g[0], "dynamics.gain[0]", *GAIN_RANGE)
+        gy = ctx.number(g[1], "dynamics.gain[1]", *GAIN_RANGE)
+        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance", 0.0, 0.5)
         if not 0 < sd < 0.5:
             raise ctx.fail("dynamics.stop_distance", f"must be in (0, 0.5), got {sd}")
         dyn = Dynamics((gx, gy), sd)

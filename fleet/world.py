@@ -31,6 +31,7 @@ per hour.
 from __future__ import annotations
 
 import bisect
+import functools
 import random
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,7 +39,7 @@ from typing import Any
 from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
-from fleet.inputs import shorten
+from fleet.inputs import MAX_TIME, shorten
 from fleet.layout import Layout
 from fleet.records import OrderStatus, RunResult
 from fleet.scenario import Scenario, TimedEvent
@@ -46,7 +47,7 @@ from fleet.stats import percentile
 from fleet.tasks import pickable_items
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["DISPATCH_POLICIES", "WorldConfig", "WorldResult", "simulate", "world_from_dict"]
+__all__ = ["DISPATCH_POLICIES", "MAX_EVENTS", "MAX_FLEET", "MAX_RATE", "WorldConfig", "WorldResult", "simulate", "world_from_dict"]
 
 
 @dataclass(frozen=True)
@@ -198,6 +199,8 @@ class _World:
             for k in range(n):
                 cls, size = (0, na) if k < na else ((1, nb) if k < na + nb else (2, n - na - nb))
                 out.append(c.abc[cls] / max(size, 1))
+            if not any(out):  # few items: the classes that hold any all have share 0
+                raise ScenarioError(f"world.abc: {list(c.abc)} gives the {n} items no weight")
             return out
         raise ScenarioError(f"popularity {c.popularity!r} is not uniform, zipf or abc")
 
@@ -419,33 +422,59 @@ def simulate(
     return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order, utilisation)
 
 
+MAX_FLEET = 10_000
+"""The largest fleet a world may have."""
+MAX_RATE = 1e6
+"""The highest rate (per hour) of orders, boxes or failures."""
+MAX_EVENTS = 1_000_000
+"""The most orders, boxes or candidate failures a run may expect (rate x horizon): beyond, a run
+would not end in any useful time, whatever each field says on its own."""
+
+
+@functools.cache
 def _schema() -> Any:
-    """The pydantic model of a scenario's ``world`` section (built lazily)."""
-    from typing import Literal
+    """The pydantic model of a scenario's ``world`` section (built lazily): every number finite
+    and within a range, so the message names the field and no run can hang on ``.inf``."""
+    from dataclasses import fields
+    from typing import Annotated, Literal
 
-    from pydantic import BaseModel, ConfigDict, Field
+    from pydantic import ConfigDict, Field, create_model
 
-    class WorldSchema(BaseModel):
-        model_config = ConfigDict(extra="forbid", strict=False)
-        fleet: int = Field(default=10, ge=1)
-        horizon: float = Field(default=3600.0, gt=0)
-        arrival_rate: float = Field(default=60.0, ge=0)
-        rate_table: list[float] = Field(default_factory=list)
-        schedule: list[float] = Field(default_factory=list)
-        popularity: Literal["uniform", "zipf", "abc"] = "uniform"
-        zipf_s: float = Field(default=1.0, ge=0)
-        abc: tuple[float, float, float] = (0.8, 0.15, 0.05)
-        box_rate: float = Field(default=0.0, ge=0)
-        clear_mean: float | None = Field(default=120.0, ge=0)
-        failure_rate: float = Field(default=0.0, ge=0)
-        return_mean: float = Field(default=10.0, ge=0)
-        batching_window: float = Field(default=0.0, ge=0)
-        dispatch: str = "fifo"
-        time_unit_seconds: float = Field(default=1.0, gt=0)
-        policy: Literal["rounds", "dependency"] = "dependency"
-        mode: Literal["default", "faithful"] = "default"
+    Time = Annotated[float, Field(ge=0, le=MAX_TIME)]
+    Rate = Annotated[float, Field(ge=0, le=MAX_RATE)]
+    Share = Annotated[float, Field(ge=0, le=1)]
+    types: dict[str, Any] = {
+        "fleet": Annotated[int, Field(ge=1, le=MAX_FLEET)],
+        "horizon": Annotated[float, Field(gt=0, le=MAX_TIME)],
+        "arrival_rate": Rate,
+        "rate_table": tuple[Rate, ...],
+        "schedule": tuple[Time, ...],
+        "popularity": Literal["uniform", "zipf", "abc"],
+        "zipf_s": Annotated[float, Field(ge=0, le=100)],
+        "abc": tuple[Share, Share, Share],
+        "box_rate": Rate,
+        "clear_mean": Time | None,
+        "failure_rate": Rate,
+        "return_mean": Time,
+        "batching_window": Time,
+        "dispatch": str,
+        "time_unit_seconds": Annotated[float, Field(ge=1e-6, le=86_400)],
+        "policy": Literal["rounds", "dependency"],
+        "mode": Literal["default", "faithful"],
+    }
+    # The defaults are the dataclass's: one place for each.
+    spec: dict[str, Any] = {f.name: (types[f.name], f.default) for f in fields(WorldConfig)}
+    config = ConfigDict(extra="forbid", strict=False, allow_inf_nan=False)
+    return create_model("WorldSchema", __config__=config, **spec)
 
-    return WorldSchema
+
+def _expected_events(m: Any) -> list[tuple[str, float]]:
+    """What a run expects of each source over the horizon (orders, boxes, failures)."""
+    hours = m.horizon * m.time_unit_seconds / 3600.0
+    orders = len(m.schedule) if m.schedule else hours * max(m.rate_table or [m.arrival_rate])
+    return [("orders (arrival_rate, rate_table or schedule)", orders),
+            ("boxes (box_rate)", hours * m.box_rate),
+            ("failures (failure_rate x fleet)", hours * m.failure_rate * m.fleet)]
 
 
 def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
@@ -471,14 +500,15 @@ def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
                 f"{source}: world: unknown key {shorten(where)} (allowed: {allowed})") from exc
         value = err.get("input")
         raise ScenarioError(f"{source}: world.{where}: {err['msg']}, got {shorten(value)}") from exc
-    for k in ("rate_table", "schedule", "abc"):
-        if any(x < 0 for x in getattr(m, k)):
+    if m.popularity == "abc" and sum(m.abc) <= 0:
+        raise ScenarioError(f"{source}: world.abc: the class shares must not all be 0, "
+                            f"got {shorten(list(m.abc))}")
+    for what, expected in _expected_events(m):
+        if expected > MAX_EVENTS:
             raise ScenarioError(
-                f"{source}: world.{k}: values must be >= 0, got {shorten(getattr(m, k))}")
+                f"{source}: world.horizon: {m.horizon:g} time units give about {expected:.3g} "
+                f"{what}; a run may expect at most {MAX_EVENTS:,} (shorten the horizon)")
     if m.dispatch not in DISPATCH_POLICIES:
         raise ScenarioError(f"{source}: world.dispatch: {shorten(m.dispatch)} is not one of "
                             f"{', '.join(DISPATCH_POLICIES)}")
-    kw = m.model_dump()
-    kw["rate_table"], kw["schedule"] = tuple(kw["rate_table"]), tuple(kw["schedule"])
-    kw["abc"] = tuple(kw["abc"])
-    return WorldConfig(**kw)
+    return WorldConfig(**m.model_dump())

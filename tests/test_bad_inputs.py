@@ -36,62 +36,140 @@ MAP = _movingai("height 2\nwidth 3\n", ["...", "..."])
 ON_MAP = "layout: {movingai: m.map}\n"
 SCEN = "version 1\n0 m.map 3 2 0 0 2 1 3\n0 m.map 3 2 1 0 2 0 3\n"
 
-# (id, files, command after the scenario path, text the one line must hold)
+SUP = ["supervise", "{s}"]
+
+# (id, files, command ({s}: the scenario, {d}: the folder), text the one line must hold)
 Files = dict[str, str | bytes]
 CASES: list[tuple[str, Files, list[str], str]] = [
     # -- bytes that are not UTF-8 text ----------------------------------------------------------
-    ("yaml-latin1", {"s.yaml": ("name: caf\xe9\n" + OK).encode("latin-1")}, [],
+    ("yaml-latin1", {"s.yaml": ("name: caf\xe9\n" + OK).encode("latin-1")}, SUP,
      "scenario is not UTF-8 text (byte 0xe9 at offset 9)"),
-    ("yaml-utf16-bom", {"s.yaml": OK.encode("utf-16")}, [], "scenario is UTF-16 text"),
-    ("yaml-utf16-no-bom", {"s.yaml": OK.encode("utf-16-le")}, [], "a NUL byte at offset 1"),
-    ("yaml-binary", {"s.yaml": bytes(range(256)) * 4}, [], "scenario is not text"),
+    ("yaml-utf16-bom", {"s.yaml": OK.encode("utf-16")}, SUP, "scenario is UTF-16 text"),
+    ("yaml-utf16-no-bom", {"s.yaml": OK.encode("utf-16-le")}, SUP, "a NUL byte at offset 1"),
+    ("yaml-binary", {"s.yaml": bytes(range(256)) * 4}, SUP, "scenario is not text"),
     ("map-latin1", {"s.yaml": ON_MAP, "m.map": _movingai("height 1\nwidth 3\n", ["..\xe9"]).encode(
-        "latin-1")}, [], "m.map: map file is not UTF-8 text"),
-    ("map-utf16", {"s.yaml": ON_MAP, "m.map": MAP.encode("utf-16")}, [],
+        "latin-1")}, SUP, "m.map: map file is not UTF-8 text"),
+    ("map-utf16", {"s.yaml": ON_MAP, "m.map": MAP.encode("utf-16")}, SUP,
      "m.map: map file is UTF-16"),
-    ("map-binary", {"s.yaml": ON_MAP, "m.map": b"\x89PNG\r\n\x1a\n\0\0"}, [],
+    ("map-binary", {"s.yaml": ON_MAP, "m.map": b"\x89PNG\r\n\x1a\n\0\0"}, SUP,
      "m.map: map file is not text"),
     ("scen-binary", {"s.yaml": ON_MAP + "batches: [{movingai_scen: {file: x.scen, count: 1}}]\n",
-                     "m.map": MAP, "x.scen": b"version 1\n\0\xff\xfe"}, [],
+                     "m.map": MAP, "x.scen": b"version 1\n\0\xff\xfe"}, SUP,
      "x.scen: scenario file is not text"),
     ("scen-utf16", {"s.yaml": ON_MAP + "batches: [{movingai_scen: {file: x.scen, count: 1}}]\n",
-                    "m.map": MAP, "x.scen": SCEN.encode("utf-16")}, [],
+                    "m.map": MAP, "x.scen": SCEN.encode("utf-16")}, SUP,
      "x.scen: scenario file is UTF-16"),
     # -- YAML that would take seconds or gigabytes ---------------------------------------------
-    ("bomb-name", {"s.yaml": _bomb() + "name: *l8\n" + OK}, [], "alias bomb"),
-    ("bomb-description", {"s.yaml": OK + _bomb()}, [], "alias bomb"),
-    ("bomb-layout", {"s.yaml": _bomb() + "layout: *l8\n" + TASK}, [], "alias bomb"),
+    ("bomb-name", {"s.yaml": _bomb() + "name: *l8\n" + OK}, SUP, "alias bomb"),
+    ("bomb-description", {"s.yaml": OK + _bomb()}, SUP, "alias bomb"),
+    ("bomb-layout", {"s.yaml": _bomb() + "layout: *l8\n" + TASK}, SUP, "alias bomb"),
     ("bomb-robot", {"s.yaml": _bomb() + GRID + "tasks: [{robot: *l8, start: 1, goal: 8}]\n"},
-     [], "alias bomb"),
-    ("alias-recursive", {"s.yaml": "layout: &x {map: *x}\n"}, [], "recursive document"),
-    ("yaml-deep", {"s.yaml": OK + "description: " + "[" * 100 + "]" * 100 + "\n"}, [],
+     SUP, "alias bomb"),
+    ("alias-recursive", {"s.yaml": "layout: &x {map: *x}\n"}, SUP, "recursive document"),
+    ("yaml-deep", {"s.yaml": OK + "description: " + "[" * 100 + "]" * 100 + "\n"}, SUP,
      "nested more than 64 levels"),
-    ("yaml-very-deep", {"s.yaml": OK + "description: " + "[" * 5000 + "]" * 5000 + "\n"}, [],
+    ("yaml-very-deep", {"s.yaml": OK + "description: " + "[" * 5000 + "]" * 5000 + "\n"}, SUP,
      "malformed YAML: nested too deeply"),
-    ("yaml-bad-date", {"s.yaml": "name: 2024-13-45\n" + OK}, [], "month must be in 1..12"),
+    ("yaml-bad-date", {"s.yaml": "name: 2024-13-45\n" + OK}, SUP, "month must be in 1..12"),
     ("yaml-huge-int", {"s.yaml": GRID + "tasks: [{robot: " + "9" * 5000 + ", start: 1, goal: 8}]\n"},
-     [], "malformed YAML: Exceeds the limit (4300 digits) for integer string conversion"),
-    ("yaml-bad-float-tag", {"s.yaml": "name: !!float abc\n" + OK}, [], "malformed YAML"),
-    ("name-not-text", {"s.yaml": "name: [a, b]\n" + OK}, [], "name: expected text, got list"),
-    ("name-too-long", {"s.yaml": f"name: {'n' * 500}\n" + OK}, [], "name: at most 100 characters"),
-    ("description-mapping", {"s.yaml": "description: {a: 1}\n" + OK}, [], "description: expected text"),
+     SUP, "malformed YAML: Exceeds the limit (4300 digits) for integer string conversion"),
+    ("yaml-bad-float-tag", {"s.yaml": "name: !!float abc\n" + OK}, SUP, "malformed YAML"),
+    ("name-not-text", {"s.yaml": "name: [a, b]\n" + OK}, SUP, "name: expected text, got list"),
+    ("name-too-long", {"s.yaml": f"name: {'n' * 500}\n" + OK}, SUP, "name: at most 100 characters"),
+    ("description-mapping", {"s.yaml": "description: {a: 1}\n" + OK}, SUP, "description: expected text"),
     # -- MovingAI headers checked before anything is allocated ---------------------------------
     ("map-width-huge", {"s.yaml": ON_MAP, "m.map": _movingai("height 2\nwidth 1000000000000\n",
-                                                               ["...", "..."])}, [], "width '1000000000000': a map has 1 to 4,194,304 cells"),
+                                                               ["...", "..."])}, SUP, "width '1000000000000': a map has 1 to 4,194,304 cells"),
     ("map-width-negative", {"s.yaml": ON_MAP, "m.map": _movingai("height 2\nwidth -4\n", ["..."])},
-     [], "positive integer width, got '-4'"),
+     SUP, "positive integer width, got '-4'"),
     ("map-height-huge", {"s.yaml": ON_MAP, "m.map": _movingai("height 99999999\nwidth 99999\n",
-                                                                ["..."])}, [], "height '99999999', width '99999'"),
-    ("map-height-zero", {"s.yaml": ON_MAP, "m.map": _movingai("height 0\nwidth 3\n", [])}, [],
+                                                                ["..."])}, SUP, "height '99999999', width '99999'"),
+    ("map-height-zero", {"s.yaml": ON_MAP, "m.map": _movingai("height 0\nwidth 3\n", [])}, SUP,
      "height '0', width '3': a map has 1 to"),
     ("map-height-text", {"s.yaml": ON_MAP, "m.map": _movingai("height two\nwidth 3\n", ["..."])},
-     [], "positive integer height, got 'two'"),
-    ("map-no-width", {"s.yaml": ON_MAP, "m.map": _movingai("height 1\n", ["..."])}, [],
+     SUP, "positive integer height, got 'two'"),
+    ("map-no-width", {"s.yaml": ON_MAP, "m.map": _movingai("height 1\n", ["..."])}, SUP,
      "positive integer width, got ''"),
     ("map-only-walls", {"s.yaml": ON_MAP, "m.map": _movingai("height 1\nwidth 3\n", ["@@T"])},
-     [], "layout: the map has no free (aisle) cell"),
-    ("ascii-only-walls", {"s.yaml": 'layout: {map: "@@@\\n@@@"}\n'}, [],
+     SUP, "layout: the map has no free (aisle) cell"),
+    ("ascii-only-walls", {"s.yaml": 'layout: {map: "@@@\\n@@@"}\n'}, SUP,
      "layout: the map has no free (aisle) cell"),
+]
+
+
+
+def _world(**fields: str) -> Files:
+    """A scenario with a small world; ``fields`` are YAML texts put into the world section."""
+    body = ", ".join(["fleet: 2", "horizon: 100"] + [f"{k}: {v}" for k, v in fields.items()])
+    return {"s.yaml": OK + "world: {" + body + "}\n"}
+
+
+RUN = ["run", "{s}", "--out", "{d}/out", "--no-animation"]
+MC = ["montecarlo", "{s}", "--runs", "1", "--out", "{d}/out"]
+CASES += [
+    # -- the world: finite numbers in ranges, and runs that end --------------------------------
+    ("horizon-inf", _world(horizon=".inf"), SUP, "world.horizon: Input should be a finite number"),
+    ("horizon-nan", _world(horizon=".nan"), SUP, "world.horizon: Input should be a finite number"),
+    ("horizon-huge", _world(horizon="1.0e+12"), SUP, "world.horizon: Input should be less than"),
+    ("horizon-zero", _world(horizon="0"), SUP, "world.horizon: Input should be greater than 0"),
+    ("arrival-inf", _world(arrival_rate=".inf"), SUP, "world.arrival_rate: Input should be a finite"),
+    ("arrival-huge", _world(arrival_rate="1.0e+9"), SUP, "world.arrival_rate: Input should be less"),
+    ("box-rate-inf", _world(box_rate=".inf"), SUP, "world.box_rate: Input should be a finite"),
+    ("failure-rate-inf", _world(failure_rate=".inf"), SUP, "world.failure_rate: Input should be a"),
+    ("rate-table-nan", _world(rate_table="[60, .nan]"), SUP, "world.rate_table.1: Input should be a"),
+    ("rate-table-inf", _world(rate_table="[.inf]"), SUP, "world.rate_table.0: Input should be a"),
+    ("rate-table-negative", _world(rate_table="[-1]"), SUP, "world.rate_table.0: Input should be"),
+    ("schedule-nan", _world(schedule="[1, .nan]"), SUP, "world.schedule.1: Input should be a finite"),
+    ("schedule-inf", _world(schedule="[.inf]"), SUP, "world.schedule.0: Input should be a finite"),
+    ("time-unit-inf", _world(time_unit_seconds=".inf"), SUP, "world.time_unit_seconds: Input"),
+    ("time-unit-zero", _world(time_unit_seconds="0"), SUP, "world.time_unit_seconds: Input should"),
+    ("abc-zero", _world(popularity="abc", abc="[0, 0, 0]"), SUP, "world.abc: the class shares"),
+    ("abc-nan", _world(popularity="abc", abc="[.nan, 0, 0]"), SUP, "world.abc.0: Input should be"),
+    ("abc-inf", _world(abc="[.inf, 0, 0]"), SUP, "world.abc.0: Input should be a finite number"),
+    ("return-mean-inf", _world(return_mean=".inf"), SUP, "world.return_mean: Input should be a"),
+    ("clear-mean-inf", _world(clear_mean=".inf"), SUP, "world.clear_mean: Input should be a"),
+    ("window-inf", _world(batching_window=".inf"), SUP, "world.batching_window: Input should be"),
+    ("zipf-inf", _world(zipf_s=".inf"), SUP, "world.zipf_s: Input should be a finite number"),
+    ("fleet-huge", _world(fleet="1000000000000"), SUP, "world.fleet: Input should be less than or"),
+    ("orders-endless", _world(horizon="1.0e+8", arrival_rate="100000"), SUP,
+     "world.horizon: 1e+08 time units give about 2.78e+09 orders"),
+    ("failures-endless", _world(fleet="10000", horizon="1.0e+6", failure_rate="1000"), SUP,
+     "failures (failure_rate x fleet)"),
+    ("set-horizon-inf", _world(), MC + ["--set", "world.horizon=.inf"], "world.horizon: Input"),
+    ("set-rate-huge", _world(), MC + ["--set", "world.arrival_rate=1e9"], "world.arrival_rate:"),
+    ("set-gain-nan", {"s.yaml": OK + "dynamics: {gain: [1, 1]}\nworld: {fleet: 2}\n"},
+     MC + ["--set", "dynamics.gain=[.nan, 1]"], "dynamics.gain[0]: must be a finite number"),
+    # -- times and dynamics of a scenario ------------------------------------------------------
+    ("batch-at-inf", {"s.yaml": GRID + "batches: [{at: .inf, tasks: []}]\n"}, SUP,
+     "batches[0].at: must be a finite number from 0 to 1e+09, got inf"),
+    ("batch-at-nan", {"s.yaml": GRID + "batches: [{at: .nan, tasks: []}]\n"}, SUP,
+     "batches[0].at: must be a finite number"),
+    ("event-at-nan", {"s.yaml": OK + "events: [{at: .nan, box: 7}]\n"}, SUP,
+     "events[0].at: must be a finite number from 0 to 1e+09, got nan"),
+    ("event-at-inf", {"s.yaml": OK + "events: [{at: .inf, box: 7}]\n"}, SUP, "events[0].at:"),
+    ("event-at-negative", {"s.yaml": OK + "events: [{at: -1, box: 7}]\n"}, SUP, "events[0].at:"),
+    ("gain-nan", {"s.yaml": OK + "dynamics: {gain: [.nan, 1]}\n"}, SUP, "dynamics.gain[0]: must"),
+    ("gain-inf", {"s.yaml": OK + "dynamics: {gain: [1, .inf]}\n"}, SUP, "dynamics.gain[1]: must"),
+    ("gain-tiny", {"s.yaml": OK + "dynamics: {gain: [1.0e-300, 1]}\n"}, SUP,
+     "dynamics.gain[0]: must be a finite number from 0.01 to 100, got 1e-300"),
+    ("stop-distance-nan", {"s.yaml": OK + "dynamics: {stop_distance: .nan}\n"}, SUP,
+     "dynamics.stop_distance: must be a finite number"),
+    ("robot-id-huge", {"s.yaml": GRID + "tasks: [{robot: 1000000000000, start: 1, goal: 8}]\n"},
+     SUP, ": tasks[0].robot: must be <= 1,000,000,000"),
+    # -- numbers on the command line -----------------------------------------------------------
+    ("delay-nan", {"s.yaml": OK}, RUN + ["--delay", "nan"], "argument --delay: expected a finite"),
+    ("delay-inf", {"s.yaml": OK}, RUN + ["--delay", "inf"], "argument --delay: expected a finite"),
+    ("delay-negative", {"s.yaml": OK}, RUN + ["--delay=-1"], "argument --delay: expected a finite"),
+    ("speed-min-tiny", {"s.yaml": OK}, RUN + ["--speed-min", "1e-300"],
+     "argument --speed-min: expected a finite number from 0.01 to 100, got '1e-300'"),
+    ("speed-max-inf", {"s.yaml": OK}, RUN + ["--speed-max", "inf"], "argument --speed-max:"),
+    ("speed-min-text", {"s.yaml": OK}, RUN + ["--speed-min", "fast"], "argument --speed-min:"),
+    ("batches-zero", {"s.yaml": OK}, SUP + ["--batches", "0"], "argument --batches: expected a"),
+    ("batches-negative", {"s.yaml": OK}, SUP + ["--batches=-1"], "argument --batches: expected a"),
+    ("baseline-limit-nan", {"s.yaml": OK}, ["baseline", "{s}", "--time-limit", "nan"],
+     "argument --time-limit: expected a finite number"),
+    ("report-time-unit-inf", {"s.yaml": OK}, ["report", "{d}", "--time-unit", "inf"],
+     "argument --time-unit: expected a finite number"),
 ]
 
 
@@ -114,12 +192,15 @@ def _one_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
     return err
 
 
-@pytest.mark.parametrize(("files", "args", "message"), [c[1:] for c in CASES],
+@pytest.mark.parametrize(("files", "argv", "message"), [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
-def test_bad_input_is_one_line_exit_2(tmp_path, capsys, files, args, message):
+def test_bad_input_is_one_line_exit_2(tmp_path, capsys, files, argv, message):
     path = _bad_files(tmp_path, files)
-    err = _one_line(capsys, ["supervise", str(path), *args])
-    assert err.startswith(f"fleet: error: {path}") and message in err, err
+    err = _one_line(capsys, [a.format(s=path, d=tmp_path) for a in argv])
+    assert message in err, err
+    if "{s}" in argv and not any(a.startswith("--") for a in argv):
+        assert err.startswith(f"fleet: error: {path}"), err
+    assert not (tmp_path / "out").exists()  # refused before any work
 
 
 def test_oversized_file_is_refused_unread(tmp_path, capsys):

@@ -63,7 +63,7 @@ def test_schedule_and_popularity():
     ({"colour": 1}, "world: unknown key 'colour'"),
     ({"horizon": "8h"}, "world.horizon: Input should be a valid number.*got '8h'"),
     ({"popularity": "pareto"}, "world.popularity: Input should be 'uniform', 'zipf' or 'abc'"),
-    ({"rate_table": [10, -2]}, "world.rate_table: values must be >= 0"),
+    ({"rate_table": [10, -2]}, "world.rate_table.1: Input should be greater than or equal to 0"),
 ])
 def test_bad_world_sections(raw, message):
     with pytest.raises(ScenarioError, match=message):
