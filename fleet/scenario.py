@@ -308,9 +308,12 @@ def _batch(
     d = ctx.mapping(raw, where, {"at", "tasks", "movingai_scen"})
     at = ctx.number(d.get("at", 0.0), f"{where}.at", 0.0, MAX_TIME)
     tasks: list[Task] = []
+    labels: list[str] = []
     for k, t in enumerate(ctx.seq(d.get("tasks", []), f"{where}.tasks")):
         # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
-        tasks.append(_task(ctx, t, f"tasks[{k}]" if where == "tasks" else f"{where}.tasks[{k}]"))
+        label = f"tasks[{k}]" if where == "tasks" else f"{where}.tasks[{k}]"
+        tasks.append(_task(ctx, t, label))
+        labels.append(f"{label}.position")
     if "movingai_scen" in d:
         s = ctx.mapping(d["movingai_scen"], f"{where}.movingai_scen", {"file", "count", "on_grid"})
         path = _resolve(ctx, s.get("file"), f"{where}.movingai_scen.file", base)
@@ -319,11 +322,28 @@ def _batch(
         if not isinstance(on_grid, bool):
             raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {shorten(on_grid)}")
         try:
-            tasks += scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
-                                first_robot=next_robot + len(tasks))
+            scen = scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
+                              first_robot=next_robot + len(tasks))
         except ScenarioError as exc:
             raise ctx.fail(f"{where}.movingai_scen", str(exc)) from exc
+        tasks += scen
+        labels += [f"{where}.movingai_scen agent {k + 1} start" for k in range(len(scen))]
+    _distinct_positions(ctx, layout, tasks, labels)
     return Batch(at, tuple(tasks))
+
+
+def _distinct_positions(ctx: _Ctx, layout: Layout, tasks: list[Task], labels: list[str]) -> None:
+    """Robots of one batch already on the grid stand on different cells (two on one cell would
+    be a collision from the start, which no supervisor can undo)."""
+    first: dict[int, str] = {}
+    for t, label in zip(tasks, labels, strict=True):
+        if t.position is None:
+            continue
+        if t.position in first:
+            row, col = divmod(t.position - 1, layout.cols)
+            raise ctx.fail(label, f"robot {t.robot} would stand on cell {t.position} (row "
+                                  f"{row + 1}, column {col + 1}), where {first[t.position]} stands")
+        first[t.position] = f"robot {t.robot} ({label})"
 
 
 def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:

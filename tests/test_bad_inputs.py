@@ -173,6 +173,24 @@ CASES += [
 ]
 
 
+CASES += [
+    # -- two robots on one cell ----------------------------------------------------------------
+    ("position-twice", {"s.yaml": GRID + "tasks: [{robot: 1, start: 1, goal: 7, position: 4},\n"
+                                         "        {robot: 2, start: 3, goal: 9, position: 4}]\n"},
+     SUP, "tasks[1].position: robot 2 would stand on cell 4 (row 2, column 1), where robot 1 "
+          "(tasks[0].position) stands"),
+    ("position-twice-run", {"s.yaml": GRID + "batches: [{tasks: [\n"
+                                             "  {robot: 1, start: 1, goal: 7, position: 6},\n"
+                                             "  {robot: 2, start: 3, goal: 9, position: 6}]}]\n"},
+     RUN, "batches[0].tasks[1].position: robot 2 would stand on cell 6"),
+    ("scen-start-twice", {"s.yaml": ON_MAP + "batches: [{movingai_scen: {file: x.scen, count: 2, "
+                                             "on_grid: true}}]\n", "m.map": MAP,
+                          "x.scen": "version 1\n0 m.map 3 2 0 0 2 1 3\n0 m.map 3 2 0 0 2 0 3\n"},
+     SUP, "batches[0].movingai_scen agent 2 start: robot 2 would stand on cell 1 (row 1, column "
+          "1), where robot 1 (batches[0].movingai_scen agent 1 start) stands"),
+]
+
+
 def _bad_files(tmp_path: Path, files: Files) -> Path:
     for name, body in files.items():
         p = tmp_path / name
