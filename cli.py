@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from fleet.automaton import build_models
-from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
+from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
 from fleet.inputs import shorten
 from fleet.io import builtin_scenario, load_scenario
 from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound
+from fleet.outputs import check_new_file, check_new_folder, safe_name
 
 __all__ = ["main"]
 
@@ -61,6 +62,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
     if args.export and Path(args.export).suffix not in (".gen", ".dot", ".gv"):
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
+    if args.export:
+        check_new_file(Path(args.export), "--export")
     sc = load_scenario(path)
     tasks = sc.tasks(args.batches)
     # Boxes known from the start (t = 0, detected at once) are obstacles for the supervisor;
@@ -138,7 +141,10 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         if sup is not None:
             rows.append(("included in monolithic", "yes" if included_in(sup, mono) else "NO"))
     if sup is not None and args.export:
-        sup.export(args.export)
+        try:
+            sup.export(args.export)
+        except OSError as exc:  # read-only since the check, disk full, ...
+            raise OutputError(f"--export {args.export}: cannot write ({exc.strerror})") from exc
         rows.append(("exported", args.export))
     print("fleet supervise")
     print(_table(rows))
@@ -158,9 +164,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         speed: tuple[float, float] | None = (lo, hi)
     else:
         speed = None
-    out = Path(args.out) if args.out else Path(f"fleet-run-{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-    if out.exists():
-        raise FleetError(f"--out {out}: the folder already exists")
+    out = Path(args.out) if args.out else Path(
+        f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
+    check_new_folder(out)
     print(f"fleet run: {sc.name} ({path}), policy {args.policy}, mode {args.mode}, seed {args.seed}")
     t0 = time.perf_counter()
     res = run_scenario(
@@ -190,10 +196,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fleet.dynamics import PointMass
 
     print(f"\nwriting {out}/ ...", flush=True)
-    files = write_run_outputs(
-        res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
-        animation=not args.no_animation, scenario_path=path,
-    )
+    try:  # written into a temporary folder, renamed at the end: nothing half-written is left
+        files = write_run_outputs(
+            res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
+            animation=not args.no_animation, scenario_path=path,
+        )
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write the outputs ({exc.strerror})") from exc
     print("  " + ", ".join(f.name for f in files))
     tr = res.trajectory
     unsafe = len(res.rejected_plans) + (
@@ -317,6 +326,12 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
         world_from_dict(dict(sc.world), str(path))
         variants[v] = d
+    out = Path(args.out) if args.out else Path(
+        f"fleet-mc-{safe_name(path.stem)}-{time.strftime('%Y%m%d-%H%M%S')}")
+    if not args.resume:
+        if out.is_dir():
+            raise FleetError(f"--out {out}: the folder already exists (use --resume to complete it)")
+        check_new_folder(out)
     client = None
     if args.dask:  # connect first: an unreachable scheduler leaves no folder behind
         try:
@@ -327,8 +342,6 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             client = Client(args.dask, timeout="10s")
         except (OSError, TimeoutError) as exc:
             raise FleetError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from exc
-    out = Path(args.out) if args.out else Path(
-        f"fleet-mc-{path.stem}-{time.strftime('%Y%m%d-%H%M%S')}")
     config = {"scenario": str(path), "data": variants, "seed": args.seed, "sweep": sweep_key}
     if args.resume:
         if not (out / "runs.sqlite").is_file():
@@ -337,9 +350,10 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         if store.meta("config") != json.loads(json.dumps(config)):
             raise FleetError(f"--resume: {out} was started with another scenario, seed or overrides")
     else:
-        if out.exists():
-            raise FleetError(f"--out {out}: the folder already exists (use --resume to complete it)")
-        out.mkdir(parents=True)
+        try:
+            out.mkdir(parents=True)
+        except OSError as exc:  # made or made impossible since the check
+            raise OutputError(f"--out {out}: cannot create the folder ({exc.strerror})") from exc
         store = RunStore(out)
         store.set_meta("config", config)
     done = store.done()

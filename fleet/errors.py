@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "FleetError",
     "ScenarioError",
+    "OutputError",
     "LayoutError",
     "UnreachableError",
     "NoSupervisorError",
@@ -23,6 +24,11 @@ class FleetError(Exception):
 
 class ScenarioError(FleetError):
     """A scenario (file or dictionary) is malformed: names the file, the field and the value."""
+
+
+class OutputError(FleetError):
+    """An output path cannot be written (it exists, its folder is missing or read-only, the disk
+    is full): names the option and the path."""
 
 
 class LayoutError(ScenarioError):

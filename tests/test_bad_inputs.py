@@ -190,11 +190,30 @@ CASES += [
           "1), where robot 1 (batches[0].movingai_scen agent 1 start) stands"),
 ]
 
+FILE = {"s.yaml": OK, "f": "a file\n"}
+CASES += [
+    # -- output paths, checked before any search or simulation ---------------------------------
+    ("out-under-file", FILE, ["run", "{s}", "--out", "{d}/f/sub"], "{d}/f is not a folder"),
+    ("out-is-file", FILE, ["run", "{s}", "--out", "{d}/f"], "--out {d}/f: a file of that name"),
+    ("out-is-folder", FILE, ["run", "{s}", "--out", "{d}"], "a folder of that name already"),
+    ("export-no-folder", FILE, SUP + ["--export", "{d}/nodir/x.gen"],
+     "--export {d}/nodir/x.gen: the folder {d}/nodir does not exist"),
+    ("export-is-folder", {**FILE, "x.gen/": ""}, SUP + ["--export", "{d}/x.gen"],
+     "--export {d}/x.gen: is a folder, not a file"),
+    ("export-under-file", FILE, SUP + ["--export", "{d}/f/x.dot"], "{d}/f is not a folder"),
+    ("mc-out-under-file", {**FILE, "s.yaml": OK + "world: {fleet: 2}\n"}, MC[:-1] + ["{d}/f/sub"],
+     "--out {d}/f/sub: {d}/f is not a folder"),
+    ("mc-out-is-file", {**FILE, "s.yaml": OK + "world: {fleet: 2}\n"}, MC[:-1] + ["{d}/f"],
+     "--out {d}/f: a file of that name already exists"),
+]
+
 
 def _bad_files(tmp_path: Path, files: Files) -> Path:
     for name, body in files.items():
         p = tmp_path / name
-        if isinstance(body, bytes):
+        if name.endswith("/"):
+            p.mkdir()
+        elif isinstance(body, bytes):
             p.write_bytes(body)
         else:
             p.write_text(body, encoding="utf-8")
@@ -215,7 +234,7 @@ def _one_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, files, argv, message):
     path = _bad_files(tmp_path, files)
     err = _one_line(capsys, [a.format(s=path, d=tmp_path) for a in argv])
-    assert message in err, err
+    assert message.format(d=tmp_path) in err, err
     if "{s}" in argv and not any(a.startswith("--") for a in argv):
         assert err.startswith(f"fleet: error: {path}"), err
     assert not (tmp_path / "out").exists()  # refused before any work
@@ -234,3 +253,28 @@ def test_small_anchors_still_work(tmp_path, capsys):
     p.write_text(GRID + "tasks:\n  - &t {robot: 1, start: 1, item: 5, goal: 8}\n"
                  "  - {<<: *t, robot: 2, start: 3}\n")
     assert main(["supervise", str(p)]) == 0
+
+
+def test_read_only_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+    """A folder one may not write in (faked: tests may run as root, who may write anywhere)."""
+    import os
+
+    import fleet.outputs
+
+    p = _bad_files(tmp_path, {"s.yaml": OK})
+    monkeypatch.setattr(fleet.outputs.os, "access", lambda path, mode: Path(path) != tmp_path)
+    err = _one_line(capsys, ["run", str(p), "--out", str(tmp_path / "out")])
+    assert f"cannot write in {tmp_path} (permission denied)" in err
+    assert os.access(tmp_path, os.W_OK) is False and not (tmp_path / "out").exists()
+
+
+def test_default_output_folder_stays_in_the_working_folder(tmp_path, capsys, monkeypatch):
+    """``name: ../../../x/ESCAPED`` names the default folder, sanitised, in the working folder."""
+    work = tmp_path / "a" / "b" / "c"
+    work.mkdir(parents=True)
+    p = _bad_files(tmp_path, {"s.yaml": "name: ../../../x/ESCAPED\n" + OK})
+    monkeypatch.chdir(work)
+    assert main(["run", str(p), "--no-animation"]) == 0
+    made = [q.name for q in work.iterdir()]
+    assert len(made) == 1 and made[0].startswith("fleet-run-x_ESCAPED-"), made
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["a", "s.yaml"]
