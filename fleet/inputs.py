@@ -17,11 +17,16 @@ from pathlib import Path
 
 from fleet.errors import ScenarioError
 
-__all__ = ["MAX_INPUT_BYTES", "MAX_TIME", "read_text", "shorten"]
+__all__ = ["MAX_INPUT_BYTES", "MAX_SCENARIO_BYTES", "MAX_ROBOTS", "MAX_TIME", "read_text", "shorten"]
 
 MAX_INPUT_BYTES = 16 * 2**20
 """The largest input file read (16 MiB: the largest MovingAI maps are a few MiB)."""
+MAX_SCENARIO_BYTES = 2**20
+"""The largest scenario YAML file (1 MiB; scenarios are a few KiB, bulk data is in .map and
+.scen files): a YAML parser in Python takes seconds a MiB."""
 
+MAX_ROBOTS = 10_000
+"""The most robots a scenario's tasks or a world's fleet may have."""
 MAX_TIME = 1e9
 """The latest time (in time units) an input may name: a horizon, a batch, an event."""
 
@@ -30,7 +35,7 @@ _DEPTH = 8
 _BIG_INT_BITS = 256
 
 
-def read_text(path: str | Path, what: str) -> str:
+def read_text(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES) -> str:
     """The text of ``path``, checked before it is decoded.
 
     Parameters
@@ -39,22 +44,24 @@ def read_text(path: str | Path, what: str) -> str:
         The file.
     what
         What the file is, for messages (``"scenario"``, ``"map file"``).
+    limit
+        The largest size in bytes.
 
     Raises
     ------
     ScenarioError
-        The file cannot be read, is larger than :data:`MAX_INPUT_BYTES`, holds a NUL byte
+        The file cannot be read, is larger than ``limit``, holds a NUL byte
         (binary, or UTF-16 without a byte order mark), starts with a UTF-16 byte order mark or
         is not valid UTF-8.
     """
     p = Path(path)
     try:
         with p.open("rb") as f:
-            data = f.read(MAX_INPUT_BYTES + 1)  # bounded even for /dev/zero or a growing file
+            data = f.read(limit + 1)  # bounded even for /dev/zero or a growing file
     except OSError as exc:
         raise ScenarioError(f"{p}: cannot read {what} ({exc.strerror or type(exc).__name__})") from exc
-    if len(data) > MAX_INPUT_BYTES:
-        raise ScenarioError(f"{p}: {what} is larger than {MAX_INPUT_BYTES // 2**20} MiB")
+    if len(data) > limit:
+        raise ScenarioError(f"{p}: {what} is larger than {limit / 2**20:g} MiB")
     if data.startswith((b"\xff\xfe", b"\xfe\xff")):
         raise ScenarioError(f"{p}: {what} is UTF-16 text; save it as UTF-8")
     nul = data.find(b"\0")

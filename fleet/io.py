@@ -2,11 +2,12 @@
 
 The only module of the package that imports ``yaml`` (lazily); the core works on plain data.
 
-YAML is read with a safe loader that bounds the document: anchors and aliases are allowed (to
-share a block), but the document with every alias written out may weigh at most
-:data:`~fleet.inputs.MAX_INPUT_BYTES` (nodes plus scalar characters, about the length of its
-text), it may not refer to itself, and it may nest at most :data:`MAX_DEPTH` levels. So an
-alias bomb of a few hundred bytes is refused before any value is built or printed.
+YAML is read with a safe loader (libyaml's where installed) that bounds the document: anchors
+and aliases are allowed (to share a block), but the document with every alias written out may
+weigh at most :data:`~fleet.inputs.MAX_SCENARIO_BYTES` (nodes plus scalar characters, about the
+length of its text), it may not refer to itself, and it may nest at most :data:`MAX_DEPTH`
+levels, aliases included. So an alias bomb of a few hundred bytes is refused before any value
+is built or printed.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from fleet.errors import ScenarioError
-from fleet.inputs import MAX_INPUT_BYTES, read_text, shorten
+from fleet.inputs import MAX_SCENARIO_BYTES, read_text, shorten
 from fleet.scenario import Scenario, scenario_from_dict
 
 __all__ = [
@@ -51,7 +52,7 @@ def _weigh(node: Any, depth: int, memo: dict[int, int], open_: set[int]) -> int:
         weight = 1
         for child in children:
             weight += _weigh(child, depth + 1, memo, open_)
-            if weight > MAX_INPUT_BYTES:
+            if weight > MAX_SCENARIO_BYTES:
                 break
         open_.discard(key)
     memo[key] = weight
@@ -62,25 +63,40 @@ def _parse(text: str, where: str) -> object:
     """Parse ``text`` with the bounded safe loader; errors name ``where``, never the text."""
     import yaml
 
-    class _Loader(yaml.SafeLoader):
-        def compose_document(self) -> Any:
-            node = super().compose_document()
-            if node is not None and _weigh(node, 0, {}, set()) > MAX_INPUT_BYTES:
+    base: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+    class _Loader(base):
+        def get_single_node(self) -> Any:
+            node = super().get_single_node()
+            if node is not None and _weigh(node, 0, {}, set()) > MAX_SCENARIO_BYTES:
                 raise ValueError(f"with its aliases written out the document exceeds "
-                                 f"{MAX_INPUT_BYTES // 2**20} MiB (an alias bomb?)")
+                                 f"{MAX_SCENARIO_BYTES / 2**20:g} MiB (an alias bomb?)")
             return node
+
+    def check_depth() -> None:
+        # On the event stream, which needs no recursion: libyaml's composer recurses in C and
+        # crashes on deep nesting, the Python one runs out of stack.
+        depth = 0
+        for event in yaml.parse(text, Loader=base):
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ValueError(f"nested more than {MAX_DEPTH} levels deep")
+            elif isinstance(event, yaml.CollectionEndEvent):
+                depth -= 1
 
     loader = _Loader(text)
     try:
+        check_depth()
         return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(f"{where}: malformed YAML{at}: {exc.problem or exc.context}") from exc
+        problem = str(exc.problem or exc.context)  # may quote a token (an alias, a tag): cut
+        cut = problem if len(problem) <= 100 else problem[:100] + "..."
+        raise ScenarioError(f"{where}: malformed YAML{at}: {cut}") from exc
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{where}: malformed YAML: {shorten(str(exc), 80)}") from exc
-    except RecursionError as exc:
-        raise ScenarioError(f"{where}: malformed YAML: nested too deeply") from exc
     except (ValueError, TypeError, AttributeError, OverflowError) as exc:
         # A constructor refused a scalar (a 5000-digit integer, month 13 of a date, ...).
         msg = str(exc).split("\n", 1)[0].split(";", 1)[0]
@@ -97,7 +113,7 @@ def yaml_value(text: str) -> object:
 def load_scenario_data(path: str | Path) -> object:
     """The parsed YAML document of a scenario file (not validated)."""
     p = Path(path)
-    return _parse(read_text(p, "scenario"), str(p))
+    return _parse(read_text(p, "scenario", MAX_SCENARIO_BYTES), str(p))
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -56,7 +56,7 @@ import numpy as np
 
 from fleet.automaton import validate_task
 from fleet.errors import FleetError, ScenarioError
-from fleet.inputs import MAX_TIME, shorten
+from fleet.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
 from fleet.types import Task
@@ -74,6 +74,7 @@ _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
 _DETECT = ("robot", "immediate")
 _MAX_NAME = 100
 _MAX_INT = 10**9
+_MAX_EVENTS = 100_000
 """No robot id, cell or count of a scenario is larger."""
 GAIN_RANGE = (0.01, 100.0)
 """Allowed diagonal entries of ``dynamics.gain`` (smaller ones make moves take ages to integrate)."""
@@ -403,6 +404,10 @@ def scenario_from_dict(
         batch = _batch(ctx, b, where, layout, base, next_robot)
         batches.append(batch)
         next_robot = max([next_robot - 1] + [t.robot for t in batch.tasks]) + 1
+    robots = sum(len(b.tasks) for b in batches)
+    if robots > MAX_ROBOTS:
+        raise ctx.fail("tasks" if "tasks" in d else "batches",
+                       f"{robots:,} tasks; a scenario has at most {MAX_ROBOTS:,} robots")
     seen: dict[int, str] = {}
     for k, batch in enumerate(batches):
         for j, t in enumerate(batch.tasks):
@@ -414,9 +419,10 @@ def scenario_from_dict(
                 validate_task(layout, t)
             except FleetError as exc:
                 raise ctx.fail(where, str(exc)) from exc
-    events = tuple(
-        _event(ctx, e, f"events[{k}]") for k, e in enumerate(ctx.seq(d.get("events", []), "events"))
-    )
+    raw_events = ctx.seq(d.get("events", []), "events")
+    if len(raw_events) > _MAX_EVENTS:
+        raise ctx.fail("events", f"{len(raw_events):,} events; at most {_MAX_EVENTS:,}")
+    events = tuple(_event(ctx, e, f"events[{k}]") for k, e in enumerate(raw_events))
     for k, ev in enumerate(events):
         if ev.kind in ("box", "clear") and not layout.is_aisle(ev.target):
             raise ctx.fail(f"events[{k}].{ev.kind}", f"cell {ev.target} is not an aisle cell")

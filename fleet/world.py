@@ -39,7 +39,7 @@ from typing import Any
 from fleet.controller import Controller, RobotStatus
 from fleet.dynamics import PointMass
 from fleet.errors import ScenarioError
-from fleet.inputs import MAX_TIME, shorten
+from fleet.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.layout import Layout
 from fleet.records import OrderStatus, RunResult
 from fleet.scenario import Scenario, TimedEvent
@@ -422,7 +422,7 @@ def simulate(
     return WorldResult(run, cfg, seed, w.arrivals, unfinished, w.next_order, utilisation)
 
 
-MAX_FLEET = 10_000
+MAX_FLEET = MAX_ROBOTS
 """The largest fleet a world may have."""
 MAX_RATE = 1e6
 """The highest rate (per hour) of orders, boxes or failures."""

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from cli import main
-from fleet.inputs import MAX_INPUT_BYTES
+from fleet.inputs import MAX_SCENARIO_BYTES
 
 GRID = 'layout: {map: "...\\n.#.\\n..."}\n'
 """A 3 x 3 map: top row 1-3 (starts), shelf 5, bottom row 7-9 (goals)."""
@@ -69,7 +69,11 @@ CASES: list[tuple[str, Files, list[str], str]] = [
     ("yaml-deep", {"s.yaml": OK + "description: " + "[" * 100 + "]" * 100 + "\n"}, SUP,
      "nested more than 64 levels"),
     ("yaml-very-deep", {"s.yaml": OK + "description: " + "[" * 5000 + "]" * 5000 + "\n"}, SUP,
-     "malformed YAML: nested too deeply"),
+     "malformed YAML: nested more than 64 levels deep"),
+    ("yaml-long-alias", {"s.yaml": "layout: *" + "a" * 100_000 + "\n"}, SUP,
+     "malformed YAML at line 1, column 9: found undefined alias"),
+    ("yaml-long-tag", {"s.yaml": "layout: !" + "t" * 100_000 + " x\n"}, SUP,
+     "could not determine a constructor for the tag '!ttt"),
     ("yaml-bad-date", {"s.yaml": "name: 2024-13-45\n" + OK}, SUP, "month must be in 1..12"),
     ("yaml-huge-int", {"s.yaml": GRID + "tasks: [{robot: " + "9" * 5000 + ", start: 1, goal: 8}]\n"},
      SUP, "malformed YAML: Exceeds the limit (4300 digits) for integer string conversion"),
@@ -156,6 +160,11 @@ CASES += [
      "dynamics.stop_distance: must be a finite number"),
     ("robot-id-huge", {"s.yaml": GRID + "tasks: [{robot: 1000000000000, start: 1, goal: 8}]\n"},
      SUP, ": tasks[0].robot: must be <= 1,000,000,000"),
+    ("too-many-tasks", {"s.yaml": GRID + "tasks:\n" + "".join(
+        f"  - {{robot: {r}, start: 1, goal: 8}}\n" for r in range(1, 10_002))}, SUP,
+     "tasks: 10,001 tasks; a scenario has at most 10,000 robots"),
+    ("yaml-too-large", {"s.yaml": OK + "events: [" + "{at: 1, box: 7}, " * 65_000 + "]\n"}, SUP,
+     "scenario is larger than 1 MiB"),
     # -- numbers on the command line -----------------------------------------------------------
     ("delay-nan", {"s.yaml": OK}, RUN + ["--delay", "nan"], "argument --delay: expected a finite"),
     ("delay-inf", {"s.yaml": OK}, RUN + ["--delay", "inf"], "argument --delay: expected a finite"),
@@ -243,8 +252,8 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, files, argv, message):
 def test_oversized_file_is_refused_unread(tmp_path, capsys):
     p = tmp_path / "s.yaml"
     with p.open("wb") as f:
-        f.truncate(MAX_INPUT_BYTES + 1)  # sparse: no 16 MiB written
-    assert "scenario is larger than 16 MiB" in _one_line(capsys, ["supervise", str(p)])
+        f.truncate(MAX_SCENARIO_BYTES + 1)  # sparse: nothing written
+    assert "scenario is larger than 1 MiB" in _one_line(capsys, ["supervise", str(p)])
 
 
 def test_small_anchors_still_work(tmp_path, capsys):
@@ -278,3 +287,16 @@ def test_default_output_folder_stays_in_the_working_folder(tmp_path, capsys, mon
     made = [q.name for q in work.iterdir()]
     assert len(made) == 1 and made[0].startswith("fleet-run-x_ESCAPED-"), made
     assert sorted(q.name for q in tmp_path.iterdir()) == ["a", "s.yaml"]
+
+
+def test_too_many_events_for_the_api():
+    """The file cap keeps YAML below it; data built in Python meets the bound on events."""
+    import yaml
+
+    from fleet.errors import ScenarioError
+    from fleet.scenario import scenario_from_dict
+
+    data = yaml.safe_load(OK)
+    data["events"] = [{"at": 1, "box": 7}] * 100_001
+    with pytest.raises(ScenarioError, match="events: 100,001 events; at most 100,000"):
+        scenario_from_dict(data)
