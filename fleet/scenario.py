@@ -278,7 +278,12 @@ def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
     p = Path(value)
     if not p.is_absolute() and base is not None:
         p = base / p
-    if not p.is_file():
+    try:
+        found = p.is_file()
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        why = exc.strerror if isinstance(exc, OSError) else str(exc)
+        raise ctx.fail(where, f"file {shorten(value, 100)} cannot be looked up ({why})") from exc
+    if not found:
         raise ctx.fail(where, f"file {shorten(value, 100)} does not exist")
     return p
 

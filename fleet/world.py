@@ -450,7 +450,7 @@ def _schema() -> Any:
         "rate_table": tuple[Rate, ...],
         "schedule": tuple[Time, ...],
         "popularity": Literal["uniform", "zipf", "abc"],
-        "zipf_s": Annotated[float, Field(ge=0, le=100)],
+        "zipf_s": Annotated[float, Field(ge=0, le=10)],  # (k + 1) ** s overflows beyond
         "abc": tuple[Share, Share, Share],
         "box_rate": Rate,
         "clear_mean": Time | None,

@@ -81,6 +81,10 @@ CASES: list[tuple[str, Files, list[str], str]] = [
     ("name-not-text", {"s.yaml": "name: [a, b]\n" + OK}, SUP, "name: expected text, got list"),
     ("name-too-long", {"s.yaml": f"name: {'n' * 500}\n" + OK}, SUP, "name: at most 100 characters"),
     ("description-mapping", {"s.yaml": "description: {a: 1}\n" + OK}, SUP, "description: expected text"),
+    ("map-name-too-long", {"s.yaml": "layout: {movingai: " + "m" * 5000 + ".map}\n"}, SUP,
+     "... cannot be looked up (File name too long)"),
+    ("map-name-nul", {"s.yaml": 'layout: {movingai: "m\\0.map"}\n'}, SUP,
+     "layout.movingai: file 'm\\x00.map' "),
     # -- MovingAI headers checked before anything is allocated ---------------------------------
     ("map-width-huge", {"s.yaml": ON_MAP, "m.map": _movingai("height 2\nwidth 1000000000000\n",
                                                                ["...", "..."])}, SUP, "width '1000000000000': a map has 1 to 4,194,304 cells"),
@@ -134,6 +138,7 @@ CASES += [
     ("clear-mean-inf", _world(clear_mean=".inf"), SUP, "world.clear_mean: Input should be a"),
     ("window-inf", _world(batching_window=".inf"), SUP, "world.batching_window: Input should be"),
     ("zipf-inf", _world(zipf_s=".inf"), SUP, "world.zipf_s: Input should be a finite number"),
+    ("zipf-overflow", _world(zipf_s="100"), SUP, "world.zipf_s: Input should be less than or"),
     ("fleet-huge", _world(fleet="1000000000000"), SUP, "world.fleet: Input should be less than or"),
     ("orders-endless", _world(horizon="1.0e+8", arrival_rate="100000"), SUP,
      "world.horizon: 1e+08 time units give about 2.78e+09 orders"),
