@@ -49,7 +49,7 @@ def _within(low: float, high: float, cast: type = float) -> Callable[[str], Any]
     return parse
 
 
-SPEEDS = _within(0.01, 100.0)
+_SPEEDS = _within(0.01, 100.0)
 """Robot speed factors: slower ones make runs (and their trajectories) endless."""
 
 
@@ -473,8 +473,8 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--policy", choices=("rounds", "dependency"), default="rounds")
     r.add_argument("--mode", choices=MODES, default="default")
     r.add_argument("--seed", type=int, default=0, help="seed of speed factors and delays")
-    r.add_argument("--speed-min", type=SPEEDS, default=None, help="robot speed factors from ...")
-    r.add_argument("--speed-max", type=SPEEDS, default=None, help="... to (uniform per robot)")
+    r.add_argument("--speed-min", type=_SPEEDS, default=None, help="robot speed factors from ...")
+    r.add_argument("--speed-max", type=_SPEEDS, default=None, help="... to (uniform per robot)")
     r.add_argument("--delay", type=_within(0.0, 100.0), default=0.0,
                    help="mean random delay before each move (0 to 100 time units)")
     r.add_argument("--out", help="output folder (new; default fleet-run-NAME-TIMESTAMP)")

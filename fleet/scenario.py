@@ -42,6 +42,12 @@ Schema (all keys besides ``layout`` optional)::
       batching_window: 0       # gather dispatches for this long
       time_unit_seconds: 1     # seconds per time unit (for the per-hour rates)
       policy: dependency       # execution policy; mode: default | faithful
+
+Limits (each a one-line error): numbers are finite; times (``at``) from 0 to 1e9; ``gain``
+entries from 0.01 to 100; integers at most 1e9; at most 10,000 tasks and 100,000 events; robots
+of one batch already on the grid (``position``, on-grid ``.scen`` starts) on distinct cells;
+``name`` at most 100 characters; a map with at least one aisle cell. The world's limits are in
+:mod:`fleet.world`, file sizes and YAML aliases in :mod:`fleet.inputs` and :mod:`fleet.io`.
 """
 
 from __future__ import annotations
@@ -73,12 +79,12 @@ _EVENT_KINDS = ("box", "clear", "failure")
 _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
 _DETECT = ("robot", "immediate")
 _MAX_NAME = 100
+_MAX_DESCRIPTION = 10_000
 _MAX_INT = 10**9
-_MAX_EVENTS = 100_000
 """No robot id, cell or count of a scenario is larger."""
+_MAX_EVENTS = 100_000
 GAIN_RANGE = (0.01, 100.0)
 """Allowed diagonal entries of ``dynamics.gain`` (smaller ones make moves take ages to integrate)."""
-_MAX_DESCRIPTION = 10_000
 
 
 @dataclass(frozen=True)

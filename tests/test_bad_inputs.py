@@ -305,3 +305,23 @@ def test_too_many_events_for_the_api():
     data["events"] = [{"at": 1, "box": 7}] * 100_001
     with pytest.raises(ScenarioError, match="events: 100,001 events; at most 100,000"):
         scenario_from_dict(data)
+
+
+@pytest.mark.parametrize("case", ["yaml-binary", "bomb-robot", "speed-min-tiny"])
+def test_the_installed_entry_point_says_one_line(tmp_path, case):
+    """The same through ``python cli.py`` of this checkout: exit 2, one line, no traceback."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    files, argv, message = next(c[1:] for c in CASES if c[0] == case)
+    path = _bad_files(tmp_path, files)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "cli.py"), *[a.format(s=path, d=tmp_path) for a in argv]],
+        capture_output=True, text=True, timeout=60, cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr[:2000]
+    assert "Traceback" not in proc.stderr and message in proc.stderr
