@@ -42,10 +42,17 @@ Schema (all keys besides ``layout`` optional)::
       batching_window: 0       # gather dispatches for this long
       time_unit_seconds: 1     # seconds per time unit (for the per-hour rates)
       policy: dependency       # execution policy; mode: default | faithful
+
+Limits (each a one-line error): numbers are finite; times (``at``) from 0 to 1e9; ``gain``
+entries from 0.01 to 100; integers at most 1e9; at most 10,000 tasks and 100,000 events; robots
+of one batch already on the grid (``position``, on-grid ``.scen`` starts) on distinct cells;
+``name`` at most 100 characters; a map with at least one aisle cell. The world's limits are in
+:mod:`fleet.world`, file sizes and YAML aliases in :mod:`fleet.inputs` and :mod:`fleet.io`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,11 +62,12 @@ import numpy as np
 
 from fleet.automaton import validate_task
 from fleet.errors import FleetError, ScenarioError
+from fleet.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.movingai import read_map, read_scen, scen_tasks
 from fleet.types import Task
 
-__all__ = ["Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
+__all__ = ["GAIN_RANGE", "Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
 
 _TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics", "world"}
 _LAYOUT_KEYS = {"map", "movingai", "shelves", "start_cells", "goal_cells", "access"}
@@ -70,6 +78,13 @@ _TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
 _EVENT_KINDS = ("box", "clear", "failure")
 _EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
 _DETECT = ("robot", "immediate")
+_MAX_NAME = 100
+_MAX_DESCRIPTION = 10_000
+_MAX_INT = 10**9
+"""No robot id, cell or count of a scenario is larger."""
+_MAX_EVENTS = 100_000
+GAIN_RANGE = (0.01, 100.0)
+"""Allowed diagonal entries of ``dynamics.gain`` (smaller ones make moves take ages to integrate)."""
 
 
 @dataclass(frozen=True)
@@ -127,31 +142,46 @@ class _Ctx:
 
     def mapping(self, value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
-            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {value!r}")
+            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {shorten(value)}")
         unknown = sorted(set(map(str, value)) - allowed)
         if unknown:
             raise self.fail(
-                where, f"unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})"
+                where, f"unknown key {shorten(unknown[0])} (allowed: {', '.join(sorted(allowed))})"
             )
         return value
 
-    def integer(self, value: Any, where: str, *, minimum: int | None = None) -> int:
+    def integer(self, value: Any, where: str, *, minimum: int | None = None,
+                maximum: int = _MAX_INT) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"expected an integer, got {value!r}")
+            raise self.fail(where, f"expected an integer, got {shorten(value)}")
         if minimum is not None and value < minimum:
             raise self.fail(where, f"must be >= {minimum}, got {value}")
+        if value > maximum:
+            raise self.fail(where, f"must be <= {maximum:,}, got {shorten(value)}")
         return value
 
-    def number(self, value: Any, where: str, *, minimum: float | None = None) -> float:
+    def number(self, value: Any, where: str, low: float, high: float) -> float:
+        """A finite number in ``[low, high]`` (NaN and infinities are never in range)."""
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(where, f"expected a number, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(where, f"must be >= {minimum}, got {value}")
+            raise self.fail(where, f"expected a number, got {shorten(value)}")
+        if not (math.isfinite(value) and low <= value <= high):
+            raise self.fail(where, f"must be a finite number from {low:g} to {high:g}, "
+                                   f"got {shorten(value)}")
         return float(value)
+
+    def text(self, value: Any, where: str, longest: int) -> str:
+        # Numbers are fine as names (``name: 2024``); anything else is never str()-ed, since a
+        # list can be huge once its aliases are written out.
+        if isinstance(value, bool) or not isinstance(value, str | int | float):
+            raise self.fail(where, f"expected text, got {type(value).__name__} {shorten(value)}")
+        text = str(value)
+        if len(text) > longest:
+            raise self.fail(where, f"at most {longest} characters, got {len(text)}: {shorten(text)}")
+        return text
 
     def seq(self, value: Any, where: str) -> list[Any]:
         if not isinstance(value, list):
-            raise self.fail(where, f"expected a list, got {type(value).__name__} {value!r}")
+            raise self.fail(where, f"expected a list, got {type(value).__name__} {shorten(value)}")
         return value
 
 
@@ -159,12 +189,12 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
     d = ctx.mapping(raw, "layout", _LAYOUT_KEYS)
     access = d.get("access")
     if access is not None and access not in ACCESS_RULES:
-        raise ctx.fail("layout.access", f"{access!r} is not one of {', '.join(ACCESS_RULES)}")
+        raise ctx.fail("layout.access", f"{shorten(access)} is not one of {', '.join(ACCESS_RULES)}")
     starts = d.get("start_cells")
     goals = d.get("goal_cells")
     shelves = d.get("shelves", False)
     if not isinstance(shelves, bool):
-        raise ctx.fail("layout.shelves", f"expected true or false, got {shelves!r}")
+        raise ctx.fail("layout.shelves", f"expected true or false, got {shorten(shelves)}")
     if shelves and "movingai" not in d:
         raise ctx.fail("layout.shelves", "applies to MovingAI maps only ('#' marks ASCII shelves)")
     if shelves and access == "above-below":
@@ -174,7 +204,7 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
     for key, cells in (("start_cells", starts), ("goal_cells", goals)):
         if isinstance(cells, str):
             if cells not in SIDES:
-                raise ctx.fail(f"layout.{key}", f"{cells!r} is not a list of cells or one of "
+                raise ctx.fail(f"layout.{key}", f"{shorten(cells)} is not a list of cells or one of "
                                                 f"{', '.join(SIDES)}")
             sides[key] = cells
         elif cells is not None:
@@ -186,7 +216,7 @@ def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
         if "map" in d:
             text = d["map"]
             if not isinstance(text, str):
-                raise ctx.fail("layout.map", f"expected a multi-line string, got {text!r}")
+                raise ctx.fail("layout.map", f"expected a multi-line string, got {shorten(text)}")
             return parse_ascii(
                 text,
                 start_cells=starts,
@@ -250,12 +280,17 @@ def _side(lay: Layout, kinds: Any, side: str) -> list[int]:
 
 def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
     if not isinstance(value, str):
-        raise ctx.fail(where, f"expected a file path, got {value!r}")
+        raise ctx.fail(where, f"expected a file path, got {shorten(value)}")
     p = Path(value)
     if not p.is_absolute() and base is not None:
         p = base / p
-    if not p.is_file():
-        raise ctx.fail(where, f"file {value!r} does not exist")
+    try:
+        found = p.is_file()
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        why = exc.strerror if isinstance(exc, OSError) else str(exc)
+        raise ctx.fail(where, f"file {shorten(value, 100)} cannot be looked up ({why})") from exc
+    if not found:
+        raise ctx.fail(where, f"file {shorten(value, 100)} does not exist")
     return p
 
 
@@ -263,12 +298,12 @@ def _task(ctx: _Ctx, raw: Any, where: str) -> Task:
     d = ctx.mapping(raw, where, _TASK_KEYS)
     for key in ("robot", "start", "goal"):
         if key not in d:
-            raise ctx.fail(where, f"missing key {key!r}")
+            raise ctx.fail(where, f"missing key {shorten(key)}")
     item = d.get("item")
     pos = d.get("position")
     carrying = d.get("carrying", False)
     if not isinstance(carrying, bool):
-        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {carrying!r}")
+        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {shorten(carrying)}")
     return Task(
         robot=ctx.integer(d["robot"], f"{where}.robot", minimum=1),
         start=ctx.integer(d["start"], f"{where}.start"),
@@ -283,23 +318,44 @@ def _batch(
     ctx: _Ctx, raw: Any, where: str, layout: Layout, base: Path | None, next_robot: int
 ) -> Batch:
     d = ctx.mapping(raw, where, {"at", "tasks", "movingai_scen"})
-    at = ctx.number(d.get("at", 0.0), f"{where}.at", minimum=0.0)
+    at = ctx.number(d.get("at", 0.0), f"{where}.at", 0.0, MAX_TIME)
     tasks: list[Task] = []
+    labels: list[str] = []
     for k, t in enumerate(ctx.seq(d.get("tasks", []), f"{where}.tasks")):
-        tasks.append(_task(ctx, t, f"{where}.tasks[{k}]"))
+        # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
+        label = f"tasks[{k}]" if where == "tasks" else f"{where}.tasks[{k}]"
+        tasks.append(_task(ctx, t, label))
+        labels.append(f"{label}.position")
     if "movingai_scen" in d:
         s = ctx.mapping(d["movingai_scen"], f"{where}.movingai_scen", {"file", "count", "on_grid"})
         path = _resolve(ctx, s.get("file"), f"{where}.movingai_scen.file", base)
         count = ctx.integer(s.get("count"), f"{where}.movingai_scen.count", minimum=1)
         on_grid = s.get("on_grid", False)
         if not isinstance(on_grid, bool):
-            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {on_grid!r}")
+            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {shorten(on_grid)}")
         try:
-            tasks += scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
-                                first_robot=next_robot + len(tasks))
+            scen = scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
+                              first_robot=next_robot + len(tasks))
         except ScenarioError as exc:
             raise ctx.fail(f"{where}.movingai_scen", str(exc)) from exc
+        tasks += scen
+        labels += [f"{where}.movingai_scen agent {k + 1} start" for k in range(len(scen))]
+    _distinct_positions(ctx, layout, tasks, labels)
     return Batch(at, tuple(tasks))
+
+
+def _distinct_positions(ctx: _Ctx, layout: Layout, tasks: list[Task], labels: list[str]) -> None:
+    """Robots of one batch already on the grid stand on different cells (two on one cell would
+    be a collision from the start, which no supervisor can undo)."""
+    first: dict[int, str] = {}
+    for t, label in zip(tasks, labels, strict=True):
+        if t.position is None:
+            continue
+        if t.position in first:
+            row, col = divmod(t.position - 1, layout.cols)
+            raise ctx.fail(label, f"robot {t.robot} would stand on cell {t.position} (row "
+                                  f"{row + 1}, column {col + 1}), where {first[t.position]} stands")
+        first[t.position] = f"robot {t.robot} ({label})"
 
 
 def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
@@ -310,9 +366,9 @@ def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
     kind = kinds[0]
     detect = d.get("detect", "robot")
     if detect not in _DETECT:
-        raise ctx.fail(f"{where}.detect", f"{detect!r} is not one of {', '.join(_DETECT)}")
+        raise ctx.fail(f"{where}.detect", f"{shorten(detect)} is not one of {', '.join(_DETECT)}")
     return TimedEvent(
-        at=ctx.number(d.get("at"), f"{where}.at", minimum=0.0),
+        at=ctx.number(d.get("at"), f"{where}.at", 0.0, MAX_TIME),
         kind=kind,
         target=ctx.integer(d[kind], f"{where}.{kind}", minimum=1),
         detect=detect,
@@ -345,6 +401,8 @@ def scenario_from_dict(
     if "layout" not in d:
         raise ctx.fail("top level", "missing key 'layout'")
     layout = _layout(ctx, d["layout"], base)
+    if not layout.aisle_cells():
+        raise ctx.fail("layout", "the map has no free (aisle) cell: no robot can move")
     batches: list[Batch] = []
     if "tasks" in d and "batches" in d:
         raise ctx.fail("top level", "give 'tasks' or 'batches', not both")
@@ -357,6 +415,10 @@ def scenario_from_dict(
         batch = _batch(ctx, b, where, layout, base, next_robot)
         batches.append(batch)
         next_robot = max([next_robot - 1] + [t.robot for t in batch.tasks]) + 1
+    robots = sum(len(b.tasks) for b in batches)
+    if robots > MAX_ROBOTS:
+        raise ctx.fail("tasks" if "tasks" in d else "batches",
+                       f"{robots:,} tasks; a scenario has at most {MAX_ROBOTS:,} robots")
     seen: dict[int, str] = {}
     for k, batch in enumerate(batches):
         for j, t in enumerate(batch.tasks):
@@ -368,9 +430,10 @@ def scenario_from_dict(
                 validate_task(layout, t)
             except FleetError as exc:
                 raise ctx.fail(where, str(exc)) from exc
-    events = tuple(
-        _event(ctx, e, f"events[{k}]") for k, e in enumerate(ctx.seq(d.get("events", []), "events"))
-    )
+    raw_events = ctx.seq(d.get("events", []), "events")
+    if len(raw_events) > _MAX_EVENTS:
+        raise ctx.fail("events", f"{len(raw_events):,} events; at most {_MAX_EVENTS:,}")
+    events = tuple(_event(ctx, e, f"events[{k}]") for k, e in enumerate(raw_events))
     for k, ev in enumerate(events):
         if ev.kind in ("box", "clear") and not layout.is_aisle(ev.target):
             raise ctx.fail(f"events[{k}].{ev.kind}", f"cell {ev.target} is not an aisle cell")
@@ -382,18 +445,16 @@ def scenario_from_dict(
         gain = dd.get("gain", [1.0, 1.0])
         g = ctx.seq(gain, "dynamics.gain")
         if len(g) != 2:
-            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {gain!r}")
-        gx = ctx.number(g[0], "dynamics.gain[0]")
-        gy = ctx.number(g[1], "dynamics.gain[1]")
-        if gx <= 0 or gy <= 0:
-            raise ctx.fail("dynamics.gain", f"entries must be positive, got {gain!r}")
-        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance")
+            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {shorten(gain)}")
+        gx = ctx.number(g[0], "dynamics.gain[0]", *GAIN_RANGE)
+        gy = ctx.number(g[1], "dynamics.gain[1]", *GAIN_RANGE)
+        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance", 0.0, 0.5)
         if not 0 < sd < 0.5:
             raise ctx.fail("dynamics.stop_distance", f"must be in (0, 0.5), got {sd}")
         dyn = Dynamics((gx, gy), sd)
-    name = d.get("name", Path(source).stem)
-    desc = d.get("description", "")
+    name = ctx.text(d.get("name", Path(source).stem), "name", _MAX_NAME)
+    desc = ctx.text(d.get("description", ""), "description", _MAX_DESCRIPTION)
     world = d.get("world")
     if world is not None and not isinstance(world, Mapping):
-        raise ctx.fail("world", f"expected a mapping, got {world!r}")
-    return Scenario(str(name), layout, tuple(batches), events, dyn, str(desc), world)
+        raise ctx.fail("world", f"expected a mapping, got {shorten(world)}")
+    return Scenario(name, layout, tuple(batches), events, dyn, desc, world)
