@@ -93,7 +93,7 @@ from fleet.replan import (
     same_task,
 )
 from fleet.reroute import continuation_model, turn_points
-from fleet.rescue import rescue_ends, rescue_first
+from fleet.rescue import rescue_ends, rescue_plan
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
@@ -649,8 +649,8 @@ class Controller:
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
                         sup.makespan_rounds, spent + time.perf_counter() - t0,
                         f"ok with detours for {len(detoured)} cut-off robots" if detoured
-                        else "ok, the rescuer first and every other plan kept"
-                        if sup.stats.method == "rescue-first" else "ok",
+                        else "ok, the rescuer woven into the plan, every other robot's moves kept"
+                        if sup.stats.method == "rescue-woven" else "ok",
                     ))
                     return sup
                 spent += time.perf_counter() - t0
@@ -759,14 +759,12 @@ class Controller:
         index = {m.robot: i for i, m in enumerate(models)}
         new = [index[r] for r in waiting.values() if r in index and r not in prev.robots]
         if len(new) == 1:
-            # A robot just failed: its rescuer first, everyone else as planned, if it can.
-            cells = {m.cells[q] for m, q in zip(models, initial, strict=True)}
+            # A robot just failed: the rescuer woven into the plan, everyone's moves kept.
             mine = next(c for c, r in waiting.items() if r == models[new[0]].robot)
-            avoid = cells | (set(waiting) - {mine})
-            first = rescue_first(prev, models, initial, new[0], avoid)
+            first = rescue_plan(prev, models, initial, new[0], set(waiting) - {mine})
             if first is not None:
                 return Supervisor.from_plan(models, initial, *first, SearchStats(
-                    mode="default", method="rescue-first")), []
+                    mode="default", method="rescue-woven")), []
         old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
         if self._rest_timed is not None and self._rest_timed[0] is prev:
             timed, untaken = self._rest_timed[1], self._rest_timed[2]

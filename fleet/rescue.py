@@ -6,13 +6,18 @@ docks: from then on the failed robot is its load) and leaves by a goal cell. The
 cell is an obstacle to everyone else until the rescuer has docked (the verifier's check 6,
 :func:`fleet.verify.verify_supervisor`), an ordinary cell afterwards.
 
-:func:`rescue_first` is the cheapest reconfiguration after a failure: the rest of the previous
-plan, with the failed robot's moves taken out and the rescuer's whole trip put in front of it.
-It exists when the rescuer's trip crosses only cells that are free now; then it is valid by
-construction: the rescuer's moves are legal moves of its automaton onto free cells, and the
-previous plan less one robot stays collision-free (removing a robot only frees cells) while the
-robot it no longer has, the failed one, leaves its cell (with the rescuer) before anyone else
-enters it. Every robot keeps its automaton and its moves, only later.
+:func:`rescue_plan` is the cheapest reconfiguration after a failure: the rest of the previous
+plan, the failed robot's moves taken out and the rescuer's trip woven in, every other robot keeping
+its automaton and its moves. It sees the plan as the order of its moves per robot and per cell
+(each robot enters a cell after the one before it has left): any plan that keeps these orders is
+collision-free. The moves that have to wait for the rescue are those entering the failed robot's
+cell and all that follow them in either order; the others keep their rounds. The rescuer is
+planned in space-time around the others as they were planned, up to where a robot waits for the
+rescue (there it holds its cell for good), and enters each cell after those others, before the
+robots that wait. Each waiting move then takes the first round its robot and its cell allow, after
+the rescuer. So nothing waits for anything that waits for it: the plan is valid by construction
+(and verified like every plan). It fails only when the rescuer finds no way around the robots that
+wait.
 """
 
 from __future__ import annotations
@@ -20,12 +25,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from fleet.automaton import RobotModel
-from fleet.clearance import find_path
 from fleet.layout import Layout
+from fleet.spacetime import EXPANSIONS_PER_EVENT, Reservations, order_round, plan_robot
 from fleet.supervisor import Supervisor
 from fleet.types import Cell, Event
 
-__all__ = ["rescue_ends", "rescue_first"]
+__all__ = ["rescue_ends", "rescue_plan"]
 
 
 def rescue_ends(
@@ -67,12 +72,12 @@ def rescue_ends(
     return start, min(goals, key=lambda c: (dist[c], c))
 
 
-def rescue_first(
+def rescue_plan(
     prev: Supervisor, models: Sequence[RobotModel], initial: Sequence[int], rescuer: int,
-    avoid: set[Cell],
+    avoid: set[Cell], max_expansions: int | None = None,
 ) -> tuple[list[Event], list[int]] | None:
-    """``(plan, rounds)``: the rescuer's trip, then the rest of ``prev`` (see the module
-    docstring); ``None`` if that plan does not exist.
+    """``(plan, rounds)``: the rest of ``prev`` with the rescuer's trip woven in (see the module
+    docstring); ``None`` if the rescuer finds no way.
 
     Parameters
     ----------
@@ -80,10 +85,13 @@ def rescue_first(
         The rest of the previous plan, from the robots' states now.
     models, initial
         The robots now: those of ``prev`` (same automata, same states) but the failed one, and
-        the rescuer (index ``rescuer``, not in ``prev``).
+        the rescuer (index ``rescuer``, not in ``prev``, its ``task.item`` the failed robot's
+        cell).
     avoid
-        Cells the rescuer's trip may not cross: those of every robot on the grid now and of the
-        other failed robots.
+        Cells the rescuer may not enter (the other failed robots').
+    max_expansions
+        Bound of the rescuer's space-time search (default: as for any robot,
+        :data:`~fleet.spacetime.EXPANSIONS_PER_EVENT` per event and round).
     """
     old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
     for i, (m, q) in enumerate(zip(models, initial, strict=True)):
@@ -91,23 +99,109 @@ def rescue_first(
         if i != rescuer and (o is None or o[0] is not m or o[1] != q):
             return None  # a robot with a new automaton or state: not the previous plan's
     rm = models[rescuer]
-    if rm.robot in old:
+    if rm.robot in old or rm.task.item is None:
         return None
-    path = find_path(rm, initial[rescuer], avoid.__contains__, lambda c: 0)
-    if path is None:
+    steps = _steps(prev, models, initial)
+    waits = _waiting(steps, rm.task.item, rm.delivery)
+    # The rescuer's way, in time, around every robot as planned up to where it would wait for
+    # the rescue (there it holds its cell for good).
+    res = Reservations(rm.delivery)
+    held: set[Cell] = set()
+    tracks: dict[int, list[Cell]] = {}
+    for k, (i, a, _, t) in enumerate(steps):
+        tr = tracks.setdefault(i, [models[i].cells[initial[i]]])
+        if i in waits and k >= waits[i]:
+            if k == waits[i]:
+                held.add(a)
+            continue
+        tr.extend([tr[-1]] * (t + 1 - len(tr)))
+        tr.append(steps[k][2])
+    for i, tr in tracks.items():
+        res.reserve(i, tr)
+    for i in set(waits) - set(tracks):  # pragma: no cover - a robot waiting has moves
+        held.add(models[i].cells[initial[i]])
+    if max_expansions is None:
+        max_expansions = EXPANSIONS_PER_EVENT * (rm.remaining[initial[rescuer]] + res.horizon + 1)
+    states, _ = plan_robot(rm, initial[rescuer], res, held | avoid, max_expansions)
+    if states is None:
         return None
-    events: list[Event] = []
-    s = initial[rescuer]
-    for b in path:
-        events.append(next(e for e, bb in rm.succ[s] if bb == b))
-        s = b
-    here = {m.robot for m in models}
-    plan, rounds = list(events), [1] * len(events)
+    mine = [(t, next(e for e, b in rm.succ[states[t]] if b == states[t + 1]),
+             rm.cells[states[t]], rm.cells[states[t + 1]])
+            for t in range(len(states) - 1) if states[t] != states[t + 1]]
+    return _woven(steps, prev, models, waits, mine, rm.delivery)
+
+
+Step = tuple[int, Cell, Cell, int]
+"""One event of a plan: (robot index, cell it leaves, cell it enters, round)."""
+
+
+def _steps(prev: Supervisor, models: Sequence[RobotModel], initial: Sequence[int]) -> list[Step]:
+    """The events of ``prev`` of the robots in ``models``, in plan order."""
+    index = {m.robot: i for i, m in enumerate(models)}
+    state = list(initial)
+    out: list[Step] = []
     k = 0
-    for n in prev.rounds:
-        kept = [e for e in prev.plan[k : k + n] if e // 10 in here]
+    for t, n in enumerate(prev.rounds):
+        for e in prev.plan[k : k + n]:
+            i = index.get(e // 10)
+            if i is not None:
+                m = models[i]
+                b = next(bb for ee, bb in m.succ[state[i]] if ee == e)
+                out.append((i, m.cells[state[i]], m.cells[b], t))
+                state[i] = b
         k += n
-        if kept:
-            plan += kept
-            rounds.append(len(kept))
+    return out
+
+
+def _waiting(steps: list[Step], cell: Cell, delivery: Cell) -> dict[int, int]:
+    """Robot index -> the index of its first step that has to wait for the rescue: entering
+    ``cell``, or following (in its own order, or into a cell after its last visitor) a step
+    that waits."""
+    last: dict[int, int] = {}  # robot -> its previous step
+    leaver: dict[Cell, int] = {}  # cell -> the step that last left it
+    late = bytearray(len(steps))
+    out: dict[int, int] = {}
+    for k, (i, a, b, _) in enumerate(steps):
+        p = last.get(i)
+        q = leaver.get(b) if 0 < b < delivery else None
+        if b == cell or (p is not None and late[p]) or (q is not None and late[q]):
+            late[k] = 1
+            out.setdefault(i, k)
+        last[i] = k
+        if 0 < a < delivery:
+            leaver[a] = k
+    return out
+
+
+def _woven(
+    steps: list[Step], prev: Supervisor, models: Sequence[RobotModel], waits: dict[int, int],
+    mine: list[tuple[int, Event, Cell, Cell]], delivery: Cell,
+) -> tuple[list[Event], list[int]]:
+    """One plan: the steps that need not wait at their rounds, the rescuer's at its rounds, and
+    each step that waits as early as its robot, and the cell it enters, allow (after every
+    earlier visitor and the rescuer)."""
+    free: dict[Cell, int] = {}  # cell -> the last round a step not waiting or the rescuer leaves it
+    events = [e for e in prev.plan if e // 10 in {m.robot for m in models}]
+    for k, (i, a, _, t) in enumerate(steps):
+        if 0 < a < delivery and not (i in waits and k >= waits[i]):
+            free[a] = max(free.get(a, -1), t)
+    for t, _, a, _ in mine:
+        if 0 < a < delivery:
+            free[a] = max(free.get(a, -1), t)
+    by_round: dict[int, list[tuple[Event, Cell, Cell]]] = {}
+    last: dict[int, int] = {}  # robot -> round of its previous step
+    for k, (i, a, b, t) in enumerate(steps):
+        if i in waits and k >= waits[i]:
+            t = max(last.get(i, -1) + 1, free.get(b, -1) if 0 < b < delivery else 0)
+            if 0 < a < delivery:
+                free[a] = t  # the next visitor of a follows this step
+        last[i] = t
+        by_round.setdefault(t, []).append((events[k], a, b))
+    for t, e, a, b in mine:
+        by_round.setdefault(t, []).append((e, a, b))
+    plan: list[Event] = []
+    rounds: list[int] = []
+    for t in sorted(by_round):
+        plan += order_round(by_round[t], delivery)
+        rounds.append(len(by_round[t]))
     return plan, rounds

@@ -51,7 +51,9 @@ from fleet.clearance import Budget, find_path, postorder
 from fleet.errors import BudgetExceededError, FleetError
 from fleet.types import Event
 
-__all__ = ["StuckError", "Reservations", "plan_robot", "prioritized_plan", "timed_events"]
+__all__ = [
+    "StuckError", "Reservations", "order_round", "plan_robot", "prioritized_plan", "timed_events",
+]
 
 EXPANSIONS_PER_EVENT = 64
 """A* budget of one robot: this many expansions per event of its trip plus per round of the
@@ -496,7 +498,7 @@ def _fitting(m: RobotModel, head: Sequence[int], res: Reservations, walls: set[i
     return len(head)
 
 
-def _order_round(mv: list[tuple[Event, int, int]], delivery: int) -> list[Event]:
+def order_round(mv: list[tuple[Event, int, int]], delivery: int) -> list[Event]:
     """Events ``(event, src, dst)`` of one round, each after the robot leaving its target."""
     if len(mv) == 1:
         return [mv[0][0]]
@@ -543,7 +545,7 @@ def _insert(
         if not _place_all(rounds[t], added[t], t, res, index):
             mv = [(e, res.cell_of(index[e // 10], t), res.cell_of(index[e // 10], t + 1))
                   for e in rounds[t]]
-            rounds[t] = _order_round(mv + added[t], delivery)
+            rounds[t] = order_round(mv + added[t], delivery)
     plan = [e for r in rounds for e in r]
     return plan, [len(r) for r in rounds if r]
 
@@ -608,6 +610,6 @@ def _merge(
     plan: list[Event] = []
     rounds: list[int] = []
     for t in sorted(moves):
-        plan.extend(_order_round(moves[t], delivery))
+        plan.extend(order_round(moves[t], delivery))
         rounds.append(len(moves[t]))
     return plan, rounds

@@ -13,7 +13,7 @@ from fleet.controller import Controller
 from fleet.errors import FleetError
 from fleet.io import SCENARIO_DIR, load_scenario
 from fleet.layout import parse_ascii
-from fleet.rescue import rescue_ends, rescue_first
+from fleet.rescue import rescue_ends, rescue_plan
 from fleet.run import run_scenario
 from fleet.scenario import scenario_from_dict
 from fleet.spacetime import StuckError, prioritized_plan
@@ -151,7 +151,7 @@ def test_robot_behind_a_failed_one_waits_for_the_rescue(policy, ahead):
     through = [mv for mv in res.moves if mv.robot == 2 and mv.dst == 8]
     assert through and through[0].start >= res.removed[1]
     (rec,) = [r for r in res.recomputations if r.cause.startswith("robot 1 failed")]
-    assert ("rescuer first" in rec.outcome) is not ahead, rec.outcome
+    assert "rescuer woven into the plan" in rec.outcome, rec.outcome
     assert "detour" not in rec.outcome
 
 
@@ -199,8 +199,8 @@ def test_rescue_plans_pass_the_verifier(inst, data):
     ms = [m for i, m in enumerate(models) if i != f] + [rm]
     init = [q for i, q in enumerate(state) if i != f] + [rm.initial]
     waiting = {cell: 9}
-    first = rescue_first(prev, ms, init, len(ms) - 1, occupied - {cell})
-    event("rescuer first" if first is not None else "no free way for the rescuer now")
+    first = rescue_plan(prev, ms, init, len(ms) - 1, set())
+    event("rescuer woven in" if first is not None else "no way for the rescuer")
     if first is not None:
         rep = verify_supervisor(Supervisor.from_plan(ms, init, *first), layout=lay,
                                 until_docked=waiting)
@@ -216,9 +216,16 @@ def test_rescue_plans_pass_the_verifier(inst, data):
     assert rep.ok, rep.problems
 
 
-def test_rescue_first_needs_a_free_way():
-    """Nothing in front of the plan when the rescuer's way is held now."""
+def test_rescue_plan_waits_for_the_rescue_and_needs_a_way():
+    """X, planned through the failed robot's cell, waits where it stands while the rescuer
+    docks; with the rescuer's ways cut there is no such plan."""
     x, r = _models()
     prev = Supervisor.from_plan([x], [x.initial], _events(x, [5, 8]), [1, 1, 1])
-    assert rescue_first(prev, [x, r], [x.initial, r.initial], 1, {2}) is not None
-    assert rescue_first(prev, [x, r], [x.initial, r.initial], 1, {2, 4}) is None
+    got = rescue_plan(prev, [x, r], [x.initial, r.initial], 1, set())
+    assert got is not None
+    sup = Supervisor.from_plan([x, r], [x.initial, r.initial], *got)
+    assert verify_supervisor(sup, layout=LAYOUT, until_docked={FAILED: R}).ok
+    into = [k for k, e in enumerate(got[0]) if e // 10 == X and _dst(x, got[0], k) == FAILED]
+    dock = [k for k, e in enumerate(got[0]) if e // 10 == R and _dst(r, got[0], k) == FAILED]
+    assert dock[0] < into[0]
+    assert rescue_plan(prev, [x, r], [x.initial, r.initial], 1, {4, 6}) is None
