@@ -13,11 +13,12 @@ and the part of its task it has not done, recompute, and resume. Changes:
   robot is not modelled; which cell is held at a given time depends on the policy and the seed);
 - a *clear*: the box is removed;
 - a robot *failure*: the robot stops in its cell when its current move ends; the cell is an
-  obstacle until the rescue (see below); a rescue robot leaves the waiting area, drives into that cell (picking the failed
-  robot up) and carries it to delivery, together with its item if it had one; a failed robot
-  that had not picked its item yet hands its order to a new robot from the waiting area once the
-  rescuer has picked it up (before that its cell can cut the way to the item), so no order is
-  lost; the order keeps its id, arrival and dispatch time and records the failed robot.
+  obstacle until the rescue (see below); a rescue robot leaves the waiting area, drives into
+  that cell (picking the failed robot up) and carries it to delivery, together with its item if
+  it had one; a failed robot that had not picked its item yet hands its order to a new robot
+  from the waiting area once the rescuer has picked it up (before that its cell can cut the way
+  to the item), so no order is lost; the order keeps its id, arrival and dispatch time and
+  records the failed robot.
 
 Every robot keeps its automaton from one plan to the next while the change blocks none of its
 cells and a cleared cell adds none of its paths (:meth:`Controller.model_for`); robots keep their
@@ -887,7 +888,11 @@ class Controller:
                     if self.slack.get(exc.rescuer, 0) < MAX_SLACK:
                         self.slack[exc.rescuer] = MAX_SLACK
                         soft = frozenset(self.blocked() - set((rescues or {}).values()))
-                        models[k], initial[k] = self.model_for(exc.rescuer, self._grid_paths(soft))
+                        try:
+                            models[k], initial[k] = self.model_for(exc.rescuer,
+                                                                   self._grid_paths(soft))
+                        except UnreachableError:  # pragma: no cover - its shortest way exists
+                            return None
                         prefix.pop(k, None)
                         kept_before.pop(k, None)
                         continue

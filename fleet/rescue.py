@@ -181,7 +181,8 @@ def _woven(
     each step that waits as early as its robot, and the cell it enters, allow (after every
     earlier visitor and the rescuer)."""
     free: dict[Cell, int] = {}  # cell -> the last round a step not waiting or the rescuer leaves it
-    events = [e for e in prev.plan if e // 10 in {m.robot for m in models}]
+    here = {m.robot for m in models}
+    events = [e for e in prev.plan if e // 10 in here]
     for k, (i, a, _, t) in enumerate(steps):
         if 0 < a < delivery and not (i in waits and k >= waits[i]):
             free[a] = max(free.get(a, -1), t)

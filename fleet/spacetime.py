@@ -35,10 +35,12 @@ guarantee, and the caller replans from scratch if that search gives up.
 
 Failed robots (``rescues``): a failed robot holds its cell until its rescuer docks there, and
 the cell is an ordinary one afterwards. Each rescuer not kept is planned before every other robot
-(the cells of the robots on the grid still to plan and of the other failed robots are walls to
-it); then its failed robot's cell is reserved for the rounds before the rescuer enters it, so
-the robots planned after it pass there only once the rescuer has docked (or wait). A kept
-rescuer's docking round is read off its kept moves.
+but the ``ahead`` ones (the cells of the robots on the grid still to plan and of the other failed
+robots are walls to it: if they cut every way, :class:`StuckError` names the robots on the least
+obstructed one, which the caller can plan ``ahead``, around the failed robot); then its failed
+robot's cell is reserved for the rounds before the rescuer enters it, so the robots planned after
+it pass there only once the rescuer has docked (or wait). A kept rescuer's docking round is read
+off its kept moves.
 """
 
 from __future__ import annotations
@@ -331,7 +333,8 @@ def prioritized_plan(
     pending = {i: c for i, c in (rescues or {}).items() if plans[i] is None}
     for i, c in (rescues or {}).items():
         if i not in pending:
-            _hold_until_docked(res, i, c, [models[i].cells[s] for s in _per_round(pos[i], plans[i] or [])])
+            cells = models[i].cells
+            _hold_until_docked(res, i, c, [cells[s] for s in _per_round(pos[i], plans[i] or [])])
     todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
