@@ -23,7 +23,12 @@ import numpy as np
 
 from fleet.errors import ScenarioError
 
-__all__ = ["PointMass", "closed_form", "stop_time", "integrate"]
+__all__ = ["SAFE_SEPARATION", "PointMass", "closed_form", "stop_time", "integrate"]
+
+SAFE_SEPARATION = 0.5
+"""The smallest distance (in cells) two robots on the plane may come to each other: what the
+trajectory checker calls a collision, and what the rounds policy keeps when a follower starts
+with its leader."""
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,11 @@ the supervisor take the transition. Times come from the exact stop time of the d
 schedule is computed event by event, with no time stepping. Two policies:
 
 ``rounds`` (the paper)
-    The robots of a round are commanded together; the next round starts when all have reported.
-    Design decision: a robot that follows another into the cell it is leaving in the same round
-    starts on the leader's report. With equal robots the paper's simultaneous start is safe, but
-    with speed factors or delays a fast follower could catch a slow leader; waiting for the report
-    keeps every pair at least ``1 - 2d`` apart whatever the speeds.
+    The robots of a round are commanded together and start together, as in the paper; the next
+    round starts when all have reported. A robot that follows another into the cell it is
+    leaving in the same round starts with its leader (no earlier) when that is safe under the
+    dynamics (:func:`can_follow`: it closes in no faster than the leader moves away), else on the
+    leader's report, which keeps every pair at least ``1 - 2d`` apart whatever the speeds.
 ``dependency``
     A robot is commanded its next move as soon as its previous move has reported and the robot
     that the plan sends through the target cell before it has reported leaving that cell. This
@@ -44,14 +44,14 @@ from typing import NamedTuple
 import numpy as np
 
 from fleet.automaton import RobotModel
-from fleet.dynamics import PointMass, integrate, stop_time
+from fleet.dynamics import SAFE_SEPARATION, PointMass, integrate, stop_time
 from fleet.errors import ScenarioError
 from fleet.layout import Layout
 from fleet.supervisor import Supervisor
 from fleet.types import Cell, Event, RobotId
 
 __all__ = [
-    "POLICIES", "Move", "Execution", "has_lift", "waypoint", "schedule", "execute",
+    "POLICIES", "Move", "Execution", "can_follow", "has_lift", "waypoint", "schedule", "execute",
     "move_position", "apply_moves",
 ]
 
@@ -78,6 +78,9 @@ class Move(NamedTuple):
     """Where the robot stopped (within the stop distance of ``x1``); ``None``: at ``x1``."""
     after: int = -1
     """The robot's local state (in its plan's model) once the move has reported."""
+    follows: bool = False
+    """Rounds policy: started with the robot leaving its target cell in the same round (the
+    paper's round), not on that robot's report (see :func:`can_follow`)."""
 
     @property
     def duration(self) -> float:
@@ -162,6 +165,39 @@ class _Timing:
         return dur, (x1[0] + rel[0], x1[1] + rel[1])
 
 
+def can_follow(pm: PointMass, lead: Move, event: Event, speed: float) -> bool:
+    """May a robot moving by ``event`` (speed factor ``speed``) into the cell that ``lead`` leaves
+    start with ``lead``, not on its report? (Neither may use a lift: a robot in a lift stands at
+    its cell's centre for the whole move.)
+
+    Both move one cell on the grid under ``x' = k F (x* - x)`` from within ``d`` (the stop
+    distance) of their cells' centres. Started together, each is at ``x* + f(t) (x0 - x*)`` with
+    ``f = exp(-k F_a t)`` along its axis ``a``. If the follower's rate ``k F_a`` is at most the
+    leader's, its ``f`` stays at least the leader's, and their distance is at least 1 when they
+    move along one line (``1 + f_follower - f_leader``) and at least ``1/sqrt(2)`` at a turn
+    (``sqrt(f_follower^2 + (1 - f_leader)^2)``), less ``2d`` for where they started; a later start
+    of the follower only adds to it. So it may follow when that bound is at least
+    :data:`~fleet.dynamics.SAFE_SEPARATION` and without an input bound (saturated motion is not
+    this closed form). Entry from above the top row and exit below the bottom row are such
+    one-cell moves too (southward).
+
+    >>> pm = PointMass((1.0, 1.0), 0.1)
+    >>> lead = Move(0, 1, 13, 2, 3, 0.0, 0.0, 2.3, (1.0, 0.0), (2.0, 0.0), 1.0)  # 2 -> 3, east
+    >>> can_follow(pm, lead, 23, 1.0), can_follow(pm, lead, 23, 1.5)  # robot 2: 1 -> 2, east
+    (True, False)
+    """
+    if pm.u_max is not None:
+        return False
+    axis = {1: 1, 5: 1, 3: 0, 7: 0}
+    a_f, a_l = axis.get(event % 10), axis.get(lead.event % 10)
+    if a_f is None or a_l is None:
+        return False
+    if speed * pm.gain[a_f] > lead.speed * pm.gain[a_l]:
+        return False
+    bound = 1.0 if a_f == a_l else math.sqrt(0.5)
+    return bound - 2 * pm.stop_distance >= SAFE_SEPARATION
+
+
 def _schedule(
     sup: Supervisor,
     layout: Layout,
@@ -192,6 +228,15 @@ def _schedule(
             return (float((c - 1) % cols), float((c - 1) // cols))
         return waypoint(layout, m, c)
 
+    def lifted(m: RobotModel, src: Cell, dst: Cell) -> bool:
+        """Does the move ``src -> dst`` of ``m``'s robot use a lift (into or out of the grid)?"""
+        if src != 0 and dst != delivery:
+            return False
+        key = (m.robot, 0 if src == 0 else delivery)
+        if key not in lifts:
+            lifts[key] = has_lift(layout, m, key[1])
+        return lifts[key]
+
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
         for ee, t in models[i].succ[state[i]]:
@@ -201,7 +246,8 @@ def _schedule(
 
     nth = dict.fromkeys(index, 0)
 
-    def make(p: int, e: Event, command: float, hold: float, nxt: int) -> Move:
+    def make(p: int, e: Event, command: float, hold: float, nxt: int,
+             follows: bool = False) -> Move:
         r = e // 10
         i = index[r]
         m = models[i]
@@ -212,17 +258,11 @@ def _schedule(
         nth[r] += 1
         x0 = pos[r]
         x1 = point(m, dst)
-        lift = False
-        if src == 0 or dst == delivery:
-            key = (r, 0 if src == 0 else delivery)
-            if key not in lifts:
-                lifts[key] = has_lift(layout, m, key[1])
-            lift = lifts[key]
-        if lift:
+        if lifted(m, src, dst):
             dur, stop = timing((0.0, 0.0), (0.0, 1.0), k)[0], x1  # in the lift: a one-cell move
         else:
             dur, stop = timing(x0, x1, k)
-        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k, stop, nxt)
+        mv = Move(p, r, e, src, dst, command, start, start + dur, x0, x1, k, stop, nxt, follows)
         state[i] = nxt
         pos[r] = stop
         return mv
@@ -231,14 +271,20 @@ def _schedule(
         t = t0
         p = 0
         for n in sup.rounds:
-            vacated: dict[Cell, float] = {}
+            vacated: dict[Cell, Move] = {}  # cell -> the move of this round leaving it
             end = t
             for e in sup.plan[p : p + n]:
                 i = index[e // 10]
                 nxt = target(i, e)
-                mv = make(p, e, t, vacated.get(models[i].cells[nxt], -math.inf), nxt)
+                m, lead = models[i], vacated.get(models[i].cells[nxt])
+                src = m.cells[state[i]]
+                follows = lead is not None and not lifted(m, src, m.cells[nxt]) and not lifted(
+                    models[index[lead.robot]], lead.src, lead.dst) and can_follow(
+                    timing.pm, lead, e, float(speed.get(e // 10, 1.0)))
+                hold = -math.inf if lead is None else lead.start if follows else lead.report
+                mv = make(p, e, t, hold, nxt, follows)
                 if 0 < mv.src < delivery:
-                    vacated[mv.src] = mv.report
+                    vacated[mv.src] = mv
                 end = max(end, mv.report)
                 moves.append(mv)
                 p += 1

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fleet.dynamics import PointMass, integrate
+from fleet.dynamics import SAFE_SEPARATION, PointMass, integrate
 from fleet.executor import Move
 from fleet.types import Cell, RobotId
 
@@ -197,7 +197,7 @@ def check_trajectories(
     t_end: float,
     delivery: Cell,
     dt: float = 0.02,
-    safety: float = 0.5,
+    safety: float = SAFE_SEPARATION,
     initial: Mapping[RobotId, tuple[float, float]] | None = None,
     initial_cells: Mapping[RobotId, Cell] | None = None,
     removed: Mapping[RobotId, float] | None = None,
@@ -245,25 +245,30 @@ def check_trajectories(
         a0 = a1 + dt
     details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
     # Cell holding intervals.
-    holds: dict[Cell, list[tuple[float, float, RobotId]]] = {}
-    entered: dict[RobotId, tuple[Cell, float]] = {}
+    # A robot holds a cell from the start of the move into it to the report of the move out;
+    # a robot following another into the cell it leaves in the same round (Move.follows) may
+    # start with that move, no earlier (its distance is measured above).
+    holds: dict[Cell, list[tuple[float, float, float, bool, RobotId]]] = {}
+    entered: dict[RobotId, tuple[Cell, float, bool]] = {}
     for r, c in (initial_cells or {}).items():
         if 0 < c < delivery:
-            entered[r] = (c, 0.0)
+            entered[r] = (c, 0.0, False)
     for mv in sorted(moves, key=lambda m: (m.start, m.position)):
         if mv.robot in entered and entered[mv.robot][0] == mv.src:
-            c, t_in = entered.pop(mv.robot)
-            holds.setdefault(c, []).append((t_in, mv.report, mv.robot))
+            c, t_in, follows = entered.pop(mv.robot)
+            holds.setdefault(c, []).append((t_in, mv.start, mv.report, follows, mv.robot))
         if 0 < mv.dst < delivery:
-            entered[mv.robot] = (mv.dst, mv.start)
+            entered[mv.robot] = (mv.dst, mv.start, mv.follows)
     end = max(t_end, 0.0) + 1.0
-    for r, (c, t_in) in entered.items():
-        holds.setdefault(c, []).append((t_in, removed.get(r, end) if removed else end, r))
+    for r, (c, t_in, follows) in entered.items():
+        out = removed.get(r, end) if removed else end
+        holds.setdefault(c, []).append((t_in, out, out, follows, r))
     violations = 0
     for c, iv in holds.items():
         iv.sort()
-        for (_a0, a1, ra), (b0, _, rb) in zip(iv, iv[1:], strict=False):
-            if b0 < a1 - 1e-9:
+        for (_a0, leave, a1, _, ra), (b0, _, _, follows, rb) in zip(iv, iv[1:], strict=False):
+            if b0 < (leave if follows else a1) - 1e-9:
                 violations += 1
-                details.append(f"cell {c}: robot {rb} entered at {b0:.3f} before {ra} left at {a1:.3f}")
+                details.append(f"cell {c}: robot {rb} entered at {b0:.3f} before {ra} left at "
+                               f"{a1:.3f}" + (f" (or started leaving at {leave:.3f})" if follows else ""))
     return TrajectoryReport(best, pair, len(close), violations, samples, details)

@@ -6,14 +6,15 @@ import json
 import math
 import random
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from cli import main
 from fleet.automaton import build_detour_model, build_model, build_models
-from fleet.dynamics import PointMass
-from fleet.executor import Move, apply_moves, execute
+from fleet.dynamics import SAFE_SEPARATION, PointMass
+from fleet.executor import Move, apply_moves, can_follow, execute
 from fleet.io import SCENARIO_DIR, load_scenario
 from fleet.isupcon import isupcon, split_rounds
 from fleet.layout import parse_ascii
@@ -40,7 +41,10 @@ def test_case_study_end_to_end(policy):
     assert len(res.recomputations) == 4
     assert [r.cause.split(" (")[0] for r in res.recomputations] == [
         "batch of 10 tasks", "batch of 10 tasks", "batch of 10 tasks", "box on 54"]
-    assert [r.robots for r in res.recomputations][:3] == [10, 20, 30] or policy == "dependency"
+    # Each batch's recomputation plans every robot not delivered by then.
+    done = sorted(mv.report for mv in res.moves if mv.dst == CASE.layout.delivery)
+    for k, r in enumerate(res.recomputations[:3]):
+        assert r.robots == 10 * (k + 1) - sum(1 for x in done if x <= r.time + 1e-9)
     assert all(r.outcome.startswith("ok") for r in res.recomputations)
     box = next(b for b in res.boxes if "detected" in b)
     assert box["cell"] == 54 and box["by"] is not None
@@ -258,3 +262,66 @@ def test_out_of_budget_is_retried_with_more_budget_not_with_detours(monkeypatch)
     assert "budget" in first.outcome and "detours" not in first.outcome
     s = res.summary()
     assert s["deliveries"] == 30 and s["collisions"] == 0 and s["deadlocks"] == 0
+
+
+def test_rounds_start_together_as_in_the_paper():
+    """Case study, rounds policy, nominal robots: followers start with their leaders, so the run
+    takes about a move per round (it took 314 time units when followers waited for their
+    leader's report), 0 collisions, every pair at least half a cell apart."""
+    res = run_scenario(CASE, policy="rounds")
+    s = res.summary()
+    assert s["deliveries"] == 30 and s["collisions"] == 0 and s["cell_order_violations"] == 0
+    assert s["makespan"] <= 130 and s["min_separation"] >= 0.5
+    follows = [mv for mv in res.moves if mv.follows]
+    assert follows
+    by_cell = {}
+    for mv in res.moves:
+        by_cell.setdefault(mv.src, []).append(mv)
+    for mv in follows:  # each starts with the move leaving its target cell, never before it
+        lead = max((m for m in by_cell.get(mv.dst, ()) if m.start <= mv.start + 1e-9),
+                   key=lambda m: m.start)
+        assert math.isclose(lead.start, mv.start) or mv.start > lead.start
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rounds_with_speed_factors_and_delays_keep_half_a_cell(seed):
+    res = run_scenario(CASE, policy="rounds", seed=seed, speed_range=(0.5, 1.5), delay_mean=0.5)
+    s = res.summary()
+    assert s["deliveries"] == 30 and s["collisions"] == 0 and s["cell_order_violations"] == 0
+    assert s["min_separation"] >= 0.5
+
+
+@settings(deadline=None)
+@given(
+    st.tuples(st.floats(0.2, 3.0), st.floats(0.2, 3.0)),  # gains per axis
+    st.floats(0.02, 0.3),  # stop distance
+    st.floats(0.3, 2.0), st.floats(0.3, 2.0),  # speed factors of leader and follower
+    st.sampled_from([(1, 0), (0, 1), (-1, 0), (0, -1)]),  # leader's direction
+    st.sampled_from([(1, 0), (0, 1), (-1, 0), (0, -1)]),  # follower's direction
+    st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
+    st.floats(0.0, 2.0),  # the follower's extra delay
+)
+def test_a_follower_allowed_to_start_with_its_leader_keeps_its_distance(
+        gain, d, k_lead, k_fol, dl, df, offsets, late):
+    """Oracle: the two closed-form trajectories sampled densely; whenever ``can_follow`` allows
+    the start together, they stay at least SAFE_SEPARATION apart."""
+    assume(dl != (-df[0], -df[1]))  # the follower would come from the leader's target
+    a = (0.0, 0.0)  # the cell the leader leaves and the follower enters
+    b = (a[0] + dl[0], a[1] + dl[1])
+    c = (a[0] - df[0], a[1] - df[1])
+    pm = PointMass(gain, d)
+    code = {(1, 0): 3, (-1, 0): 7, (0, 1): 5, (0, -1): 1}
+    # Start points within the stop distance of the cells' centres.
+    r = d / math.sqrt(2)
+    a0 = (a[0] + offsets[0] * r, a[1] + offsets[1] * r)
+    c0 = (c[0] + offsets[2] * r, c[1] + offsets[3] * r)
+    lead = Move(0, 1, 10 + code[dl], 1, 2, 0.0, 0.0, 5.0, a0, b, k_lead)
+    assume(can_follow(pm, lead, 20 + code[df], k_fol))
+    t = np.linspace(0, 30, 3001)
+    f_lead = np.exp(-np.outer(t, pm.F) * k_lead)
+    tf = np.clip(t - late, 0, None)
+    f_fol = np.exp(-np.outer(tf, pm.F) * k_fol)
+    x_lead = np.array(b) + f_lead * (np.array(a0) - np.array(b))
+    x_fol = np.array(a) + f_fol * (np.array(c0) - np.array(a))
+    dist = np.hypot(*(x_lead - x_fol).T)
+    assert dist.min() >= SAFE_SEPARATION - 1e-9
