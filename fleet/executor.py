@@ -13,7 +13,8 @@ schedule is computed event by event, with no time stepping. Two policies:
     leader's report, which keeps every pair at least ``1 - 2d`` apart whatever the speeds.
 ``dependency``
     A robot is commanded its next move as soon as its previous move has reported and the robot
-    that the plan sends through the target cell before it has reported leaving that cell. This
+    that the plan sends through the target cell before it has reported leaving that cell, or has
+    started leaving it if the robot may follow it as in a round (:func:`can_follow`). This
     keeps each cell's order of occupants exactly as in the plan, so slow or delayed robots cannot
     collide or deadlock (every dependency points to an earlier plan event), while robots that are
     not held up run ahead.
@@ -294,6 +295,22 @@ def _schedule(
         raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
     ready = {m.robot: max(t0, busy.get(m.robot, t0)) for m in models}
     exit_report: dict[Cell, float] = dict(vacate)
+    exit_move: dict[Cell, Move] = {}  # cell -> the move of this schedule that left it last
+
+    def when(m: RobotModel, e: Event, src: Cell, dst: Cell) -> tuple[float, bool]:
+        """Earliest command of ``m``'s move ``src -> dst`` by its cell: the report of the move
+        that left ``dst`` last, or that move's start if the robot may follow it
+        (:func:`can_follow`); and whether it follows."""
+        if not 0 < dst < delivery:
+            return t0, False
+        lead = exit_move.get(dst)
+        if (lead is not None and lead.report == exit_report.get(dst)
+                and not lifted(m, src, dst)
+                and not lifted(models[index[lead.robot]], lead.src, lead.dst)
+                and can_follow(timing.pm, lead, e, float(speed.get(m.robot, 1.0)))):
+            return lead.start, True
+        return exit_report.get(dst, t0), False
+
     for p, e in enumerate(sup.plan):
         r = e // 10
         i = index[r]
@@ -307,8 +324,9 @@ def _schedule(
             # unchanged, so is its timing (delays are drawn per robot and move number).
             old = olds[k]
             dst = old.dst
-            command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
-            if (command == old.command and pos[r] == old.x0
+            by_cell, follows = when(m, e, src, dst)
+            command = max(ready[r], by_cell)
+            if (command == old.command and pos[r] == old.x0 and old.follows == follows
                     and old.start == command + delay(r, k)):
                 nth[r] = k + 1
                 state[i] = old.after
@@ -316,15 +334,17 @@ def _schedule(
                 ready[r] = old.report
                 if 0 < src < delivery:
                     exit_report[src] = old.report
+                    exit_move[src] = old
                 moves.append(old)
                 continue
         nxt = target(i, e)
         dst = m.cells[nxt]
-        command = max(ready[r], exit_report.get(dst, t0) if 0 < dst < delivery else t0)
-        mv = make(p, e, command, -math.inf, nxt)
+        by_cell, follows = when(m, e, src, dst)
+        mv = make(p, e, max(ready[r], by_cell), -math.inf, nxt, follows)
         ready[r] = mv.report
         if 0 < src < delivery:
             exit_report[src] = mv.report
+            exit_move[src] = mv
         moves.append(mv)
     return moves
 

@@ -104,25 +104,26 @@ def rescue_plan(
     steps = _steps(prev, models, initial)
     waits = _waiting(steps, rm.task.item, rm.delivery)
     # The rescuer's way, in time, around every robot as planned up to where it would wait for
-    # the rescue (there it holds its cell for good).
+    # the rescue: there it holds its cell from its arrival on, for good.
     res = Reservations(rm.delivery)
     held: set[Cell] = set()
-    tracks: dict[int, list[Cell]] = {}
-    for k, (i, a, _, t) in enumerate(steps):
-        tr = tracks.setdefault(i, [models[i].cells[initial[i]]])
+    tracks: dict[int, list[Cell]] = {i: [models[i].cells[initial[i]]] for i in {s[0] for s in steps}}
+    for k, (i, a, b, t) in enumerate(steps):
         if i in waits and k >= waits[i]:
             if k == waits[i]:
                 held.add(a)
             continue
+        tr = tracks[i]
         tr.extend([tr[-1]] * (t + 1 - len(tr)))
-        tr.append(steps[k][2])
+        tr.append(b)
+    end = max((len(tr) for tr in tracks.values()), default=0) + 1
     for i, tr in tracks.items():
+        if i in waits:
+            tr.extend([tr[-1]] * (end - len(tr)))  # held until the horizon (then: tail walls)
         res.reserve(i, tr)
-    for i in set(waits) - set(tracks):  # pragma: no cover - a robot waiting has moves
-        held.add(models[i].cells[initial[i]])
     if max_expansions is None:
         max_expansions = EXPANSIONS_PER_EVENT * (rm.remaining[initial[rescuer]] + res.horizon + 1)
-    states, _ = plan_robot(rm, initial[rescuer], res, held | avoid, max_expansions)
+    states, _ = plan_robot(rm, initial[rescuer], res, avoid, max_expansions, tail_walls=held)
     if states is None:
         return None
     mine = [(t, next(e for e, b in rm.succ[states[t]] if b == states[t + 1]),

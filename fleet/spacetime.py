@@ -144,6 +144,7 @@ def plan_robot(
     walls: frozenset[int] | set[int] = frozenset(),
     max_expansions: int | None = None,
     t0: int = 0,
+    tail_walls: frozenset[int] | set[int] | None = None,
 ) -> tuple[list[int] | None, int]:
     """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
     and the number of (state, round) pairs expanded.
@@ -151,10 +152,11 @@ def plan_robot(
     A* over (state, round) with waiting allowed, avoiding cells in ``walls`` and cells other
     robots hold in ``res`` (following a robot that leaves is allowed, see :func:`_cycle_free`).
     From round ``res.horizon`` on the grid is free but for ``walls``: the rest is any path of the
-    automaton avoiding them. ``None`` when ``max_expansions`` run out or no path exists. With
-    ``t0`` the robot is in ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 +
-    1, ...``.
+    automaton avoiding them (and ``tail_walls``, if given: cells held for good from then on).
+    ``None`` when ``max_expansions`` run out or no path exists. With ``t0`` the robot is in
+    ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 + 1, ...``.
     """
+    after = walls if tail_walls is None else walls | tail_walls
     cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
     d, stride, occ = res.delivery, res.stride, res.occ
     horizon = res.horizon
@@ -168,7 +170,7 @@ def plan_robot(
         if s == marked:
             return _unwind(seen, key, big), expanded
         if t >= horizon:
-            tail = find_path(model, s, walls.__contains__, lambda c: 0)
+            tail = find_path(model, s, after.__contains__, lambda c: 0)
             if tail is not None:
                 return _unwind(seen, key, big) + tail, expanded
             continue
@@ -189,6 +191,7 @@ def plan_robot(
             c2 = cells[s2]
             if 0 < c2 < d and (
                 c2 in walls or t1 * stride + c2 in occ
+                or (t1 >= horizon and c2 in after)
                 or (entered and not _cycle_free(res, c, c2, t))
             ):
                 continue

@@ -49,9 +49,8 @@ def test_entry_below_a_standing_robot_and_exit_above_one(policy):
 @given(st.data())
 def test_entry_and_exit_anywhere_keep_robots_apart(data):
     """Random trips with starts and goals anywhere on an open grid, robots entering from the
-    waiting area: the trajectory checker finds every pair at least 1 - 2d apart, or, under the
-    rounds policy, where a follower starts with its leader at a turn, 1/sqrt(2) - 2d
-    (fleet.executor.can_follow)."""
+    waiting area: the trajectory checker finds every pair at least 1 - 2d apart, or, where a
+    follower starts with its leader at a turn, 1/sqrt(2) - 2d (fleet.executor.can_follow)."""
     rows, cols = data.draw(st.integers(3, 5)), data.draw(st.integers(3, 5))
     lay = _open(rows, cols)
     cells = st.integers(1, rows * cols)
@@ -64,5 +63,4 @@ def test_entry_and_exit_anywhere_keep_robots_apart(data):
         rep = check_trajectories(ex.moves, pm, list(range(1, n + 1)), t_end=ex.end_time,
                                  delivery=lay.delivery, cols=lay.cols)
         assert rep.collisions == 0 and rep.cell_order_violations == 0, rep.details
-        bound = math.sqrt(0.5) if policy == "rounds" else 1.0
-        assert rep.min_separation >= bound - 2 * pm.stop_distance - 1e-9
+        assert rep.min_separation >= math.sqrt(0.5) - 2 * pm.stop_distance - 1e-9

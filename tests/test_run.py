@@ -41,10 +41,10 @@ def test_case_study_end_to_end(policy):
     assert len(res.recomputations) == 4
     assert [r.cause.split(" (")[0] for r in res.recomputations] == [
         "batch of 10 tasks", "batch of 10 tasks", "batch of 10 tasks", "box on 54"]
-    # Each batch's recomputation plans every robot not delivered by then.
-    done = sorted(mv.report for mv in res.moves if mv.dst == CASE.layout.delivery)
+    # Each batch's recomputation plans every robot not sent to delivery by then.
+    done = sorted(mv.command for mv in res.moves if mv.dst == CASE.layout.delivery)
     for k, r in enumerate(res.recomputations[:3]):
-        assert r.robots == 10 * (k + 1) - sum(1 for x in done if x <= r.time + 1e-9)
+        assert r.robots == 10 * (k + 1) - sum(1 for x in done if x < r.time - 1e-9)
     assert all(r.outcome.startswith("ok") for r in res.recomputations)
     box = next(b for b in res.boxes if "detected" in b)
     assert box["cell"] == 54 and box["by"] is not None
@@ -152,7 +152,9 @@ def test_dependency_keeps_each_cells_order():
         assert plan_order == time_order
     rep = check_trajectories(ex.moves, PointMass(), [m.robot for m in models],
                              t_end=ex.end_time, delivery=lay.delivery)
-    assert rep.collisions == 0 and rep.cell_order_violations == 0 and rep.min_separation > 0.8
+    # A follower may start with its leader (at a turn: at least 1/sqrt(2) - 2d apart).
+    assert rep.collisions == 0 and rep.cell_order_violations == 0
+    assert rep.min_separation >= math.sqrt(0.5) - 0.2
 
 
 def test_rounds_policy_makes_rounds_wait_for_reports():
