@@ -343,6 +343,10 @@ def build_model(
     if here is not None and task.item is not None and here == task.item and not task.carrying:
         # In the item cell itself: the only move left in this leg is south, out of the shelf.
         down = layout.below(task.item)
+        if down in paths.blocked:
+            raise UnreachableError(
+                f"robot {task.robot}: cannot leave item cell {task.item}: the cell below it, "
+                f"{down}, is blocked")
         length3 = _leg_length(paths, down, task.goal, task.robot, "goal")
         s = b.node(AT_ITEM, task.item, length3 + 2)
         _finish(b, paths, task, s, start_leg=down, length3=length3)

@@ -94,7 +94,7 @@ from fleet.replan import (
     same_task,
 )
 from fleet.reroute import continuation_model, turn_points
-from fleet.rescue import rescue_ends, rescue_plan
+from fleet.rescue import rescue_ends, rescue_plan, weave
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
@@ -105,7 +105,7 @@ from fleet.verify import verify_supervisor
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WIDEN_STEPS", "Controller",
+    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WEAVE_MAX", "WIDEN_STEPS", "Controller",
 ]
 
 MAX_SLACK = 8
@@ -122,6 +122,9 @@ DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
 helps); beyond, the recomputation gives up without a verdict and the robots hold."""
+WEAVE_MAX = 32
+"""At most this many robots needing a new plan are woven into the running one, one by one
+(each costs a pass over the plan), before the whole fleet is planned afresh."""
 WIDEN_STEPS = 8
 """How many times an incremental replan whose robot on the grid is cut off by kept reservations
 plans the kept robots in its way again, before the whole fleet is planned afresh."""
@@ -651,7 +654,9 @@ class Controller:
                         sup.makespan_rounds, spent + time.perf_counter() - t0,
                         f"ok with detours for {len(detoured)} cut-off robots" if detoured
                         else "ok, the rescuer woven into the plan, every other robot's moves kept"
-                        if sup.stats.method == "rescue-woven" else "ok",
+                        if sup.stats.method == "rescue-woven" else
+                        "ok, the robots needing new plans woven into the plan, the others' moves "
+                        "kept" if sup.stats.method == "woven" else "ok",
                     ))
                     return sup
                 spent += time.perf_counter() - t0
@@ -815,13 +820,46 @@ class Controller:
                                     rescues=rescues)
             expanded += budget.used
         if got is None:
-            return None, cut
+            # Last, before the whole fleet is planned afresh: every other robot keeps its moves
+            # and the robots that need a new plan are woven in one by one, the moves in their
+            # way waiting for them (fleet.rescue.weave).
+            return self._weave_all(prev, models, initial, waiting), cut
         plan, rounds, keep = got
         sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=expanded))
         kept = {models[i].robot for i in keep} & same
         self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
         return sup, cut
+
+    @staticmethod
+    def _weave_all(
+        prev: Supervisor, models: list[RobotModel], initial: list[int],
+        waiting: dict[Cell, RobotId],
+    ) -> Supervisor | None:
+        """The robots whose moves in ``prev`` are not those of their automata now (or that have
+        none) woven into it one after another, those on the grid first (:func:`~fleet.rescue.
+        weave`); ``None`` if one finds no way or there are more than :data:`WEAVE_MAX`."""
+        timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
+        todo = [i for i, (m, q) in enumerate(zip(models, initial, strict=True))
+                if replay(m, q, timed.get(m.robot, [])) is None]
+        if not todo or len(todo) > WEAVE_MAX:
+            return None
+        delivery = models[0].delivery
+        todo.sort(key=lambda i: (not 0 < models[i].cells[initial[i]] < delivery, i))
+        cur = prev
+        for k, i in enumerate(todo):
+            m = models[i]
+            here = m.cells[initial[i]]
+            if m.task.rescue and m.task.item is not None:
+                roots, avoid = {m.task.item}, set(waiting) - {m.task.item}
+            else:
+                roots, avoid = ({here} if 0 < here < delivery else set()), set(waiting)
+            got = weave(cur, models, initial, i, roots, frozen=todo[k + 1:], avoid=avoid)
+            if got is None:
+                return None
+            cur = Supervisor.from_plan(models, initial, *got)  # complete once all are woven
+        return Supervisor.from_plan(models, initial, cur.plan, cur.rounds, SearchStats(
+            mode="default", method="woven"))
 
     @staticmethod
     def _wait_for_rescues(

@@ -30,7 +30,7 @@ from fleet.spacetime import EXPANSIONS_PER_EVENT, Reservations, order_round, pla
 from fleet.supervisor import Supervisor
 from fleet.types import Cell, Event
 
-__all__ = ["rescue_ends", "rescue_plan"]
+__all__ = ["rescue_ends", "rescue_plan", "weave"]
 
 
 def rescue_ends(
@@ -84,30 +84,51 @@ def rescue_plan(
     prev
         The rest of the previous plan, from the robots' states now.
     models, initial
-        The robots now: those of ``prev`` (same automata, same states) but the failed one, and
-        the rescuer (index ``rescuer``, not in ``prev``, its ``task.item`` the failed robot's
-        cell).
+        The robots now: those of ``prev`` but the failed one (their moves in ``prev`` still
+        theirs), and the rescuer (index ``rescuer``, its ``task.item`` the failed robot's cell).
     avoid
         Cells the rescuer may not enter (the other failed robots').
     max_expansions
         Bound of the rescuer's space-time search (default: as for any robot,
         :data:`~fleet.spacetime.EXPANSIONS_PER_EVENT` per event and round).
     """
-    old = {m.robot: (m, q) for m, q in zip(prev.models, prev.initial, strict=True)}
-    for i, (m, q) in enumerate(zip(models, initial, strict=True)):
-        o = old.get(m.robot)
-        if i != rescuer and (o is None or o[0] is not m or o[1] != q):
-            return None  # a robot with a new automaton or state: not the previous plan's
-    rm = models[rescuer]
-    if rm.robot in old or rm.task.item is None:
+    item = models[rescuer].task.item
+    if item is None or models[rescuer].robot in prev.robots:
         return None
-    steps = _steps(prev, models, initial)
-    waits = _waiting(steps, rm.task.item, rm.delivery)
-    # The rescuer's way, in time, around every robot as planned up to where it would wait for
-    # the rescue: there it holds its cell from its arrival on, for good.
-    res = Reservations(rm.delivery)
-    held: set[Cell] = set()
-    tracks: dict[int, list[Cell]] = {i: [models[i].cells[initial[i]]] for i in {s[0] for s in steps}}
+    return weave(prev, models, initial, rescuer, {item}, avoid=avoid,
+                 max_expansions=max_expansions)
+
+
+def weave(
+    prev: Supervisor, models: Sequence[RobotModel], initial: Sequence[int], new: int,
+    roots: set[Cell], frozen: Sequence[int] = (), avoid: set[Cell] | frozenset[Cell] = frozenset(),
+    max_expansions: int | None = None,
+) -> tuple[list[Event], list[int]] | None:
+    """``(plan, rounds)``: the rest of ``prev`` with robot ``new``'s trip (along its automaton in
+    ``models``) woven in; ``None`` if it finds no way or ``prev`` is not the others' plan.
+
+    The moves of the others that enter a cell of ``roots`` (for a rescuer, the failed robot's
+    cell; for a robot with a new route, the cell it stands in), and all that follow them, wait
+    for ``new`` (module docstring). The robots ``frozen`` stand in their cells with no plan yet
+    (to be woven next): their cells are held for good and entering them waits too, so the plan
+    returned is complete only when ``frozen`` is empty. The others must have their moves of
+    ``prev`` defined in their automata in ``models`` (robots of ``prev`` not in ``models`` drop
+    out).
+    """
+    got = _steps(prev, models, initial, {new, *frozen})
+    if got is None:
+        return None  # a robot whose moves in prev are not its automaton's: not its plan
+    steps, events = got
+    rm = models[new]
+    delivery = rm.delivery
+    held_now = {models[i].cells[initial[i]] for i in frozen}
+    waits = _waiting(steps, roots | held_now, delivery)
+    # The robot's way, in time, around every robot as planned up to where it would wait for it:
+    # there it holds its cell from its arrival on, for good (the frozen ones from the start).
+    res = Reservations(delivery)
+    held: set[Cell] = set(held_now)
+    tracks: dict[int, list[Cell]] = {i: [models[i].cells[initial[i]]]
+                                     for i in {s[0] for s in steps} | set(frozen)}
     for k, (i, a, b, t) in enumerate(steps):
         if i in waits and k >= waits[i]:
             if k == waits[i]:
@@ -118,46 +139,54 @@ def rescue_plan(
         tr.append(b)
     end = max((len(tr) for tr in tracks.values()), default=0) + 1
     for i, tr in tracks.items():
-        if i in waits:
+        if i in waits or i in frozen:
             tr.extend([tr[-1]] * (end - len(tr)))  # held until the horizon (then: tail walls)
         res.reserve(i, tr)
     if max_expansions is None:
-        max_expansions = EXPANSIONS_PER_EVENT * (rm.remaining[initial[rescuer]] + res.horizon + 1)
-    states, _ = plan_robot(rm, initial[rescuer], res, avoid, max_expansions, tail_walls=held)
+        max_expansions = EXPANSIONS_PER_EVENT * (rm.remaining[initial[new]] + res.horizon + 1)
+    states, _ = plan_robot(rm, initial[new], res, set(avoid), max_expansions, tail_walls=held)
     if states is None:
         return None
     mine = [(t, next(e for e, b in rm.succ[states[t]] if b == states[t + 1]),
              rm.cells[states[t]], rm.cells[states[t + 1]])
             for t in range(len(states) - 1) if states[t] != states[t + 1]]
-    return _woven(steps, prev, models, waits, mine, rm.delivery)
+    return _woven(steps, events, waits, mine, delivery)
 
 
 Step = tuple[int, Cell, Cell, int]
 """One event of a plan: (robot index, cell it leaves, cell it enters, round)."""
 
 
-def _steps(prev: Supervisor, models: Sequence[RobotModel], initial: Sequence[int]) -> list[Step]:
-    """The events of ``prev`` of the robots in ``models``, in plan order."""
+def _steps(
+    prev: Supervisor, models: Sequence[RobotModel], initial: Sequence[int], skip: set[int]
+) -> tuple[list[Step], list[Event]] | None:
+    """The events of ``prev`` of the robots in ``models`` but the indices ``skip``, in plan
+    order, replayed in their automata (``None`` if one is not defined there)."""
     index = {m.robot: i for i, m in enumerate(models)}
     state = list(initial)
     out: list[Step] = []
+    events: list[Event] = []
     k = 0
     for t, n in enumerate(prev.rounds):
         for e in prev.plan[k : k + n]:
             i = index.get(e // 10)
-            if i is not None:
+            if i is not None and i not in skip:
                 m = models[i]
-                b = next(bb for ee, bb in m.succ[state[i]] if ee == e)
+                b = next((bb for ee, bb in m.succ[state[i]] if ee == e), None)
+                if b is None:
+                    return None
                 out.append((i, m.cells[state[i]], m.cells[b], t))
+                events.append(e)
                 state[i] = b
         k += n
-    return out
+    if any(i not in skip and state[i] != m.marked for i, m in enumerate(models)):
+        return None  # no plan in prev, or its moves there do not deliver it in this automaton
+    return out, events
 
 
-def _waiting(steps: list[Step], cell: Cell, delivery: Cell) -> dict[int, int]:
-    """Robot index -> the index of its first step that has to wait for the rescue: entering
-    ``cell``, or following (in its own order, or into a cell after its last visitor) a step
-    that waits."""
+def _waiting(steps: list[Step], cells: set[Cell], delivery: Cell) -> dict[int, int]:
+    """Robot index -> the index of its first step that has to wait: entering one of ``cells``,
+    or following (in its own order, or into a cell after its last visitor) a step that waits."""
     last: dict[int, int] = {}  # robot -> its previous step
     leaver: dict[Cell, int] = {}  # cell -> the step that last left it
     late = bytearray(len(steps))
@@ -165,7 +194,7 @@ def _waiting(steps: list[Step], cell: Cell, delivery: Cell) -> dict[int, int]:
     for k, (i, a, b, _) in enumerate(steps):
         p = last.get(i)
         q = leaver.get(b) if 0 < b < delivery else None
-        if b == cell or (p is not None and late[p]) or (q is not None and late[q]):
+        if b in cells or (p is not None and late[p]) or (q is not None and late[q]):
             late[k] = 1
             out.setdefault(i, k)
         last[i] = k
@@ -175,15 +204,13 @@ def _waiting(steps: list[Step], cell: Cell, delivery: Cell) -> dict[int, int]:
 
 
 def _woven(
-    steps: list[Step], prev: Supervisor, models: Sequence[RobotModel], waits: dict[int, int],
+    steps: list[Step], events: list[Event], waits: dict[int, int],
     mine: list[tuple[int, Event, Cell, Cell]], delivery: Cell,
 ) -> tuple[list[Event], list[int]]:
     """One plan: the steps that need not wait at their rounds, the rescuer's at its rounds, and
     each step that waits as early as its robot, and the cell it enters, allow (after every
     earlier visitor and the rescuer)."""
     free: dict[Cell, int] = {}  # cell -> the last round a step not waiting or the rescuer leaves it
-    here = {m.robot for m in models}
-    events = [e for e in prev.plan if e // 10 in here]
     for k, (i, a, _, t) in enumerate(steps):
         if 0 < a < delivery and not (i in waits and k >= waits[i]):
             free[a] = max(free.get(a, -1), t)

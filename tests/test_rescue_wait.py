@@ -8,15 +8,15 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import build_model, build_models
+from fleet.automaton import TO_GOAL, build_model, build_models
 from fleet.controller import Controller
 from fleet.errors import FleetError
 from fleet.io import SCENARIO_DIR, load_scenario
 from fleet.layout import parse_ascii
-from fleet.rescue import rescue_ends, rescue_plan
+from fleet.rescue import rescue_ends, rescue_plan, weave
 from fleet.run import run_scenario
 from fleet.scenario import scenario_from_dict
-from fleet.spacetime import StuckError, prioritized_plan
+from fleet.spacetime import StuckError, prioritized_plan, timed_events
 from fleet.supervisor import Supervisor
 from fleet.types import Task
 from fleet.verify import verify_supervisor
@@ -229,3 +229,64 @@ def test_rescue_plan_waits_for_the_rescue_and_needs_a_way():
     dock = [k for k, e in enumerate(got[0]) if e // 10 == R and _dst(r, got[0], k) == FAILED]
     assert dock[0] < into[0]
     assert rescue_plan(prev, [x, r], [x.initial, r.initial], 1, {4, 6}) is None
+
+
+@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(instances(anywhere=True, on_grid_weight=3, robots=(2, 5)), st.data())
+def test_robots_given_new_routes_woven_into_a_plan_pass_the_verifier(inst, data):
+    """Property, checked by the independent verifier: cut a plan at a round, put a box on a free
+    cell, rebuild the automata of the robots whose moves cross it and weave them back in one by
+    one (the others keep their moves); the plan is safe and complete."""
+    lay, tasks = inst
+    try:
+        models = build_models(lay, tasks)
+        plan, rounds = prioritized_plan(models)
+    except (FleetError, StuckError):
+        assume(False)
+        return
+    cut = data.draw(st.integers(0, len(rounds) - 1))
+    k = sum(rounds[:cut])
+    state = [m.initial for m in models]
+    index = {m.robot: i for i, m in enumerate(models)}
+    for e in plan[:k]:
+        i = index[e // 10]
+        state[i] = next(b for ee, b in models[i].succ[state[i]] if ee == e)
+    prev = Supervisor.from_plan(models, state, plan[k:], rounds[cut:])
+    here = {models[i].cells[state[i]] for i in range(len(models))}
+    timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
+    ahead = sorted({models[index[r]].cells[b] for r, tm in timed.items() for _, _, b in tm}
+                   - here - {0, lay.delivery})
+    assume(ahead)
+    box = data.draw(st.sampled_from(ahead))  # on some robot's way
+    ms, init, todo = list(models), list(state), []
+    for i, m in enumerate(models):
+        if any(m.cells[b] == box for _, _, b in timed.get(m.robot, [])):
+            t = tasks[i]
+            cell = m.cells[state[i]]
+            on = 0 < cell < lay.delivery
+            # (position only while on the grid, carrying once past the item)
+            task = Task(t.robot, t.start, t.goal, item=t.item,
+                        position=cell if on else None,
+                        carrying=on and t.item is not None and m.phases[state[i]] >= TO_GOAL)
+            try:
+                ms[i] = build_model(lay, task, blocked={box})
+            except FleetError:
+                assume(False)
+                return
+            assume(box not in ms[i].cell_set())  # (a box on its goal: not this test's concern)
+            init[i] = ms[i].initial
+            todo.append(i)
+    assume(todo)
+    todo.sort(key=lambda i: (not 0 < ms[i].cells[init[i]] < lay.delivery, i))
+    cur = prev
+    for n, i in enumerate(todo):
+        c = ms[i].cells[init[i]]
+        got = weave(cur, ms, init, i, {c} if 0 < c < lay.delivery else set(),
+                    frozen=todo[n + 1:])
+        if got is None:
+            event("a robot found no way")
+            return
+        cur = Supervisor.from_plan(ms, init, *got)
+    event(f"{len(todo)} robot(s) woven in")
+    rep = verify_supervisor(cur, layout=lay, blocked={box})
+    assert rep.ok, rep.problems
