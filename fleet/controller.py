@@ -94,13 +94,14 @@ from fleet.replan import (
     same_task,
 )
 from fleet.reroute import continuation_model, turn_points
-from fleet.rescue import rescue_ends, rescue_plan, weave
+from fleet.rescue import rescue_ends, rescue_plan
 from fleet.scenario import Scenario, TimedEvent
 from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
 from fleet.verify import verify_supervisor
+from fleet.weave import weave
 
 __all__ = [
     "RobotStatus",
@@ -822,7 +823,7 @@ class Controller:
         if got is None:
             # Last, before the whole fleet is planned afresh: every other robot keeps its moves
             # and the robots that need a new plan are woven in one by one, the moves in their
-            # way waiting for them (fleet.rescue.weave).
+            # way waiting for them (fleet.weave.weave).
             return self._weave_all(prev, models, initial, waiting), cut
         plan, rounds, keep = got
         sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
@@ -837,8 +838,9 @@ class Controller:
         waiting: dict[Cell, RobotId],
     ) -> Supervisor | None:
         """The robots whose moves in ``prev`` are not those of their automata now (or that have
-        none) woven into it one after another, those on the grid first (:func:`~fleet.rescue.
-        weave`); ``None`` if one finds no way or there are more than :data:`WEAVE_MAX`."""
+        none) woven into it one after another, those on the grid first
+        (:func:`~fleet.weave.weave`); ``None`` if one finds no way or there are more than
+        :data:`WEAVE_MAX`."""
         timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
         todo = [i for i, (m, q) in enumerate(zip(models, initial, strict=True))
                 if replay(m, q, timed.get(m.robot, [])) is None]

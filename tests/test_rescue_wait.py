@@ -13,13 +13,14 @@ from fleet.controller import Controller
 from fleet.errors import FleetError
 from fleet.io import SCENARIO_DIR, load_scenario
 from fleet.layout import parse_ascii
-from fleet.rescue import rescue_ends, rescue_plan, weave
+from fleet.rescue import rescue_ends, rescue_plan
 from fleet.run import run_scenario
 from fleet.scenario import scenario_from_dict
 from fleet.spacetime import StuckError, prioritized_plan, timed_events
 from fleet.supervisor import Supervisor
 from fleet.types import Task
 from fleet.verify import verify_supervisor
+from fleet.weave import weave
 from tests.strategies import instances
 
 # 3 x 3, all aisle: a robot has failed in the centre cell 5.
