@@ -166,6 +166,10 @@ class _Timing:
         return dur, (x1[0] + rel[0], x1[1] + rel[1])
 
 
+_AXIS = {1: 1, 5: 1, 3: 0, 7: 0}
+"""Event direction (N, S: y; E, W: x) -> the axis of the gain it moves along."""
+
+
 def can_follow(pm: PointMass, lead: Move, event: Event, speed: float) -> bool:
     """May a robot moving by ``event`` (speed factor ``speed``) into the cell that ``lead`` leaves
     start with ``lead``, not on its report? (Neither may use a lift: a robot in a lift stands at
@@ -189,8 +193,7 @@ def can_follow(pm: PointMass, lead: Move, event: Event, speed: float) -> bool:
     """
     if pm.u_max is not None:
         return False
-    axis = {1: 1, 5: 1, 3: 0, 7: 0}
-    a_f, a_l = axis.get(event % 10), axis.get(lead.event % 10)
+    a_f, a_l = _AXIS.get(event % 10), _AXIS.get(lead.event % 10)
     if a_f is None or a_l is None:
         return False
     if speed * pm.gain[a_f] > lead.speed * pm.gain[a_l]:
