@@ -245,8 +245,10 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
         rows.append(("iSupCon faithful", "found", faithful.makespan_rounds,
                      f"{(time.perf_counter() - t0) * 1000:.1f} ms", time_units(faithful), ""))
     except (NoSupervisorError, BudgetExceededError) as exc:
-        rows.append(("iSupCon faithful", type(exc).__name__.replace("Error", ""), None, "-", None,
-                     ""))
+        # Faithful Algorithm 1 giving up proves nothing (exc.proven false): no verdict.
+        status = ("out of budget" if isinstance(exc, BudgetExceededError)
+                  else "no supervisor" if getattr(exc, "proven", True) else "gave up")
+        rows.append(("iSupCon faithful", status, None, "-", None, ""))
     opt = optimal_makespan(models, time_limit=args.time_limit, hint=sup.round_events(),
                            horizon=sup.makespan_rounds)
     ps = schedule_paths(models, plan_paths(models, sup.plan), time_limit=args.time_limit,
@@ -265,14 +267,20 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
         rows.append((b.name, b.status, b.makespan, f"{b.seconds:.2f} s", tu, extra))
     rows.append(("lower bound (longest trip)", "bound", lb, "-", None, ""))
     ref = opt.makespan if opt.status == "optimal" else None
-    print(f"\n  {'method':28} {'status':10} {'rounds':>6} {'vs LB':>6} {'vs opt':>6} "
-          f"{'time units':>10}  {'compute':>9}")
+    # The optimum's plan executed under the same policy and dynamics as the others: ratios in
+    # time units beside those in rounds (a round-optimal plan need not be the fastest in time).
+    ref_time = next((tu for name, _, _, _, tu, _ in rows if name == opt.name), None) if ref else None
+    print(f"\n  {'method':28} {'status':13} {'rounds':>6} {'vs LB':>6} {'vs opt':>6} "
+          f"{'time units':>10} {'vs opt':>6}  {'compute':>9}")
     for name, status, span, secs, tu, extra in rows:
         vs_lb = f"{span / lb:.2f}" if span and lb else "-"
         vs_opt = f"{span / ref:.2f}" if span and ref else "-"
         tus = f"{tu:.1f}" if tu is not None else "-"
-        print(f"  {name:28} {status:10} {span if span is not None else '-':>6} {vs_lb:>6} "
-              f"{vs_opt:>6} {tus:>10}  {secs:>9} {extra}")
+        tu_opt = f"{tu / ref_time:.2f}" if tu is not None and ref_time else "-"
+        print(f"  {name:28} {status:13} {span if span is not None else '-':>6} {vs_lb:>6} "
+              f"{vs_opt:>6} {tus:>10} {tu_opt:>6}  {secs:>9} {extra}")
+    print("  (rounds policy; time units: each plan executed under the scenario's dynamics; "
+          "vs opt: against the CP-SAT optimum's plan)")
     return 0
 
 

@@ -8,6 +8,7 @@ the start-up transient (the whole fleet dispatched at once) at a larger share th
 
     python benchmarks/bench_scale.py [--sizes 50,100,200,500,1000] [--horizon 3600] [--seed 0]
         [--batching SECONDS] [--warmup 600] [--scenario large_warehouse.yaml] [--per-robot 10]
+        [--changes]
 
 Throughput is given over the whole run and over the steady part after ``--warmup`` seconds
 (deliveries then, per hour, against the orders that arrived then): an hour that starts with an
@@ -55,6 +56,8 @@ def main() -> None:
     ap.add_argument("--batching", type=float, default=None,
                     help="dispatch batching window in seconds (default: the scenario's)")
     ap.add_argument("--warmup", type=float, default=600.0, help="seconds before steady state")
+    ap.add_argument("--changes", action="store_true",
+                    help="also list every recomputation after a box, a clear or a failure")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     sc = load_scenario(ROOT / "scenarios" / args.scenario)
@@ -98,6 +101,11 @@ def main() -> None:
             t["rejected_plans"], t["unfinished"], res.accounted(),
         ])
         print(f"  {n} robots: {wall:.1f} s wall", flush=True)
+        if args.changes:
+            for r in res.run.recomputations:
+                if r.cause.startswith(("box", "robot")):
+                    print(f"    t={r.time:.1f} s, {r.cause}: {r.robots} robots, "
+                          f"{r.seconds * 1000:.0f} ms, {r.outcome[:110]}", flush=True)
     print()
     _saturation(rows)
     print(markdown_table(

@@ -187,3 +187,16 @@ def test_run_finishes_and_writes_its_files_when_its_reader_goes_away(tmp_path):
     assert proc.wait(timeout=300) == 0, err
     assert "Traceback" not in err and "BrokenPipe" not in err
     assert {p.name for p in out.iterdir()} >= {"summary.json", "orders.csv", "log.csv"}
+
+
+def test_baseline_gives_ratios_in_time_units_and_no_verdict_for_faithful(capsys):
+    """Beside the rounds, each plan's time under the same policy and dynamics against the
+    optimum's; faithful Algorithm 1 giving up is reported as that, not as 'no supervisor'."""
+    assert main(["baseline", "--time-limit", "5"]) == 0
+    out = capsys.readouterr().out
+    rows = {ln[2:30].strip(): ln[30:].split() for ln in out.splitlines() if ln.startswith("  ")}
+    assert rows["iSupCon faithful"][:2] == ["gave", "up"]
+    opt, ours = rows["cp-sat optimum"], rows["iSupCon default"]
+    # status, rounds, vs LB, vs opt (rounds), time units, vs opt (time units), compute
+    assert opt[0] == "optimal" and float(opt[5]) == 1.0
+    assert float(ours[5]) == pytest.approx(float(ours[4]) / float(opt[4]), abs=0.01)
