@@ -80,8 +80,8 @@ class Move(NamedTuple):
     after: int = -1
     """The robot's local state (in its plan's model) once the move has reported."""
     follows: bool = False
-    """Rounds policy: started with the robot leaving its target cell in the same round (the
-    paper's round), not on that robot's report (see :func:`can_follow`)."""
+    """Started with the move of the robot leaving its target cell (in the same round, under the
+    rounds policy), not on that move's report (see :func:`can_follow`)."""
 
     @property
     def duration(self) -> float:
