@@ -53,6 +53,17 @@ _SPEEDS = _within(0.01, 100.0)
 """Robot speed factors: slower ones make runs (and their trajectories) endless."""
 
 
+def _planned_scenario(path: Path) -> Any:
+    """The scenario at ``path`` for a command that plans its batches (supervise, run,
+    baseline); a world-only scenario (no batches) is refused in one line, naming the command
+    that runs it."""
+    sc = load_scenario(path)
+    if not sc.batches:
+        raise FleetError(f"{path}: no batches of tasks to plan (a stochastic world only); run it "
+                         f"with 'fleet montecarlo {path} --runs 1'")
+    return sc
+
+
 def _table(rows: Sequence[tuple[str, object]]) -> str:
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k.ljust(width)}  {v}" for k, v in rows)
@@ -64,7 +75,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.export:
         check_new_file(Path(args.export), "--export")
-    sc = load_scenario(path)
+    sc = _planned_scenario(path)
     tasks = sc.tasks(args.batches)
     # Boxes known from the start (t = 0, detected at once) are obstacles for the supervisor;
     # later events are the controller's (fleet run).
@@ -155,7 +166,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fleet.run import run_scenario
 
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
-    sc = load_scenario(path)
+    sc = _planned_scenario(path)
     if args.speed_min is not None or args.speed_max is not None:
         lo = args.speed_min if args.speed_min is not None else 1.0
         hi = args.speed_max if args.speed_max is not None else 1.0
@@ -223,7 +234,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     from fleet.verify import verify_supervisor
 
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
-    sc = load_scenario(path)
+    sc = _planned_scenario(path)
     tasks = sc.tasks(args.batches)
     models = build_models(sc.layout, tasks)
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)

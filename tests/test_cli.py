@@ -200,3 +200,13 @@ def test_baseline_gives_ratios_in_time_units_and_no_verdict_for_faithful(capsys)
     # status, rounds, vs LB, vs opt (rounds), time units, vs opt (time units), compute
     assert opt[0] == "optimal" and float(opt[5]) == 1.0
     assert float(ours[5]) == pytest.approx(float(ours[4]) / float(opt[4]), abs=0.01)
+
+
+@pytest.mark.parametrize("command", ["run", "supervise", "baseline"])
+def test_a_world_only_scenario_is_refused_by_the_planning_commands(command, capsys):
+    """peak_hour.yaml has a stochastic world and no batches: one line naming the command that
+    runs it, exit 2 (not a run of 0 robots that 'found a supervisor')."""
+    path = str(ROOT / "scenarios" / "peak_hour.yaml")
+    assert main([command, path]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no batches" in err[0] and "fleet montecarlo" in err[0]
