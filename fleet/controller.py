@@ -649,6 +649,13 @@ class Controller:
                 return None
             if prev is not None and not attempts and self.mode == "default":
                 sup, cut = self._extend(prev, models, initial, waiting)
+                if sup is not None and waiting and not verify_supervisor(
+                        sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
+                        until_docked=waiting).ok:
+                    # A plan waiting for a rescue that lets a robot into the failed robot's cell
+                    # before the rescuer docks (seen in stress runs; the cause is not found
+                    # yet) is not used: the cells become obstacles for good, as below.
+                    sup = None
                 if sup is not None:
                     self.recomputations.append(Recomputation(
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
@@ -805,32 +812,51 @@ class Controller:
                         o[0].cell_set().isdisjoint(blocked)):
                     revert[i] = o
         rescues = self._wait_for_rescues(waiting, models, initial, keep, prefix)
+        # Each attempt works on copies (planning around may give robots new automata); a
+        # failed one is undone, so the robots' records match the automata of the plan in force.
+        saved = self._records(models)
+        ms, qs, pf = list(models), list(initial), dict(prefix)
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-        got = self._plan_around(models, initial, dict(keep), prev, budget, prefix, routes,
-                                rescues)
+        got = self._plan_around(ms, qs, dict(keep), prev, budget, pf, routes, rescues)
         expanded = budget.used
         if got is None and revert:
+            self._restore(saved)
+            ms, qs, pf, kp = list(models), list(initial), dict(prefix), dict(keep)
             for i, (m, q) in revert.items():
-                models[i], initial[i] = m, q
+                ms[i], qs[i] = m, q
                 rb = self.robots[m.robot]
                 rb.model, rb.state, rb.model_blocked = m, q, frozenset(blocked)
-                keep[i] = timed[m.robot]
+                kp[i] = timed[m.robot]
                 same.add(m.robot)
+            self._wait_for_rescues(waiting, ms, qs, kp, pf)
             budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-            got = self._plan_around(models, initial, keep, prev, budget, prefix,
-                                    rescues=rescues)
+            got = self._plan_around(ms, qs, kp, prev, budget, pf, rescues=rescues)
             expanded += budget.used
         if got is None:
+            self._restore(saved)
             # Last, before the whole fleet is planned afresh: every other robot keeps its moves
             # and the robots that need a new plan are woven in one by one, the moves in their
             # way waiting for them (fleet.weave.weave).
             return self._weave_all(prev, models, initial, waiting), cut
         plan, rounds, keep = got
-        sup = Supervisor.from_plan(models, initial, plan, rounds, SearchStats(
+        sup = Supervisor.from_plan(ms, qs, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=expanded))
-        kept = {models[i].robot for i in keep} & same
-        self._previous = (sup, {r: ms for r, ms in untaken.items() if r in kept})
+        kept = {ms[i].robot for i in keep} & same
+        self._previous = (sup, {r: mv for r, mv in untaken.items() if r in kept})
         return sup, cut
+
+    def _records(self, models: list[RobotModel]) -> tuple[dict[RobotId, tuple], dict[RobotId, int]]:
+        """The automaton records of the robots of ``models`` and the detour allowances."""
+        robots = {m.robot: self.robots[m.robot] for m in models}
+        return ({r: (rb.model, rb.state, rb.model_blocked, rb.model_slack)
+                 for r, rb in robots.items()}, dict(self.slack))
+
+    def _restore(self, saved: tuple[dict[RobotId, tuple], dict[RobotId, int]]) -> None:
+        """Undo an attempt's new automata (:meth:`_records`)."""
+        for r, (m, q, blocked, slack) in saved[0].items():
+            rb = self.robots[r]
+            rb.model, rb.state, rb.model_blocked, rb.model_slack = m, q, blocked, slack
+        self.slack = dict(saved[1])
 
     @staticmethod
     def _weave_all(
