@@ -652,9 +652,9 @@ class Controller:
                 if sup is not None and waiting and not verify_supervisor(
                         sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
                         until_docked=waiting).ok:
-                    # A plan waiting for a rescue that lets a robot into the failed robot's cell
-                    # before the rescuer docks (seen in stress runs; the cause is not found
-                    # yet) is not used: the cells become obstacles for good, as below.
+                    # A plan waiting for a rescue is checked before use (its hold is the newest part
+                    # of the planner): if it let a robot into a failed robot's cell before the
+                    # rescuer docks, the cells become obstacles for good, as below.
                     sup = None
                 if sup is not None:
                     self.recomputations.append(Recomputation(

@@ -24,7 +24,7 @@ from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from fleet.automaton import RobotModel
+from fleet.automaton import AT_ITEM, RobotModel
 from fleet.errors import VerificationError
 from fleet.layout import Layout
 from fleet.supervisor import Supervisor
@@ -273,8 +273,14 @@ def _docks(models: Sequence[RobotModel], until_docked: Mapping[Cell, int]) -> Do
             out[c] = (-1, frozenset())
             continue
         m = models[i]
-        # Backward closure over the automaton from the states in the cell: the states that can
-        # still reach it, less those in it.
+        if m.task.rescue and m.task.item == c:
+            # A rescue automaton's phase changes as it docks (to the goal leg from an aisle
+            # cell, to the item from a shelf cell): before that it is still on its way. (Which
+            # states can still reach the cell is no test: a detour may pass it again later.)
+            out[c] = (i, frozenset(s for s in range(m.num_states) if m.phases[s] < AT_ITEM))
+            continue
+        # Any other robot named as the rescuer: the states that can still reach the cell (a
+        # backward closure over its automaton), less those in it.
         pred: dict[int, list[int]] = {}
         for a, lst in enumerate(m.succ):
             for _, b in lst:

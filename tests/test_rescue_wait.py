@@ -291,3 +291,20 @@ def test_robots_given_new_routes_woven_into_a_plan_pass_the_verifier(inst, data)
     event(f"{len(todo)} robot(s) woven in")
     rep = verify_supervisor(cur, layout=lay, blocked={box})
     assert rep.ok, rep.problems
+
+
+def test_a_rescuer_that_may_pass_the_cell_again_counts_as_docked_once_it_has():
+    """A detour automaton of a rescuer can pass the failed robot's cell again after docking;
+    the verifier's check 6 must count it as docked from its first visit (it once rejected safe
+    plans of robots following such a rescuer into the cell)."""
+    from fleet.automaton import build_detour_model
+    from fleet.verify import _docks
+
+    lay = parse_ascii(["...."] * 4, default_ends=False)
+    r = build_detour_model(lay, Task(9, 1, 16, item=6, rescue=True), blocked={6}, slack=4)
+    (index, before), = _docks([r], {6: 9}).values()
+    after = [s for s in range(r.num_states) if r.phases[s] >= TO_GOAL]  # on the goal leg: docked
+    again = [s for s in after if r.cells[s] != 6
+             and any(r.cells[t] == 6 for _, t in r.succ[s])]
+    assert again, "the detour automaton never comes back to the cell: the test shows nothing"
+    assert index == 0 and not before & set(after)
