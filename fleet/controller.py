@@ -100,7 +100,7 @@ from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
 from fleet.supervisor import SearchStats, Supervisor
 from fleet.trajectory import check_trajectories
 from fleet.types import Cell, RobotId, Task
-from fleet.verify import verify_supervisor
+from fleet.verify import VerificationReport, verify_supervisor
 from fleet.weave import weave
 
 __all__ = [
@@ -449,9 +449,7 @@ class Controller:
         as deadlocks). With the environment variable ``FLEET_STRICT`` set (the test suite sets
         it) a :class:`~fleet.errors.VerificationError` is raised instead.
         """
-        waiting = self.awaiting_rescue()
-        rep = verify_supervisor(sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
-                                until_docked=waiting)
+        rep = self._verify(sup)
         if rep.ok:
             return True
         self.rejected_plans.append(
@@ -465,6 +463,13 @@ class Controller:
                 f"check: {'; '.join(rep.problems[:3])}"
             )
         return False
+
+    def _verify(self, sup: Supervisor) -> VerificationReport:
+        """The independent verifier on ``sup`` against the grid now: boxes and parked robots as
+        obstacles, failed robots' cells as obstacles until their rescuers dock."""
+        waiting = self.awaiting_rescue()
+        return verify_supervisor(sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
+                                 until_docked=waiting)
 
     # -- robots -----------------------------------------------------------------------------
     def add_robot(
@@ -649,9 +654,7 @@ class Controller:
                 return None
             if prev is not None and not attempts and self.mode == "default":
                 sup, cut = self._extend(prev, models, initial, waiting)
-                if sup is not None and waiting and not verify_supervisor(
-                        sup, layout=self.sc.layout, blocked=self.blocked() - waiting.keys(),
-                        until_docked=waiting).ok:
+                if sup is not None and waiting and not self._verify(sup).ok:
                     # A plan waiting for a rescue is checked before use (its hold is the newest part
                     # of the planner): if it let a robot into a failed robot's cell before the
                     # rescuer docks, the cells become obstacles for good, as below.
@@ -837,7 +840,7 @@ class Controller:
             # Last, before the whole fleet is planned afresh: every other robot keeps its moves
             # and the robots that need a new plan are woven in one by one, the moves in their
             # way waiting for them (fleet.weave.weave).
-            return self._weave_all(prev, models, initial, waiting), cut
+            return self._weave_all(prev, models, initial, waiting, timed), cut
         plan, rounds, keep = got
         sup = Supervisor.from_plan(ms, qs, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=expanded))
@@ -861,13 +864,12 @@ class Controller:
     @staticmethod
     def _weave_all(
         prev: Supervisor, models: list[RobotModel], initial: list[int],
-        waiting: dict[Cell, RobotId],
+        waiting: dict[Cell, RobotId], timed: dict[RobotId, Timed],
     ) -> Supervisor | None:
         """The robots whose moves in ``prev`` are not those of their automata now (or that have
         none) woven into it one after another, those on the grid first
         (:func:`~fleet.weave.weave`); ``None`` if one finds no way or there are more than
-        :data:`WEAVE_MAX`."""
-        timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
+        :data:`WEAVE_MAX`. ``timed``: each robot's moves in ``prev``."""
         todo = [i for i, (m, q) in enumerate(zip(models, initial, strict=True))
                 if replay(m, q, timed.get(m.robot, [])) is None]
         if not todo or len(todo) > WEAVE_MAX:

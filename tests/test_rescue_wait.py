@@ -164,19 +164,15 @@ def test_without_waiting_for_the_rescue_the_corridor_is_cut(monkeypatch):
     assert res.orders[2].status == "impossible"
 
 
-@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(instances(anywhere=True, on_grid_weight=3, robots=(2, 4)), st.data())
-def test_rescue_plans_pass_the_verifier(inst, data):
-    """Property, checked by the independent verifier: cut a plan at a round, fail a robot on the
-    grid there and rescue it; the rescuer-first plan (when it exists) and the space-time plan
-    with the failed robot's hold are both safe and complete."""
-    lay, tasks = inst
+def _cut_plan(lay, tasks, data):
+    """A space-time plan of ``tasks`` cut at a drawn round: ``(models, states there, plan, rounds,
+    round cut, events before it)``; the example is rejected if there is no plan."""
     try:
         models = build_models(lay, tasks)
         plan, rounds = prioritized_plan(models)
     except (FleetError, StuckError):
         assume(False)
-        return
+        raise  # pragma: no cover - assume(False) does not return
     cut = data.draw(st.integers(0, len(rounds) - 1))
     k = sum(rounds[:cut])
     state = [m.initial for m in models]
@@ -184,6 +180,17 @@ def test_rescue_plans_pass_the_verifier(inst, data):
     for e in plan[:k]:
         i = index[e // 10]
         state[i] = next(b for ee, b in models[i].succ[state[i]] if ee == e)
+    return models, state, plan, rounds, cut, k
+
+
+@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(instances(anywhere=True, on_grid_weight=3, robots=(2, 4)), st.data())
+def test_rescue_plans_pass_the_verifier(inst, data):
+    """Property, checked by the independent verifier: cut a plan at a round, fail a robot on the
+    grid there and rescue it; the rescuer-first plan (when it exists) and the space-time plan
+    with the failed robot's hold are both safe and complete."""
+    lay, tasks = inst
+    models, state, plan, rounds, cut, k = _cut_plan(lay, tasks, data)
     delivery = lay.delivery
     on = [i for i, m in enumerate(models) if 0 < m.cells[state[i]] < delivery]
     assume(on)
@@ -239,19 +246,8 @@ def test_robots_given_new_routes_woven_into_a_plan_pass_the_verifier(inst, data)
     cell, rebuild the automata of the robots whose moves cross it and weave them back in one by
     one (the others keep their moves); the plan is safe and complete."""
     lay, tasks = inst
-    try:
-        models = build_models(lay, tasks)
-        plan, rounds = prioritized_plan(models)
-    except (FleetError, StuckError):
-        assume(False)
-        return
-    cut = data.draw(st.integers(0, len(rounds) - 1))
-    k = sum(rounds[:cut])
-    state = [m.initial for m in models]
+    models, state, plan, rounds, cut, k = _cut_plan(lay, tasks, data)
     index = {m.robot: i for i, m in enumerate(models)}
-    for e in plan[:k]:
-        i = index[e // 10]
-        state[i] = next(b for ee, b in models[i].succ[state[i]] if ee == e)
     prev = Supervisor.from_plan(models, state, plan[k:], rounds[cut:])
     here = {models[i].cells[state[i]] for i in range(len(models))}
     timed = timed_events(prev.models, prev.initial, prev.rounds, prev.plan)
