@@ -15,12 +15,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from fleet.automaton import build_models
+from fleet.config.inputs import shorten
+from fleet.config.io import builtin_scenario, load_scenario
+from fleet.config.outputs import check_new_file, check_new_folder, safe_name
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
-from fleet.inputs import shorten
-from fleet.io import builtin_scenario, load_scenario
-from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound
-from fleet.outputs import check_new_file, check_new_folder, safe_name
+from fleet.models.automaton import build_models
+from fleet.supervision.isupcon import MODES, SEARCHES, isupcon, lower_bound
 
 __all__ = ["main"]
 
@@ -129,14 +129,14 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         ]
     rows.append(("outcome", outcome))
     if sup is not None and args.verify:
-        from fleet.verify import verify_supervisor
+        from fleet.supervision.verify import verify_supervisor
 
         rep = verify_supervisor(sup, layout=sc.layout, blocked=blocked)
         rows.append(("verified", "yes" if rep.ok else "NO: " + "; ".join(rep.problems[:3])))
         if not rep.ok:
             code = 1
     if args.monolithic:
-        from fleet.monolithic import included_in, monolithic_supervisor
+        from fleet.supervision.monolithic import included_in, monolithic_supervisor
 
         if len(models) > 5:
             raise FleetError(
@@ -163,7 +163,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from fleet.run import run_scenario
+    from fleet.operations.run import run_scenario
 
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
     sc = _planned_scenario(path)
@@ -204,7 +204,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
     ]))
     from analysis.run_outputs import write_run_outputs
-    from fleet.dynamics import PointMass
+    from fleet.physical.dynamics import PointMass
 
     print(f"\nwriting {out}/ ...", flush=True)
     try:  # written into a temporary folder, renamed at the end: nothing half-written is left
@@ -228,10 +228,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
-    from fleet.baselines import optimal_makespan, plan_paths, prioritized_plan, schedule_paths
-    from fleet.dynamics import PointMass
-    from fleet.executor import execute
-    from fleet.verify import verify_supervisor
+    from fleet.physical.dynamics import PointMass
+    from fleet.physical.executor import execute
+    from fleet.supervision.baselines import (
+        optimal_makespan,
+        plan_paths,
+        prioritized_plan,
+        schedule_paths,
+    )
+    from fleet.supervision.verify import verify_supervisor
 
     path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
     sc = _planned_scenario(path)
@@ -315,10 +320,10 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
     from analysis.store import RunStore
     from analysis.tables import markdown_table
-    from fleet.io import load_scenario_data, yaml_value
-    from fleet.montecarlo import apply_override, parse_assignment, run_job, summarise
-    from fleet.scenario import scenario_from_dict
-    from fleet.world import world_from_dict
+    from fleet.config.io import load_scenario_data, yaml_value
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.montecarlo import apply_override, parse_assignment, run_job, summarise
+    from fleet.operations.world import world_from_dict
 
     path = Path(args.scenario)
     data = load_scenario_data(path)

@@ -122,11 +122,11 @@ def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[
     path = run.summary.get("scenario_path")
     if not path or not Path(path).is_file():
         return header, []
-    from fleet.automaton import build_models
-    from fleet.baselines import lower_bound, optimal_makespan, prioritized_plan
-    from fleet.dynamics import PointMass
-    from fleet.executor import execute
-    from fleet.io import load_scenario
+    from fleet.config.io import load_scenario
+    from fleet.models.automaton import build_models
+    from fleet.physical.dynamics import PointMass
+    from fleet.physical.executor import execute
+    from fleet.supervision.baselines import lower_bound, optimal_makespan, prioritized_plan
 
     sc = load_scenario(path)
     if len(sc.batches) != 1 or sc.events or sc.world is not None:
@@ -283,7 +283,7 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from fleet.montecarlo import mean_ci
+    from fleet.operations.montecarlo import mean_ci
 
     db = sqlite3.connect(folder / "runs.sqlite")
     try:

@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from fleet.dynamics import PointMass
 from fleet.errors import FleetError
-from fleet.executor import Move
-from fleet.layout import Layout
-from fleet.run import RunResult
-from fleet.trajectory import sample_positions
+from fleet.models.layout import Layout
+from fleet.operations.run import RunResult
+from fleet.physical.dynamics import PointMass
+from fleet.physical.executor import Move
+from fleet.physical.trajectory import sample_positions
 
 __all__ = ["write_run_outputs", "summary_document"]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from fleet.stats import percentile
+from fleet.operations.stats import percentile
 
 __all__ = ["markdown_table", "percentile"]
 

@@ -14,13 +14,18 @@ import statistics
 from _common import ROOT, machine
 
 from analysis.tables import markdown_table
-from fleet.automaton import build_models
-from fleet.baselines import optimal_makespan, plan_paths, prioritized_plan, schedule_paths
+from fleet.config.io import load_scenario
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.io import load_scenario
-from fleet.isupcon import isupcon, lower_bound
-from fleet.tasks import random_tasks
-from fleet.verify import verify_supervisor
+from fleet.models.automaton import build_models
+from fleet.models.tasks import random_tasks
+from fleet.supervision.baselines import (
+    optimal_makespan,
+    plan_paths,
+    prioritized_plan,
+    schedule_paths,
+)
+from fleet.supervision.isupcon import isupcon, lower_bound
+from fleet.supervision.verify import verify_supervisor
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 
 Robots start on their start cells (MAPF rules), where shortest paths often cannot get robots past
 each other; the robots of each uncertified core get detours +4, then +8 events
-(:func:`fleet.detours.supervise_with_detours`, as the controller escalates). Every supervisor is
+(:func:`fleet.supervision.detours.supervise_with_detours`, as the controller escalates). Every supervisor is
 checked by the independent verifier, the same linear replay the controller runs before executing
 a plan: the table gives its time beside the search's.
 
@@ -16,10 +16,10 @@ import argparse
 from _common import MOVINGAI, machine, timed
 
 from analysis.tables import markdown_table
-from fleet.detours import supervise_with_detours
+from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.movingai import read_map, read_scen, scen_tasks
-from fleet.verify import verify_supervisor
+from fleet.supervision.detours import supervise_with_detours
+from fleet.supervision.verify import verify_supervisor
 
 
 def main() -> None:

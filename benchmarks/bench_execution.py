@@ -14,8 +14,8 @@ import statistics
 from _common import ROOT, machine, timed
 
 from analysis.tables import markdown_table
-from fleet.io import load_scenario
-from fleet.run import run_scenario
+from fleet.config.io import load_scenario
+from fleet.operations.run import run_scenario
 
 
 def main() -> None:

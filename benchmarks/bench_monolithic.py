@@ -19,14 +19,14 @@ import sys
 from _common import ROOT, machine, timed
 
 from analysis.tables import markdown_table
-from fleet.automaton import build_models
-from fleet.io import load_scenario
+from fleet.config.io import load_scenario
+from fleet.models.automaton import build_models
 
 
 def child(kind: str, n: int, seed: int) -> None:
-    from fleet.isupcon import isupcon
-    from fleet.monolithic import included_in, monolithic_supervisor
-    from fleet.tasks import random_tasks
+    from fleet.models.tasks import random_tasks
+    from fleet.supervision.isupcon import isupcon
+    from fleet.supervision.monolithic import included_in, monolithic_supervisor
 
     layout = load_scenario(ROOT / "scenarios" / "case_study.yaml").layout
     models = build_models(layout, random_tasks(layout, n, seed))

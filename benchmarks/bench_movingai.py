@@ -18,11 +18,11 @@ import time
 from _common import MOVINGAI, machine, timed
 
 from analysis.tables import markdown_table
-from fleet.automaton import build_models
+from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.isupcon import isupcon, lower_bound
-from fleet.movingai import read_map, read_scen, scen_tasks
-from fleet.verify import verify_supervisor
+from fleet.models.automaton import build_models
+from fleet.supervision.isupcon import isupcon, lower_bound
+from fleet.supervision.verify import verify_supervisor
 
 PEERS = MOVINGAI.parent / "peers" / "lacam3-warehouse-10-20-10-2-1.csv"
 

@@ -25,13 +25,13 @@ import time
 
 from _common import ROOT, machine
 
-import fleet.controller
+import fleet.operations.controller
 from analysis.tables import markdown_table, percentile
-from fleet.io import load_scenario
-from fleet.world import simulate, world_from_dict
+from fleet.config.io import load_scenario
+from fleet.operations.world import simulate, world_from_dict
 
 _CHECK = {"seconds": 0.0}
-_check = fleet.controller.check_trajectories
+_check = fleet.operations.controller.check_trajectories
 
 
 def _timed_check(*a, **kw):  # type: ignore[no-untyped-def]
@@ -43,7 +43,7 @@ def _timed_check(*a, **kw):  # type: ignore[no-untyped-def]
         _CHECK["seconds"] += time.perf_counter() - t0
 
 
-fleet.controller.check_trajectories = _timed_check  # type: ignore[assignment]
+fleet.operations.controller.check_trajectories = _timed_check  # type: ignore[assignment]
 
 
 def main() -> None:

@@ -13,8 +13,8 @@ import time
 from _common import ROOT, machine
 
 from analysis.tables import markdown_table, percentile
-from fleet.io import load_scenario
-from fleet.world import simulate, world_from_dict
+from fleet.config.io import load_scenario
+from fleet.operations.world import simulate, world_from_dict
 
 
 def main() -> None:

@@ -12,9 +12,7 @@ The public API, re-exported from one module per concept:
 - scenarios: :class:`Scenario`, :func:`scenario_from_dict`.
 """
 
-from fleet.automaton import GridPaths, RobotModel, build_detour_model, build_model, build_models
-from fleet.detours import DetourResult, supervise_with_detours
-from fleet.dynamics import PointMass, closed_form, integrate, stop_time
+from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import (
     BudgetExceededError,
     FleetError,
@@ -24,15 +22,23 @@ from fleet.errors import (
     UnreachableError,
     VerificationError,
 )
-from fleet.isupcon import MODES, SEARCHES, isupcon, lower_bound, split_rounds
-from fleet.layout import Layout, parse_ascii
-from fleet.movingai import read_map, read_scen, scen_tasks
-from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
-from fleet.spacetime import StuckError, prioritized_plan
-from fleet.supervisor import SearchStats, Supervisor
-from fleet.tasks import random_tasks
+from fleet.models.automaton import (
+    GridPaths,
+    RobotModel,
+    build_detour_model,
+    build_model,
+    build_models,
+)
+from fleet.models.layout import Layout, parse_ascii
+from fleet.models.tasks import random_tasks
+from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
+from fleet.physical.dynamics import PointMass, closed_form, integrate, stop_time
+from fleet.supervision.detours import DetourResult, supervise_with_detours
+from fleet.supervision.isupcon import MODES, SEARCHES, isupcon, lower_bound, split_rounds
+from fleet.supervision.spacetime import StuckError, prioritized_plan
+from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.verify import VerificationReport, verify_supervisor
 from fleet.types import Cell, Event, RobotId, Task
-from fleet.verify import VerificationReport, verify_supervisor
 
 __all__ = [
     "BudgetExceededError",

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from fleet.layout import Layout, parse_ascii
+from fleet.models.layout import Layout, parse_ascii
 
 # Property tests: 300 examples by default; HYPOTHESIS_PROFILE=deep for a long soak run.
 settings.register_profile("default", max_examples=300)
@@ -16,7 +16,7 @@ settings.register_profile("deep", max_examples=5000)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 # A plan that fails the controller's pre-execution check raises instead of holding the robots,
-# so that no test can pass over an unsafe plan (fleet/controller.py, Controller.plan_is_safe).
+# so that no test can pass over an unsafe plan (fleet/operations/controller.py, Controller.plan_is_safe).
 os.environ["FLEET_STRICT"] = "1"
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -6,13 +6,13 @@ from collections.abc import Sequence
 
 from hypothesis import event
 
-from fleet.automaton import RobotModel
 from fleet.errors import NoSupervisorError
-from fleet.isupcon import isupcon
-from fleet.layout import Layout
-from fleet.monolithic import included_in, monolithic_supervisor
-from fleet.supervisor import Supervisor
-from fleet.verify import verify_supervisor
+from fleet.models.automaton import RobotModel
+from fleet.models.layout import Layout
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.monolithic import included_in, monolithic_supervisor
+from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.verify import verify_supervisor
 
 __all__ = ["agrees_with_libfaudes"]
 

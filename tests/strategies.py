@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from fleet.layout import AISLE, SHELF, WALL, Layout
-from fleet.tasks import pickable_items
+from fleet.models.layout import AISLE, SHELF, WALL, Layout
+from fleet.models.tasks import pickable_items
 from fleet.types import Task
 
 __all__ = ["instances", "head_on"]

@@ -1,9 +1,9 @@
 import networkx as nx
 import pytest
 
-from fleet.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model, build_models
 from fleet.errors import ScenarioError, UnreachableError
-from fleet.layout import parse_ascii
+from fleet.models.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model, build_models
+from fleet.models.layout import parse_ascii
 from fleet.types import Task
 
 

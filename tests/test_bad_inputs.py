@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from cli import main
-from fleet.inputs import MAX_SCENARIO_BYTES
+from fleet.config.inputs import MAX_SCENARIO_BYTES
 
 GRID = 'layout: {map: "...\\n.#.\\n..."}\n'
 """A 3 x 3 map: top row 1-3 (starts), shelf 5, bottom row 7-9 (goals)."""
@@ -273,10 +273,10 @@ def test_read_only_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatc
     """A folder one may not write in (faked: tests may run as root, who may write anywhere)."""
     import os
 
-    import fleet.outputs
+    import fleet.config.outputs
 
     p = _bad_files(tmp_path, {"s.yaml": OK})
-    monkeypatch.setattr(fleet.outputs.os, "access", lambda path, mode: Path(path) != tmp_path)
+    monkeypatch.setattr(fleet.config.outputs.os, "access", lambda path, mode: Path(path) != tmp_path)
     err = _one_line(capsys, ["run", str(p), "--out", str(tmp_path / "out")])
     assert f"cannot write in {tmp_path} (permission denied)" in err
     assert os.access(tmp_path, os.W_OK) is False and not (tmp_path / "out").exists()
@@ -298,8 +298,8 @@ def test_too_many_events_for_the_api():
     """The file cap keeps YAML below it; data built in Python meets the bound on events."""
     import yaml
 
+    from fleet.config.scenario import scenario_from_dict
     from fleet.errors import ScenarioError
-    from fleet.scenario import scenario_from_dict
 
     data = yaml.safe_load(OK)
     data["events"] = [{"at": 1, "box": 7}] * 100_001

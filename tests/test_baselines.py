@@ -11,20 +11,20 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from cli import main
-from fleet.automaton import build_models
-from fleet.baselines import (
+from fleet.errors import FleetError, NoSupervisorError
+from fleet.models.automaton import build_models
+from fleet.models.layout import AISLE, SHELF, WALL, Layout
+from fleet.models.tasks import pickable_items, random_tasks
+from fleet.supervision.baselines import (
     lower_bound,
     optimal_makespan,
     plan_paths,
     prioritized_plan,
     schedule_paths,
 )
-from fleet.errors import FleetError, NoSupervisorError
-from fleet.isupcon import isupcon
-from fleet.layout import AISLE, SHELF, WALL, Layout
-from fleet.tasks import pickable_items, random_tasks
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 
 
 def brute_force_makespan(models):
@@ -125,7 +125,7 @@ def test_baselines_are_valid_and_ordered(case_layout, n, seed):
 
 def test_swaps_are_not_steps():
     """Two robots that must cross each other's cells in one aisle cannot swap in one step."""
-    from fleet.layout import parse_ascii
+    from fleet.models.layout import parse_ascii
 
     lay = parse_ascii(["...", "..."], start_cells=[1, 3], goal_cells=[4, 6])
     models = build_models(lay, [Task(1, 1, 6, position=1), Task(2, 3, 4, position=3)])

@@ -131,9 +131,9 @@ def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys):
     the box the case study's plan does use cell 54; a box found later is the controller's)."""
     import yaml
 
-    from fleet.automaton import build_models
-    from fleet.io import load_scenario, load_scenario_data
-    from fleet.isupcon import isupcon
+    from fleet.config.io import load_scenario, load_scenario_data
+    from fleet.models.automaton import build_models
+    from fleet.supervision.isupcon import isupcon
 
     sc = load_scenario(CASE)
     free = isupcon(build_models(sc.layout, sc.tasks()))
@@ -158,7 +158,7 @@ def test_faithful_giving_up_is_no_verdict(capsys):
 def test_run_exits_3_when_robots_hold_because_a_search_gave_up(tmp_path, monkeypatch, capsys):
     """Robots left with no plan because every search ran out of budget are no deadlock of a
     supervisor and no proof of anything: fleet run says so and exits 3."""
-    import fleet.controller as fc
+    import fleet.operations.controller as fc
     from fleet.errors import BudgetExceededError
 
     def out_of_budget(models, **kw):

@@ -14,15 +14,15 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import build_detour_model, build_model, build_models
-from fleet.detours import supervise_with_detours
+from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError, NoSupervisorError
-from fleet.isupcon import isupcon
-from fleet.layout import parse_ascii
-from fleet.monolithic import included_in, monolithic_supervisor
-from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.models.automaton import build_detour_model, build_model, build_models
+from fleet.models.layout import parse_ascii
+from fleet.supervision.detours import supervise_with_detours
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.monolithic import included_in, monolithic_supervisor
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 from tests.conftest import movingai_file
 from tests.oracle import agrees_with_libfaudes
 from tests.strategies import head_on, instances

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleet.dynamics import PointMass, closed_form, integrate, stop_time
 from fleet.errors import ScenarioError
+from fleet.physical.dynamics import PointMass, closed_form, integrate, stop_time
 
 
 def test_case_study_unit_move():

@@ -8,12 +8,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import build_models
-from fleet.dynamics import PointMass
-from fleet.executor import execute, has_lift
-from fleet.isupcon import isupcon
-from fleet.layout import Layout, parse_ascii
-from fleet.trajectory import check_trajectories
+from fleet.models.automaton import build_models
+from fleet.models.layout import Layout, parse_ascii
+from fleet.physical.dynamics import PointMass
+from fleet.physical.executor import execute, has_lift
+from fleet.physical.trajectory import check_trajectories
+from fleet.supervision.isupcon import isupcon
 from fleet.types import Task
 
 
@@ -50,7 +50,7 @@ def test_entry_below_a_standing_robot_and_exit_above_one(policy):
 def test_entry_and_exit_anywhere_keep_robots_apart(data):
     """Random trips with starts and goals anywhere on an open grid, robots entering from the
     waiting area: the trajectory checker finds every pair at least 1 - 2d apart, or, where a
-    follower starts with its leader at a turn, 1/sqrt(2) - 2d (fleet.executor.can_follow)."""
+    follower starts with its leader at a turn, 1/sqrt(2) - 2d (fleet.physical.executor.can_follow)."""
     rows, cols = data.draw(st.integers(3, 5)), data.draw(st.integers(3, 5))
     lay = _open(rows, cols)
     cells = st.integers(1, rows * cols)

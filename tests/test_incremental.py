@@ -1,4 +1,4 @@
-"""Incremental reconfiguration keeps the plans a change does not touch (fleet.controller).
+"""Incremental reconfiguration keeps the plans a change does not touch (fleet.operations.controller).
 
 Oracles: the plan cut at the change (its rest, read off the run), the independent verifier
 (every plan passes it before execution; the suite runs with FLEET_STRICT=1, so a plan that fails
@@ -11,11 +11,11 @@ import math
 
 import pytest
 
-from fleet.controller import Controller, RobotStatus
-from fleet.dynamics import PointMass
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.scenario import TimedEvent
-from fleet.spacetime import timed_events
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.config.scenario import TimedEvent
+from fleet.operations.controller import Controller, RobotStatus
+from fleet.physical.dynamics import PointMass
+from fleet.supervision.spacetime import timed_events
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 
@@ -82,9 +82,9 @@ def _states(m, q, plan):
 def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
     """When every search runs out of budget nobody's order is reported impossible: the robots
     hold with no plan, and a later change that leaves the grid as it was does not search again."""
-    import fleet.controller as fc
+    import fleet.operations.controller as fc
     from fleet.errors import BudgetExceededError
-    from fleet.records import OrderStatus
+    from fleet.operations.records import OrderStatus
 
     calls = []
 
@@ -111,9 +111,9 @@ def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
 def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
     """Algorithm 1 as printed can give up without proving anything (``proven`` false): the run
     must not report orders impossible on that; the robots hold, as after a budget give-up."""
-    import fleet.controller as fc
+    import fleet.operations.controller as fc
     from fleet.errors import NoSupervisorError
-    from fleet.records import OrderStatus
+    from fleet.operations.records import OrderStatus
 
     def gives_up(models, **kw):
         exc = NoSupervisorError("faithful iSupCon gave up (test)", (models[0].robot,))

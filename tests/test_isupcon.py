@@ -1,14 +1,14 @@
 import pytest
 from hypothesis import assume, given, settings
 
-from fleet.automaton import build_models
+from fleet.config.io import builtin_scenario, load_scenario
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError, UnreachableError
-from fleet.io import builtin_scenario, load_scenario
-from fleet.isupcon import isupcon, lower_bound, split_rounds
-from fleet.layout import parse_ascii
-from fleet.tasks import random_tasks
+from fleet.models.automaton import build_models
+from fleet.models.layout import parse_ascii
+from fleet.models.tasks import random_tasks
+from fleet.supervision.isupcon import isupcon, lower_bound, split_rounds
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 from tests.strategies import instances
 
 

@@ -10,8 +10,8 @@ import dataclasses
 
 import pytest
 
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.world import simulate, world_from_dict
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.operations.world import simulate, world_from_dict
 
 SC = load_scenario(SCENARIO_DIR / "large_warehouse.yaml")
 CFG = dataclasses.replace(

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from fleet.errors import LayoutError
-from fleet.layout import SHELF, WALL, parse_ascii
+from fleet.models.layout import SHELF, WALL, parse_ascii
 from fleet.types import EAST, NORTH, SOUTH, WEST
 
 

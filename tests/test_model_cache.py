@@ -1,5 +1,5 @@
 """The controller keeps a robot's automaton across a cleared box only when a rebuild would not
-change it (``fleet.replan.clears_off_paths``), checked against rebuilding by brute force."""
+change it (``fleet.supervision.replan.clears_off_paths``), checked against rebuilding by brute force."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from strategies import instances
 
-from fleet.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
 from fleet.errors import UnreachableError
-from fleet.replan import clears_off_paths
+from fleet.models.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
+from fleet.supervision.replan import clears_off_paths
 from fleet.types import Task
 
 

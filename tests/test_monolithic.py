@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from hypothesis import HealthCheck, assume, given, settings
 
-from fleet.automaton import build_models
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
-from fleet.isupcon import isupcon
-from fleet.monolithic import included_in, monolithic_supervisor
+from fleet.models.automaton import build_models
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.monolithic import included_in, monolithic_supervisor
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 from tests.oracle import agrees_with_libfaudes
 from tests.strategies import instances
 

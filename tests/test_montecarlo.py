@@ -7,8 +7,8 @@ import sqlite3
 import pytest
 
 from cli import main
-from fleet.io import SCENARIO_DIR
-from fleet.montecarlo import apply_override, mean_ci
+from fleet.config.io import SCENARIO_DIR
+from fleet.operations.montecarlo import apply_override, mean_ci
 
 DAY = str(SCENARIO_DIR / "baseline_day.yaml")
 SHORT = ["--set", "world.horizon=200", "--set", "world.fleet=8", "--set", "world.box_rate=20",

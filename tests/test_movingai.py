@@ -2,11 +2,11 @@ from __future__ import annotations
 
 import pytest
 
-from fleet.automaton import build_models
+from fleet.config.movingai import parse_map, parse_scen, read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
-from fleet.isupcon import isupcon, lower_bound
-from fleet.movingai import parse_map, parse_scen, read_map, read_scen, scen_tasks
-from fleet.verify import verify_supervisor
+from fleet.models.automaton import build_models
+from fleet.supervision.isupcon import isupcon, lower_bound
+from fleet.supervision.verify import verify_supervisor
 from tests.conftest import movingai_file
 
 
@@ -48,7 +48,7 @@ def test_on_grid_variant_gives_a_verdict():
 
 
 def _shelf_scenario(tmp_path, **layout):
-    from fleet.io import SCENARIO_DIR
+    from fleet.config.io import SCENARIO_DIR
 
     doc = {"movingai": str(SCENARIO_DIR / "maps" / "warehouse-10-20-10-2-1.map"), **layout}
     import yaml
@@ -61,9 +61,9 @@ def _shelf_scenario(tmp_path, **layout):
 def test_movingai_shelves_and_side_workstations(tmp_path):
     """Inner obstacle blocks become shelves picked from an adjacent aisle; the border stays
     wall; 'left'/'right' name the aisle cells of the outermost open column."""
-    from fleet.io import load_scenario
-    from fleet.layout import SHELF, WALL
-    from fleet.tasks import pickable_items
+    from fleet.config.io import load_scenario
+    from fleet.models.layout import SHELF, WALL
+    from fleet.models.tasks import pickable_items
 
     lay = load_scenario(_shelf_scenario(tmp_path, shelves=True, start_cells="left",
                                         goal_cells="right")).layout
@@ -81,8 +81,8 @@ def test_movingai_shelves_and_side_workstations(tmp_path):
     ({"start_cells": "north"}, "is not a list of cells or one of"),
 ])
 def test_movingai_layout_options_fail_in_one_line(tmp_path, layout, message):
+    from fleet.config.io import load_scenario
     from fleet.errors import ScenarioError
-    from fleet.io import load_scenario
 
     with pytest.raises(ScenarioError, match=message) as err:
         load_scenario(_shelf_scenario(tmp_path, **layout))
@@ -90,8 +90,8 @@ def test_movingai_layout_options_fail_in_one_line(tmp_path, layout, message):
 
 
 def test_shelves_only_on_movingai_maps():
+    from fleet.config.scenario import scenario_from_dict
     from fleet.errors import ScenarioError
-    from fleet.scenario import scenario_from_dict
 
     with pytest.raises(ScenarioError, match="MovingAI maps only"):
         scenario_from_dict({"layout": {"map": "...\n.#.\n...", "shelves": True}})
@@ -102,8 +102,8 @@ def test_shelf_world_sends_robots_from_the_nearest_workstation():
     right one nearest its item (grid distance), and the run is safe and complete."""
     import dataclasses
 
-    from fleet.io import SCENARIO_DIR, load_scenario
-    from fleet.world import simulate, world_from_dict
+    from fleet.config.io import SCENARIO_DIR, load_scenario
+    from fleet.operations.world import simulate, world_from_dict
 
     sc = load_scenario(SCENARIO_DIR / "warehouse_shelves.yaml")
     cfg = dataclasses.replace(world_from_dict(dict(sc.world)), fleet=20, horizon=120.0,

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-import fleet.controller as controller
+import fleet.operations.controller as controller
+from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import VerificationError
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.isupcon import isupcon
-from fleet.run import run_scenario
-from fleet.supervisor import Supervisor
+from fleet.operations.run import run_scenario
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.supervisor import Supervisor
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 
@@ -75,9 +75,9 @@ def _tampered(model, state, new_event=None, new_target=None):
 def test_the_verifier_checks_every_move_on_the_grid(problem):
     """Moves the layout forbids are caught whatever the model says: a move labelled with the
     wrong direction, a move into a shelf that is not the robot's item, a move onto a box."""
-    from fleet.automaton import build_model
+    from fleet.models.automaton import build_model
+    from fleet.supervision.verify import verify_supervisor
     from fleet.types import Task
-    from fleet.verify import verify_supervisor
 
     lay = CASE.layout
     m = build_model(lay, Task(1, 2, 62, item=12))  # in at 2, south into shelf 12, on to 62

@@ -1,4 +1,4 @@
-"""Executing a plan a piece at a time (fleet.plan_run) and reusing schedules across replans.
+"""Executing a plan a piece at a time (fleet.physical.plan_run) and reusing schedules across replans.
 
 Oracles: running the plan in one go (a look at the fleet must change nothing), and a fresh
 schedule of the same plan (a reused schedule must be identical to it).
@@ -12,11 +12,11 @@ import sys
 
 import pytest
 
-from fleet.controller import Controller, RobotStatus
-from fleet.dynamics import PointMass
-from fleet.executor import schedule
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.world import simulate, world_from_dict
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.operations.controller import Controller, RobotStatus
+from fleet.operations.world import simulate, world_from_dict
+from fleet.physical.dynamics import PointMass
+from fleet.physical.executor import schedule
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 
@@ -73,7 +73,7 @@ def test_a_change_cuts_the_plan_and_the_moves_under_way_carry_on():
 def test_reused_schedules_equal_fresh_ones(monkeypatch):
     """Every schedule a world run computes with reuse equals a fresh schedule of the same plan
     (busy, vacate, positions and delays as the controller gives them)."""
-    ctl = sys.modules["fleet.controller"]
+    ctl = sys.modules["fleet.operations.controller"]
     seen = {"reused": 0}
     real = ctl.schedule
 
@@ -95,9 +95,9 @@ def test_reused_schedules_equal_fresh_ones(monkeypatch):
 
 
 def test_schedule_rejects_moves_under_way_for_the_rounds_policy():
-    from fleet.automaton import build_models
     from fleet.errors import ScenarioError
-    from fleet.isupcon import isupcon
+    from fleet.models.automaton import build_models
+    from fleet.supervision.isupcon import isupcon
 
     models = build_models(CASE.layout, list(CASE.batches[0].tasks[:3]))
     sup = isupcon(models)

@@ -64,7 +64,7 @@ def test_report_bad_input(tmp_path, capsys):
 def test_report_from_a_small_monte_carlo_batch(tmp_path, capsys):
     import sqlite3
 
-    from fleet.io import SCENARIO_DIR
+    from fleet.config.io import SCENARIO_DIR
 
     out = tmp_path / "mc"
     assert main(["montecarlo", str(SCENARIO_DIR / "baseline_day.yaml"), "--runs", "3",

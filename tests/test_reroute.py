@@ -1,4 +1,4 @@
-"""Continuation automata (fleet.reroute): a robot carries on along its old route, then takes the
+"""Continuation automata (fleet.supervision.reroute): a robot carries on along its old route, then takes the
 shortest paths from there. Oracles: brute-force path enumeration over the automaton, grid
 distances, and the independent verifier on a plan that follows the automaton."""
 
@@ -7,13 +7,13 @@ from __future__ import annotations
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import GridPaths, build_model
 from fleet.errors import UnreachableError
-from fleet.layout import Layout, parse_ascii
-from fleet.reroute import continuation_model, turn_points
-from fleet.supervisor import SearchStats, Supervisor
+from fleet.models.automaton import GridPaths, build_model
+from fleet.models.layout import Layout, parse_ascii
+from fleet.supervision.reroute import continuation_model, turn_points
+from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 
 _G = parse_ascii([
     "......",

@@ -8,19 +8,19 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import TO_GOAL, build_model, build_models
-from fleet.controller import Controller
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.config.scenario import scenario_from_dict
 from fleet.errors import FleetError
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.layout import parse_ascii
-from fleet.rescue import rescue_ends, rescue_plan
-from fleet.run import run_scenario
-from fleet.scenario import scenario_from_dict
-from fleet.spacetime import StuckError, prioritized_plan, timed_events
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import TO_GOAL, build_model, build_models
+from fleet.models.layout import parse_ascii
+from fleet.operations.controller import Controller
+from fleet.operations.run import run_scenario
+from fleet.supervision.rescue import rescue_ends, rescue_plan
+from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.verify import verify_supervisor
+from fleet.supervision.weave import weave
 from fleet.types import Task
-from fleet.verify import verify_supervisor
-from fleet.weave import weave
 from tests.strategies import instances
 
 # 3 x 3, all aisle: a robot has failed in the centre cell 5.
@@ -293,8 +293,8 @@ def test_a_rescuer_that_may_pass_the_cell_again_counts_as_docked_once_it_has():
     """A detour automaton of a rescuer can pass the failed robot's cell again after docking;
     the verifier's check 6 must count it as docked from its first visit (it once rejected safe
     plans of robots following such a rescuer into the cell)."""
-    from fleet.automaton import build_detour_model
-    from fleet.verify import _docks
+    from fleet.models.automaton import build_detour_model
+    from fleet.supervision.verify import _docks
 
     lay = parse_ascii(["...."] * 4, default_ends=False)
     r = build_detour_model(lay, Task(9, 1, 16, item=6, rescue=True), blocked={6}, slack=4)

@@ -12,18 +12,18 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from cli import main
-from fleet.automaton import build_detour_model, build_model, build_models
-from fleet.dynamics import SAFE_SEPARATION, PointMass
-from fleet.executor import Move, apply_moves, can_follow, execute
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.isupcon import isupcon, split_rounds
-from fleet.layout import parse_ascii
-from fleet.run import run_scenario
-from fleet.supervisor import Supervisor
-from fleet.tasks import random_tasks
-from fleet.trajectory import check_trajectories
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.models.automaton import build_detour_model, build_model, build_models
+from fleet.models.layout import parse_ascii
+from fleet.models.tasks import random_tasks
+from fleet.operations.run import run_scenario
+from fleet.physical.dynamics import SAFE_SEPARATION, PointMass
+from fleet.physical.executor import Move, apply_moves, can_follow, execute
+from fleet.physical.trajectory import check_trajectories
+from fleet.supervision.isupcon import isupcon, split_rounds
+from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 
@@ -255,7 +255,7 @@ def test_replacement_takes_over_the_order_after_the_rescue():
 def test_out_of_budget_is_retried_with_more_budget_not_with_detours(monkeypatch):
     """Running out of budget is no verdict: the controller searches again with a larger budget
     before it gives any robot a detour (it used to give every robot one)."""
-    import fleet.controller as controller
+    import fleet.operations.controller as controller
 
     monkeypatch.setattr(controller, "RECOMPUTE_STATES", 40)
     res = run_scenario(CASE, policy="dependency")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from fleet.automaton import build_models
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.isupcon import isupcon
-from fleet.verify import verify_supervisor
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.models.automaton import build_models
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.verify import verify_supervisor
 
 FILES = sorted(SCENARIO_DIR.glob("*.yaml"))
 
@@ -26,7 +26,7 @@ def test_scenario_loads_and_supervises(path):
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_scenario_runs_end_to_end(path):
-    from fleet.run import run_scenario
+    from fleet.operations.run import run_scenario
 
     sc = load_scenario(path)
     res = run_scenario(sc, policy="dependency")
@@ -40,7 +40,7 @@ def test_scenario_runs_end_to_end(path):
 def test_world_scenario_simulates(path):
     import dataclasses
 
-    from fleet.world import simulate, world_from_dict
+    from fleet.operations.world import simulate, world_from_dict
 
     sc = load_scenario(path)
     short = 60.0 if sc.layout.size > 1000 else 600.0  # a few minutes of the big warehouse

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from fleet.automaton import build_models
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.isupcon import isupcon
-from fleet.movingai import read_map, read_scen, scen_tasks
-from fleet.verify import verify_supervisor
-from fleet.world import simulate, world_from_dict
+from fleet.config.io import SCENARIO_DIR, load_scenario
+from fleet.config.movingai import read_map, read_scen, scen_tasks
+from fleet.models.automaton import build_models
+from fleet.operations.world import simulate, world_from_dict
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.verify import verify_supervisor
 from tests.conftest import movingai_file
 
 pytestmark = pytest.mark.slow

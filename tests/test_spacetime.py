@@ -1,4 +1,4 @@
-"""Prioritized space-time planning (fleet.spacetime) against independent oracles.
+"""Prioritized space-time planning (fleet.supervision.spacetime) against independent oracles.
 
 The verifier replays every plan (collisions, legal moves, all delivered); libFAUDES's monolithic
 supervisor decides small instances; the clearance peel decides whether a sequential-clearance
@@ -11,15 +11,15 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from fleet.automaton import build_models
-from fleet.clearance import peel
 from fleet.errors import FleetError
-from fleet.isupcon import isupcon, lower_bound
-from fleet.layout import parse_ascii
-from fleet.spacetime import StuckError, prioritized_plan, timed_events
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import build_models
+from fleet.models.layout import parse_ascii
+from fleet.supervision.clearance import peel
+from fleet.supervision.isupcon import isupcon, lower_bound
+from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
-from fleet.verify import verify_supervisor
 from tests.strategies import instances
 
 SETTINGS = settings(max_examples=200, deadline=None,
@@ -136,8 +136,8 @@ def test_a_follower_moves_in_the_same_round_as_its_leader():
 def test_space_time_beats_the_clearance_search_on_a_crowded_warehouse():
     """The reason for the default: on 40 robots entering a 7 x 10 warehouse the space-time plan
     is shorter in rounds than the sequential-clearance plan (both verified)."""
-    from fleet.io import SCENARIO_DIR, load_scenario
-    from fleet.tasks import random_tasks
+    from fleet.config.io import SCENARIO_DIR, load_scenario
+    from fleet.models.tasks import random_tasks
 
     lay = load_scenario(SCENARIO_DIR / "case_study.yaml").layout
     tasks = random_tasks(lay, 40, seed=3)
@@ -152,7 +152,7 @@ def test_space_time_beats_the_clearance_search_on_a_crowded_warehouse():
 
 @pytest.mark.parametrize("search", ["auto", "spacetime", "clearance"])
 def test_every_search_agrees_with_the_verifier_on_the_case_study(search):
-    from fleet.io import SCENARIO_DIR, load_scenario
+    from fleet.config.io import SCENARIO_DIR, load_scenario
 
     sc = load_scenario(SCENARIO_DIR / "case_study.yaml")
     models = build_models(sc.layout, sc.tasks(1))
@@ -165,7 +165,7 @@ def test_a_robot_with_a_prefix_follows_it_as_far_as_it_fits():
     """A robot planned again with a given start of its plan (``prefix``: here its old first
     moves, four rounds late) follows it where it fits the others' reservations and plans on from
     there; where it does not fit it is cut, and every plan still verifies."""
-    from fleet.io import SCENARIO_DIR, load_scenario
+    from fleet.config.io import SCENARIO_DIR, load_scenario
 
     case = load_scenario(SCENARIO_DIR / "case_study.yaml")
     models = build_models(case.layout, case.tasks()[:10])

@@ -6,9 +6,9 @@ import dataclasses
 
 import pytest
 
+from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import ScenarioError
-from fleet.io import SCENARIO_DIR, load_scenario
-from fleet.world import WorldConfig, simulate, world_from_dict
+from fleet.operations.world import WorldConfig, simulate, world_from_dict
 
 SC = load_scenario(SCENARIO_DIR / "baseline_day.yaml")
 BASE = world_from_dict(dict(SC.world or {}))

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from fleet.automaton import TO_GOAL, GridPaths, RobotModel, build_model
-from fleet.layout import Layout
+from fleet.models.automaton import TO_GOAL, GridPaths, RobotModel, build_model
+from fleet.models.layout import Layout
 from fleet.types import Cell, Event, Task
 
 __all__ = ["continuation_model", "turn_points"]

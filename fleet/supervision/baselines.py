@@ -25,10 +25,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet.automaton import RobotModel
 from fleet.errors import FleetError
-from fleet.isupcon import lower_bound
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.supervision.isupcon import lower_bound
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Event
 
 __all__ = [
@@ -125,7 +125,7 @@ def optimal_makespan(
 
     t0 = time.perf_counter()
     if horizon is None or hint is None:
-        from fleet.isupcon import isupcon
+        from fleet.supervision.isupcon import isupcon
 
         sup = isupcon(models)
         horizon = horizon or sup.makespan_rounds

@@ -16,7 +16,7 @@
 
 ``mode="default"``
     The same contract (collision-free, nonblocking, trimmed, as many robots per round as possible)
-    with a search that never backtracks exponentially: see :mod:`fleet.clearance`. Its plan is
+    with a search that never backtracks exponentially: see :mod:`fleet.supervision.clearance`. Its plan is
     then compacted (:func:`compact_plan`): each event moves to the earliest round allowed by its
     robot's previous event and by the order of robots in the cell it enters.
 
@@ -30,20 +30,20 @@ import time
 from collections import deque
 from collections.abc import Sequence
 
-from fleet.automaton import RobotModel
-from fleet.clearance import ENTRY_RULES, Budget, certified_plan
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
-from fleet.spacetime import StuckError, prioritized_plan
-from fleet.supervisor import SearchStats, Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.supervision.clearance import ENTRY_RULES, Budget, certified_plan
+from fleet.supervision.spacetime import StuckError, prioritized_plan
+from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.types import Event
 
 __all__ = ["MODES", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan"]
 
 MODES = ("default", "faithful")
 SEARCHES = ("auto", "spacetime", "clearance")
-"""Default-mode searches: prioritized space-time planning (:mod:`fleet.spacetime`, falling back
+"""Default-mode searches: prioritized space-time planning (:mod:`fleet.supervision.spacetime`, falling back
 to the clearance search where it cannot plan the robots on the grid), the sequential-clearance
-search alone (:mod:`fleet.clearance`), or ``auto``: space-time, and for at most
+search alone (:mod:`fleet.supervision.clearance`), or ``auto``: space-time, and for at most
 :data:`PORTFOLIO_ROBOTS` robots also the clearance portfolio, keeping the plan with fewer rounds."""
 PORTFOLIO_ROBOTS = 100
 """Up to this many robots the default mode tries every entry rule and keeps the best plan."""
@@ -139,7 +139,7 @@ def isupcon(
         back or competes): states expanded and seconds.
     entry
         Default mode only: the order in which robots leave the waiting area, one of
-        :data:`fleet.clearance.ENTRY_RULES`, or ``"auto"``: with at most
+        :data:`fleet.supervision.clearance.ENTRY_RULES`, or ``"auto"``: with at most
         :data:`PORTFOLIO_ROBOTS` robots every rule is tried and the plan with the fewest rounds
         kept (a few milliseconds each), above that ``"longest"`` (longest trip first).
     search
@@ -159,8 +159,8 @@ def isupcon(
 
     Examples
     --------
-    >>> from fleet.layout import parse_ascii
-    >>> from fleet.automaton import build_models
+    >>> from fleet.models.layout import parse_ascii
+    >>> from fleet.models.automaton import build_models
     >>> from fleet.types import Task
     >>> lay = parse_ascii(["....", ".#.#", "...."])
     >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])

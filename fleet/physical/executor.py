@@ -44,11 +44,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet.automaton import RobotModel
-from fleet.dynamics import SAFE_SEPARATION, PointMass, integrate, stop_time
 from fleet.errors import ScenarioError
-from fleet.layout import Layout
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.models.layout import Layout
+from fleet.physical.dynamics import SAFE_SEPARATION, PointMass, integrate, stop_time
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, Event, RobotId
 
 __all__ = [
@@ -182,7 +182,7 @@ def can_follow(pm: PointMass, lead: Move, event: Event, speed: float) -> bool:
     move along one line (``1 + f_follower - f_leader``) and at least ``1/sqrt(2)`` at a turn
     (``sqrt(f_follower^2 + (1 - f_leader)^2)``), less ``2d`` for where they started; a later start
     of the follower only adds to it. So it may follow when that bound is at least
-    :data:`~fleet.dynamics.SAFE_SEPARATION` and without an input bound (saturated motion is not
+    :data:`~fleet.physical.dynamics.SAFE_SEPARATION` and without an input bound (saturated motion is not
     this closed form). Entry from above the top row and exit below the bottom row are such
     one-cell moves too (southward).
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet.config.inputs import read_text, shorten
 from fleet.errors import ScenarioError
-from fleet.inputs import read_text, shorten
-from fleet.layout import AISLE, MAX_CELLS, WALL, Layout
+from fleet.models.layout import AISLE, MAX_CELLS, WALL, Layout
 from fleet.types import Cell, Task
 
 __all__ = ["read_map", "parse_map", "read_scen", "parse_scen", "scen_tasks"]

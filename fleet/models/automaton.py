@@ -27,7 +27,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from fleet.errors import LayoutError, ScenarioError, UnreachableError
-from fleet.layout import AISLE, Layout
+from fleet.models.layout import AISLE, Layout
 from fleet.types import SOUTH, Cell, Event, RobotId, Task
 
 __all__ = [
@@ -321,7 +321,7 @@ def build_model(
 
     Examples
     --------
-    >>> from fleet.layout import parse_ascii
+    >>> from fleet.models.layout import parse_ascii
     >>> lay = parse_ascii(["...", ".#.", "..."])
     >>> m = build_model(lay, Task(robot=1, start=2, item=5, goal=8))
     >>> [m.cells[s] for s in range(m.num_states)], m.trip_length()
@@ -513,7 +513,7 @@ def build_detour_model(
 
     At its goal cell (after the item) the robot's only event is the delivery: moving on from the
     goal would give the goal state two "south" transitions, and the search and the executor could
-    then read the same plan differently (see :mod:`fleet.clearance`, "Why the result is sound").
+    then read the same plan differently (see :mod:`fleet.supervision.clearance`, "Why the result is sound").
     """
     from collections import deque
 

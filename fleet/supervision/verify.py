@@ -1,6 +1,6 @@
 """Independent supervisor verifier: the test oracle and ``fleet supervise --verify``.
 
-It shares no code with the search (:mod:`fleet.clearance`, :mod:`fleet.isupcon`) nor with the
+It shares no code with the search (:mod:`fleet.supervision.clearance`, :mod:`fleet.supervision.isupcon`) nor with the
 supervisor's own replay (:meth:`Supervisor.joint_state`): it recomputes every joint state from the
 initial one by applying the robots' own transition relations, and checks
 
@@ -24,10 +24,10 @@ from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from fleet.automaton import AT_ITEM, RobotModel
 from fleet.errors import VerificationError
-from fleet.layout import Layout
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import AT_ITEM, RobotModel
+from fleet.models.layout import Layout
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell
 
 __all__ = ["VerificationReport", "verify_supervisor"]

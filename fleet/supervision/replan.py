@@ -1,6 +1,6 @@
 """What a replan keeps: pure functions over robot automata and timed plans.
 
-Used by the controller (:mod:`fleet.controller`) on every change: whether a robot's automaton
+Used by the controller (:mod:`fleet.operations.controller`) on every change: whether a robot's automaton
 survives a cleared box (:func:`clears_off_paths`), whether its planned moves survive a rebuilt
 automaton (:func:`replay`), and which kept robots are in the way of a robot the incremental
 search could not plan (:func:`in_the_way`).
@@ -8,9 +8,9 @@ search could not plan (:func:`in_the_way`).
 
 from __future__ import annotations
 
-from fleet.automaton import TO_GOAL, GridPaths, RobotModel
-from fleet.clearance import postorder
-from fleet.spacetime import Timed
+from fleet.models.automaton import TO_GOAL, GridPaths, RobotModel
+from fleet.supervision.clearance import postorder
+from fleet.supervision.spacetime import Timed
 from fleet.types import Cell, RobotId, Task
 
 __all__ = [

@@ -1,6 +1,6 @@
 """Prioritized space-time planning over the robots' own automata.
 
-The sequential-clearance search (:mod:`fleet.clearance`) lets a robot move only if every robot
+The sequential-clearance search (:mod:`fleet.supervision.clearance`) lets a robot move only if every robot
 whose path crosses the target cell comes later in its priority order; as the fleet grows that
 serialises it. Here each robot instead reserves *cells over time*: robots are planned one after
 another, each by an A* search over (local state of its own automaton, round), where it may move
@@ -48,9 +48,9 @@ from __future__ import annotations
 import heapq
 from collections.abc import Mapping, Sequence
 
-from fleet.automaton import RobotModel
-from fleet.clearance import Budget, find_path, postorder
 from fleet.errors import BudgetExceededError, FleetError
+from fleet.models.automaton import RobotModel
+from fleet.supervision.clearance import Budget, find_path, postorder
 from fleet.types import Event
 
 __all__ = [
@@ -315,8 +315,8 @@ def prioritized_plan(
     Two robots on a 3 x 3 grid, robot 1 in cell 4 and robot 2 above it in cell 1, both leaving
     by goal 7: robot 2 follows robot 1 down the column, each round moving both.
 
-    >>> from fleet.layout import parse_ascii
-    >>> from fleet.automaton import build_models
+    >>> from fleet.models.layout import parse_ascii
+    >>> from fleet.models.automaton import build_models
     >>> from fleet.types import Task
     >>> ms = build_models(parse_ascii(["..."] * 3),
     ...                   [Task(1, 1, 7, position=4), Task(2, 1, 7, position=1)])

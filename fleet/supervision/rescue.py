@@ -4,11 +4,11 @@ running plan.
 A failed robot stops in its cell; a rescue robot enters the grid, drives into that cell (it
 docks: from then on the failed robot is its load) and leaves by a goal cell. The failed robot's
 cell is an obstacle to everyone else until the rescuer has docked (the verifier's check 6,
-:func:`fleet.verify.verify_supervisor`), an ordinary cell afterwards.
+:func:`fleet.supervision.verify.verify_supervisor`), an ordinary cell afterwards.
 
 :func:`rescue_plan` is the cheapest reconfiguration after a failure: the rest of the previous
 plan, the failed robot's moves taken out and the rescuer's trip woven in
-(:func:`fleet.weave.weave`), every other robot keeping its automaton and its moves; the robots
+(:func:`fleet.supervision.weave.weave`), every other robot keeping its automaton and its moves; the robots
 whose way crosses the failed robot's cell wait for the rescue.
 """
 
@@ -16,11 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from fleet.automaton import RobotModel
-from fleet.layout import Layout
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.models.layout import Layout
+from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.weave import weave
 from fleet.types import Cell, Event
-from fleet.weave import weave
 
 __all__ = ["rescue_ends", "rescue_plan"]
 
@@ -39,7 +39,7 @@ def rescue_ends(
 
     Examples
     --------
-    >>> from fleet.layout import parse_ascii
+    >>> from fleet.models.layout import parse_ascii
     >>> lay = parse_ascii(["....."] * 3, default_ends=False)
     >>> rescue_ends(lay, 8, set(), occupied={7})  # 7 is held: enter at 3, leave from 8 itself
     (3, 8)
@@ -82,7 +82,7 @@ def rescue_plan(
         Cells the rescuer may not enter (the other failed robots').
     max_expansions
         Bound of the rescuer's space-time search (default: as for any robot,
-        :data:`~fleet.spacetime.EXPANSIONS_PER_EVENT` per event and round).
+        :data:`~fleet.supervision.spacetime.EXPANSIONS_PER_EVENT` per event and round).
     """
     item = models[rescuer].task.item
     if item is None or models[rescuer].robot in prev.robots:

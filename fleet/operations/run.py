@@ -1,6 +1,6 @@
 """A run of a scenario: its timed changes fed to the fleet controller.
 
-See :mod:`fleet.controller` for the reconfiguration semantics and the decisions made there.
+See :mod:`fleet.operations.controller` for the reconfiguration semantics and the decisions made there.
 """
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import math
 import random
 from collections.abc import Callable
 
-from fleet.controller import Controller
-from fleet.dynamics import PointMass
-from fleet.records import OrderRecord, Recomputation, RunResult
-from fleet.scenario import Scenario, TimedEvent
+from fleet.config.scenario import Scenario, TimedEvent
+from fleet.operations.controller import Controller
+from fleet.operations.records import OrderRecord, Recomputation, RunResult
+from fleet.physical.dynamics import PointMass
 
 __all__ = ["Recomputation", "OrderRecord", "RunResult", "run_scenario"]
 

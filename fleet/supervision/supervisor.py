@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fleet.automaton import TO_GOAL, TO_ITEM, RobotModel
+from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
 from fleet.types import Event, RobotId
 
 __all__ = ["Supervisor", "SearchStats"]

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
-from fleet.executor import Move
-from fleet.trajectory import TrajectoryReport
+from fleet.physical.executor import Move
+from fleet.physical.trajectory import TrajectoryReport
 from fleet.types import Cell, RobotId
 
 __all__ = ["Recomputation", "OrderStatus", "OrderRecord", "RunResult"]

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from fleet.executor import Move
-from fleet.scenario import TimedEvent
-from fleet.supervisor import Supervisor
+from fleet.config.scenario import TimedEvent
+from fleet.physical.executor import Move
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId
 
 __all__ = ["box_detector"]

@@ -41,7 +41,7 @@ task, drops it and leaves the grid by the nearest goal cell it can still reach, 
 on; with no goal reachable it parks where it is, its cell becoming an obstacle (a robot still in
 the waiting area simply does not set out); rescue and replacement robots get new robot numbers
 after the largest in use; a rescuer starts and leaves at the start and goal cells nearest to the
-failed robot on the grid (:func:`~fleet.rescue.rescue_ends`).
+failed robot on the grid (:func:`~fleet.supervision.rescue.rescue_ends`).
 
 A failed robot's cell is an obstacle only until its rescuer docks: robots whose plans cross it
 keep their automata and wait for the rescue (:meth:`Controller._extend`; the verifier checks that
@@ -62,7 +62,15 @@ from enum import Enum
 
 import numpy as np
 
-from fleet.automaton import (
+from fleet.config.scenario import Scenario, TimedEvent
+from fleet.errors import (
+    BudgetExceededError,
+    NoSupervisorError,
+    ScenarioError,
+    UnreachableError,
+    VerificationError,
+)
+from fleet.models.automaton import (
     AT_ITEM,
     DELIVERED,
     TO_GOAL,
@@ -71,21 +79,15 @@ from fleet.automaton import (
     build_detour_model,
     build_model,
 )
-from fleet.clearance import Budget
-from fleet.detection import box_detector
-from fleet.dynamics import PointMass
-from fleet.errors import (
-    BudgetExceededError,
-    NoSupervisorError,
-    ScenarioError,
-    UnreachableError,
-    VerificationError,
-)
-from fleet.executor import Move, schedule
-from fleet.isupcon import isupcon
-from fleet.plan_run import PlanRun
-from fleet.records import OrderRecord, OrderStatus, Recomputation, RunResult
-from fleet.replan import (
+from fleet.operations.detection import box_detector
+from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
+from fleet.physical.dynamics import PointMass
+from fleet.physical.executor import Move, schedule
+from fleet.physical.plan_run import PlanRun
+from fleet.physical.trajectory import check_trajectories
+from fleet.supervision.clearance import Budget
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.replan import (
     WAY_WINDOW,
     clears_off_paths,
     in_the_way,
@@ -93,15 +95,13 @@ from fleet.replan import (
     replay,
     same_task,
 )
-from fleet.reroute import continuation_model, turn_points
-from fleet.rescue import rescue_ends, rescue_plan
-from fleet.scenario import Scenario, TimedEvent
-from fleet.spacetime import StuckError, Timed, prioritized_plan, timed_events
-from fleet.supervisor import SearchStats, Supervisor
-from fleet.trajectory import check_trajectories
+from fleet.supervision.reroute import continuation_model, turn_points
+from fleet.supervision.rescue import rescue_ends, rescue_plan
+from fleet.supervision.spacetime import StuckError, Timed, prioritized_plan, timed_events
+from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.verify import VerificationReport, verify_supervisor
+from fleet.supervision.weave import weave
 from fleet.types import Cell, RobotId, Task
-from fleet.verify import VerificationReport, verify_supervisor
-from fleet.weave import weave
 
 __all__ = [
     "RobotStatus",
@@ -236,7 +236,7 @@ class Controller:
 
         Box falls and detections on the way are handled (and recomputed) here. On return either
         the plan is done (``self.sup is None``) or the moves due before ``until`` have been
-        commanded and the plan runs on unchanged (:class:`~fleet.plan_run.PlanRun`): looking at
+        commanded and the plan runs on unchanged (:class:`~fleet.physical.plan_run.PlanRun`): looking at
         the fleet does not cut the plan; a change does (:meth:`_cut`).
         """
         while self.sup is not None:
@@ -566,10 +566,10 @@ class Controller:
         robot's task and detour allowance are the same and the cells blocked since it was built
         are none of its cells: a new obstacle off every one of its paths leaves its shortest
         distance and its set of paths as they were, so the part reachable from the current state
-        is exactly the model :func:`~fleet.automaton.build_model` would build from the robot's
+        is exactly the model :func:`~fleet.models.automaton.build_model` would build from the robot's
         cell (a suffix of a shortest path is a shortest path). A cleared cell can make paths
         shorter or add paths of the same length: the model is rebuilt unless every path through
-        the cleared cell is longer than the model allows (:func:`~fleet.replan.clears_off_paths`). Only
+        the cleared cell is longer than the model allows (:func:`~fleet.supervision.replan.clears_off_paths`). Only
         changed robots pay for model building.
         """
         layout = self.sc.layout
@@ -749,7 +749,7 @@ class Controller:
         waiting: dict[Cell, RobotId],
     ) -> tuple[Supervisor | None, list[RobotId]]:
         """The previous plan kept for the robots it still describes, the others planned around
-        it by space-time search (:func:`~fleet.spacetime.prioritized_plan`), ``None`` if there
+        it by space-time search (:func:`~fleet.supervision.spacetime.prioritized_plan`), ``None`` if there
         is nothing to keep or that search gives up; and the robots on the grid whose planned
         moves the change made illegal (cut off).
 
@@ -761,7 +761,7 @@ class Controller:
         reservations. New robots wait in the waiting area until the kept ones let them through,
         so a plan for them always exists; robots on the grid that need a new plan may be cut off
         by kept reservations: then such a robot is first rerouted (:meth:`_reroute`), then
-        planned first with the kept robots in its way (:func:`~fleet.replan.in_the_way`)
+        planned first with the kept robots in its way (:func:`~fleet.supervision.replan.in_the_way`)
         planned again after it (up to :data:`WIDEN_STEPS` times). If that fails, robots whose
         automaton was rebuilt although the old one is still valid (a box cleared:
         the old routes stay free, only shorter ones appeared) take back the old automaton and
@@ -839,7 +839,7 @@ class Controller:
             self._restore(saved)
             # Last, before the whole fleet is planned afresh: every other robot keeps its moves
             # and the robots that need a new plan are woven in one by one, the moves in their
-            # way waiting for them (fleet.weave.weave).
+            # way waiting for them (fleet.supervision.weave.weave).
             return self._weave_all(prev, models, initial, waiting, timed), cut
         plan, rounds, keep = got
         sup = Supervisor.from_plan(ms, qs, plan, rounds, SearchStats(
@@ -868,7 +868,7 @@ class Controller:
     ) -> Supervisor | None:
         """The robots whose moves in ``prev`` are not those of their automata now (or that have
         none) woven into it one after another, those on the grid first
-        (:func:`~fleet.weave.weave`); ``None`` if one finds no way or there are more than
+        (:func:`~fleet.supervision.weave.weave`); ``None`` if one finds no way or there are more than
         :data:`WEAVE_MAX`. ``timed``: each robot's moves in ``prev``."""
         todo = [i for i, (m, q) in enumerate(zip(models, initial, strict=True))
                 if replay(m, q, timed.get(m.robot, [])) is None]
@@ -925,7 +925,7 @@ class Controller:
         search gives up.
 
         A stuck robot with an old route in ``routes`` (its cells and timed moves) is first
-        rerouted (:mod:`fleet.reroute`): it carries on along that route, as planned, to the
+        rerouted (:mod:`fleet.supervision.reroute`): it carries on along that route, as planned, to the
         route's first turn before the obstacle and takes the shortest paths from there; only a
         robot stuck again widens the search."""
         routes = dict(routes or {})

@@ -1,6 +1,6 @@
 """A plan under execution, taken a piece at a time (the controller's view of paper 3.2-3.3).
 
-The schedule of a plan (:func:`fleet.executor.schedule`) is computed once. Bringing the robots up
+The schedule of a plan (:func:`fleet.physical.executor.schedule`) is computed once. Bringing the robots up
 to a time ``until`` takes the moves commanded before it, in command order, without touching the
 rest: a look at the fleet that changes nothing does not cut the plan, so the robots run on exactly
 as scheduled. Only a change (an order, a box, a failure) asks for :meth:`PlanRun.rest`, the events
@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from fleet.automaton import RobotModel
-from fleet.executor import Move
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.physical.executor import Move
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Event, RobotId
 
 __all__ = ["PlanRun"]
@@ -34,7 +34,7 @@ class PlanRun:
     sup
         The plan being executed.
     moves
-        Its schedule: one :class:`~fleet.executor.Move` per plan event, in plan order.
+        Its schedule: one :class:`~fleet.physical.executor.Move` per plan event, in plan order.
     """
 
     def __init__(self, sup: Supervisor, moves: Sequence[Move]) -> None:

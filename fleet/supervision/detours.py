@@ -2,13 +2,13 @@
 
 When the shortest-path models admit no supervisor, the search names the robots of its uncertified
 core (those that cannot get past each other). They get detour models
-(:func:`fleet.automaton.build_detour_model`: paths up to ``slack`` events longer, never
+(:func:`fleet.models.automaton.build_detour_model`: paths up to ``slack`` events longer, never
 reversing), ``step`` more events at a time up to ``max_slack``, and iSupCon runs again. The loop
 ends with a supervisor, or with the search's verdict once every robot it names already has the
 largest slack: that :class:`~fleet.errors.NoSupervisorError` is a proof for the models of the last
 attempt (shortest paths for some robots, detours up to ``max_slack`` for the others), not for every
 conceivable route. A deviation from the paper, which keeps shortest paths only; the controller
-escalates the same way online (:mod:`fleet.controller`).
+escalates the same way online (:mod:`fleet.operations.controller`).
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from fleet.automaton import RobotModel, build_detour_model, build_models
 from fleet.errors import NoSupervisorError, ScenarioError
-from fleet.isupcon import isupcon
-from fleet.layout import Layout
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel, build_detour_model, build_models
+from fleet.models.layout import Layout
+from fleet.supervision.isupcon import isupcon
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
 __all__ = ["DetourResult", "supervise_with_detours"]
@@ -68,7 +68,7 @@ def supervise_with_detours(
 
     Examples
     --------
-    >>> from fleet.layout import Layout, parse_ascii
+    >>> from fleet.models.layout import Layout, parse_ascii
     >>> g = parse_ascii(["......", ".#..#.", "......"])
     >>> lay = Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
     >>> res = supervise_with_detours(lay, [Task(1, 1, 6, position=1), Task(2, 6, 1, position=6)])

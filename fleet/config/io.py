@@ -4,7 +4,7 @@ The only module of the package that imports ``yaml`` (lazily); the core works on
 
 YAML is read with a safe loader (libyaml's where installed) that bounds the document: anchors
 and aliases are allowed (to share a block), but the document with every alias written out may
-weigh at most :data:`~fleet.inputs.MAX_SCENARIO_BYTES` (nodes plus scalar characters, about the
+weigh at most :data:`~fleet.config.inputs.MAX_SCENARIO_BYTES` (nodes plus scalar characters, about the
 length of its text), it may not refer to itself, and it may nest at most :data:`MAX_DEPTH`
 levels, aliases included. So an alias bomb of a few hundred bytes is refused before any value
 is built or printed.
@@ -15,9 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from fleet.config.inputs import MAX_SCENARIO_BYTES, read_text, shorten
+from fleet.config.scenario import Scenario, scenario_from_dict
 from fleet.errors import ScenarioError
-from fleet.inputs import MAX_SCENARIO_BYTES, read_text, shorten
-from fleet.scenario import Scenario, scenario_from_dict
 
 __all__ = [
     "MAX_DEPTH",
@@ -28,7 +28,7 @@ __all__ = [
     "SCENARIO_DIR",
 ]
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parent.parent.parent / "scenarios"
 MAX_DEPTH = 64
 """The deepest nesting of lists and mappings a YAML document may have."""
 
@@ -121,7 +121,7 @@ def load_scenario(path: str | Path) -> Scenario:
     p = Path(path)
     sc = scenario_from_dict(load_scenario_data(p), source=str(p), base=p.parent)
     if sc.world is not None:
-        from fleet.world import world_from_dict
+        from fleet.operations.world import world_from_dict
 
         world_from_dict(dict(sc.world), str(p))  # fail at load time, naming the field
     return sc

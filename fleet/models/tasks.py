@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 
 from fleet.errors import ScenarioError
-from fleet.layout import Layout
+from fleet.models.layout import Layout
 from fleet.types import Task
 
 __all__ = ["random_tasks", "pickable_items"]
@@ -28,7 +28,7 @@ def random_tasks(
 ) -> list[Task]:
     """``n`` tasks with start, item and goal drawn uniformly (with replacement) by ``seed``.
 
-    >>> from fleet.layout import parse_ascii
+    >>> from fleet.models.layout import parse_ascii
     >>> lay = parse_ascii(["...", ".#.", "..."])
     >>> random_tasks(lay, 1, seed=0)[0].item
     5

@@ -39,7 +39,7 @@ Why the result is sound, for shortest-path and detour models alike:
    (shortest paths, or detour states counting the events taken), so they end, with every robot
    delivered;
 3. the supervisor is the prefix closure of that one plan, so each of its states reaches the
-   all-delivered state: nonblocking; compaction (:func:`fleet.isupcon.compact_plan`) keeps each
+   all-delivered state: nonblocking; compaction (:func:`fleet.supervision.isupcon.compact_plan`) keeps each
    robot's path and each cell's order of occupants, hence both properties.
 
 All three read an event of the plan as *one* move, which needs deterministic automata: at each
@@ -57,9 +57,9 @@ import random
 import time
 from collections.abc import Callable, Sequence
 
-from fleet.automaton import RobotModel
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
-from fleet.supervisor import SearchStats
+from fleet.models.automaton import RobotModel
+from fleet.supervision.supervisor import SearchStats
 from fleet.types import Event
 
 __all__ = ["Budget", "ENTRY_RULES", "certified_plan", "find_path", "peel", "postorder"]

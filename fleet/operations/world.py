@@ -1,6 +1,6 @@
 """The stochastic warehouse world in SimPy: orders, boxes, failures, a fleet and its dispatcher.
 
-SimPy processes generate the changes; the fleet :class:`~fleet.controller.Controller` executes and
+SimPy processes generate the changes; the fleet :class:`~fleet.operations.controller.Controller` executes and
 reconfigures exactly as in a scenario run (no second implementation). The environment is passed
 explicitly and every random draw comes from a stream seeded by ``(seed, source)``, so the same
 world and seed give the same records, and two dispatchers or fleet sizes see the same orders.
@@ -36,15 +36,15 @@ import random
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet.controller import Controller, RobotStatus
-from fleet.dynamics import PointMass
+from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
+from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import ScenarioError
-from fleet.inputs import MAX_ROBOTS, MAX_TIME, shorten
-from fleet.layout import Layout
-from fleet.records import OrderStatus, RunResult
-from fleet.scenario import Scenario, TimedEvent
-from fleet.stats import percentile
-from fleet.tasks import pickable_items
+from fleet.models.layout import Layout
+from fleet.models.tasks import pickable_items
+from fleet.operations.controller import Controller, RobotStatus
+from fleet.operations.records import OrderStatus, RunResult
+from fleet.operations.stats import percentile
+from fleet.physical.dynamics import PointMass
 from fleet.types import Cell, RobotId, Task
 
 __all__ = ["DISPATCH_POLICIES", "MAX_EVENTS", "MAX_FLEET", "MAX_RATE", "WorldConfig", "WorldResult", "simulate", "world_from_dict"]

@@ -1,6 +1,6 @@
 """Scenarios as plain data: a layout, batches of tasks and timed events.
 
-:func:`scenario_from_dict` validates a dictionary (as read from YAML by :mod:`fleet.io`) and
+:func:`scenario_from_dict` validates a dictionary (as read from YAML by :mod:`fleet.config.io`) and
 raises a one-line :class:`ScenarioError` naming the source, the field and the value. The core
 never reads files itself except MovingAI maps named by the scenario, resolved relative to it.
 
@@ -30,7 +30,7 @@ Schema (all keys besides ``layout`` optional)::
       - {at: 90.0, clear: 54}
       - {at: 95.0, failure: 7}
     dynamics: {gain: [1.0, 1.0], stop_distance: 0.1}
-    world:                     # the stochastic world (fleet montecarlo), see fleet.world
+    world:                     # the stochastic world (fleet montecarlo), see fleet.operations.world
       fleet: 30                # robots
       horizon: 28800           # time units
       arrival_rate: 240        # orders per hour (Poisson); or rate_table: [per hour, ...]
@@ -47,7 +47,7 @@ Limits (each a one-line error): numbers are finite; times (``at``) from 0 to 1e9
 entries from 0.01 to 100; integers at most 1e9; at most 10,000 tasks and 100,000 events; robots
 of one batch already on the grid (``position``, on-grid ``.scen`` starts) on distinct cells;
 ``name`` at most 100 characters; a map with at least one aisle cell. The world's limits are in
-:mod:`fleet.world`, file sizes and YAML aliases in :mod:`fleet.inputs` and :mod:`fleet.io`.
+:mod:`fleet.operations.world`, file sizes and YAML aliases in :mod:`fleet.config.inputs` and :mod:`fleet.config.io`.
 """
 
 from __future__ import annotations
@@ -60,11 +60,11 @@ from typing import Any
 
 import numpy as np
 
-from fleet.automaton import validate_task
+from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
+from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError, ScenarioError
-from fleet.inputs import MAX_ROBOTS, MAX_TIME, shorten
-from fleet.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
-from fleet.movingai import read_map, read_scen, scen_tasks
+from fleet.models.automaton import validate_task
+from fleet.models.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
 from fleet.types import Task
 
 __all__ = ["GAIN_RANGE", "Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
@@ -125,7 +125,7 @@ class Scenario:
     dynamics: Dynamics = field(default_factory=Dynamics)
     description: str = ""
     world: Mapping[str, Any] | None = None
-    """The stochastic world's parameters, validated by :func:`fleet.world.world_from_dict`."""
+    """The stochastic world's parameters, validated by :func:`fleet.operations.world.world_from_dict`."""
 
     def tasks(self, batches: int | None = None) -> list[Task]:
         """Tasks of the first ``batches`` batches (all by default), in order."""

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from fleet.automaton import RobotModel
-from fleet.spacetime import EXPANSIONS_PER_EVENT, Reservations, order_round, plan_robot
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, Reservations, order_round, plan_robot
+from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, Event
 
 __all__ = ["weave"]

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fleet.dynamics import SAFE_SEPARATION, PointMass, integrate
-from fleet.executor import Move
+from fleet.physical.dynamics import SAFE_SEPARATION, PointMass, integrate
+from fleet.physical.executor import Move
 from fleet.types import Cell, RobotId
 
 __all__ = ["TrajectoryReport", "sample_positions", "check_trajectories"]

@@ -14,11 +14,11 @@ from copy import deepcopy
 from pathlib import Path
 from typing import Any
 
+from fleet.config.inputs import shorten
+from fleet.config.scenario import scenario_from_dict
 from fleet.errors import ScenarioError
-from fleet.inputs import shorten
-from fleet.records import OrderStatus
-from fleet.scenario import scenario_from_dict
-from fleet.stats import mean_ci
+from fleet.operations.records import OrderStatus
+from fleet.operations.stats import mean_ci
 
 __all__ = ["apply_override", "parse_assignment", "run_job", "summarise", "mean_ci"]
 
@@ -52,7 +52,7 @@ def apply_override(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]
 
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """Simulate one ``(sweep value, seed)`` and return its records (runs in a worker process)."""
-    from fleet.world import simulate, world_from_dict
+    from fleet.operations.world import simulate, world_from_dict
 
     data, base, source = job["data"], Path(job["base"]), job["source"]
     sc = scenario_from_dict(data, source=source, base=base)

@@ -18,9 +18,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fleet.automaton import RobotModel
 from fleet.errors import FleetError
-from fleet.supervisor import Supervisor
+from fleet.models.automaton import RobotModel
+from fleet.supervision.supervisor import Supervisor
 
 __all__ = ["MonolithicResult", "monolithic_supervisor", "robot_generator", "included_in"]
 

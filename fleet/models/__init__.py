@@ -1,0 +1,45 @@
+"""Models: the warehouse grid, the robots' automata and their tasks (paper 3.1.1).
+
+Layouts and their ASCII maps (:mod:`~fleet.models.layout`), the per-robot automata G_k from all
+shortest paths and the detour models (:mod:`~fleet.models.automaton`), and seeded random tasks
+(:mod:`~fleet.models.tasks`). Plain data in memory; every other stage builds on these.
+"""
+
+from fleet.models.automaton import (
+    AT_ITEM,
+    DELIVERED,
+    TO_GOAL,
+    TO_ITEM,
+    WAITING,
+    GridPaths,
+    RobotModel,
+    build_detour_model,
+    build_model,
+    build_models,
+    validate_task,
+)
+from fleet.models.layout import ACCESS_RULES, AISLE, MAX_CELLS, SHELF, WALL, Layout, parse_ascii
+from fleet.models.tasks import pickable_items, random_tasks
+
+__all__ = [
+    "ACCESS_RULES",
+    "AISLE",
+    "AT_ITEM",
+    "DELIVERED",
+    "MAX_CELLS",
+    "SHELF",
+    "TO_GOAL",
+    "TO_ITEM",
+    "WAITING",
+    "WALL",
+    "GridPaths",
+    "Layout",
+    "RobotModel",
+    "build_detour_model",
+    "build_model",
+    "build_models",
+    "parse_ascii",
+    "pickable_items",
+    "random_tasks",
+    "validate_task",
+]

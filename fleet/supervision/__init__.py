@@ -1,0 +1,110 @@
+"""Supervision: supervisors over the robots' automata (paper 3.1, Algorithm 1) and their checks.
+
+iSupCon in both modes (:mod:`~fleet.supervision.isupcon`) with its searches (space-time planning,
+clearance certificates), the supervisor itself, detour escalation, the independent verifier, the
+monolithic libFAUDES supervisor and the CP-SAT makespan baselines; and the plan-level steps of an
+online change: what a replan keeps, rerouting, the rescue of a failed robot and weaving a trip
+into a running plan.
+
+``prioritized_plan`` here is the default mode's planner (:mod:`~fleet.supervision.spacetime`), as
+in :mod:`fleet`; the baseline of that name is :func:`fleet.supervision.baselines.prioritized_plan`.
+"""
+
+from fleet.supervision.baselines import (
+    BaselineResult,
+    optimal_makespan,
+    order_steps,
+    plan_paths,
+    schedule_paths,
+)
+from fleet.supervision.clearance import (
+    ENTRY_RULES,
+    Budget,
+    certified_plan,
+    find_path,
+    peel,
+    postorder,
+)
+from fleet.supervision.detours import DetourResult, supervise_with_detours
+from fleet.supervision.isupcon import (
+    MODES,
+    SEARCHES,
+    compact_plan,
+    isupcon,
+    lower_bound,
+    split_rounds,
+)
+from fleet.supervision.monolithic import (
+    MonolithicResult,
+    included_in,
+    monolithic_supervisor,
+    robot_generator,
+)
+from fleet.supervision.replan import (
+    WAY_WINDOW,
+    clears_off_paths,
+    in_the_way,
+    reachable_cells,
+    replay,
+    same_task,
+)
+from fleet.supervision.reroute import continuation_model, turn_points
+from fleet.supervision.rescue import rescue_ends, rescue_plan
+from fleet.supervision.spacetime import (
+    Reservations,
+    StuckError,
+    order_round,
+    plan_robot,
+    prioritized_plan,
+    timed_events,
+)
+from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.verify import VerificationReport, verify_supervisor
+from fleet.supervision.weave import weave
+
+__all__ = [
+    "ENTRY_RULES",
+    "MODES",
+    "SEARCHES",
+    "WAY_WINDOW",
+    "BaselineResult",
+    "Budget",
+    "DetourResult",
+    "MonolithicResult",
+    "Reservations",
+    "SearchStats",
+    "StuckError",
+    "Supervisor",
+    "VerificationReport",
+    "certified_plan",
+    "clears_off_paths",
+    "compact_plan",
+    "continuation_model",
+    "find_path",
+    "in_the_way",
+    "included_in",
+    "isupcon",
+    "lower_bound",
+    "monolithic_supervisor",
+    "optimal_makespan",
+    "order_round",
+    "order_steps",
+    "peel",
+    "plan_paths",
+    "plan_robot",
+    "postorder",
+    "prioritized_plan",
+    "reachable_cells",
+    "replay",
+    "rescue_ends",
+    "rescue_plan",
+    "robot_generator",
+    "same_task",
+    "schedule_paths",
+    "split_rounds",
+    "supervise_with_detours",
+    "timed_events",
+    "turn_points",
+    "verify_supervisor",
+    "weave",
+]
