@@ -93,6 +93,7 @@ def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
         raise BudgetExceededError("search budget exhausted (test)", (models[0].robot,))
 
     monkeypatch.setattr(fc, "isupcon", out_of_budget)
+    monkeypatch.setattr(fc, "yielding_supervisor", lambda *a: None)  # gives up too
     c = _controller("rounds")
     tasks = CASE.tasks()
     c.dispatch(tasks[:5], 0.0)

@@ -57,7 +57,7 @@ import os
 import random
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -65,6 +65,7 @@ import numpy as np
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import (
     BudgetExceededError,
+    FleetError,
     NoSupervisorError,
     ScenarioError,
     UnreachableError,
@@ -86,7 +87,7 @@ from fleet.physical.executor import Move, schedule
 from fleet.physical.plan_run import PlanRun
 from fleet.physical.trajectory import check_trajectories
 from fleet.supervision.clearance import Budget
-from fleet.supervision.isupcon import isupcon
+from fleet.supervision.isupcon import isupcon, yielding_supervisor
 from fleet.supervision.replan import (
     WAY_WINDOW,
     clears_off_paths,
@@ -97,10 +98,11 @@ from fleet.supervision.replan import (
 )
 from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_ends, rescue_plan
-from fleet.supervision.spacetime import StuckError, Timed, prioritized_plan, timed_events
+from fleet.supervision.spacetime import StuckError, Timed, timed_events, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.verify import VerificationReport, verify_supervisor
 from fleet.supervision.weave import weave
+from fleet.supervision.yielding import Sidings
 from fleet.types import Cell, RobotId, Task
 
 __all__ = [
@@ -123,6 +125,9 @@ DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
 helps); beyond, the recomputation gives up without a verdict and the robots hold."""
+YIELD_SECONDS = 60.0
+"""Seconds of the last space-time search, with robots backing off, before a recomputation gives
+up and the robots hold (only after the searches with :data:`EXTENDED_BUDGET` ran out)."""
 WEAVE_MAX = 32
 """At most this many robots needing a new plan are woven into the running one, one by one
 (each costs a pass over the plan), before the whole fleet is planned afresh."""
@@ -609,6 +614,7 @@ class Controller:
         attempts: list[str] = []
         detoured: list[RobotId] = []  # cut-off robots given detours for the incremental replan
         scale = 1  # budget multiplier: EXTENDED_BUDGET after an attempt ran out of budget
+        yield_tried = False  # the last, longer space-time search (YIELD_SECONDS) was tried
         # The robots whose current models use the changed cell (recorded before any rebuild).
         touched = {
             r for r, rb in self.robots.items()
@@ -660,14 +666,15 @@ class Controller:
                     # rescuer docks, the cells become obstacles for good, as below.
                     sup = None
                 if sup is not None:
+                    backed = self._adopt(sup)
                     self.recomputations.append(Recomputation(
                         t, cause, len(models), tuple(sorted(touched)), sup.num_states,
                         sup.makespan_rounds, spent + time.perf_counter() - t0,
-                        f"ok with detours for {len(detoured)} cut-off robots" if detoured
-                        else "ok, the rescuer woven into the plan, every other robot's moves kept"
-                        if sup.stats.method == "rescue-woven" else
-                        "ok, the robots needing new plans woven into the plan, the others' moves "
-                        "kept" if sup.stats.method == "woven" else "ok",
+                        (f"ok with detours for {len(detoured)} cut-off robots" if detoured
+                         else "ok, the rescuer woven into the plan, every other robot's moves "
+                         "kept" if sup.stats.method == "rescue-woven" else
+                         "ok, the robots needing new plans woven into the plan, the others' "
+                         "moves kept" if sup.stats.method == "woven" else "ok") + _backed(backed),
                     ))
                     return sup
                 spent += time.perf_counter() - t0
@@ -692,7 +699,11 @@ class Controller:
                 sup = isupcon(models, mode=self.mode, seed=self.seed,
                               max_states=RECOMPUTE_STATES * scale,
                               time_limit=RECOMPUTE_SECONDS * scale, initial=initial,
-                              entry="auto" if work <= PORTFOLIO_EVENTS else "longest")
+                              entry="auto" if work <= PORTFOLIO_EVENTS else "longest",
+                              # (robots back off in the first attempt; after that in the
+                              # last, longer one below)
+                              sidings=self._sidings(paths)
+                              if self.mode == "default" and scale == 1 else None)
             except (NoSupervisorError, BudgetExceededError) as exc:
                 if isinstance(exc, NoSupervisorError):
                     # Faithful Algorithm 1 "giving up" proves nothing (exc.proven is False).
@@ -704,6 +715,24 @@ class Controller:
                 if kind == "budget" and scale == 1:
                     scale = EXTENDED_BUDGET  # no verdict yet: search longer before detours
                     continue
+                if kind == "budget" and self.mode == "default" and not yield_tried:
+                    # Last, before the robots hold with no plan: a longer space-time search in
+                    # which robots back off to let others pass (a jam that the searches above
+                    # could not untangle within their budgets).
+                    yield_tried = True
+                    t0 = time.perf_counter()
+                    sup = yielding_supervisor(models, initial, self._sidings(paths),
+                                              Budget(None, YIELD_SECONDS))
+                    spent += time.perf_counter() - t0
+                    if sup is not None:
+                        backed = self._adopt(sup)
+                        self.recomputations.append(Recomputation(
+                            t, cause, len(models), tuple(sorted(touched)), sup.num_states,
+                            sup.makespan_rounds, spent,
+                            f"ok by the longer space-time search after: {attempts[0]}"
+                            + _backed(backed),
+                        ))
+                        return sup
                 named = exc.robots or tuple(m.robot for m in models)
                 core = tuple(getattr(exc, "core", ())) or named
                 if any(self.slack.get(r, 0) < MAX_SLACK for r in core) and (
@@ -731,6 +760,7 @@ class Controller:
                     self._give_up(r, t, f"{kind} after {cause}")
                 continue
             dt = spent + time.perf_counter() - t0
+            backed = self._adopt(sup)
             affected = tuple(sorted(touched)) if affected_cell is not None else ()
             if not attempts:
                 outcome = "ok"
@@ -740,7 +770,8 @@ class Controller:
             else:
                 outcome = f"ok with {EXTENDED_BUDGET} x the budget after: {attempts[0]}"
             self.recomputations.append(Recomputation(
-                t, cause, len(models), affected, sup.num_states, sup.makespan_rounds, dt, outcome,
+                t, cause, len(models), affected, sup.num_states, sup.makespan_rounds, dt,
+                outcome + _backed(backed),
             ))
             return sup
 
@@ -934,15 +965,19 @@ class Controller:
         tries: dict[RobotId, int] = {}
         kept_before = dict(keep)
         index = {m.robot: i for i, m in enumerate(models)}
+        sidings = self._sidings(self._grid_paths(frozenset(
+            self.blocked() - set((rescues or {}).values()))))
         for step in range(WIDEN_STEPS + 1):
             if not keep and not rescues:
                 return None  # nothing to keep: the fleet-wide search plans them all
             try:
                 # Robots dropped from keep start by following their plan as far as it fits.
                 starts = {**prefix, **{i: t for i, t in kept_before.items() if i not in keep}}
-                plan, rounds = prioritized_plan(models, initial, keep=keep, first=first,
-                                                base=(prev.plan, prev.rounds), budget=budget,
-                                                prefix=starts, rescues=rescues, ahead=ahead)
+                plan, rounds, ms, qs = yielding_plan(
+                    models, initial, sidings=sidings, keep=keep, first=first,
+                    base=(prev.plan, prev.rounds), budget=budget, prefix=starts,
+                    rescues=rescues, ahead=ahead)
+                models[:], initial[:] = ms, qs  # with the automata of robots that back off
                 return plan, rounds, keep
             except BudgetExceededError:
                 return None
@@ -1064,6 +1099,38 @@ class Controller:
                            blocked: GridPaths(self.sc.layout, blocked)}
         return self._paths[blocked]
 
+    def _sidings(self, paths: GridPaths) -> Sidings:
+        """The grid on which robots may back off to let others pass
+        (:mod:`fleet.supervision.yielding`): the cells of ``paths`` less every blocked cell (a
+        failed robot stands in its cell even while the models wait for its rescue); a robot's
+        automaton from a siding is built like its others, over ``paths``."""
+        layout = self.sc.layout
+        passable = paths.passable.copy()
+        passable[list(self.blocked())] = False
+
+        def remodel(m: RobotModel, cell: Cell) -> RobotModel | None:
+            task = replace(self.current_task(m.robot), position=cell)
+            slack = self.slack.get(m.robot, 0)
+            try:
+                if slack > 0:
+                    return build_detour_model(layout, task, blocked=paths.blocked, slack=slack)
+                return build_model(layout, task, blocked=paths.blocked, paths=paths)
+            except FleetError:
+                return None
+
+        return Sidings(layout.neighbour_table, passable, remodel)
+
+    def _adopt(self, sup: Supervisor) -> int:
+        """Record the automata of ``sup`` for robots whose automaton the planner replaced (they
+        back off to let others pass); how many."""
+        n = 0
+        for m, q in zip(sup.models, sup.initial, strict=True):
+            rb = self.robots[m.robot]
+            if rb.model is not m:
+                rb.model, rb.state = m, q
+                n += 1
+        return n
+
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.
 
@@ -1149,6 +1216,11 @@ class Controller:
             self.log.append((mv.report, mv.robot, "report", mv.event, mv.src, mv.dst))
         self.moves += moves
 
+
+
+def _backed(n: int) -> str:
+    """The outcome's note on robots backing off."""
+    return f"; {n} robots back off to let others pass" if n else ""
 
 
 def _apply_event(

@@ -50,14 +50,8 @@ from fleet.supervision.replan import (
 )
 from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_ends, rescue_plan
-from fleet.supervision.spacetime import (
-    Reservations,
-    StuckError,
-    order_round,
-    plan_robot,
-    prioritized_plan,
-    timed_events,
-)
+from fleet.supervision.reservations import Reservations, plan_robot
+from fleet.supervision.spacetime import StuckError, order_round, prioritized_plan, timed_events
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.verify import VerificationReport, verify_supervisor
 from fleet.supervision.weave import weave

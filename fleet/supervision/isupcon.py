@@ -33,11 +33,15 @@ from collections.abc import Sequence
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.clearance import ENTRY_RULES, Budget, certified_plan
-from fleet.supervision.spacetime import StuckError, prioritized_plan
+from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.yielding import Sidings
 from fleet.types import Event
 
-__all__ = ["MODES", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan"]
+__all__ = [
+    "MODES", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan",
+    "yielding_supervisor",
+]
 
 MODES = ("default", "faithful")
 SEARCHES = ("auto", "spacetime", "clearance")
@@ -121,6 +125,7 @@ def isupcon(
     d_scope: str = "global",
     entry: str = "auto",
     search: str = "auto",
+    sidings: Sidings | None = None,
 ) -> Supervisor:
     """Compute a collision-free, nonblocking supervisor for ``models``.
 
@@ -144,6 +149,11 @@ def isupcon(
         kept (a few milliseconds each), above that ``"longest"`` (longest trip first).
     search
         Default mode only, one of :data:`SEARCHES`.
+    sidings
+        Default mode only: where space-time planning finds no robot on the grid that can drive
+        out past the others, it plans again letting robots back off on this grid
+        (:func:`~fleet.supervision.spacetime.yielding_plan`) before the clearance search; the
+        supervisor then has the new automata of the robots that back off.
     d_scope
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
@@ -183,10 +193,17 @@ def isupcon(
             t0 = time.perf_counter()
             try:
                 plan, rounds = _reordered(models, start, budget)
-            except (StuckError, BudgetExceededError):
-                # Robots on the grid without a clearance order, or a search that ran out of
-                # budget (no verdict either way): the clearance search decides, with a budget
-                # of its own.
+            except StuckError:
+                # Robots on the grid without a clearance order: with sidings, some back off
+                # to let others pass; else (or if that is stuck too) the clearance search
+                # decides, with a budget of its own.
+                got = (yielding_supervisor(models, start, sidings, Budget(None, time_limit))
+                       if sidings else None)
+                if got is not None:
+                    return got
+                budget = Budget(max_states, time_limit)
+            except BudgetExceededError:
+                # No verdict: the clearance search decides, with a budget of its own.
                 budget = Budget(max_states, time_limit)
             else:
                 stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
@@ -228,6 +245,25 @@ def isupcon(
     if d_scope not in ("global", "local"):
         raise ScenarioError(f"d_scope {d_scope!r} is not 'global' or 'local'")
     return _faithful(models, start, seed, budget, d_scope == "local")
+
+
+def yielding_supervisor(
+    models: Sequence[RobotModel], initial: Sequence[int], sidings: Sidings, budget: Budget,
+) -> Supervisor | None:
+    """The supervisor of a space-time plan in which robots on the grid may back off to let
+    others pass (:func:`~fleet.supervision.spacetime.yielding_plan`), compacted like the default
+    mode's plans; ``None`` if it is stuck or out of budget (no verdict either way). Its automata
+    are those of the plan (new ones for the robots that back off)."""
+    t0 = time.perf_counter()
+    start = list(initial)
+    try:
+        plan, _, ms, qs = yielding_plan(models, start, sidings=sidings, budget=budget)
+    except (StuckError, BudgetExceededError):
+        return None
+    plan, rounds = compact_plan(ms, qs, plan)
+    stats = SearchStats(mode="default", method="spacetime-yielding", expanded=budget.used,
+                        seconds=time.perf_counter() - t0, certified_from=0)
+    return Supervisor.from_plan(ms, qs, plan, rounds, stats)
 
 
 REORDER_PASSES = {200: 6, 500: 4}

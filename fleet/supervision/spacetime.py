@@ -45,17 +45,20 @@ off its kept moves.
 
 from __future__ import annotations
 
-import heapq
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, TypedDict
 
 from fleet.errors import BudgetExceededError, FleetError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.clearance import Budget, find_path, postorder
+from fleet.supervision.reservations import Reservations, cycle_free, plan_robot
+from fleet.supervision.yielding import Sidings, make_way
 from fleet.types import Event
 
-__all__ = [
-    "StuckError", "Reservations", "order_round", "plan_robot", "prioritized_plan", "timed_events",
-]
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
+__all__ = ["StuckError", "order_round", "prioritized_plan", "timed_events", "yielding_plan"]
 
 EXPANSIONS_PER_EVENT = 64
 """A* budget of one robot: this many expansions per event of its trip plus per round of the
@@ -79,136 +82,6 @@ class StuckError(FleetError):
         self.rescuer = rescuer
         """With ``rescuer``: ``robots`` stand on the grid on every way of that rescue robot to
         its failed robot (they have to move first, around the failed robot)."""
-
-
-class Reservations:
-    """Cells held over rounds by the robots planned so far.
-
-    ``track[i]`` is robot ``i``'s cell at rounds ``0, 1, ...``; after its last entry the robot is
-    delivered (off the grid). :attr:`horizon` is the first round from which no planned robot is
-    on the grid.
-    """
-
-    def __init__(self, delivery: int) -> None:
-        self.delivery = delivery
-        self.stride = delivery + 1
-        self.occ: dict[int, int] = {}
-        self.track: dict[int, list[int]] = {}
-        self.horizon = 0
-
-    def reserve(self, i: int, cells: Sequence[int]) -> None:
-        d, stride, occ = self.delivery, self.stride, self.occ
-        last = 0
-        for t, c in enumerate(cells):
-            if 0 < c < d:
-                occ[t * stride + c] = i
-                last = t + 1
-        self.track[i] = list(cells)
-        self.horizon = max(self.horizon, last)
-
-    def holder(self, cell: int, t: int) -> int | None:
-        return self.occ.get(t * self.stride + cell)
-
-    def cell_of(self, i: int, t: int) -> int:
-        tr = self.track[i]
-        return tr[t] if t < len(tr) else self.delivery
-
-
-def _cycle_free(res: Reservations, src: int, dst: int, t: int) -> bool:
-    """Moving ``src -> dst`` in round ``t -> t+1`` closes no swap or rotation with planned moves.
-
-    Only when a planned robot enters ``src`` in that round can the chain of robots leaving the
-    cells ahead (``dst``, the cell its holder moves to, ...) come back to ``src``.
-    """
-    d, stride, occ = res.delivery, res.stride, res.occ
-    if not (0 < src < d) or (t + 1) * stride + src not in occ:
-        return True
-    cur = dst
-    for _ in range(len(res.track) + 1):
-        j = occ.get(t * stride + cur)
-        if j is None:
-            return True
-        nxt = res.cell_of(j, t + 1)
-        if nxt == src:
-            return False
-        if not (0 < nxt < d):
-            return True
-        cur = nxt
-    return False  # pragma: no cover - a chain longer than the fleet
-
-
-def plan_robot(
-    model: RobotModel,
-    start: int,
-    res: Reservations,
-    walls: frozenset[int] | set[int] = frozenset(),
-    max_expansions: int | None = None,
-    t0: int = 0,
-    tail_walls: frozenset[int] | set[int] | None = None,
-) -> tuple[list[int] | None, int]:
-    """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
-    and the number of (state, round) pairs expanded.
-
-    A* over (state, round) with waiting allowed, avoiding cells in ``walls`` and cells other
-    robots hold in ``res`` (following a robot that leaves is allowed, see :func:`_cycle_free`).
-    From round ``res.horizon`` on the grid is free but for ``walls``: the rest is any path of the
-    automaton avoiding them (and ``tail_walls``, if given: cells held for good from then on).
-    ``None`` when ``max_expansions`` run out or no path exists. With ``t0`` the robot is in
-    ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 + 1, ...``.
-    """
-    after = walls if tail_walls is None else walls | tail_walls
-    cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
-    d, stride, occ = res.delivery, res.stride, res.occ
-    horizon = res.horizon
-    big = len(cells)
-    seen: dict[int, int] = {t0 * big + start: -1}  # key t * big + s -> parent key
-    heap = [(t0 + rem[start], -t0, start, t0)]
-    expanded = 0
-    while heap:
-        _, negt, s, t = heapq.heappop(heap)
-        key = t * big + s
-        if s == marked:
-            return _unwind(seen, key, big), expanded
-        if t >= horizon:
-            tail = find_path(model, s, after.__contains__, lambda c: 0)
-            if tail is not None:
-                return _unwind(seen, key, big) + tail, expanded
-            continue
-        expanded += 1
-        if max_expansions is not None and expanded > max_expansions:
-            return None, expanded
-        c = cells[s]
-        t1 = t + 1
-        base = t1 * big
-        if not (0 < c < d) or t1 * stride + c not in occ:
-            k2 = base + s
-            if k2 not in seen:
-                seen[k2] = key
-                heapq.heappush(heap, (t1 + rem[s], -t1, s, t1))
-        # Someone entering this cell next round makes a move a possible swap or rotation.
-        entered = 0 < c < d and t1 * stride + c in occ
-        for _, s2 in succ[s]:
-            c2 = cells[s2]
-            if 0 < c2 < d and (
-                c2 in walls or t1 * stride + c2 in occ
-                or (t1 >= horizon and c2 in after)
-                or (entered and not _cycle_free(res, c, c2, t))
-            ):
-                continue
-            k2 = base + s2
-            if k2 not in seen:
-                seen[k2] = key
-                heapq.heappush(heap, (t1 + rem[s2], -t1, s2, t1))
-    return None, expanded
-
-
-def _unwind(seen: dict[int, int], key: int, big: int) -> list[int]:
-    out = []
-    while key != -1:
-        out.append(key % big)
-        key = seen[key]
-    out.reverse()
-    return out
 
 
 Timed = list[tuple[int, Event, int]]
@@ -272,6 +145,9 @@ def prioritized_plan(
 ) -> tuple[list[Event], list[int]]:
     """A complete collision-free plan by prioritized space-time search; ``(plan, rounds)``.
 
+    The robots move along the automata given (see :func:`yielding_plan` for a planner that may
+    let robots back off).
+
     Parameters
     ----------
     models, initial
@@ -323,7 +199,72 @@ def prioritized_plan(
     >>> prioritized_plan(ms)
     ([15, 25, 15, 25, 25], [2, 2, 1])
     """
+    ms = list(models)
     pos = list(initial) if initial is not None else [m.initial for m in models]
+    return _prioritized(ms, pos, None, keep=keep, base=base, budget=budget, first=first,
+                        prefix=prefix, rescues=rescues, ahead=ahead)
+
+
+class PlanOptions(TypedDict, total=False):
+    """The keyword arguments of :func:`prioritized_plan`, for :func:`yielding_plan`."""
+
+    keep: Mapping[int, Timed] | None
+    base: tuple[Sequence[Event], Sequence[int]] | None
+    budget: Budget | None
+    first: Sequence[int]
+    prefix: Mapping[int, Timed] | None
+    rescues: Mapping[int, int] | None
+    ahead: Sequence[int]
+
+
+def yielding_plan(
+    models: Sequence[RobotModel],
+    initial: Sequence[int] | None = None,
+    *,
+    sidings: Sidings,
+    **options: Unpack[PlanOptions],
+) -> tuple[list[Event], list[int], list[RobotModel], list[int]]:
+    """:func:`prioritized_plan` where robots on the grid may back off to let others pass
+    (:mod:`fleet.supervision.yielding`): ``(plan, rounds, models, initial)``, with the new
+    automata of the robots that back off (and their local states, 0) in place of theirs.
+
+    Robots back off only when no robot on the grid can be planned otherwise; the arguments are
+    those of :func:`prioritized_plan`, with ``sidings`` the grid to back off on.
+
+    Examples
+    --------
+    Two robots head-on in a one-cell corridor with a side cell (3): robot 2 backs off into it.
+
+    >>> from dataclasses import replace
+    >>> from fleet.models.layout import Layout, parse_ascii
+    >>> from fleet.models.automaton import GridPaths, build_model
+    >>> from fleet.types import Task
+    >>> g = parse_ascii([".....", "##.##"])
+    >>> lay = Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
+    >>> paths = GridPaths(lay)
+    >>> tasks = [Task(1, 1, 5, position=2), Task(2, 5, 1, position=4)]
+    >>> ms = [build_model(lay, t, paths=paths) for t in tasks]
+    >>> remodel = lambda m, c: build_model(lay, replace(m.task, position=c), paths=paths)
+    >>> sd = Sidings(lay.neighbour_table, paths.passable, remodel)
+    >>> plan, rounds, ms2, q = yielding_plan(ms, sidings=sd)
+    >>> [c for c in ms2[1].cells[:3]]
+    [4, 3, 8]
+    """
+    ms = list(models)
+    pos = list(initial) if initial is not None else [m.initial for m in models]
+    plan, rounds = _prioritized(ms, pos, sidings, **options)
+    return plan, rounds, ms, pos
+
+
+def _prioritized(
+    models: list[RobotModel], pos: list[int], sidings: Sidings | None, *,
+    keep: Mapping[int, Timed] | None = None,
+    base: tuple[Sequence[Event], Sequence[int]] | None = None, budget: Budget | None = None,
+    first: Sequence[int] = (), prefix: Mapping[int, Timed] | None = None,
+    rescues: Mapping[int, int] | None = None, ahead: Sequence[int] = (),
+) -> tuple[list[Event], list[int]]:
+    """The body of :func:`prioritized_plan` (``models`` and ``pos`` updated where robots
+    back off, with ``sidings``)."""
     if not models:
         return [], []
     budget = budget or Budget(None)
@@ -374,7 +315,8 @@ def prioritized_plan(
         track = [m.cells[s] for s in st]
         res.reserve(i, track)
         _hold_until_docked(res, i, c, track)
-    _plan_on_grid(on_grid, models, pos, plans, res, walls, budget, guaranteed, prefix or {})
+    _plan_on_grid(on_grid, models, pos, plans, res, walls, budget, guaranteed, prefix or {},
+                  sidings=sidings)
     for i in waiting:
         m = models[i]
         st = _plan_one(m, pos[i], res, walls, budget, True, (prefix or {}).get(i, ()))
@@ -386,26 +328,41 @@ def prioritized_plan(
 
 
 def _plan_on_grid(
-    on_grid: list[int], models: Sequence[RobotModel], pos: Sequence[int],
+    on_grid: list[int], models: list[RobotModel], pos: list[int],
     plans: list[Timed | None], res: Reservations, walls: set[int], budget: Budget,
     guaranteed: bool, prefix: Mapping[int, Timed], rescuer: int | None = None,
+    sidings: Sidings | None = None,
 ) -> None:
     """Plan the robots ``on_grid`` greedily (2. of the module docstring): a robot once its
     automaton has a path avoiding the cells of the others still to plan (``walls``), in the given
     order as far as possible. With ``rescuer`` (they are in its way) a :class:`StuckError` names
-    the robots on their least obstructed ways instead."""
+    the robots on their least obstructed ways instead. With ``sidings``, when no robot can be
+    planned, robots back off to clear one's way (:func:`~fleet.supervision.yielding.make_way`;
+    ``models`` and ``pos`` are updated)."""
+    heads: dict[int, list[int]] = {}  # robots that backed off: their states up to the siding
+    chains: dict[int, tuple[RobotModel, int, list[int]]] = {}  # and their first automata
     while on_grid:
         left = []
         for i in on_grid:
-            m, own = models[i], models[i].cells[pos[i]]
+            m = models[i]
+            head = heads.get(i)
+            q = head[-1] if head else pos[i]
+            own = m.cells[q]
             walls.discard(own)
-            if find_path(m, pos[i], walls.__contains__, lambda c: 0) is None:
+            if find_path(m, q, walls.__contains__, lambda c: 0) is None:
                 walls.add(own)
                 left.append(i)
                 continue
-            st = _plan_one(m, pos[i], res, walls, budget, guaranteed, prefix.get(i, ()))
+            if head:
+                st = _plan_after(m, head, res, walls, budget, guaranteed)
+            else:
+                st = _plan_one(m, pos[i], res, walls, budget, guaranteed, prefix.get(i, ()))
             plans[i] = _timed(m, st)
             res.reserve(i, [m.cells[s] for s in st])
+        if len(left) == len(on_grid) and sidings is not None and rescuer is None and make_way(
+                left, models, pos, heads, res, walls, sidings, chains):
+            on_grid = left
+            continue
         if len(left) == len(on_grid):
             msg = f"no robot of {len(left)} on the grid can drive out past the others"
             if rescuer is None:
@@ -464,31 +421,60 @@ def _plan_one(
 
     With a ``prefix`` (timed moves that fit the reservations: the start of the robot's previous
     plan) the search starts where the prefix ends, and on failure from its start."""
-    def search(state: int, t0: int) -> list[int] | None:
-        cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
-        states, used = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
-        if not budget.spend(used, check_clock=True):
-            raise BudgetExceededError(
-                f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
-                (m.robot,),
-            )
-        return states
-
     if prefix:
         head = _per_round(start, prefix)
         head = head[: _fitting(m, head, res, walls)]
-        if len(head) > 1 and (states := search(head[-1], len(head) - 1)) is not None:
+        if len(head) > 1 and (
+                states := _search(m, head[-1], len(head) - 1, res, walls, budget)) is not None:
             return head[:-1] + states
-    states = search(start, 0)
+    states = _search(m, start, 0, res, walls, budget)
     if states is not None:
         return states
+    return _wait_then_go(m, [start], res, walls, guaranteed)
+
+
+def _plan_after(
+    m: RobotModel, head: list[int], res: Reservations, walls: set[int], budget: Budget,
+    guaranteed: bool,
+) -> list[int]:
+    """The states over rounds of a robot that backed off: ``head`` (rounds ``0..T``, to its
+    siding, already reserved) and from there a search as in :func:`_plan_one`; failing that,
+    with ``guaranteed``, it holds the siding (a wall to everyone planned after it backed off)
+    until the grid is free and leaves then."""
+    states = _search(m, head[-1], len(head) - 1, res, walls, budget)
+    if states is not None:
+        return head[:-1] + states
+    return _wait_then_go(m, head, res, walls, guaranteed)
+
+
+def _search(
+    m: RobotModel, state: int, t0: int, res: Reservations, walls: set[int], budget: Budget,
+) -> list[int] | None:
+    """:func:`plan_robot` from ``state`` at round ``t0`` with the per-robot expansion cap,
+    charged to ``budget``."""
+    cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
+    states, used = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
+    if not budget.spend(used, check_clock=True):
+        raise BudgetExceededError(
+            f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
+            (m.robot,),
+        )
+    return states
+
+
+def _wait_then_go(
+    m: RobotModel, head: list[int], res: Reservations, walls: set[int], guaranteed: bool,
+) -> list[int]:
+    """When the search gave up: with ``guaranteed`` the robot waits where ``head`` ends until
+    the grid is free and leaves then along a path avoiding ``walls``; else :class:`StuckError`."""
     if not guaranteed:
         raise StuckError(f"robot {m.robot} found no way past the kept reservations", (m.robot,),
                          by_kept=True)
-    tail = find_path(m, start, walls.__contains__, lambda c: 0)
+    q = head[-1]
+    tail = find_path(m, q, walls.__contains__, lambda c: 0)
     if tail is None:  # pragma: no cover - checked by the callers
         raise StuckError(f"robot {m.robot} has no path", (m.robot,))
-    return [start] * (res.horizon + 1) + tail
+    return head + [q] * max(res.horizon - (len(head) - 1), 0) + tail
 
 
 def _fitting(m: RobotModel, head: Sequence[int], res: Reservations, walls: set[int]) -> int:
@@ -499,7 +485,7 @@ def _fitting(m: RobotModel, head: Sequence[int], res: Reservations, walls: set[i
         c = cells[s]
         if 0 < c < d and (c in walls or t * stride + c in occ):
             return t
-        if t and cells[head[t - 1]] != c and not _cycle_free(res, cells[head[t - 1]], c, t - 1):
+        if t and cells[head[t - 1]] != c and not cycle_free(res, cells[head[t - 1]], c, t - 1):
             return t
     return len(head)
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from fleet.models.automaton import RobotModel
-from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, Reservations, order_round, plan_robot
+from fleet.supervision.reservations import Reservations, plan_robot
+from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, order_round
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, Event
 

@@ -1,0 +1,302 @@
+"""Robots backing off so that others can pass (yielding).
+
+The prioritized planner (:mod:`fleet.supervision.spacetime`) plans a robot on the grid only once
+its automaton has a path avoiding the cells of every robot still to plan. Two robots heading
+towards each other in a one-cell-wide aisle each have the other's cell on every path: neither can
+go first, and no automaton of shortest paths, nor of detours that never reverse, gets them past
+each other. One of them has to back off.
+
+When no robot on the grid can be planned, :func:`make_way` takes the first of them (in the
+planner's order) whose way can be cleared: its path through the fewest cells of robots still to
+plan, every robot standing on that path backing off along the grid to the nearest free cell off
+the path (a *siding*) and holding it there. The automaton of a robot that backs off becomes the
+chain of cells to its siding followed by its model from the siding (:func:`yield_model`); the
+chain may reverse, the only place a robot ever does, and only when the planner is stuck. Its moves
+to the siding are planned at once in space-time, around the robots planned so far, arriving when
+the siding is free for good (:func:`reach_and_hold`); the rest of its trip is planned later, from
+the siding, like that of any robot still to plan.
+
+Why the planner's guarantee survives (:mod:`fleet.supervision.spacetime`, point 2.): a robot
+still to plan is a wall, for every robot planned after it moved, at the cell where it waits (its
+siding, once it backed off), and the robots planned before it hold no cell it enters on its way
+there, nor the siding from its arrival on. So every robot still to plan can wait where it stands
+and leave later along a path avoiding the walls. When nothing is kept, the way to the siding
+always exists in time: once the last planned robot has left the grid the chain is free. Each call
+that succeeds clears a robot's whole path of walls, so that robot is planned next, and a robot
+backs off at most once per plan: the planner progresses and stops. The result is one complete
+plan over the robots' (new) automata, verified before execution like every plan.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
+from fleet.supervision.clearance import postorder
+from fleet.supervision.reservations import Reservations, cycle_free
+from fleet.types import Cell
+
+__all__ = ["Sidings", "SIDING_REACH", "make_way", "reach_and_hold", "siding_chains", "yield_model"]
+
+SIDING_REACH = 30
+"""Farthest siding, in moves from the robot's cell."""
+SIDINGS_TRIED = 6
+"""Sidings tried per robot backing off, nearest first."""
+MAX_BACK_OFFS = 3
+"""Times a robot may back off in one plan (each time from the siding it reached before)."""
+_DIRECTIONS = (1, 3, 5, 7)  # event code of each row of the neighbour table (N, E, S, W)
+
+
+@dataclass(frozen=True)
+class Sidings:
+    """What the planner needs to let robots back off: the grid and the robots' models.
+
+    Attributes
+    ----------
+    neighbours
+        ``neighbours[k, c]``: the neighbour of cell ``c`` in direction N, E, S, W (0: none), as
+        :attr:`fleet.models.layout.Layout.neighbour_table`.
+    passable
+        ``passable[c]``: a robot may stand in cell ``c`` (aisle, no box, no failed robot).
+    remodel
+        The automaton of a robot's task (that of the given model) from another cell, or ``None``
+        if its task cannot be done from there.
+    reach
+        Farthest siding, in moves.
+    """
+
+    neighbours: np.ndarray
+    passable: np.ndarray
+    remodel: Callable[[RobotModel, Cell], RobotModel | None]
+    reach: int = SIDING_REACH
+
+
+def siding_chains(
+    sidings: Sidings, start: Cell, walls: set[Cell], avoid: set[Cell]
+) -> Iterator[list[Cell]]:
+    """Shortest chains of cells from ``start`` to free cells off ``avoid``, nearest first.
+
+    Breadth first over passable cells that are not ``walls``; a chain ends at a cell in neither
+    ``walls`` nor ``avoid`` (it may pass ``avoid`` cells on the way). At most
+    :data:`SIDINGS_TRIED` chains, within ``sidings.reach`` moves.
+    """
+    nbr, ok = sidings.neighbours, sidings.passable
+    parent = {start: start}
+    frontier = deque([(start, 0)])
+    found = 0
+    while frontier and found < SIDINGS_TRIED:
+        c, d = frontier.popleft()
+        if d >= sidings.reach:
+            continue
+        for k in range(4):
+            v = int(nbr[k, c])
+            if v == 0 or v in parent or not ok[v] or v in walls:
+                continue
+            parent[v] = c
+            if v not in avoid:
+                chain = [v]
+                while chain[-1] != start:
+                    chain.append(parent[chain[-1]])
+                chain.reverse()
+                yield chain
+                found += 1
+                if found == SIDINGS_TRIED:
+                    return
+            frontier.append((v, d + 1))
+
+
+def yield_model(
+    model: RobotModel, state: int, chain: Sequence[Cell], rest: RobotModel, neighbours: np.ndarray
+) -> RobotModel:
+    """The automaton of a robot that backs off: from ``state`` of ``model`` along ``chain`` (its
+    cell first, the siding last) and on from the siding along ``rest`` (its model from there).
+
+    The chain's states keep the phase of ``state``; the model keeps ``model``'s task. State 0 is
+    the robot's cell, state ``len(chain) - 1 + rest.initial`` the siding. The chain may pass a
+    cell more than once (a robot backing off again): its states are its positions.
+    """
+    k = len(chain) - 1
+    r = model.robot
+    off = k
+    succ: list[tuple[tuple[int, int], ...]] = []
+    for j in range(k):
+        a, b = chain[j], chain[j + 1]
+        d = next(_DIRECTIONS[i] for i in range(4) if int(neighbours[i, a]) == b)
+        succ.append(((10 * r + d, j + 1 if j + 1 < k else off + rest.initial),))
+    succ += [tuple((e, t + off) for e, t in out) for out in rest.succ]
+    start_rem = rest.remaining[rest.initial]
+    return RobotModel(
+        robot=r, task=model.task, cells=list(chain[:-1]) + list(rest.cells),
+        phases=[model.phases[state]] * k + list(rest.phases), succ=succ,
+        remaining=[start_rem + k - j for j in range(k)] + list(rest.remaining),
+        initial=0, marked=rest.marked + off, delivery=model.delivery,
+    )
+
+
+def reach_and_hold(
+    chain: Sequence[Cell], res: Reservations, limit: int, t0: int = 0, me: int | None = None
+) -> list[Cell] | None:
+    """Cells at rounds ``t0, t0 + 1, ..., T`` of a robot driving along ``chain`` (waiting where
+    it must) around the reservations, arriving at the chain's end in the first round ``T`` from
+    which no other reserved robot (than ``me``) enters it; ``None`` if that takes until round
+    ``limit``."""
+    stride, occ = res.stride, res.occ
+    n = len(chain) - 1
+    end = chain[-1]
+    last = max((t for t in range(res.horizon + 1)
+                if occ.get(t * stride + end, me) != me), default=-1)
+    layers: list[dict[int, int]] = [{0: -1}]  # per round: chain index -> index a round before
+    for t in range(t0, limit):
+        cur = layers[-1]
+        if n in cur and t > last:
+            out, k = [], n
+            for layer in reversed(layers):
+                out.append(chain[k])
+                k = layer[k]
+            out.reverse()
+            return out
+        nxt: dict[int, int] = {}
+        for k in sorted(cur, reverse=True):  # driving on before waiting
+            c = chain[k]
+            if k < n:
+                c2 = chain[k + 1]
+                if (t + 1) * stride + c2 not in occ and cycle_free(res, c, c2, t):
+                    nxt.setdefault(k + 1, k)
+            if (t + 1) * stride + c not in occ:
+                nxt.setdefault(k, k)
+        if not nxt:
+            return None
+        layers.append(nxt)
+    return None
+
+
+def _walled_path(m: RobotModel, start: int, walls: set[Cell]) -> list[Cell] | None:
+    """The cells after ``start`` of the path of ``m`` to its marked state through the fewest
+    ``walls`` (dynamic programming over the acyclic automaton); ``None`` if it has no path."""
+    cells, succ = m.cells, m.succ
+    cost: dict[int, int] = {}
+    best: dict[int, int] = {}
+    for s in postorder(m, start):
+        here = int(cells[s] in walls and s != start)
+        if s == m.marked:
+            cost[s] = here
+            continue
+        opts = [(cost[t], t) for _, t in succ[s]]
+        if not opts:
+            cost[s] = len(cells) + 1
+            continue
+        c, t = min(opts)
+        cost[s], best[s] = here + c, t
+    if cost[start] > len(cells):
+        return None
+    out, at = [], start
+    while at in best:
+        at = best[at]
+        if 0 < cells[at] < m.delivery:
+            out.append(cells[at])
+    return out
+
+
+def make_way(
+    stuck: Sequence[int], models: list[RobotModel], pos: list[int],
+    heads: dict[int, list[int]], res: Reservations, walls: set[Cell], sidings: Sidings,
+    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+) -> bool:
+    """Clear the way of one of the robots ``stuck`` (indices, in priority order) by letting the
+    robots on it back off (module docstring); ``True`` if one robot's way is now free of walls.
+
+    Updates in place: ``models`` and ``pos`` (a robot that backs off gets :func:`yield_model`,
+    starting in its state 0), ``heads`` (its local states at rounds ``0..T``, ending at its
+    siding), ``res`` (those rounds reserved), ``walls`` (its siding instead of its cell) and
+    ``chains`` (its automaton and state before it first backed off, and its chain of cells so
+    far). A robot that backs off but does not clear a whole way keeps its siding (still valid).
+    """
+    def state(i: int) -> int:
+        return heads[i][-1] if i in heads else pos[i]
+
+    at = {models[i].cells[state(i)]: i for i in stuck}
+    for a in stuck:
+        m, here = models[a], models[a].cells[state(a)]
+        path = _walled_path(m, state(a), walls - {here})
+        if path is None:
+            continue
+        blockers = [at.get(c) for c in path if c in walls]
+        if not blockers or any(b is None or not _may_back_off(b, models, state(b), chains)
+                               for b in blockers):
+            continue
+        avoid = set(path) | {here}
+        todo = [b for b in reversed(blockers) if b is not None]  # the farthest first
+        moved = True
+        while todo and moved:
+            moved = False
+            for b in list(todo):
+                if _back_off(b, models, pos, heads, res, walls, sidings, avoid, chains):
+                    todo.remove(b)
+                    moved = True
+        if not todo:
+            return True
+    return False
+
+
+def _may_back_off(
+    b: int, models: Sequence[RobotModel], q: int,
+    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+) -> bool:
+    m = models[b]
+    times = len(chains[b][2]) if b in chains else 0
+    return times < MAX_BACK_OFFS and not m.task.rescue and m.phases[q] in (TO_ITEM, TO_GOAL)
+
+
+def _back_off(
+    b: int, models: list[RobotModel], pos: list[int], heads: dict[int, list[int]],
+    res: Reservations, walls: set[Cell], sidings: Sidings, avoid: set[Cell],
+    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+) -> bool:
+    m0, q0, ends = chains.get(b, (models[b], pos[b], []))
+    head = heads.get(b, [pos[b]])
+    m = models[b]
+    here = m.cells[head[-1]]
+    for chain in siding_chains(sidings, here, walls - {here}, avoid):
+        rest = sidings.remodel(m0, chain[-1])
+        if rest is None:
+            continue
+        t0 = len(head) - 1
+        track = reach_and_hold(chain, res, res.horizon + t0 + len(chain) + 2, t0, b)
+        if track is None:
+            return False  # waiting longer would not help: the chain's first cell is taken
+        # The whole chain so far: from the robot's cell to the siding it reached, then on;
+        # the states of its head so far are positions on it too.
+        before = _chain_of(m, head[-1]) if b in chains else [here]
+        k1 = len(before) - 1
+        prior = [min(x, k1) for x in head] if b in chains else [0]
+        whole = before + chain[1:]
+        ym = yield_model(m0, q0, whole, rest, sidings.neighbours)
+        off = len(whole) - len(chain)
+        siding = len(whole) - 1 + rest.initial
+        steps, k = [], 0
+        for c in track[1:]:
+            if c != chain[k]:
+                k += 1
+            steps.append(siding if k == len(chain) - 1 else off + k)
+        models[b], pos[b] = ym, 0
+        heads[b] = prior + steps
+        res.reserve(b, [ym.cells[x] for x in heads[b]])
+        walls.discard(here)
+        walls.add(chain[-1])
+        chains[b] = (m0, q0, ends + [chain[-1]])
+        return True
+    return False
+
+
+def _chain_of(m: RobotModel, siding: int) -> list[Cell]:
+    """The chain of cells of a yield model up to its state ``siding`` (states 0, 1, ... lead
+    there one by one)."""
+    out, s = [m.cells[0]], 0
+    while s != siding:
+        s = m.succ[s][0][1]
+        out.append(m.cells[s])
+    return out
