@@ -21,7 +21,9 @@ Why every plan is complete, collision-free and nonblocking:
    enters its cell: it can always wait where it stands until round ``H`` and then leave along
    that path. Removing a robot only frees cells, so if any order of the robots has this property
    (a sequential-clearance certificate exists), the greedy choice finds one. If none does, the
-   planner stops (:class:`StuckError`) and iSupCon falls back to the exhaustive core search.
+   planner stops (:class:`StuckError`) and iSupCon falls back to the exhaustive core search;
+   :func:`yielding_plan` instead lets robots back off to clear one robot's way and goes on
+   (:mod:`fleet.supervision.yielding`, which says why this keeps the guarantee).
 3. Each robot's plan is a path of its own automaton, which is acyclic and ends in delivery; the
    merged plan is one string of events from the current state to all-delivered in which no two
    robots hold a cell at once. The supervisor is its prefix closure, so every state it reaches
