@@ -499,10 +499,13 @@ _REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
 
 
 def build_detour_model(
-    layout: Layout, task: Task, *, blocked: Iterable[Cell] = (), slack: int = 2
+    layout: Layout, task: Task, *, blocked: Iterable[Cell] = (), slack: int = 2, heading: int = 0,
 ) -> RobotModel:
     """A model that also allows detours: every path at most ``slack`` events longer than the
     shortest, on which the robot never reverses (it turns left or right or goes on, never back).
+
+    ``heading`` is the direction (event code 1, 3, 5 or 7) of the robot's last move, or 0: its
+    first move then does not reverse it either (a robot rerouted mid-way keeps going forward).
 
     Used by reconfiguration when the shortest-path models admit no supervisor (two robots that
     would have to pass each other head-on): a deviation from the paper, which keeps shortest paths
@@ -582,7 +585,8 @@ def build_detour_model(
     elif at_item:
         start = (AT_ITEM, here, SOUTH)
     else:
-        start = (TO_GOAL if carrying or here == access else TO_ITEM, here, 0)
+        start = (TO_GOAL if carrying or here == access else TO_ITEM, here,
+                 heading if heading in _REVERSE else 0)
     # Forward BFS over the abstract graph, and distances to delivery on its reverse.
     fwd: dict[Node, int] = {start: 0}
     edges: dict[Node, list[tuple[int, Node]]] = {}

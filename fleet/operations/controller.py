@@ -52,6 +52,7 @@ become an obstacle for good and the robots crossing it get new automata, as for 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import random
@@ -173,6 +174,9 @@ class _Robot:
     state: int = 0
     model_blocked: frozenset[Cell] = frozenset()
     model_slack: int = 0
+    heading: int = 0
+    """Direction (1, 3, 5, 7: N, E, S, W) of the robot's last move on the grid, 0 if none: a
+    detour model from its cell does not reverse it."""
     free: float = 0.0
     """Report time of the robot's last commanded move."""
 
@@ -593,10 +597,22 @@ class Controller:
             return m, rb.state
         task = self.current_task(r)
         if slack > 0:
-            m = build_detour_model(layout, task, blocked=blocked, slack=slack)
+            try:
+                m = build_detour_model(layout, task, blocked=blocked, slack=slack,
+                                       heading=rb.heading)
+            except UnreachableError:
+                # Its only ways start backwards (it faces a dead end): it turns round first.
+                m = build_detour_model(layout, task, blocked=blocked, slack=slack)
         else:
             m = build_model(layout, task, blocked=blocked,
                             paths=None if task.rescue else paths)
+            if rb.heading and not task.rescue and _starts_backwards(m, rb.heading):
+                # A change ahead of a robot on its way: it keeps going forward, along the
+                # shortest paths that do not start by reversing (a detour model without slack);
+                # if it faces a dead end it turns round.
+                with contextlib.suppress(UnreachableError):
+                    m = build_detour_model(layout, task, blocked=blocked, slack=0,
+                                           heading=rb.heading)
         rb.model, rb.state, rb.model_blocked, rb.model_slack = m, m.initial, blocked, slack
         return m, m.initial
 
@@ -675,6 +691,7 @@ class Controller:
                          "kept" if sup.stats.method == "rescue-woven" else
                          "ok, the robots needing new plans woven into the plan, the others' "
                          "moves kept" if sup.stats.method == "woven" else "ok") + _backed(backed),
+                        backed,
                     ))
                     return sup
                 spent += time.perf_counter() - t0
@@ -730,7 +747,7 @@ class Controller:
                             t, cause, len(models), tuple(sorted(touched)), sup.num_states,
                             sup.makespan_rounds, spent,
                             f"ok by the longer space-time search after: {attempts[0]}"
-                            + _backed(backed),
+                            + _backed(backed), backed,
                         ))
                         return sup
                 named = exc.robots or tuple(m.robot for m in models)
@@ -771,7 +788,7 @@ class Controller:
                 outcome = f"ok with {EXTENDED_BUDGET} x the budget after: {attempts[0]}"
             self.recomputations.append(Recomputation(
                 t, cause, len(models), affected, sup.num_states, sup.makespan_rounds, dt,
-                outcome + _backed(backed),
+                outcome + _backed(backed), backed,
             ))
             return sup
 
@@ -1120,16 +1137,16 @@ class Controller:
 
         return Sidings(layout.neighbour_table, passable, remodel)
 
-    def _adopt(self, sup: Supervisor) -> int:
+    def _adopt(self, sup: Supervisor) -> tuple[RobotId, ...]:
         """Record the automata of ``sup`` for robots whose automaton the planner replaced (they
-        back off to let others pass); how many."""
-        n = 0
+        back off to let others pass); those robots."""
+        out = []
         for m, q in zip(sup.models, sup.initial, strict=True):
             rb = self.robots[m.robot]
             if rb.model is not m:
                 rb.model, rb.state = m, q
-                n += 1
-        return n
+                out.append(m.robot)
+        return tuple(out)
 
     def _abandon(self, r: RobotId, t: float, paths: GridPaths, note: str) -> bool:
         """Report r's task impossible and send r off the grid by the nearest goal it can reach.
@@ -1192,6 +1209,8 @@ class Controller:
             before = rb.phase
             after = m.phases[mv.after]
             rb.cell, rb.free, rb.phase = mv.dst, mv.report, after
+            on_grid = 0 < mv.src < layout.delivery and 0 < mv.dst < layout.delivery
+            rb.heading = mv.event % 10 if on_grid else 0
             self.commanded[mv.robot] = self.commanded.get(mv.robot, 0) + 1
             if rb.model is m:
                 rb.state = mv.after
@@ -1218,9 +1237,15 @@ class Controller:
 
 
 
-def _backed(n: int) -> str:
+def _starts_backwards(m: RobotModel, heading: int) -> bool:
+    """Whether a move of ``m`` from its initial state reverses a robot heading ``heading``."""
+    back = {1: 5, 5: 1, 3: 7, 7: 3}[heading]
+    return any(e % 10 == back for e, _ in m.succ[m.initial])
+
+
+def _backed(robots: tuple[RobotId, ...]) -> str:
     """The outcome's note on robots backing off."""
-    return f"; {n} robots back off to let others pass" if n else ""
+    return f"; {len(robots)} robots back off to let others pass" if robots else ""
 
 
 def _apply_event(

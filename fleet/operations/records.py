@@ -24,6 +24,9 @@ class Recomputation:
     rounds: int
     seconds: float
     outcome: str
+    backed_off: tuple[RobotId, ...] = ()
+    """Robots the new plan lets back off to let others pass, the only moves that reverse
+    (:mod:`fleet.supervision.yielding`)."""
 
 
 class OrderStatus(str, Enum):
