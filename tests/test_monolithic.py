@@ -33,6 +33,8 @@ def test_default_mode_agrees_with_libfaudes(inst):
 @settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(instances())
 def test_faithful_mode_is_included_in_libfaudes(inst):
+    """Both readings' supervisors are safe and within the supremal one; the local reading
+    (with its memo of dead states) finds one exactly when libFAUDES's is non-empty."""
     lay, tasks = inst
     models = _models(lay, tasks)
     mono = monolithic_supervisor(models)
@@ -45,6 +47,9 @@ def test_faithful_mode_is_included_in_libfaudes(inst):
                 assert mono.empty, str(exc)
             continue
         except BudgetExceededError:
+            # The local reading with its memo explores each state once: it ends on instances
+            # this small (the printed reading may loop).
+            assert scope == "global"
             continue
         assert not mono.empty
         assert verify_supervisor(sup, layout=lay).ok

@@ -158,7 +158,9 @@ def isupcon(
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
         returns the other robots are tried too; this is the reading the proof of Theorem 1 needs
-        ("the algorithm will always explore new transitions") and makes the search exhaustive.
+        ("the algorithm will always explore new transitions"). With a memo of dead states (an
+        activation that returned: every event there collides or leads to one) it never explores
+        a state twice, so it ends, and its "no supervisor" is a proof.
 
     Raises
     ------
@@ -336,6 +338,11 @@ def _faithful(
             rng.shuffle(evs)
         return k, evs
 
+    # States whose activation returned (local D only): no collision-free way to the goal from
+    # them, since every robot's every event there collides or leads to such a state (robots'
+    # automata are acyclic, so is their product). Skipped like collisions, so that the search
+    # never explores a state twice and ends with a proof.
+    dead: set[tuple[int, ...]] = set()
     # A frame is one activation of isupcon(q): [q, k, events of k not yet tried, its own D].
     k, evs = choose(q0)
     stack: list[list] = [[q0, k, evs, 0]]
@@ -350,8 +357,10 @@ def _faithful(
                 models[i].cells[q[i]] == c for i in range(n) if i != k
             ):
                 continue  # line 20-21: collision
-            D = 0  # line 23
             nq = q[:k] + (t,) + q[k + 1 :]
+            if nq in dead:
+                continue  # (local D) explored before: no way on from there
+            D = 0  # line 23
             stats.expanded += 1
             if not budget.spend():
                 stats.seconds = time.perf_counter() - t0
@@ -374,8 +383,10 @@ def _faithful(
             frame[1], frame[2] = choose(q)
             continue
         stack.pop()  # the activation returns
-        if local_d and stack:
-            D = stack[-1][3]
+        if local_d:
+            dead.add(q)
+            if stack:
+                D = stack[-1][3]
         stats.backtracks += 1
         if path_events:
             path_events.pop()
