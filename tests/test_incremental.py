@@ -122,6 +122,7 @@ def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
         raise exc
 
     monkeypatch.setattr(fc, "isupcon", gives_up)
+    monkeypatch.setattr(fc, "yielding_supervisor", lambda *a: None)  # gives up too
     c = _controller("rounds")
     c.dispatch(CASE.tasks()[:5], 0.0)
     assert c.sup is None

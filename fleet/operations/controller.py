@@ -732,10 +732,20 @@ class Controller:
                 if kind == "budget" and scale == 1:
                     scale = EXTENDED_BUDGET  # no verdict yet: search longer before detours
                     continue
-                if kind == "budget" and self.mode == "default" and not yield_tried:
-                    # Last, before the robots hold with no plan: a longer space-time search in
-                    # which robots back off to let others pass (a jam that the searches above
-                    # could not untangle within their budgets).
+                named = exc.robots or tuple(m.robot for m in models)
+                core = tuple(getattr(exc, "core", ())) or named
+                if any(self.slack.get(r, 0) < MAX_SLACK for r in core) and (
+                        kind != "budget" or len(core) <= DETOUR_CORE):
+                    # Shortest paths cannot get these robots past each other: allow the whole
+                    # uncertified core detours (escalating), then retry.
+                    for r in core:
+                        self.slack[r] = min(self.slack.get(r, 0) + SLACK_STEP, MAX_SLACK)
+                    continue
+                if self.mode == "default" and not yield_tried:
+                    # Last, before the robots hold with no plan or a task is declared impossible:
+                    # a longer space-time search in which robots back off to let others pass (a
+                    # jam the searches above could not untangle; their "no supervisor" is a
+                    # proof for automata that never back off).
                     yield_tried = True
                     t0 = time.perf_counter()
                     sup = yielding_supervisor(models, initial, self._sidings(paths),
@@ -750,15 +760,6 @@ class Controller:
                             + _backed(backed), backed,
                         ))
                         return sup
-                named = exc.robots or tuple(m.robot for m in models)
-                core = tuple(getattr(exc, "core", ())) or named
-                if any(self.slack.get(r, 0) < MAX_SLACK for r in core) and (
-                        kind != "budget" or len(core) <= DETOUR_CORE):
-                    # Shortest paths cannot get these robots past each other: allow the whole
-                    # uncertified core detours (escalating), then retry.
-                    for r in core:
-                        self.slack[r] = min(self.slack.get(r, 0) + SLACK_STEP, MAX_SLACK)
-                    continue
                 if kind != "no supervisor":
                     # No verdict: nobody's task is impossible. The robots hold where they are
                     # (no plan) and the next change plans them again.
