@@ -127,8 +127,9 @@ DETOUR_CORE = 32
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
 helps); beyond, the recomputation gives up without a verdict and the robots hold."""
 YIELD_SECONDS = 60.0
-"""Seconds of the last space-time search, with robots backing off, before a recomputation gives
-up and the robots hold (only after the searches with :data:`EXTENDED_BUDGET` ran out)."""
+"""Seconds of the last space-time search, with robots backing off, once the searches before it
+(with :data:`EXTENDED_BUDGET` and detours) ran out or found no supervisor for their automata:
+before the robots hold with no plan or a task is declared impossible."""
 WEAVE_MAX = 32
 """At most this many robots needing a new plan are woven into the running one, one by one
 (each costs a pass over the plan), before the whole fleet is planned afresh."""

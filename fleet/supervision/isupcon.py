@@ -352,10 +352,7 @@ def _faithful(
         q, k, evs, _ = frame
         if evs:
             e, t = evs.pop(0)  # lines 18-19
-            c = models[k].cells[t]
-            if 0 < c < delivery and any(
-                models[i].cells[q[i]] == c for i in range(n) if i != k
-            ):
+            if _blocked(models, q, k, t, delivery):
                 continue  # line 20-21: collision
             nq = q[:k] + (t,) + q[k + 1 :]
             if nq in dead:
@@ -384,28 +381,41 @@ def _faithful(
             continue
         stack.pop()  # the activation returns
         if local_d:
-            dead.add(q)
+            if all(_blocked(models, q, i, t, delivery) or q[:i] + (t,) + q[i + 1:] in dead
+                   for i in range(n) for _, t in models[i].succ[q[i]]):
+                # Every event of every robot was tried here (a seeded choice of robots may
+                # leave one out before D reaches n): no way on from q.
+                dead.add(q)
             if stack:
                 D = stack[-1][3]
         stats.backtracks += 1
         if path_events:
             path_events.pop()
     stats.seconds = time.perf_counter() - t0
-    if local_d:
+    if local_d and q0 in dead:
         raise NoSupervisorError(
             f"no collision-free completion exists: faithful iSupCon (local D) explored every "
             f"choice from the initial state ({len(ids)} states)",
             tuple(m.robot for m in models),
         )
     err = NoSupervisorError(
-        "faithful iSupCon (Algorithm 1 as printed) returned to the initial state without "
-        f"reaching the goal after {len(ids)} states; its backtracking retries only the events of "
-        "the robot chosen at each state, so this does not prove that no supervisor exists "
-        "(use --mode default for a verdict)",
+        (f"faithful iSupCon (local D) returned to the initial state after {len(ids)} states "
+         "before trying every robot's events there (the seeded choice of robots chose one "
+         "twice), so this does not prove that no supervisor exists" if local_d else
+         "faithful iSupCon (Algorithm 1 as printed) returned to the initial state without "
+         f"reaching the goal after {len(ids)} states; its backtracking retries only the events "
+         "of the robot chosen at each state, so this does not prove that no supervisor exists")
+        + " (use --mode default for a verdict)",
         tuple(m.robot for m in models),
     )
     err.proven = False  # type: ignore[attr-defined]
     raise err
+
+
+def _blocked(models: Sequence[RobotModel], q: tuple[int, ...], k: int, t: int, delivery: int) -> bool:
+    """Whether robot ``k`` entering its state ``t`` collides with a robot of ``q`` (line 20)."""
+    c = models[k].cells[t]
+    return 0 < c < delivery and any(models[i].cells[q[i]] == c for i in range(len(q)) if i != k)
 
 
 def _trim(
