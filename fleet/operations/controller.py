@@ -230,6 +230,7 @@ class Controller:
     _active: PlanRun | None = field(default=None, repr=False)
     _rest_timed: tuple[Supervisor, dict[RobotId, Timed], dict[RobotId, list[Move]]] | None = field(
         default=None, repr=False)
+    """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
     _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
     _paths: dict[frozenset[Cell], GridPaths] = field(default_factory=dict, repr=False)
@@ -238,7 +239,6 @@ class Controller:
     """The grid state (:meth:`_grid_state`) on which a search last gave up, if any."""
     commanded: dict[RobotId, int] = field(default_factory=dict)
     """Moves commanded so far per robot number (numbers the delays)."""
-    """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
 
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, until: float = math.inf) -> None:
