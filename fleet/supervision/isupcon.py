@@ -187,6 +187,13 @@ def isupcon(
         raise ScenarioError(f"duplicate robot ids in {robots}")
     start = list(initial) if initial is not None else [m.initial for m in models]
     budget = Budget(max_states, time_limit)
+    end = None if time_limit is None else budget.start + time_limit
+
+    def left(states: int | None) -> Budget:
+        """A budget for the next search of this call: ``states``, and the seconds left of
+        ``time_limit`` (the limit holds for the whole call)."""
+        return Budget(states, None if end is None else max(0.0, end - time.perf_counter()))
+
     if mode == "default":
         if search not in SEARCHES:
             raise ScenarioError(f"search {search!r} is not one of {', '.join(SEARCHES)}")
@@ -199,14 +206,15 @@ def isupcon(
                 # Robots on the grid without a clearance order: with sidings, some back off
                 # to let others pass; else (or if that is stuck too) the clearance search
                 # decides, with a budget of its own.
-                got = (yielding_supervisor(models, start, sidings, Budget(None, time_limit))
+                got = (yielding_supervisor(models, start, sidings, left(None))
                        if sidings else None)
                 if got is not None:
                     return got
-                budget = Budget(max_states, time_limit)
+                budget = left(max_states)
             except BudgetExceededError:
-                # No verdict: the clearance search decides, with a budget of its own.
-                budget = Budget(max_states, time_limit)
+                # No verdict: the clearance search decides, with the states of a budget of its
+                # own and the time left.
+                budget = left(max_states)
             else:
                 stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
                                     seconds=time.perf_counter() - t0, certified_from=0)
@@ -227,7 +235,7 @@ def isupcon(
                 # (a fresh one), the others get their own.
                 plan, rounds, stats = certified_plan(
                     models, start, seed=seed,
-                    budget=budget if k == 0 and fallback else Budget(max_states, time_limit),
+                    budget=budget if k == 0 and fallback else left(max_states),
                     entry=rule,
                 )
             except (NoSupervisorError, BudgetExceededError):
