@@ -51,6 +51,10 @@ def _within(low: float, high: float, cast: type = float) -> Callable[[str], Any]
 
 _SPEEDS = _within(0.01, 100.0)
 """Robot speed factors: slower ones make runs (and their trajectories) endless."""
+MAX_RUNS = 100_000
+"""Runs per sweep value of one Monte Carlo batch."""
+MAX_JOBS = 1024
+"""Worker processes of ``fleet montecarlo`` (no more are started than there are runs to do)."""
 
 
 def _planned_scenario(path: Path) -> Any:
@@ -338,10 +342,20 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         values = [v.strip() for v in raw.split(",") if v.strip()]
         if not values:
             raise FleetError(f"--sweep {args.sweep}: no values")
-    if args.runs < 1:
-        raise FleetError(f"--runs {args.runs} must be at least 1")
-    if args.jobs < 1:
-        raise FleetError(f"--jobs {args.jobs} must be at least 1")
+        seen: dict[str, str] = {}
+        for v in values:
+            parsed = repr(yaml_value(v))
+            if parsed in seen:
+                raise FleetError(f"--sweep {sweep_key}: the values {seen[parsed]} and {v} are the "
+                                 "same (each value is one variant)")
+            seen[parsed] = v
+    if not 1 <= args.runs <= MAX_RUNS:
+        raise FleetError(f"--runs {args.runs} must be between 1 and {MAX_RUNS:,}")
+    if not 1 <= args.jobs <= MAX_JOBS:
+        raise FleetError(f"--jobs {args.jobs} must be between 1 and {MAX_JOBS}")
+    if not -(2**63) <= args.seed <= 2**63 - 1 - args.runs:
+        raise FleetError(f"--seed {shorten(str(args.seed))} must be a 64-bit integer (the seeds of the runs "
+                         "are stored as SQLite integers)")
     variants: dict[str, dict] = {}
     for v in values:
         d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
@@ -364,7 +378,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             raise FleetError("--dask needs dask.distributed: pip install 'fleet[dask]'") from exc
         try:
             client = Client(args.dask, timeout="10s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise FleetError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from exc
     config = {"scenario": str(path), "data": variants, "seed": args.seed, "sweep": sweep_key}
     if args.resume:
@@ -408,7 +422,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
                 bad += _bad(rec)
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs))) as pool:
                 futures = [pool.submit(run_job, job) for job in jobs]
                 for fut in as_completed(futures):
                     rec = fut.result()

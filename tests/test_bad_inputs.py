@@ -184,6 +184,17 @@ CASES += [
      "argument --time-limit: expected a finite number"),
     ("report-time-unit-inf", {"s.yaml": OK}, ["report", "{d}", "--time-unit", "inf"],
      "argument --time-unit: expected a finite number"),
+    # -- Monte Carlo arguments -----------------------------------------------------------------
+    ("mc-seed-huge", _world(), MC + ["--seed", "9" * 30], "--seed '9999"),
+    ("mc-seed-huge-too", _world(), MC + ["--seed", str(2**63 - 1)], "must be a 64-bit integer"),
+    ("mc-sweep-twice", _world(), MC + ["--sweep", "world.fleet=3,3"],
+     "--sweep world.fleet: the values 3 and 3 are the same"),
+    ("mc-sweep-same-value", _world(), MC + ["--sweep", "world.fleet=3,03"],
+     "--sweep world.fleet: the values 3 and 03 are the same"),
+    ("mc-jobs-huge", _world(), MC + ["--jobs", "100000"], "--jobs 100000 must be between 1 and"),
+    ("mc-runs-huge", _world(), MC[:2] + ["--runs", "1000000000", "--out", "{d}/out"],
+     "--runs 1000000000 must be between 1 and 100,000"),
+    ("mc-dask-not-a-url", _world(), MC + ["--dask", "not a url"], "--dask not a url: cannot"),
 ]
 
 
