@@ -384,7 +384,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     if args.resume:
         if not (out / "runs.sqlite").is_file():
             raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
-        store = RunStore(out)
+        store = RunStore(out, existing=True)
         if store.meta("config") != json.loads(json.dumps(config)):
             raise FleetError(f"--resume: {out} was started with another scenario, seed or overrides")
     else:

@@ -1,7 +1,10 @@
 """SQLite store of Monte Carlo records: one transaction per finished run.
 
 A batch that is killed loses at most the runs in flight; ``done()`` tells ``--resume`` which
-``(sweep value, seed)`` pairs are already stored, and the primary keys forbid duplicates.
+``(sweep value, seed)`` pairs are already stored, and the primary keys forbid duplicates. One
+process at a time writes a store (a lock on ``folder/.lock``); a store to resume is checked first
+(SQLite's quick check, every table present), so that a damaged one is reported, never silently
+recreated.
 """
 
 from __future__ import annotations
@@ -9,9 +12,18 @@ from __future__ import annotations
 import json
 import sqlite3
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-__all__ = ["RunStore"]
+from fleet.errors import FleetError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock
+    fcntl = None  # type: ignore[assignment]
+
+__all__ = ["RunStore", "TABLES"]
+
+TABLES = ("meta", "runs", "orders", "unfinished", "recomputations", "faults", "robots")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
@@ -34,24 +46,50 @@ CREATE TABLE IF NOT EXISTS robots (sweep TEXT, seed INTEGER, robot INTEGER, util
 class RunStore:
     """Records of a batch in ``folder/runs.sqlite``."""
 
-    def __init__(self, folder: Path) -> None:
-        self.path = Path(folder) / "runs.sqlite"
-        self.db = sqlite3.connect(self.path)
-        self.db.executescript(_SCHEMA)
+    def __init__(self, folder: Path, *, existing: bool = False) -> None:
+        """Open (``existing``: an existing store, checked; else a new one) and lock it."""
+        folder = Path(folder)
+        self.path = folder / "runs.sqlite"
+        self._lock = _lock(folder)
+        try:
+            self.db = sqlite3.connect(self.path)
+            if existing:
+                ok = self.db.execute("PRAGMA quick_check").fetchone()[0]
+                names = {r[0] for r in self.db.execute(
+                    "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            else:
+                self.db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as exc:
+            raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
+        if existing:
+            if ok != "ok":
+                raise FleetError(f"{folder}: runs.sqlite is damaged (SQLite quick check: "
+                                 f"{str(ok)[:80]})")
+            missing = [t for t in TABLES if t not in names]
+            if missing:
+                raise FleetError(f"{folder}: runs.sqlite lacks the table(s) {', '.join(missing)}: "
+                                 "a damaged store, not resumed")
 
     def close(self) -> None:
         self.db.close()
+        self._lock.close()
 
     def set_meta(self, key: str, value: Any) -> None:
         with self.db:
             self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value)))
 
     def meta(self, key: str) -> Any:
-        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return None if row is None else json.loads(row[0])
+        try:
+            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+            return None if row is None else json.loads(row[0])
+        except (sqlite3.DatabaseError, ValueError, TypeError) as exc:
+            raise FleetError(f"{self.path}: meta {key!r} is damaged ({exc})") from exc
 
     def done(self) -> set[tuple[str, int]]:
-        return {(s, int(k)) for s, k in self.db.execute("SELECT sweep, seed FROM runs")}
+        try:
+            return {(str(s), int(k)) for s, k in self.db.execute("SELECT sweep, seed FROM runs")}
+        except (sqlite3.DatabaseError, ValueError, TypeError) as exc:
+            raise FleetError(f"{self.path}: the table of runs is damaged ({exc})") from exc
 
     def add(self, rec: dict[str, Any]) -> None:
         """Store one run's records atomically."""
@@ -84,3 +122,18 @@ class RunStore:
         for sw, _, tot in self.db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed"):
             out.setdefault(sw, []).append(json.loads(tot))
         return out
+
+
+def _lock(folder: Path) -> IO[str]:
+    """An exclusive lock on ``folder/.lock``, held while the file is open."""
+    try:
+        f = open(folder / ".lock", "w")  # noqa: SIM115 - held for the store's lifetime
+    except OSError as exc:
+        raise FleetError(f"{folder}: cannot lock the store ({exc.strerror})") from exc
+    if fcntl is not None:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            f.close()
+            raise FleetError(f"{folder}: another fleet montecarlo is writing to this batch") from exc
+    return f

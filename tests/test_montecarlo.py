@@ -64,7 +64,7 @@ def test_sweep_gives_one_row_per_value(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--runs", "0"], "--runs 0 must be at least 1"),
+    (["--runs", "0"], "--runs 0 must be between 1 and 100,000"),
     (["--set", "world.fleet=0"], "world.fleet: Input should be greater than or equal to 1"),
     (["--set", "world.arrival_rate=-3"], "world.arrival_rate: Input should be greater than"),
     (["--set", "layout.colour=red"], "'layout.colour' is not in the scenario"),
@@ -128,3 +128,51 @@ def test_summary_is_numbers_and_says_nothing_was_delivered_without_nan(tmp_path,
     for cell in rows[1][1:]:
         assert cell == "" or float(cell) == float(cell)  # a number (not NaN) or empty
     assert float(rows[1][2]) == 0.0  # nothing delivered: throughput 0 per hour
+
+
+def _damaged_then_resumed(tmp_path, capsys, damage):
+    out = tmp_path / "batch"
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out), *SHORT]) == 0
+    damage(out / "runs.sqlite")
+    capsys.readouterr()
+    code = main(["montecarlo", DAY, "--runs", "3", "--out", str(out), "--resume", *SHORT])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    return err
+
+
+def test_resume_refuses_a_store_that_is_not_one(tmp_path, capsys):
+    err = _damaged_then_resumed(tmp_path, capsys, lambda p: p.write_bytes(b"\x00garbage" * 40))
+    assert "runs.sqlite is not a fleet montecarlo store" in err
+
+
+def test_resume_refuses_a_store_with_a_table_dropped(tmp_path, capsys):
+    """A dropped table used to be recreated empty: the orders of the runs stored were lost."""
+    import sqlite3
+
+    def drop(p):
+        db = sqlite3.connect(p)
+        db.execute("DROP TABLE orders")
+        db.commit()
+        db.close()
+
+    err = _damaged_then_resumed(tmp_path, capsys, drop)
+    assert "lacks the table(s) orders" in err
+
+
+def test_a_second_writer_of_a_batch_is_refused(tmp_path, capsys):
+    """A --resume while the batch is being written (here: its store held open) is one line."""
+    from analysis.store import RunStore
+
+    out = tmp_path / "batch"
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out), *SHORT]) == 0
+    held = RunStore(out, existing=True)
+    try:
+        capsys.readouterr()
+        assert main(["montecarlo", DAY, "--runs", "3", "--out", str(out), "--resume",
+                     *SHORT]) == 2
+        assert "another fleet montecarlo is writing to this batch" in capsys.readouterr().err
+    finally:
+        held.close()
+    assert main(["montecarlo", DAY, "--runs", "3", "--out", str(out), "--resume", *SHORT]) == 0
+    assert len(_rows(out)[0]) == 3  # the 3 runs, none twice
