@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -388,12 +390,22 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         if store.meta("config") != json.loads(json.dumps(config)):
             raise FleetError(f"--resume: {out} was started with another scenario, seed or overrides")
     else:
+        # The folder appears complete (its store and configuration written) or not at all, so
+        # that a batch killed at once can be started afresh or resumed.
         try:
-            out.mkdir(parents=True)
-        except OSError as exc:  # made or made impossible since the check
+            out.parent.mkdir(parents=True, exist_ok=True)
+            part = Path(tempfile.mkdtemp(prefix=f".{out.name}.part-", dir=out.parent))
+        except OSError as exc:
             raise OutputError(f"--out {out}: cannot create the folder ({exc.strerror})") from exc
-        store = RunStore(out)
-        store.set_meta("config", config)
+        try:
+            new = RunStore(part)
+            new.set_meta("config", config)
+            new.close()
+            part.rename(out)
+        except OSError as exc:  # made or made impossible since the check
+            shutil.rmtree(part, ignore_errors=True)
+            raise OutputError(f"--out {out}: cannot create the folder ({exc.strerror})") from exc
+        store = RunStore(out, existing=True)
     done = store.done()
     jobs = [
         {"data": variants[v], "base": str(path.parent.resolve()), "source": str(path),

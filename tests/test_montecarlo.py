@@ -176,3 +176,24 @@ def test_a_second_writer_of_a_batch_is_refused(tmp_path, capsys):
         held.close()
     assert main(["montecarlo", DAY, "--runs", "3", "--out", str(out), "--resume", *SHORT]) == 0
     assert len(_rows(out)[0]) == 3  # the 3 runs, none twice
+
+
+def test_a_batch_killed_while_its_folder_is_made_leaves_no_folder(tmp_path, capsys, monkeypatch):
+    """The folder appears with its store and configuration, or not at all: a batch killed at
+    that moment (here: an exception no handler catches) can simply be started again."""
+    from analysis.store import RunStore
+
+    class Killed(BaseException):
+        pass
+
+    def killed(self, key, value):
+        raise Killed
+
+    out = tmp_path / "batch"
+    monkeypatch.setattr(RunStore, "set_meta", killed)
+    with pytest.raises(Killed):
+        main(["montecarlo", DAY, "--runs", "1", "--out", str(out), *SHORT])
+    assert not out.exists()
+    monkeypatch.undo()
+    assert main(["montecarlo", DAY, "--runs", "1", "--out", str(out), *SHORT]) == 0
+    assert len(_rows(out)[0]) == 1
