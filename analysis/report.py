@@ -28,6 +28,11 @@ from fleet.errors import FleetError
 __all__ = ["RunData", "load_run", "write_report"]
 
 FORMATS = ("md", "html")
+RUN_KEYS = ("makespan", "orders", "deliveries", "impossible", "recomputations", "collisions",
+            "deadlocks", "min_separation")
+"""Numbers a run's summary.json must hold for its report."""
+BATCH_KEYS = ("throughput_per_hour", "latency_mean", "latency_p95", "collisions", "deadlocks")
+"""Numbers each run's totals in a Monte Carlo store must hold for the batch report."""
 
 
 class RunData:
@@ -44,6 +49,11 @@ class RunData:
             npz = np.load(folder / "trajectories.npz")
             self.times, self.positions = npz["times"], npz["positions"]
             self.robots = [int(r) for r in npz["robots"]]
+            missing = [k for k in RUN_KEYS if not isinstance(self.summary, dict)
+                       or not isinstance(self.summary.get(k, ""), (int, float, type(None)))]
+            if missing:
+                raise FleetError(f"{folder}: summary.json is damaged (no number for "
+                                 f"{', '.join(missing)})")
         except FileNotFoundError as exc:
             raise FleetError(f"{folder}: not a fleet run folder (missing {Path(exc.filename).name})") from exc
         except (json.JSONDecodeError, KeyError, ValueError, csv.Error) as exc:
@@ -295,16 +305,27 @@ def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[P
         recs = db.execute("SELECT robots, seconds, cause FROM recomputations").fetchall()
         util_rows = db.execute("SELECT sweep, utilisation FROM robots").fetchall()
         faults = db.execute("SELECT sweep, kind, COUNT(*) FROM faults GROUP BY sweep, kind").fetchall()
-    except (sqlite3.DatabaseError, TypeError) as exc:
+    except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
         raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
     finally:
         db.close()
+    if not isinstance(cfg, dict):
+        raise FleetError(f"{folder}: runs.sqlite: its configuration is damaged (not a mapping)")
     if not runs:
         raise FleetError(f"{folder}: the batch has no finished runs yet")
     key = cfg.get("sweep") or "scenario"
     by: dict[str, list[dict[str, Any]]] = {}
-    for sw, _, tot in runs:
-        by.setdefault(sw, []).append(json.loads(tot))
+    for sw, seed, tot in runs:
+        try:
+            t = json.loads(tot)
+        except (TypeError, ValueError) as exc:
+            raise FleetError(f"{folder}: runs.sqlite: the totals of run {sw}/{seed} are damaged "
+                             f"({exc})") from exc
+        if not isinstance(t, dict) or any(
+                not isinstance(t.get(k, ""), (int, float, type(None))) for k in BATCH_KEYS):
+            raise FleetError(f"{folder}: runs.sqlite: the totals of run {sw}/{seed} are damaged "
+                             "(numbers missing)")
+        by.setdefault(sw, []).append(t)
     fault_count = {(sw, k): n for sw, k, n in faults}
     out = folder / "report"
     out.mkdir(exist_ok=True)

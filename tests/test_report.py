@@ -87,3 +87,39 @@ def test_report_from_a_small_monte_carlo_batch(tmp_path, capsys):
         assert int(row["runs"]) == 3 and abs(float(row["throughput/h"]) - mean) < 0.06
     db.close()
     assert float(rows[1]["throughput/h"]) > float(rows[0]["throughput/h"])
+
+
+def test_report_of_damaged_files_is_one_line(tmp_path, capsys):
+    """A run's summary.json that is {} or a list, and a batch whose configuration or totals are
+    damaged: one line naming the file, exit 2 (they were tracebacks)."""
+    import shutil
+    import sqlite3
+
+    from fleet.config.io import SCENARIO_DIR
+
+    run = tmp_path / "run"
+    assert main(["run", "--out", str(run), "--no-animation"]) == 0
+    for k, text in enumerate(("{}", "[]", '{"makespan": "x"}')):
+        bad = tmp_path / f"bad{k}"
+        shutil.copytree(run, bad)
+        (bad / "summary.json").write_text(text)
+        capsys.readouterr()
+        assert main(["report", str(bad)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "summary.json is damaged" in err, err
+    batch = tmp_path / "batch"
+    assert main(["montecarlo", str(SCENARIO_DIR / "baseline_day.yaml"), "--runs", "1",
+                 "--out", str(batch), "--set", "world.horizon=60"]) == 0
+    for k, (sql, message) in enumerate((("UPDATE meta SET value = '[1]'", "its configuration is damaged"),
+                         ("UPDATE runs SET totals = '{bad'", "the totals of run -/0 are damaged"),
+                         ("UPDATE runs SET totals = '{}'", "(numbers missing)"))):
+        bad = tmp_path / f"batch{k}"
+        shutil.copytree(batch, bad)
+        db = sqlite3.connect(bad / "runs.sqlite")
+        db.execute(sql)
+        db.commit()
+        db.close()
+        capsys.readouterr()
+        assert main(["report", str(bad)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and message in err, err
