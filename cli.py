@@ -10,8 +10,10 @@ import argparse
 import contextlib
 import math
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -434,13 +436,25 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
                 bad += _bad(rec)
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs))) as pool:
+            pool = ProcessPoolExecutor(max_workers=min(args.jobs, len(jobs)))
+            try:
                 futures = [pool.submit(run_job, job) for job in jobs]
                 for fut in as_completed(futures):
                     rec = fut.result()
                     store.add(rec)
                     bad += _bad(rec)
                     bar.update()
+            except BaseException:
+                # Interrupted (Ctrl-C, SIGTERM) or a run failed: the runs in flight are dropped
+                # (each stored run is one transaction, so none is half-stored) and the workers
+                # stop now rather than finish their runs. (The executor has no public way to
+                # stop its workers; _processes is its table of them.)
+                workers = list(getattr(pool, "_processes", {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for w in workers:
+                    w.kill()
+                raise
+            pool.shutdown()
     totals = store.totals()
     rows: list[list[object]] = []
     numeric: list[list[object]] = []
@@ -612,6 +626,8 @@ def _main(argv: Sequence[str] | None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    main_thread = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         return int(args.func(args))
     except FleetError as exc:
@@ -620,6 +636,20 @@ def _main(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("fleet: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("fleet: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, before)
+
+
+class _Terminated(Exception):
+    """SIGTERM, raised in the main thread so that work in progress is dropped cleanly."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated
 
 
 if __name__ == "__main__":

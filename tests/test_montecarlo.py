@@ -197,3 +197,41 @@ def test_a_batch_killed_while_its_folder_is_made_leaves_no_folder(tmp_path, caps
     monkeypatch.undo()
     assert main(["montecarlo", DAY, "--runs", "1", "--out", str(out), *SHORT]) == 0
     assert len(_rows(out)[0]) == 1
+
+
+def test_sigterm_stops_the_batch_and_its_workers(tmp_path):
+    """SIGTERM during a batch with worker processes: exit 143 at once, no worker left running,
+    the runs stored so far intact and the batch resumable."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    out = tmp_path / "batch"
+    long: list[str] = []  # the whole 8-hour day: minutes per run
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "cli.py"), "montecarlo", DAY, "--runs", "6", "--jobs", "2",
+         "--out", str(out), *long],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT, start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 60
+        while not (out / "runs.sqlite").exists() and time.time() < deadline:
+            time.sleep(0.2)
+        time.sleep(2.0)  # the workers are running
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 143, err
+    assert "fleet: terminated" in err.decode()
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):  # nobody left in its process group
+        os.killpg(proc.pid, 0)
+    db = sqlite3.connect(out / "runs.sqlite")
+    assert db.execute("PRAGMA quick_check").fetchone()[0] == "ok"
+    db.close()
