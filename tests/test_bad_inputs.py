@@ -184,6 +184,11 @@ CASES += [
      "argument --time-limit: expected a finite number"),
     ("report-time-unit-inf", {"s.yaml": OK}, ["report", "{d}", "--time-unit", "inf"],
      "argument --time-unit: expected a finite number"),
+    # -- files outside the scenario's folder ---------------------------------------------------
+    ("map-outside", {"s.yaml": "layout: {movingai: /etc/hostname}\n"}, SUP,
+     "layout.movingai: file '/etc/hostname' is outside the scenario's folder"),
+    ("map-up-and-out", {"s.yaml": "layout: {movingai: ../../../../etc/hostname}\n"}, SUP,
+     "is outside the scenario's folder"),
     # -- Monte Carlo arguments -----------------------------------------------------------------
     ("mc-seed-huge", _world(), MC + ["--seed", "9" * 30], "--seed '9999"),
     ("mc-seed-huge-too", _world(), MC + ["--seed", str(2**63 - 1)], "must be a 64-bit integer"),

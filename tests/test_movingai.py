@@ -48,10 +48,14 @@ def test_on_grid_variant_gives_a_verdict():
 
 
 def _shelf_scenario(tmp_path, **layout):
+    import shutil
+
+    import yaml
+
     from fleet.config.io import SCENARIO_DIR
 
-    doc = {"movingai": str(SCENARIO_DIR / "maps" / "warehouse-10-20-10-2-1.map"), **layout}
-    import yaml
+    shutil.copy(SCENARIO_DIR / "maps" / "warehouse-10-20-10-2-1.map", tmp_path)
+    doc = {"movingai": "warehouse-10-20-10-2-1.map", **layout}
 
     p = tmp_path / "s.yaml"
     p.write_text(yaml.safe_dump({"layout": doc, "world": {"fleet": 5, "horizon": 60}}))

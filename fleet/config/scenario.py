@@ -291,6 +291,11 @@ def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
         raise ctx.fail(where, f"file {shorten(value, 100)} cannot be looked up ({why})") from exc
     if not found:
         raise ctx.fail(where, f"file {shorten(value, 100)} does not exist")
+    if base is not None and not p.resolve().is_relative_to(base.resolve()):
+        # A scenario reads files from its own folder only (an untrusted scenario must not make
+        # fleet read, and quote, files elsewhere).
+        raise ctx.fail(where, f"file {shorten(value, 100)} is outside the scenario's folder "
+                              "(map and scen files are read from it or below it)")
     return p
 
 
