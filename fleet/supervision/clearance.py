@@ -70,13 +70,18 @@ _INF = float("inf")
 class Budget:
     """A search budget: joint states expanded and wall-clock seconds (``None``: unlimited)."""
 
-    def __init__(self, max_states: int | None = 2_000_000, seconds: float | None = None) -> None:
+    def __init__(
+        self, max_states: int | None = 2_000_000, seconds: float | None = None,
+        of: float | None = None,
+    ) -> None:
+        """``of``: the time limit these ``seconds`` are what is left of (named in messages)."""
         if max_states is not None and (isinstance(max_states, bool) or max_states < 0):
             raise ScenarioError(f"state budget {max_states!r} must be a non-negative integer")
         if seconds is not None and not (seconds >= 0 and math.isfinite(seconds)):
             raise ScenarioError(f"time budget {seconds!r} must be a finite number of seconds >= 0")
         self.max_states = max_states
         self.seconds = seconds
+        self.of = of
         self.start = time.perf_counter()
         self.used = 0
 
@@ -100,7 +105,9 @@ class Budget:
         parts = []
         if self.max_states is not None:
             parts.append(f"{self.max_states} states")
-        if self.seconds is not None:
+        if self.of is not None:
+            parts.append(f"{self.of:g} s in all")
+        elif self.seconds is not None:
             parts.append(f"{self.seconds:g} s")
         return " / ".join(parts) or "unlimited"
 

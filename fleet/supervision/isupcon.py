@@ -192,7 +192,9 @@ def isupcon(
     def left(states: int | None) -> Budget:
         """A budget for the next search of this call: ``states``, and the seconds left of
         ``time_limit`` (the limit holds for the whole call)."""
-        return Budget(states, None if end is None else max(0.0, end - time.perf_counter()))
+        if end is None:
+            return Budget(states, None)
+        return Budget(states, max(0.0, end - time.perf_counter()), of=time_limit)
 
     if mode == "default":
         if search not in SEARCHES:
