@@ -56,7 +56,8 @@ def _within(low: float, high: float, cast: type = float) -> Callable[[str], Any]
 _SPEEDS = _within(0.01, 100.0)
 """Robot speed factors: slower ones make runs (and their trajectories) endless."""
 def _clip(value: object, n: int = 40) -> str:
-    """A command-line value in a message, cut to ``n`` characters."""
+    """A command-line text in a message, cut to ``n`` characters, unquoted (``shorten`` quotes
+    strings: a --sweep value reads better as given)."""
     text = str(value)
     return text if len(text) <= n else text[:n] + "..."
 
@@ -360,9 +361,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
                                  f"and {_clip(v)} are the same (each value is one variant)")
             seen[parsed] = v
     if not 1 <= args.runs <= MAX_RUNS:
-        raise FleetError(f"--runs {_clip(args.runs)} must be between 1 and {MAX_RUNS:,}")
+        raise FleetError(f"--runs {shorten(args.runs)} must be between 1 and {MAX_RUNS:,}")
     if not 1 <= args.jobs <= MAX_JOBS:
-        raise FleetError(f"--jobs {_clip(args.jobs)} must be between 1 and {MAX_JOBS}")
+        raise FleetError(f"--jobs {shorten(args.jobs)} must be between 1 and {MAX_JOBS}")
     if not -(2**63) <= args.seed <= 2**63 - 1 - args.runs:
         raise FleetError(f"--seed {shorten(str(args.seed))} must be a 64-bit integer (the seeds of the runs "
                          "are stored as SQLite integers)")

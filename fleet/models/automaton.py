@@ -31,6 +31,7 @@ from fleet.models.layout import AISLE, Layout
 from fleet.types import SOUTH, Cell, Event, RobotId, Task
 
 __all__ = [
+    "REVERSE",
     "WAITING",
     "TO_ITEM",
     "AT_ITEM",
@@ -495,7 +496,8 @@ def build_models(
     ]
 
 
-_REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
+REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
+"""The opposite of each direction (event code 1, 3, 5, 7: N, E, S, W)."""
 
 
 def build_detour_model(
@@ -559,7 +561,7 @@ def build_detour_model(
             # goal would share the event "south" with the delivery (a nondeterministic model).
             return [(SOUTH, (DELIVERED, D, 0))]
         for k, d in enumerate((1, 3, 5, 7)):
-            if h and d == _REVERSE[h]:
+            if h and d == REVERSE[h]:
                 continue
             v = int(nbr[k, c])
             if v == 0:
@@ -586,7 +588,7 @@ def build_detour_model(
         start = (AT_ITEM, here, SOUTH)
     else:
         start = (TO_GOAL if carrying or here == access else TO_ITEM, here,
-                 heading if heading in _REVERSE else 0)
+                 heading if heading in REVERSE else 0)
     # Forward BFS over the abstract graph, and distances to delivery on its reverse.
     fwd: dict[Node, int] = {start: 0}
     edges: dict[Node, list[tuple[int, Node]]] = {}

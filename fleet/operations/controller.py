@@ -75,6 +75,7 @@ from fleet.errors import (
 from fleet.models.automaton import (
     AT_ITEM,
     DELIVERED,
+    REVERSE,
     TO_GOAL,
     GridPaths,
     RobotModel,
@@ -676,7 +677,7 @@ class Controller:
                 ))
                 return None
             if prev is not None and not attempts and self.mode == "default":
-                sup, cut = self._extend(prev, models, initial, waiting)
+                sup, cut = self._extend(prev, models, initial, waiting, self._sidings(paths))
                 if sup is not None and waiting and not self._verify(sup).ok:
                     # A plan waiting for a rescue is checked before use (its hold is the newest part
                     # of the planner): if it let a robot into a failed robot's cell before the
@@ -796,7 +797,7 @@ class Controller:
 
     def _extend(
         self, prev: Supervisor, models: list[RobotModel], initial: list[int],
-        waiting: dict[Cell, RobotId],
+        waiting: dict[Cell, RobotId], sidings: Sidings,
     ) -> tuple[Supervisor | None, list[RobotId]]:
         """The previous plan kept for the robots it still describes, the others planned around
         it by space-time search (:func:`~fleet.supervision.spacetime.prioritized_plan`), ``None`` if there
@@ -870,7 +871,7 @@ class Controller:
         saved = self._records(models)
         ms, qs, pf = list(models), list(initial), dict(prefix)
         budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-        got = self._plan_around(ms, qs, dict(keep), prev, budget, pf, routes, rescues)
+        got = self._plan_around(ms, qs, dict(keep), prev, budget, pf, sidings, routes, rescues)
         expanded = budget.used
         if got is None and revert:
             self._restore(saved)
@@ -883,7 +884,7 @@ class Controller:
                 same.add(m.robot)
             self._wait_for_rescues(waiting, ms, qs, kp, pf)
             budget = Budget(RECOMPUTE_STATES, RECOMPUTE_SECONDS)
-            got = self._plan_around(ms, qs, kp, prev, budget, pf, rescues=rescues)
+            got = self._plan_around(ms, qs, kp, prev, budget, pf, sidings, rescues=rescues)
             expanded += budget.used
         if got is None:
             self._restore(saved)
@@ -966,7 +967,7 @@ class Controller:
 
     def _plan_around(
         self, models: list[RobotModel], initial: list[int], keep: dict[int, Timed],
-        prev: Supervisor, budget: Budget, prefix: dict[int, Timed],
+        prev: Supervisor, budget: Budget, prefix: dict[int, Timed], sidings: Sidings,
         routes: dict[int, tuple[list[Cell], Timed]] | None = None,
         rescues: dict[int, Cell] | None = None,
     ) -> tuple[list[int], list[int], dict[int, Timed]] | None:
@@ -977,15 +978,14 @@ class Controller:
         A stuck robot with an old route in ``routes`` (its cells and timed moves) is first
         rerouted (:mod:`fleet.supervision.reroute`): it carries on along that route, as planned, to the
         route's first turn before the obstacle and takes the shortest paths from there; only a
-        robot stuck again widens the search."""
+        robot stuck again widens the search. Robots may back off on ``sidings`` (the grid of
+        the recomputation's automata)."""
         routes = dict(routes or {})
         first: list[int] = []
         ahead: list[int] = []  # robots in a rescuer's way, planned before it
         tries: dict[RobotId, int] = {}
         kept_before = dict(keep)
         index = {m.robot: i for i, m in enumerate(models)}
-        sidings = self._sidings(self._grid_paths(frozenset(
-            self.blocked() - set((rescues or {}).values()))))
         for step in range(WIDEN_STEPS + 1):
             if not keep and not rescues:
                 return None  # nothing to keep: the fleet-wide search plans them all
@@ -1241,8 +1241,7 @@ class Controller:
 
 def _starts_backwards(m: RobotModel, heading: int) -> bool:
     """Whether a move of ``m`` from its initial state reverses a robot heading ``heading``."""
-    back = {1: 5, 5: 1, 3: 7, 7: 3}[heading]
-    return any(e % 10 == back for e, _ in m.succ[m.initial])
+    return any(e % 10 == REVERSE[heading] for e, _ in m.succ[m.initial])
 
 
 def _backed(robots: tuple[RobotId, ...]) -> str:

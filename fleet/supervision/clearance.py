@@ -62,7 +62,9 @@ from fleet.models.automaton import RobotModel
 from fleet.supervision.supervisor import SearchStats
 from fleet.types import Event
 
-__all__ = ["Budget", "ENTRY_RULES", "certified_plan", "find_path", "peel", "postorder"]
+__all__ = [
+    "Budget", "ENTRY_RULES", "certified_plan", "find_path", "least_walled_path", "peel", "postorder",
+]
 
 _INF = float("inf")
 
@@ -110,6 +112,34 @@ class Budget:
         elif self.seconds is not None:
             parts.append(f"{self.seconds:g} s")
         return " / ".join(parts) or "unlimited"
+
+
+def least_walled_path(
+    m: RobotModel, start: int, walls: set[int], forbidden: frozenset[int] | set[int] = frozenset(),
+) -> list[int] | None:
+    """The grid cells after ``start`` of the path of ``m`` to its marked state through the fewest
+    cells in ``walls`` and none in ``forbidden`` (``None``: no such path); dynamic programming
+    over the acyclic automaton (ties: lowest successor state)."""
+    cells, succ = m.cells, m.succ
+    big = len(cells) + 1
+    cost: dict[int, int] = {}
+    best: dict[int, int] = {}
+    for s in postorder(m, start):
+        here = big if cells[s] in forbidden else int(cells[s] in walls and s != start)
+        if s == m.marked:
+            cost[s] = here
+            continue
+        opts = [(cost[t], t) for _, t in succ[s]]
+        c, t = min(opts) if opts else (big, -1)
+        cost[s], best[s] = min(big, here + c), t
+    if cost[start] >= big:
+        return None
+    out, at = [], start
+    while at in best:
+        at = best[at]
+        if 0 < cells[at] < m.delivery:
+            out.append(cells[at])
+    return out
 
 
 def find_path(

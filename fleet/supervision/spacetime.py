@@ -52,9 +52,9 @@ from typing import TYPE_CHECKING, TypedDict
 
 from fleet.errors import BudgetExceededError, FleetError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import Budget, find_path, postorder
+from fleet.supervision.clearance import Budget, find_path, least_walled_path
 from fleet.supervision.reservations import Reservations, cycle_free, plan_robot
-from fleet.supervision.yielding import Sidings, make_way
+from fleet.supervision.yielding import BackedOff, Sidings, make_way
 from fleet.types import Event
 
 if TYPE_CHECKING:
@@ -342,7 +342,7 @@ def _plan_on_grid(
     planned, robots back off to clear one's way (:func:`~fleet.supervision.yielding.make_way`;
     ``models`` and ``pos`` are updated)."""
     heads: dict[int, list[int]] = {}  # robots that backed off: their states up to the siding
-    chains: dict[int, tuple[RobotModel, int, list[int]]] = {}  # and their first automata
+    chains: dict[int, BackedOff] = {}  # and their first automata and chains
     while on_grid:
         left = []
         for i in on_grid:
@@ -380,30 +380,10 @@ def _plan_on_grid(
 def _least_walled(
     m: RobotModel, start: int, walls: set[int], forbidden: set[int]
 ) -> list[int] | None:
-    """The cells in ``walls`` on the path of ``m`` from ``start`` to its marked state through
-    the fewest of them and none of ``forbidden`` (``None``: no such path); dynamic programming
-    over the acyclic automaton."""
-    cells, succ = m.cells, m.succ
-    order = postorder(m, start)
-    big = len(cells) + 1
-    cost: dict[int, int] = {}
-    best: dict[int, int] = {}
-    for s in order:
-        here = big if cells[s] in forbidden else int(cells[s] in walls and s != start)
-        if s == m.marked:
-            cost[s] = here
-            continue
-        opts = [(cost[t], t) for _, t in succ[s]]
-        c, t = min(opts) if opts else (big, -1)
-        cost[s], best[s] = min(big, here + c), t
-    if cost[start] >= big:
-        return None
-    out, at = [], start
-    while at in best:
-        at = best[at]
-        if cells[at] in walls:
-            out.append(cells[at])
-    return out
+    """The cells in ``walls`` on the path of ``m`` from ``start`` through the fewest of them and
+    none of ``forbidden`` (:func:`~fleet.supervision.clearance.least_walled_path`)."""
+    path = least_walled_path(m, start, walls, forbidden)
+    return None if path is None else [c for c in path if c in walls]
 
 
 def _hold_until_docked(res: Reservations, i: int, cell: int, track: Sequence[int]) -> None:

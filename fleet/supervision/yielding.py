@@ -32,15 +32,16 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
-from fleet.supervision.clearance import postorder
+from fleet.supervision.clearance import least_walled_path
 from fleet.supervision.reservations import Reservations, cycle_free
 from fleet.types import Cell
 
-__all__ = ["Sidings", "SIDING_REACH", "make_way", "reach_and_hold", "siding_chains", "yield_model"]
+__all__ = ["BackedOff", "Sidings", "SIDING_REACH", "make_way", "reach_and_hold", "siding_chains", "yield_model"]
 
 SIDING_REACH = 30
 """Farthest siding, in moves from the robot's cell."""
@@ -49,6 +50,16 @@ SIDINGS_TRIED = 6
 MAX_BACK_OFFS = 3
 """Times a robot may back off in one plan (each time from the siding it reached before)."""
 _DIRECTIONS = (1, 3, 5, 7)  # event code of each row of the neighbour table (N, E, S, W)
+
+
+class BackedOff(NamedTuple):
+    """A robot that backed off in this plan: its automaton and state before it first did, its
+    chain of cells so far (from its cell then to the siding it holds), and how many times."""
+
+    model: RobotModel
+    state: int
+    chain: list[Cell]
+    times: int
 
 
 @dataclass(frozen=True)
@@ -174,37 +185,10 @@ def reach_and_hold(
     return None
 
 
-def _walled_path(m: RobotModel, start: int, walls: set[Cell]) -> list[Cell] | None:
-    """The cells after ``start`` of the path of ``m`` to its marked state through the fewest
-    ``walls`` (dynamic programming over the acyclic automaton); ``None`` if it has no path."""
-    cells, succ = m.cells, m.succ
-    cost: dict[int, int] = {}
-    best: dict[int, int] = {}
-    for s in postorder(m, start):
-        here = int(cells[s] in walls and s != start)
-        if s == m.marked:
-            cost[s] = here
-            continue
-        opts = [(cost[t], t) for _, t in succ[s]]
-        if not opts:
-            cost[s] = len(cells) + 1
-            continue
-        c, t = min(opts)
-        cost[s], best[s] = here + c, t
-    if cost[start] > len(cells):
-        return None
-    out, at = [], start
-    while at in best:
-        at = best[at]
-        if 0 < cells[at] < m.delivery:
-            out.append(cells[at])
-    return out
-
-
 def make_way(
     stuck: Sequence[int], models: list[RobotModel], pos: list[int],
     heads: dict[int, list[int]], res: Reservations, walls: set[Cell], sidings: Sidings,
-    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+    chains: dict[int, BackedOff],
 ) -> bool:
     """Clear the way of one of the robots ``stuck`` (indices, in priority order) by letting the
     robots on it back off (module docstring); ``True`` if one robot's way is now free of walls.
@@ -212,8 +196,7 @@ def make_way(
     Updates in place: ``models`` and ``pos`` (a robot that backs off gets :func:`yield_model`,
     starting in its state 0), ``heads`` (its local states at rounds ``0..T``, ending at its
     siding), ``res`` (those rounds reserved), ``walls`` (its siding instead of its cell) and
-    ``chains`` (its automaton and state before it first backed off, and its chain of cells so
-    far). A robot that backs off but does not clear a whole way keeps its siding (still valid).
+    ``chains`` (:class:`BackedOff`). A robot that backs off but does not clear a whole way keeps its siding (still valid).
     """
     def state(i: int) -> int:
         return heads[i][-1] if i in heads else pos[i]
@@ -221,7 +204,7 @@ def make_way(
     at = {models[i].cells[state(i)]: i for i in stuck}
     for a in stuck:
         m, here = models[a], models[a].cells[state(a)]
-        path = _walled_path(m, state(a), walls - {here})
+        path = least_walled_path(m, state(a), walls - {here})
         if path is None:
             continue
         blockers = [at.get(c) for c in path if c in walls]
@@ -243,38 +226,36 @@ def make_way(
 
 
 def _may_back_off(
-    b: int, models: Sequence[RobotModel], q: int,
-    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+    b: int, models: Sequence[RobotModel], q: int, chains: dict[int, BackedOff],
 ) -> bool:
     m = models[b]
-    times = len(chains[b][2]) if b in chains else 0
+    times = chains[b].times if b in chains else 0
     return times < MAX_BACK_OFFS and not m.task.rescue and m.phases[q] in (TO_ITEM, TO_GOAL)
 
 
 def _back_off(
     b: int, models: list[RobotModel], pos: list[int], heads: dict[int, list[int]],
     res: Reservations, walls: set[Cell], sidings: Sidings, avoid: set[Cell],
-    chains: dict[int, tuple[RobotModel, int, list[Cell]]],
+    chains: dict[int, BackedOff],
 ) -> bool:
-    m0, q0, ends = chains.get(b, (models[b], pos[b], []))
-    head = heads.get(b, [pos[b]])
     m = models[b]
+    head = heads.get(b, [pos[b]])
     here = m.cells[head[-1]]
+    # Its automaton and state before it first backed off, and its chain of cells so far (to
+    # the siding it holds); the states of its head so far are positions on that chain too.
+    was = chains.get(b, BackedOff(m, pos[b], [here], 0))
+    k1 = len(was.chain) - 1
+    prior = [min(x, k1) for x in head] if b in chains else [0]
     for chain in siding_chains(sidings, here, walls - {here}, avoid):
-        rest = sidings.remodel(m0, chain[-1])
+        rest = sidings.remodel(was.model, chain[-1])
         if rest is None:
             continue
         t0 = len(head) - 1
         track = reach_and_hold(chain, res, res.horizon + t0 + len(chain) + 2, t0, b)
         if track is None:
             return False  # waiting longer would not help: the chain's first cell is taken
-        # The whole chain so far: from the robot's cell to the siding it reached, then on;
-        # the states of its head so far are positions on it too.
-        before = _chain_of(m, head[-1]) if b in chains else [here]
-        k1 = len(before) - 1
-        prior = [min(x, k1) for x in head] if b in chains else [0]
-        whole = before + chain[1:]
-        ym = yield_model(m0, q0, whole, rest, sidings.neighbours)
+        whole = was.chain + chain[1:]
+        ym = yield_model(was.model, was.state, whole, rest, sidings.neighbours)
         off = len(whole) - len(chain)
         siding = len(whole) - 1 + rest.initial
         steps, k = [], 0
@@ -287,16 +268,6 @@ def _back_off(
         res.reserve(b, [ym.cells[x] for x in heads[b]])
         walls.discard(here)
         walls.add(chain[-1])
-        chains[b] = (m0, q0, ends + [chain[-1]])
+        chains[b] = BackedOff(was.model, was.state, whole, was.times + 1)
         return True
     return False
-
-
-def _chain_of(m: RobotModel, siding: int) -> list[Cell]:
-    """The chain of cells of a yield model up to its state ``siding`` (states 0, 1, ... lead
-    there one by one)."""
-    out, s = [m.cells[0]], 0
-    while s != siding:
-        s = m.succ[s][0][1]
-        out.append(m.cells[s])
-    return out
