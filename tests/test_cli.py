@@ -166,6 +166,7 @@ def test_run_exits_3_when_robots_hold_because_a_search_gave_up(tmp_path, monkeyp
 
     monkeypatch.setattr(fc, "isupcon", out_of_budget)
     monkeypatch.setattr(fc, "yielding_supervisor", lambda *a: None)  # gives up too
+    monkeypatch.setattr(fc, "pibt_supervisor", lambda *a: None)  # and PIBT
     monkeypatch.delenv("FLEET_STRICT", raising=False)
     assert main(["run", str(CASE), "--out", str(tmp_path / "out"), "--no-animation"]) == 3
     out = capsys.readouterr().out

@@ -94,6 +94,7 @@ def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
 
     monkeypatch.setattr(fc, "isupcon", out_of_budget)
     monkeypatch.setattr(fc, "yielding_supervisor", lambda *a: None)  # gives up too
+    monkeypatch.setattr(fc, "pibt_supervisor", lambda *a: None)  # and PIBT
     c = _controller("rounds")
     tasks = CASE.tasks()
     c.dispatch(tasks[:5], 0.0)
@@ -123,6 +124,7 @@ def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
 
     monkeypatch.setattr(fc, "isupcon", gives_up)
     monkeypatch.setattr(fc, "yielding_supervisor", lambda *a: None)  # gives up too
+    monkeypatch.setattr(fc, "pibt_supervisor", lambda *a: None)  # and PIBT
     c = _controller("rounds")
     c.dispatch(CASE.tasks()[:5], 0.0)
     assert c.sup is None

@@ -258,6 +258,7 @@ def test_out_of_budget_is_retried_with_more_budget_not_with_detours(monkeypatch)
     import fleet.operations.controller as controller
 
     monkeypatch.setattr(controller, "RECOMPUTE_STATES", 40)
+    monkeypatch.setattr(controller, "pibt_supervisor", lambda *a: None)  # (else PIBT plans it)
     res = run_scenario(CASE, policy="dependency")
     first = res.recomputations[0]
     assert first.outcome.startswith(f"ok with {controller.EXTENDED_BUDGET} x the budget")

@@ -17,7 +17,12 @@ from fleet.supervision.reservations import Reservations
 from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan
 from fleet.supervision.supervisor import Supervisor
 from fleet.supervision.verify import verify_supervisor
-from fleet.supervision.yielding import Sidings, reach_and_hold, siding_chains, yield_model
+from fleet.supervision.yielding import (
+    grid_sidings,
+    reach_and_hold,
+    siding_chains,
+    yield_model,
+)
 from fleet.types import Task
 from tests.strategies import head_on, instances
 
@@ -27,15 +32,7 @@ HEAD_ON = [Task(1, 2, 5, position=2), Task(2, 5, 2, position=5)]
 
 
 def _sidings(lay, blocked=()):
-    paths = GridPaths(lay, blocked)
-
-    def remodel(m, cell):
-        try:
-            return build_model(lay, replace(m.task, position=cell), blocked=blocked, paths=paths)
-        except FleetError:
-            return None
-
-    return Sidings(lay.neighbour_table, paths.passable, remodel)
+    return grid_sidings(lay, GridPaths(lay, blocked))
 
 
 def _reverses(m, states):
@@ -93,13 +90,19 @@ def test_a_head_on_pair_proven_infeasible_with_shortest_paths_backs_off():
         prioritized_plan(models)
     with pytest.raises(NoSupervisorError):  # the proof holds for these models
         isupcon(models)
-    sup = isupcon(models, sidings=_sidings(CORRIDOR))
+    sup = isupcon(models, sidings=_sidings(CORRIDOR), pibt=False)
     assert sup.stats.method == "spacetime-yielding"
     assert verify_supervisor(sup, layout=CORRIDOR).ok
     backed = [m for m, m0 in zip(sup.models, models, strict=True) if m is not m0]
     assert len(backed) == 1
     m = backed[0]
     assert _reverses(m, _states(m, m.initial, sup.plan))
+    # By default PIBT comes first (both robots stand on the grid): one robot pushed into a
+    # side pocket, a verified plan too.
+    sup = isupcon(models, sidings=_sidings(CORRIDOR))
+    assert sup.stats.method == "pibt"
+    assert verify_supervisor(sup, layout=CORRIDOR).ok
+    assert sum(m is not m0 for m, m0 in zip(sup.models, models, strict=True)) >= 1
 
 
 @settings(deadline=None,

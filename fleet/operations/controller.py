@@ -58,7 +58,7 @@ import os
 import random
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
@@ -89,7 +89,7 @@ from fleet.physical.executor import Move, schedule
 from fleet.physical.plan_run import PlanRun
 from fleet.physical.trajectory import check_trajectories
 from fleet.supervision.clearance import Budget
-from fleet.supervision.isupcon import isupcon, yielding_supervisor
+from fleet.supervision.isupcon import PIBT_FIRST, isupcon, pibt_supervisor, yielding_supervisor
 from fleet.supervision.replan import (
     WAY_WINDOW,
     clears_off_paths,
@@ -110,7 +110,8 @@ from fleet.types import Cell, RobotId, Task
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WEAVE_MAX", "WIDEN_STEPS", "Controller",
+    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WEAVE_MAX", "WIDEN_STEPS", "PIBT_SECONDS", "YIELD_SECONDS",
+    "Controller",
 ]
 
 MAX_SLACK = 8
@@ -127,6 +128,10 @@ DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
 helps); beyond, the recomputation gives up without a verdict and the robots hold."""
+PIBT_SECONDS = 10.0
+"""Seconds of a PIBT search for the whole fleet (:mod:`fleet.supervision.pibt`), tried once per
+recomputation: first when most robots stand on the grid, else after the first search fails
+(1,000 robots on the large map take 2-4 s)."""
 YIELD_SECONDS = 60.0
 """Seconds of the last space-time search, with robots backing off, once the searches before it
 (with :data:`EXTENDED_BUDGET` and detours) ran out or found no supervisor for their automata:
@@ -633,6 +638,7 @@ class Controller:
         detoured: list[RobotId] = []  # cut-off robots given detours for the incremental replan
         scale = 1  # budget multiplier: EXTENDED_BUDGET after an attempt ran out of budget
         yield_tried = False  # the last, longer space-time search (YIELD_SECONDS) was tried
+        pibt_tried = False  # PIBT (PIBT_SECONDS) was tried
         # The robots whose current models use the changed cell (recorded before any rebuild).
         touched = {
             r for r, rb in self.robots.items()
@@ -713,6 +719,20 @@ class Controller:
                         self.slack[r] = MAX_SLACK
                     detoured = cut_off
                     continue
+            on_grid = sum(0 < m.cells[q] < m.delivery for m, q in zip(models, initial, strict=True))
+            if self.mode == "default" and not pibt_tried and (
+                    attempts or on_grid > PIBT_FIRST * len(models)):
+                # The whole fleet, mostly on the grid, or after a search that failed: PIBT, in
+                # which robots pushed out of their cells back off (fast at any size; nothing is
+                # concluded if it gives up).
+                pibt_tried = True
+                t0 = time.perf_counter()
+                sup = pibt_supervisor(models, initial, self._sidings(paths),
+                                      Budget(None, PIBT_SECONDS), self.seed)
+                spent += time.perf_counter() - t0
+                if sup is not None:
+                    return self._adopted(sup, t, cause, len(models), touched, spent, "ok by PIBT"
+                                         + (f" after: {attempts[0]}" if attempts else ""))
             work = sum(m.remaining[q] for m, q in zip(models, initial, strict=True))
             try:
                 sup = isupcon(models, mode=self.mode, seed=self.seed,
@@ -722,7 +742,8 @@ class Controller:
                               # (robots back off in the first attempt; after that in the
                               # last, longer one below)
                               sidings=self._sidings(paths)
-                              if self.mode == "default" and scale == 1 else None)
+                              if self.mode == "default" and scale == 1 else None,
+                              pibt=not pibt_tried)
             except (NoSupervisorError, BudgetExceededError) as exc:
                 if isinstance(exc, NoSupervisorError):
                     # Faithful Algorithm 1 "giving up" proves nothing (exc.proven is False).
@@ -754,14 +775,9 @@ class Controller:
                                               Budget(None, YIELD_SECONDS))
                     spent += time.perf_counter() - t0
                     if sup is not None:
-                        backed = self._adopt(sup)
-                        self.recomputations.append(Recomputation(
-                            t, cause, len(models), tuple(sorted(touched)), sup.num_states,
-                            sup.makespan_rounds, spent,
-                            f"ok by the longer space-time search after: {attempts[0]}"
-                            + _backed(backed), backed,
-                        ))
-                        return sup
+                        return self._adopted(
+                            sup, t, cause, len(models), touched, spent,
+                            f"ok by the longer space-time search after: {attempts[0]}")
                 if kind != "no supervisor":
                     # No verdict: nobody's task is impossible. The robots hold where they are
                     # (no plan) and the next change plans them again.
@@ -1127,9 +1143,8 @@ class Controller:
         passable = paths.passable.copy()
         passable[list(self.blocked())] = False
 
-        def remodel(m: RobotModel, cell: Cell) -> RobotModel | None:
-            task = replace(self.current_task(m.robot), position=cell)
-            slack = self.slack.get(m.robot, 0)
+        def remodel(task: Task) -> RobotModel | None:
+            slack = self.slack.get(task.robot, 0)
             try:
                 if slack > 0:
                     return build_detour_model(layout, task, blocked=paths.blocked, slack=slack)
@@ -1137,7 +1152,17 @@ class Controller:
             except FleetError:
                 return None
 
-        return Sidings(layout.neighbour_table, passable, remodel)
+        return Sidings(layout.neighbour_table, passable, remodel, paths=paths)
+
+    def _adopted(self, sup: Supervisor, t: float, cause: str, robots: int, touched: set[RobotId],
+                 seconds: float, outcome: str) -> Supervisor:
+        """``sup``, adopted (:meth:`_adopt`) and recorded as the recomputation's outcome."""
+        backed = self._adopt(sup)
+        self.recomputations.append(Recomputation(
+            t, cause, robots, tuple(sorted(touched)), sup.num_states, sup.makespan_rounds,
+            seconds, outcome + _backed(backed), backed,
+        ))
+        return sup
 
     def _adopt(self, sup: Supervisor) -> tuple[RobotId, ...]:
         """Record the automata of ``sup`` for robots whose automaton the planner replaced (they

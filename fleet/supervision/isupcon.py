@@ -33,22 +33,27 @@ from collections.abc import Sequence
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.clearance import ENTRY_RULES, Budget, certified_plan
+from fleet.supervision.pibt import pibt_plan
 from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.yielding import Sidings
 from fleet.types import Event
 
 __all__ = [
-    "MODES", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan",
-    "yielding_supervisor",
+    "MODES", "PIBT_FIRST", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan",
+    "pibt_supervisor", "yielding_supervisor",
 ]
 
 MODES = ("default", "faithful")
-SEARCHES = ("auto", "spacetime", "clearance")
+SEARCHES = ("auto", "spacetime", "clearance", "pibt")
 """Default-mode searches: prioritized space-time planning (:mod:`fleet.supervision.spacetime`, falling back
 to the clearance search where it cannot plan the robots on the grid), the sequential-clearance
-search alone (:mod:`fleet.supervision.clearance`), or ``auto``: space-time, and for at most
-:data:`PORTFOLIO_ROBOTS` robots also the clearance portfolio, keeping the plan with fewer rounds."""
+search alone (:mod:`fleet.supervision.clearance`), PIBT alone (:mod:`fleet.supervision.pibt`,
+needs ``sidings``), or ``auto``: space-time, and for at most :data:`PORTFOLIO_ROBOTS` robots also
+the clearance portfolio, keeping the plan with fewer rounds."""
+PIBT_FIRST = 0.5
+"""With sidings, the default search starts with PIBT when more than this share of the robots
+stands on the grid."""
 PORTFOLIO_ROBOTS = 100
 """Up to this many robots the default mode tries every entry rule and keeps the best plan."""
 
@@ -126,6 +131,7 @@ def isupcon(
     entry: str = "auto",
     search: str = "auto",
     sidings: Sidings | None = None,
+    pibt: bool = True,
 ) -> Supervisor:
     """Compute a collision-free, nonblocking supervisor for ``models``.
 
@@ -153,7 +159,11 @@ def isupcon(
         Default mode only: where space-time planning finds no robot on the grid that can drive
         out past the others, it plans again letting robots back off on this grid
         (:func:`~fleet.supervision.spacetime.yielding_plan`) before the clearance search; the
-        supervisor then has the new automata of the robots that back off.
+        supervisor then has the new automata of the robots that back off. PIBT
+        (:mod:`fleet.supervision.pibt`) comes first there, and before everything when more than
+        :data:`PIBT_FIRST` of the robots stand on the grid.
+    pibt
+        With ``sidings``: whether to try PIBT (``False``: the caller already did).
     d_scope
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
@@ -200,6 +210,27 @@ def isupcon(
         if search not in SEARCHES:
             raise ScenarioError(f"search {search!r} is not one of {', '.join(SEARCHES)}")
         best: tuple[list[Event], list[int], SearchStats] | None = None
+        if search == "pibt":
+            if sidings is None:
+                raise ScenarioError("search 'pibt' needs sidings (where robots may back off)")
+            got = pibt_supervisor(models, start, sidings, budget, seed)
+            if got is None:
+                raise BudgetExceededError(
+                    f"PIBT did not deliver every robot within its rounds or budget "
+                    f"({budget.describe()})", tuple(robots))
+            return got
+        on_grid = sum(0 < m.cells[q] < m.delivery for m, q in zip(models, start, strict=True))
+        if (search == "auto" and sidings is not None and pibt
+                and on_grid > PIBT_FIRST * len(models)):
+            # Most robots stand on the grid (MAPF rules, a fleet-wide replan mid-run): robots
+            # that never back off rarely get past each other there, and PIBT is fast; the
+            # searches below run only if it gives up.
+            got = pibt_supervisor(models, start, sidings, left(max_states), seed)
+            if got is not None:
+                return got
+            pibt_tried = True
+        else:
+            pibt_tried = sidings is None or not pibt
         if search != "clearance":
             t0 = time.perf_counter()
             try:
@@ -208,14 +239,23 @@ def isupcon(
                 # Robots on the grid without a clearance order: with sidings, some back off
                 # to let others pass; else (or if that is stuck too) the clearance search
                 # decides, with a budget of its own.
-                got = (yielding_supervisor(models, start, sidings, left(None))
-                       if sidings else None)
+                # (PIBT first, fast at any size; the space-time search with robots backing off
+                # one way at a time where PIBT goes round in circles, as in a dead end)
+                got = None
+                if sidings:
+                    got = (None if pibt_tried else
+                           pibt_supervisor(models, start, sidings, left(max_states), seed)
+                           ) or yielding_supervisor(models, start, sidings, left(None))
                 if got is not None:
                     return got
                 budget = left(max_states)
             except BudgetExceededError:
-                # No verdict: the clearance search decides, with the states of a budget of its
-                # own and the time left.
+                # No verdict: PIBT (with sidings), then the clearance search decides, each with
+                # the states of a budget of its own and the time left.
+                got = pibt_supervisor(models, start, sidings, left(max_states), seed) \
+                    if sidings and not pibt_tried else None
+                if got is not None:
+                    return got
                 budget = left(max_states)
             else:
                 stats = SearchStats(mode="default", method="spacetime", expanded=budget.used,
@@ -274,6 +314,25 @@ def yielding_supervisor(
         return None
     plan, rounds = compact_plan(ms, qs, plan)
     stats = SearchStats(mode="default", method="spacetime-yielding", expanded=budget.used,
+                        seconds=time.perf_counter() - t0, certified_from=0)
+    return Supervisor.from_plan(ms, qs, plan, rounds, stats)
+
+
+def pibt_supervisor(
+    models: Sequence[RobotModel], initial: Sequence[int], sidings: Sidings, budget: Budget,
+    seed: int | None = None,
+) -> Supervisor | None:
+    """The supervisor of a PIBT plan (:func:`~fleet.supervision.pibt.pibt_plan`: robots pushed
+    out of their cells back off), compacted like the default mode's plans; ``None`` if PIBT did
+    not deliver every robot within its rounds or ``budget`` (no verdict). Its automata are those
+    of the plan (new ones for the robots that back off)."""
+    t0 = time.perf_counter()
+    got = pibt_plan(models, initial, sidings=sidings, budget=budget, seed=seed)
+    if got is None:
+        return None
+    plan, _, ms, qs = got
+    plan, rounds = compact_plan(ms, qs, plan)
+    stats = SearchStats(mode="default", method="pibt", expanded=budget.used,
                         seconds=time.perf_counter() - t0, certified_from=0)
     return Supervisor.from_plan(ms, qs, plan, rounds, stats)
 

@@ -237,7 +237,6 @@ def yielding_plan(
     --------
     Two robots head-on in a one-cell corridor with a side cell (3): robot 2 backs off into it.
 
-    >>> from dataclasses import replace
     >>> from fleet.models.layout import Layout, parse_ascii
     >>> from fleet.models.automaton import GridPaths, build_model
     >>> from fleet.types import Task
@@ -246,7 +245,7 @@ def yielding_plan(
     >>> paths = GridPaths(lay)
     >>> tasks = [Task(1, 1, 5, position=2), Task(2, 5, 1, position=4)]
     >>> ms = [build_model(lay, t, paths=paths) for t in tasks]
-    >>> remodel = lambda m, c: build_model(lay, replace(m.task, position=c), paths=paths)
+    >>> remodel = lambda task: build_model(lay, task, paths=paths)
     >>> sd = Sidings(lay.neighbour_table, paths.passable, remodel)
     >>> plan, rounds, ms2, q = yielding_plan(ms, sidings=sd)
     >>> [c for c in ms2[1].cells[:3]]

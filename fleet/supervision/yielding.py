@@ -31,17 +31,20 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
 
-from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
+from fleet.errors import FleetError
+from fleet.models.automaton import TO_GOAL, TO_ITEM, GridPaths, RobotModel, build_model
+from fleet.models.layout import Layout
 from fleet.supervision.clearance import least_walled_path
 from fleet.supervision.reservations import Reservations, cycle_free
-from fleet.types import Cell
+from fleet.types import Cell, Task
 
-__all__ = ["BackedOff", "Sidings", "SIDING_REACH", "make_way", "reach_and_hold", "siding_chains", "yield_model"]
+__all__ = ["BackedOff", "Sidings", "SIDING_REACH", "grid_sidings", "make_way", "reach_and_hold",
+           "siding_chains", "task_from", "yield_model"]
 
 SIDING_REACH = 30
 """Farthest siding, in moves from the robot's cell."""
@@ -74,16 +77,37 @@ class Sidings:
     passable
         ``passable[c]``: a robot may stand in cell ``c`` (aisle, no box, no failed robot).
     remodel
-        The automaton of a robot's task (that of the given model) from another cell, or ``None``
-        if its task cannot be done from there.
+        The automaton of a robot's task from the cell ``task.position`` (``task.carrying``
+        saying whether it has picked its item), or ``None`` if the task cannot be done from
+        there.
     reach
         Farthest siding, in moves.
+    paths
+        The grid distances the robots' automata are built over, or ``None``: which way a robot
+        pushed out of its cell backs off, and its automaton from there
+        (:mod:`fleet.supervision.pibt`).
     """
 
     neighbours: np.ndarray
     passable: np.ndarray
-    remodel: Callable[[RobotModel, Cell], RobotModel | None]
+    remodel: Callable[[Task], RobotModel | None]
     reach: int = SIDING_REACH
+    paths: GridPaths | None = None
+
+
+def grid_sidings(layout: Layout, paths: GridPaths | None = None) -> Sidings:
+    """Sidings on the whole free grid of ``layout`` (``paths``: its distances with the blocked
+    cells, default none blocked), a robot's automaton from a siding being its shortest paths
+    (:func:`~fleet.models.automaton.build_model`). The controller builds its own, with detours."""
+    paths = paths if paths is not None else GridPaths(layout)
+
+    def remodel(task: Task) -> RobotModel | None:
+        try:
+            return build_model(layout, task, blocked=paths.blocked, paths=paths)
+        except FleetError:
+            return None
+
+    return Sidings(layout.neighbour_table, paths.passable, remodel, paths=paths)
 
 
 def siding_chains(
@@ -118,6 +142,12 @@ def siding_chains(
                 if found == SIDINGS_TRIED:
                     return
             frontier.append((v, d + 1))
+
+
+def task_from(model: RobotModel, state: int, cell: Cell) -> Task:
+    """The task of ``model`` from ``cell``, in the phase of ``state`` (carrying or not)."""
+    carrying = model.phases[state] >= TO_GOAL and model.task.item is not None
+    return replace(model.task, position=cell, carrying=carrying)
 
 
 def yield_model(
@@ -247,7 +277,7 @@ def _back_off(
     k1 = len(was.chain) - 1
     prior = [min(x, k1) for x in head] if b in chains else [0]
     for chain in siding_chains(sidings, here, walls - {here}, avoid):
-        rest = sidings.remodel(was.model, chain[-1])
+        rest = sidings.remodel(task_from(was.model, was.state, chain[-1]))
         if rest is None:
             continue
         t0 = len(head) - 1
