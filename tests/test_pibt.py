@@ -38,6 +38,24 @@ def _states(m, q, plan):
     return out
 
 
+def _check_pibt(lay, models, states):
+    """PIBT's plan, if any, passes the verifier, delivers every robot along its automaton, and
+    robots that backed off (new automata) keep their task."""
+    got = pibt_plan(models, sidings=_sidings(lay), budget=Budget(states))
+    if got is None:
+        event("no plan (no verdict)")
+        return
+    plan, rounds, ms, qs = got
+    event("robots backed off" if any(a is not b for a, b in zip(ms, models, strict=True))
+          else "no back-off")
+    rep = verify_supervisor(Supervisor.from_plan(ms, qs, plan, rounds), layout=lay)
+    assert rep.ok, rep.problems
+    assert sum(rounds) == len(plan)
+    for m, m0, q in zip(ms, models, qs, strict=True):
+        assert m.task == m0.task
+        assert _states(m, q, plan)[-1] == m.marked
+
+
 def _paths(m, q):
     """Every path of cells from state ``q`` to the marked state."""
     if q == m.marked:
@@ -98,21 +116,7 @@ def test_pibt_plans_pass_the_verifier(inst):
     independent verifier, a robot's events are a path of its automaton, and only robots that
     backed off have new automata, which keep their task."""
     lay, tasks = inst
-    models = build_models(lay, tasks)
-    got = pibt_plan(models, sidings=_sidings(lay), budget=Budget(100_000))
-    if got is None:
-        event("no plan (no verdict)")
-        return
-    plan, rounds, ms, qs = got
-    event("robots backed off" if any(a is not b for a, b in zip(ms, models, strict=True))
-          else "no back-off")
-    sup = Supervisor.from_plan(ms, qs, plan, rounds)
-    rep = verify_supervisor(sup, layout=lay)
-    assert rep.ok, rep.problems
-    assert sum(rounds) == len(plan)
-    for m, m0, q in zip(ms, models, qs, strict=True):
-        assert m.task == m0.task
-        assert _states(m, q, plan)[-1] == m.marked
+    _check_pibt(lay, build_models(lay, tasks), 100_000)
 
 
 @settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -127,16 +131,7 @@ def test_pibt_with_items_shelves_and_waiting_robots(inst):
         models = build_models(lay, tasks)
     except FleetError:
         return
-    got = pibt_plan(models, sidings=_sidings(lay), budget=Budget(50_000))
-    if got is None:
-        event("no plan (no verdict)")
-        return
-    plan, rounds, ms, qs = got
-    event("robots backed off" if any(a is not b for a, b in zip(ms, models, strict=True))
-          else "no back-off")
-    rep = verify_supervisor(Supervisor.from_plan(ms, qs, plan, rounds), layout=lay)
-    assert rep.ok, rep.problems
-    assert all(_states(m, q, plan)[-1] == m.marked for m, q in zip(ms, qs, strict=True))
+    _check_pibt(lay, models, 50_000)
 
 
 def test_mapf_instance_proven_infeasible_for_shortest_paths_is_solved():
