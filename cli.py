@@ -23,8 +23,9 @@ from fleet.config.inputs import shorten
 from fleet.config.io import builtin_scenario, load_scenario
 from fleet.config.outputs import check_new_file, check_new_folder, safe_name
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
-from fleet.models.automaton import build_models
+from fleet.models.automaton import GridPaths, build_models
 from fleet.supervision.isupcon import MODES, SEARCHES, isupcon, lower_bound
+from fleet.supervision.yielding import grid_sidings
 
 __all__ = ["main"]
 
@@ -122,8 +123,14 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             time_limit=args.time_limit,
             d_scope=args.d_scope,
             search=args.search,
+            # Robots on the grid may back off to let others pass, as in fleet run.
+            sidings=None if args.no_back_off else grid_sidings(
+                sc.layout, GridPaths(sc.layout, blocked)),
         )
         outcome = "supervisor found"
+        backed = sum(m is not m0 for m, m0 in zip(sup.models, models, strict=True))
+        if backed:
+            outcome += f" ({backed} robots back off to let others pass)"
     except NoSupervisorError as exc:
         if getattr(exc, "proven", True):
             outcome, code = f"no supervisor: {exc}", 1
@@ -527,8 +534,12 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--d-scope", choices=("global", "local"), default="global",
                    help="faithful mode: D as one variable (as printed) or per activation")
     s.add_argument("--search", choices=SEARCHES, default="auto",
-                   help="default mode: space-time planning, the clearance search, or auto "
-                        "(space-time; with <= 100 robots the better of both)")
+                   help="default mode: space-time planning, the clearance search, PIBT, or auto "
+                        "(space-time, PIBT first when most robots start on the grid; with <= 100 "
+                        "robots the better of space-time and clearance)")
+    s.add_argument("--no-back-off", action="store_true",
+                   help="robots keep to their automata (never back off to let others pass): "
+                        "'no supervisor' is then a proof for these automata")
     s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
     s.add_argument("--batches", type=_within(1, 10**9, int), default=None,
                    help="use only the first N batches")

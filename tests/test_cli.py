@@ -58,8 +58,11 @@ tasks:
   - {robot: 1, start: 2, goal: 5, position: 2}
   - {robot: 2, start: 5, goal: 2, position: 5}
 """)
-    assert main(["supervise", str(p)]) == 1
+    assert main(["supervise", str(p), "--no-back-off"]) == 1
     assert "robots 1 and 2 cannot get past each other" in capsys.readouterr().out
+    # By default robots may back off (as in fleet run): one steps into a side pocket.
+    assert main(["supervise", str(p), "--verify"]) == 0
+    assert "1 robots back off to let others pass" in capsys.readouterr().out
 
 
 def test_budget_exit_code(capsys):
