@@ -1,7 +1,7 @@
 """Supervision: supervisors over the robots' automata (paper 3.1, Algorithm 1) and their checks.
 
 iSupCon in both modes (:mod:`~fleet.supervision.isupcon`) with its searches (space-time planning,
-clearance certificates), the supervisor itself, detour escalation, the independent verifier, the
+PIBT and robots backing off, clearance certificates), the supervisor itself, detour escalation, the independent verifier, the
 monolithic libFAUDES supervisor and the CP-SAT makespan baselines; and the plan-level steps of an
 online change: what a replan keeps, rerouting, the rescue of a failed robot and weaving a trip
 into a running plan.
@@ -32,7 +32,9 @@ from fleet.supervision.isupcon import (
     compact_plan,
     isupcon,
     lower_bound,
+    pibt_supervisor,
     split_rounds,
+    yielding_supervisor,
 )
 from fleet.supervision.monolithic import (
     MonolithicResult,
@@ -40,6 +42,7 @@ from fleet.supervision.monolithic import (
     monolithic_supervisor,
     robot_generator,
 )
+from fleet.supervision.pibt import chain_model, descent_model, pibt_plan
 from fleet.supervision.replan import (
     WAY_WINDOW,
     clears_off_paths,
@@ -55,6 +58,7 @@ from fleet.supervision.spacetime import StuckError, order_round, prioritized_pla
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.verify import VerificationReport, verify_supervisor
 from fleet.supervision.weave import weave
+from fleet.supervision.yielding import Sidings, grid_sidings, yield_model
 
 __all__ = [
     "ENTRY_RULES",
@@ -67,14 +71,18 @@ __all__ = [
     "MonolithicResult",
     "Reservations",
     "SearchStats",
+    "Sidings",
     "StuckError",
     "Supervisor",
     "VerificationReport",
     "certified_plan",
+    "chain_model",
     "clears_off_paths",
     "compact_plan",
     "continuation_model",
+    "descent_model",
     "find_path",
+    "grid_sidings",
     "in_the_way",
     "included_in",
     "isupcon",
@@ -84,6 +92,8 @@ __all__ = [
     "order_round",
     "order_steps",
     "peel",
+    "pibt_plan",
+    "pibt_supervisor",
     "plan_paths",
     "plan_robot",
     "postorder",
@@ -101,4 +111,6 @@ __all__ = [
     "turn_points",
     "verify_supervisor",
     "weave",
+    "yield_model",
+    "yielding_supervisor",
 ]

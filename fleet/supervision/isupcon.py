@@ -16,8 +16,14 @@
 
 ``mode="default"``
     The same contract (collision-free, nonblocking, trimmed, as many robots per round as possible)
-    with a search that never backtracks exponentially: see :mod:`fleet.supervision.clearance`. Its plan is
-    then compacted (:func:`compact_plan`): each event moves to the earliest round allowed by its
+    with searches that never backtrack exponentially: prioritized space-time planning over the
+    robots' automata (:mod:`fleet.supervision.spacetime`); where it cannot plan the robots on the
+    grid and the caller allows robots to back off (``sidings``), PIBT
+    (:mod:`fleet.supervision.pibt`, first when most robots stand on the grid) and the space-time
+    planner with robots backing off one way at a time (:mod:`fleet.supervision.yielding`); and
+    the sequential-clearance search (:mod:`fleet.supervision.clearance`), whose exhaustive core
+    search is the only one that concludes "no supervisor" (for the automata given). Plans are
+    compacted (:func:`compact_plan`): each event moves to the earliest round allowed by its
     robot's previous event and by the order of robots in the cell it enters.
 
 Both modes start from any joint state, take a seed, and a budget of expanded states and seconds.
