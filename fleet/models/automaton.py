@@ -275,21 +275,44 @@ def _segment(
     nodes = np.flatnonzero(on)
     # Order nodes by distance from src so that index order is topological along the leg.
     nodes = nodes[np.argsort(da[nodes], kind="stable")]
-    idx = {}
-    node, index = b.node, b.index
+    cells = nodes.tolist()
     rem = (db[nodes].astype(np.int64) + offset).tolist()
-    for c, r in zip(nodes.tolist(), rem, strict=True):
-        key = end_key if (end_key is not None and c == dst) else (phase, c)
-        i = index.get(key)
-        idx[c] = i if i is not None else node(key[0], key[1], r)
+    # Only the leg's ends can exist already (the state a previous leg or the caller made); the
+    # other states are new, numbered in order (bulk list and dict operations: this loop runs
+    # for every state of every model).
+    index = b.index
+    keys = [(phase, c) for c in cells]
+    if end_key is not None:
+        keys[cells.index(dst)] = end_key
+    ids: list[int] = []
+    fresh_cells: list[Cell] = []
+    fresh_rem: list[int] = []
+    fresh_keys: list[tuple[int, Cell]] = []
+    nxt = len(b.cells)
+    for key, c, r in zip(keys, cells, rem, strict=True):
+        i = index.get(key) if c == src or c == dst else None
+        if i is None:
+            i = nxt
+            nxt += 1
+            fresh_cells.append(key[1])
+            fresh_rem.append(r)
+            fresh_keys.append(key)
+        ids.append(i)
+    index.update(zip(fresh_keys, range(len(b.cells), nxt)))
+    b.cells.extend(fresh_cells)
+    b.phases.extend(k[0] for k in fresh_keys)
+    b.remaining.extend(fresh_rem)
+    b.succ.extend([] for _ in fresh_keys)
+    pos = np.zeros(len(on), dtype=np.int64)
+    pos[nodes] = ids
     nbr = layout.neighbour_table
     succ, base = b.succ, 10 * b.robot
     for k, direction in enumerate((1, 3, 5, 7)):
         v = nbr[k, nodes]
         ok = (v > 0) & on[v] & (da[v] == da[nodes] + 1)
         e = base + direction
-        for u, w in zip(nodes[ok].tolist(), v[ok].tolist(), strict=True):
-            succ[idx[u]].append((e, idx[w]))
+        for u, w in zip(pos[nodes[ok]].tolist(), pos[v[ok]].tolist(), strict=True):
+            succ[u].append((e, w))
 
 
 def build_model(
@@ -449,7 +472,7 @@ def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) ->
     for s, out in enumerate(b.succ):
         # The search, the executor and the verifier read a plan's event as one move: a state
         # with an event of two targets would let them disagree on where the robot is.
-        if len({e for e, _ in out}) != len(out):  # pragma: no cover - a builder defect
+        if len(out) > 1 and len({e for e, _ in out}) != len(out):  # pragma: no cover - a defect
             raise RuntimeError(
                 f"robot {task.robot}: automaton is nondeterministic at cell {b.cells[s]}"
             )
