@@ -594,11 +594,12 @@ class Controller:
         slack = self.slack.get(r, 0)
         m = rb.model
         if (
-            m is not None and m.task.robot == r and rb.model_slack == slack
+            m is not None and m.task.robot == r and rb.model_slack >= slack
             and same_task(m.task, rb.task)
             and (rb.model_blocked == blocked or (
                 m.cell_set().isdisjoint(blocked - rb.model_blocked)
-                and clears_off_paths(m, rb.state, rb.model_blocked - blocked, slack, paths)))
+                and clears_off_paths(m, rb.state, rb.model_blocked - blocked, rb.model_slack,
+                                     paths)))
         ):
             rb.model_blocked = blocked
             return m, rb.state
@@ -629,8 +630,21 @@ class Controller:
 
         First incrementally (:meth:`_extend`): robots whose model and state are those of the
         previous plan keep their events and timing, and only the others are planned around
-        them; if that gives up, iSupCon plans every robot afresh, with detour escalation.
+        them; if that gives up, PIBT and iSupCon plan every robot afresh, with detour
+        escalation.
+
+        Detour allowances are given for the recomputation that needs them: once it has a plan
+        they are dropped, so a robot whose automaton is rebuilt later gets its shortest paths
+        again (a detour automaton it still has is kept while nothing touches it, as a wider one
+        than needed is still valid).
         """
+        sup = self._recompute(t, cause, affected_cell)
+        if sup is not None:
+            self.slack.clear()
+        return sup
+
+    def _recompute(self, t: float, cause: str, affected_cell: Cell | None) -> Supervisor | None:
+        """:meth:`recompute`, with the detour allowances of its attempts in :attr:`slack`."""
         prev = self.sup
         self.replan = False  # every robot in play, a replacement just released too, is planned
         spent = 0.0
