@@ -8,14 +8,17 @@ import dataclasses
 import random
 
 import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
-from fleet.errors import UnreachableError
-from fleet.models.automaton import build_detour_model
+from fleet.errors import FleetError, UnreachableError
+from fleet.models.automaton import build_detour_model, build_model, without_reversing
 from fleet.models.layout import parse_ascii
 from fleet.operations.records import OrderStatus
 from fleet.operations.run import run_scenario
 from fleet.types import Task
+from tests.strategies import instances
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 EAST, WEST = 3, 7
@@ -84,3 +87,35 @@ def test_after_100_random_boxes_robots_reverse_only_when_they_must():
     """The case study with its box on 100 random aisle cells at random times (about 10 s)."""
     for cell, at in _placements(100, 2):
         _check_box_run(cell, at, check=True)
+
+
+@settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(instances(anywhere=True, on_grid_weight=5, robots=(1, 1), access=("adjacent",)),
+       st.sampled_from([1, 3, 5, 7]))
+def test_without_reversing_is_the_forward_detour_model(inst, heading):
+    """Where some shortest path goes on forward, dropping the reversing first moves of the
+    shortest-path model gives the language of the detour builder with slack 0 and that heading
+    (the builder, which never reverses anywhere, is the oracle)."""
+    lay, tasks = inst
+    task = tasks[0]
+    if task.position is None or task.item is not None:
+        return
+    try:
+        m = build_model(lay, task)
+    except FleetError:
+        return
+    try:
+        fwd = without_reversing(m, heading)
+    except UnreachableError:
+        event("every shortest path reverses")
+        return
+    event("unchanged" if fwd is m else "first moves dropped")
+    ref = build_detour_model(lay, task, slack=0, heading=heading)
+    assert _words(fwd, fwd.initial) == _words(ref, ref.initial)
+
+
+def _words(m, q):
+    """The event strings from state ``q`` to the marked state."""
+    if q == m.marked:
+        return {()}
+    return {(e,) + w for e, t in m.succ[q] for w in _words(m, t)}

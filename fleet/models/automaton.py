@@ -32,6 +32,7 @@ from fleet.types import SOUTH, Cell, Event, RobotId, Task
 
 __all__ = [
     "REVERSE",
+    "without_reversing",
     "WAITING",
     "TO_ITEM",
     "AT_ITEM",
@@ -290,7 +291,7 @@ def _segment(
     fresh_keys: list[tuple[int, Cell]] = []
     nxt = len(b.cells)
     for key, c, r in zip(keys, cells, rem, strict=True):
-        i = index.get(key) if c == src or c == dst else None
+        i = index.get(key) if c in (src, dst) else None
         if i is None:
             i = nxt
             nxt += 1
@@ -298,7 +299,7 @@ def _segment(
             fresh_rem.append(r)
             fresh_keys.append(key)
         ids.append(i)
-    index.update(zip(fresh_keys, range(len(b.cells), nxt)))
+    index.update(zip(fresh_keys, range(len(b.cells), nxt), strict=True))
     b.cells.extend(fresh_cells)
     b.phases.extend(k[0] for k in fresh_keys)
     b.remaining.extend(fresh_rem)
@@ -521,6 +522,51 @@ def build_models(
 
 REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
 """The opposite of each direction (event code 1, 3, 5, 7: N, E, S, W)."""
+
+
+def without_reversing(m: RobotModel, heading: int) -> RobotModel:
+    """``m`` less its paths that start by reversing a robot heading ``heading`` (the direction
+    of its last move): the shortest paths on which it goes on forward, as
+    :func:`build_detour_model` with ``slack=0`` and that heading builds them, at the cost of a
+    pass over ``m``. ``m`` itself if no first move reverses.
+
+    Raises
+    ------
+    UnreachableError
+        Every first move reverses (the robot faces a dead end).
+    """
+    bad = REVERSE.get(heading)
+    out0 = m.succ[m.initial]
+    first = tuple((e, t) for e, t in out0 if e % 10 != bad)
+    if len(first) == len(out0):
+        return m
+    if not first:
+        raise UnreachableError(
+            f"robot {m.robot}: every shortest path from cell {m.cells[m.initial]} starts by "
+            f"reversing")
+    keep = [False] * m.num_states
+    keep[m.initial] = True
+    todo = [t for _, t in first]
+    for t in todo:
+        keep[t] = True
+    while todo:
+        s = todo.pop()
+        for _, t in m.succ[s]:
+            if not keep[t]:
+                keep[t] = True
+                todo.append(t)
+    new = [-1] * m.num_states
+    states = [s for s in range(m.num_states) if keep[s]]
+    for i, s in enumerate(states):
+        new[s] = i
+    succ = [tuple((e, new[t]) for e, t in (first if s == m.initial else m.succ[s]))
+            for s in states]
+    return RobotModel(
+        robot=m.robot, task=m.task, cells=[m.cells[s] for s in states],
+        phases=[m.phases[s] for s in states], succ=succ,
+        remaining=[m.remaining[s] for s in states], initial=new[m.initial],
+        marked=new[m.marked], delivery=m.delivery,
+    )
 
 
 def build_detour_model(

@@ -81,6 +81,7 @@ from fleet.models.automaton import (
     RobotModel,
     build_detour_model,
     build_model,
+    without_reversing,
 )
 from fleet.operations.detection import box_detector
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
@@ -598,8 +599,8 @@ class Controller:
             and same_task(m.task, rb.task)
             and (rb.model_blocked == blocked or (
                 m.cell_set().isdisjoint(blocked - rb.model_blocked)
-                and clears_off_paths(m, rb.state, rb.model_blocked - blocked, rb.model_slack,
-                                     paths)))
+                and (not (cleared := self._cleared(rb.model_blocked - blocked))
+                     or clears_off_paths(m, rb.state, cleared, rb.model_slack, paths))))
         ):
             rb.model_blocked = blocked
             return m, rb.state
@@ -616,13 +617,24 @@ class Controller:
                             paths=None if task.rescue else paths)
             if rb.heading and not task.rescue and _starts_backwards(m, rb.heading):
                 # A change ahead of a robot on its way: it keeps going forward, along the
-                # shortest paths that do not start by reversing (a detour model without slack);
-                # if it faces a dead end it turns round.
-                with contextlib.suppress(UnreachableError):
-                    m = build_detour_model(layout, task, blocked=blocked, slack=0,
-                                           heading=rb.heading)
+                # shortest paths that do not start by reversing; if all of them do, along the
+                # shortest of the paths that never reverse (a detour model without slack,
+                # dearer to build); if it faces a dead end it turns round.
+                try:
+                    m = without_reversing(m, rb.heading)
+                except UnreachableError:
+                    with contextlib.suppress(UnreachableError):
+                        m = build_detour_model(layout, task, blocked=blocked, slack=0,
+                                               heading=rb.heading)
         rb.model, rb.state, rb.model_blocked, rb.model_slack = m, m.initial, blocked, slack
         return m, m.initial
+
+    def _cleared(self, cells: frozenset[Cell]) -> frozenset[Cell]:
+        """Of ``cells``, blocked when a model was built and not now, those really cleared: a
+        failed robot's cell left out of the obstacles only while the robots wait for its rescue
+        is still occupied, and a model avoiding it stays valid (rebuilding every model through
+        it, each time a replan waits for the rescue or not, cost seconds at 1,000 robots)."""
+        return cells - frozenset(self.failed_cells.values())
 
     def recompute(self, t: float, cause: str, affected_cell: Cell | None = None) -> Supervisor | None:
         """A new plan for every active robot from the state now (:attr:`sup`: the rest of the
