@@ -111,7 +111,8 @@ from fleet.types import Cell, RobotId, Task
 __all__ = [
     "RobotStatus",
     "MAX_SLACK", "SLACK_STEP", "RECOMPUTE_STATES", "RECOMPUTE_SECONDS", "EXTENDED_BUDGET",
-    "PORTFOLIO_EVENTS", "DETOUR_CORE", "WEAVE_MAX", "WIDEN_STEPS", "PIBT_SECONDS", "YIELD_SECONDS",
+    "PORTFOLIO_EVENTS", "CUT_OFF_DETOURS", "DETOUR_CORE", "WEAVE_MAX", "WIDEN_STEPS",
+    "PIBT_SECONDS", "YIELD_SECONDS",
     "Controller",
 ]
 
@@ -125,6 +126,11 @@ RECOMPUTE_SECONDS = 1.0
 EXTENDED_BUDGET = 20
 """An attempt that runs out of budget is no verdict: it is retried once with this many times the
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
+CUT_OFF_DETOURS = 8
+"""An incremental replan whose robots on the grid are cut off by the kept plans gives them
+detour automata and tries again only if there are at most this many (a detour automaton of a
+long trip on a large map takes up to half a second to build: 50 robots cut off by a failure
+among 1,000 cost 20 s); beyond, the whole fleet is planned afresh."""
 DETOUR_CORE = 32
 """A search out of budget escalates detours only for an uncertified core of at most this many
 robots (building and searching detour models for hundreds of robots costs minutes and rarely
@@ -736,7 +742,7 @@ class Controller:
                     waiting = {}
                     continue
                 cut_off = [r for r in cut if self.slack.get(r, 0) < MAX_SLACK]
-                if cut_off and not detoured:
+                if cut_off and not detoured and len(cut_off) <= CUT_OFF_DETOURS:
                     # The robots whose routes the change cut, stuck among the kept plans, get
                     # detour models (the widest at once: in dense traffic narrower ones rarely
                     # help) and the incremental replan is tried once more before a replan of
