@@ -31,9 +31,14 @@ have to pass each other head-on, for example after a box reroutes one of them), 
 search's uncertified core are given detour models (paths up to 4, then :data:`MAX_SLACK` events
 longer, never reversing) and iSupCon runs again; only when the widest models have no supervisor
 are their tasks reported impossible. The paper keeps shortest paths only; without detours such a
-box can strand robots for good. A search that runs out of budget (also with
-:data:`EXTENDED_BUDGET` times the budget) is no verdict: no task is reported impossible, the
-robots hold where they are with no plan, and the next change plans them again.
+box can strand robots for good. Robots on the grid that cannot get past each other at all on
+automata that never reverse (head-on in a one-cell aisle) back off: PIBT
+(:mod:`fleet.supervision.pibt`) plans the whole fleet once per recomputation, first when most
+robots stand on the grid and the incremental replan gave up, and a last, longer space-time
+search lets robots back off one way at a time (:mod:`fleet.supervision.yielding`). A search
+that runs out of budget (also with :data:`EXTENDED_BUDGET` times the budget) is no verdict: no
+task is reported impossible, the robots hold where they are with no plan, and the next change
+plans them again.
 
 Decisions where the paper is silent: recomputation takes no simulated time (its wall-clock time is
 reported); a robot whose task becomes impossible (a box cutting the only way) is reported for that
