@@ -55,7 +55,11 @@ def clears_off_paths(
     goal = m.task.goal
     if not (paths.passable[here] and paths.passable[goal]):
         return False
-    allowed = m.remaining[state] + slack
+    # (A robot whose automaton is a chain it was planned to drive, longer than its shortest
+    # paths, after backing off: the cleared cells count only if they lie on a path as short as
+    # its shortest plus its allowance; otherwise it keeps its chain, still a valid route.)
+    shortest = int(paths.dist(goal)[here]) + 1
+    allowed = min(m.remaining[state], shortest) + slack
     for x in cleared:
         row = paths.dist(x)
         # Unreachable (the int32 maximum) from here or the goal: on no path at all.
