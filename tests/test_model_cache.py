@@ -81,3 +81,25 @@ def test_a_kept_model_is_the_one_a_rebuild_gives(inst, data):
         # The bound is tight up to the item's detour: a path through x of at most the model's
         # length exists whenever the test rebuilds a robot with no item left to pick.
         assert through_x
+
+
+def test_a_robot_on_a_chain_keeps_it_unless_a_cleared_cell_is_on_a_shortest_path():
+    """A robot that backed off drives a chain longer than its shortest paths; a cleared cell
+    matters to it only if it lies on a path as short as its shortest route (else it keeps the
+    chain, still valid: rebuilding every such robot at a clear cost 20 s at 1,000 robots)."""
+    from fleet.models.layout import Layout, parse_ascii
+    from fleet.supervision.pibt import chain_model
+
+    g = parse_ascii([".......", ".#####.", "......."])  # a loop: 1-7 on top, 15-21 below
+    lay = Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
+    base = build_model(lay, Task(1, 1, 6, position=2), blocked={19})
+    rest = build_model(lay, Task(1, 1, 6, position=16), blocked={19})
+    # From 2 it backed off west and down to 16 (events 10 * robot + W, S, S, E).
+    m = chain_model(base, [(17, 1, TO_GOAL), (15, 8, TO_GOAL), (15, 15, TO_GOAL),
+                           (13, 16, TO_GOAL)], (2, TO_GOAL), rest)
+    assert m.remaining[m.initial] == 4 + rest.remaining[rest.initial] == 13
+    # 19 cleared: a path through it (13 events) fits the chain's length but not the shortest
+    # route from 2 (5 events): the chain stays.
+    assert clears_off_paths(m, m.initial, frozenset({19}), 0, GridPaths(lay))
+    # Had the straight way east been blocked at 4, clearing it opens a shortest path: rebuilt.
+    assert not clears_off_paths(m, m.initial, frozenset({4}), 0, GridPaths(lay))
