@@ -91,6 +91,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.export:
         check_new_file(Path(args.export), "--export")
+    if args.search == "pibt" and args.no_back_off:
+        raise FleetError("--search pibt lets robots back off: it cannot go with --no-back-off")
     sc = _planned_scenario(path)
     tasks = sc.tasks(args.batches)
     # Boxes known from the start (t = 0, detected at once) are obstacles for the supervisor;

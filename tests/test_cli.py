@@ -63,6 +63,9 @@ tasks:
     # By default robots may back off (as in fleet run): one steps into a side pocket.
     assert main(["supervise", str(p), "--verify"]) == 0
     assert "1 robots back off to let others pass" in capsys.readouterr().out
+    assert main(["supervise", str(p), "--search", "pibt", "--verify"]) == 0
+    assert main(["supervise", str(p), "--search", "pibt", "--no-back-off"]) == 2
+    assert "cannot go with --no-back-off" in capsys.readouterr().err
 
 
 def test_budget_exit_code(capsys):
