@@ -126,7 +126,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             d_scope=args.d_scope,
             search=args.search,
             # Robots on the grid may back off to let others pass, as in fleet run.
-            sidings=None if args.no_back_off else grid_sidings(
+            # (--monolithic compares with the supervisor of the paper's automata: none back off)
+            sidings=None if args.no_back_off or args.monolithic else grid_sidings(
                 sc.layout, GridPaths(sc.layout, blocked)),
         )
         outcome = "supervisor found"

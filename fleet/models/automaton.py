@@ -526,9 +526,10 @@ REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
 
 def without_reversing(m: RobotModel, heading: int) -> RobotModel:
     """``m`` less its paths that start by reversing a robot heading ``heading`` (the direction
-    of its last move): the shortest paths on which it goes on forward, as
-    :func:`build_detour_model` with ``slack=0`` and that heading builds them, at the cost of a
-    pass over ``m``. ``m`` itself if no first move reverses.
+    of its last move): the shortest paths whose first move goes on forward, at the cost of a
+    pass over ``m``; ``m`` itself if no first move reverses. For a robot with no item left to
+    pick this is the language of :func:`build_detour_model` with ``slack=0`` and that heading
+    (which also forbids reversing at an item's access cell later on).
 
     Raises
     ------

@@ -613,7 +613,9 @@ class Controller:
                 and (not (cleared := self._cleared(rb.model_blocked - blocked))
                      or clears_off_paths(m, rb.state, cleared, rb.model_slack, paths))))
         ):
-            rb.model_blocked = blocked
+            # (A failed robot's cell it still avoids stays on record, so that the model is
+            # checked again once that cell really clears.)
+            rb.model_blocked = blocked | (rb.model_blocked & frozenset(self.failed_cells.values()))
             return m, rb.state
         task = self.current_task(r)
         if slack > 0:
@@ -780,7 +782,7 @@ class Controller:
                               # last, longer one below)
                               sidings=self._sidings(paths)
                               if self.mode == "default" and scale == 1 else None,
-                              pibt=not pibt_tried)
+                              pibt=False)  # (PIBT is this loop's own step, above)
             except (NoSupervisorError, BudgetExceededError) as exc:
                 if isinstance(exc, NoSupervisorError):
                     # Faithful Algorithm 1 "giving up" proves nothing (exc.proven is False).

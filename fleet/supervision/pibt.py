@@ -95,7 +95,7 @@ class _Fleet:
         self.sd = sidings
         self.nbr: list[list[Cell]] = sidings.neighbours.T.tolist()  # per cell: N, E, S, W
         self.delivery = models[0].delivery if models else 0
-        self.rng = random.Random(seed)
+        self.rng = random.Random(0 if seed is None else seed)  # None: deterministic too
         self.here = [m.cells[q] for m, q in zip(models, initial, strict=True)]
         self.phase = [m.phases[q] for m, q in zip(models, initial, strict=True)]
         self.done = [q == m.marked for m, q in zip(models, initial, strict=True)]
@@ -111,7 +111,7 @@ class _Fleet:
             if m.task.rescue and m.task.item is not None and not sidings.passable[m.task.item]}
         self.opened: set[Cell] = set()  # such cells once their rescuer entered
         self._goal_rows: dict[Cell, array[int]] = {}
-        self._targets: dict[tuple[int, int], Cell | None] = {}
+        self._targets: dict[int, tuple[RobotModel, Cell | None]] = {}
         if sidings.paths is not None:
             sidings.paths.prefetch({m.task.goal for m in models})
 
@@ -123,8 +123,7 @@ class _Fleet:
 
     def may_back_off(self, i: int) -> bool:
         return (self.phase[i] in (TO_ITEM, TO_GOAL) and not self.models[i].task.rescue
-                and 0 < self.here[i] < self.delivery
-                and (self.sd.paths is not None or self.phase[i] == TO_ITEM))
+                and 0 < self.here[i] < self.delivery and self.sd.paths is not None)
 
     def goal_row(self, goal: Cell) -> array[int]:
         """The distances to ``goal`` (an array: reading one cell is much faster than numpy)."""
@@ -142,12 +141,12 @@ class _Fleet:
         m = self.models[i]
         if self.phase[i] >= TO_GOAL or m.task.item is None:
             return self.goal_row(m.task.goal)
-        key = (id(m), self.q[i])
-        if key not in self._targets:  # the access cell: the last cell before the next phase
-            self._targets[key] = next(
+        got = self._targets.get(i)
+        if got is None or got[0] is not m:  # near the item: a cell whose next state picks it
+            got = self._targets[i] = (m, next(
                 (m.cells[s] for s in range(m.num_states) if m.phases[s] == TO_ITEM
-                 and any(m.phases[t] != TO_ITEM for _, t in m.succ[s])), None)
-        target = self._targets[key]
+                 and any(m.phases[t] != TO_ITEM for _, t in m.succ[s])), None))
+        target = got[1]
         return None if target is None else self.sd.paths.dist(target)
 
     def forward(self, i: int) -> list[tuple[Event, int, Cell, int]]:
@@ -217,7 +216,8 @@ def pibt_plan(
     """A complete plan by PIBT (module docstring): ``(plan, rounds, models, initial)``, with the
     automata of the plan (chains for robots that backed off) and their initial states; ``None``
     if it does not deliver every robot within ``max_rounds`` rounds (default: a few times the
-    longest trip plus the robots on the grid) or within ``budget`` (no verdict).
+    longest trip plus the robots on the grid) or within ``budget`` (no verdict). ``seed`` breaks
+    ties between equally good cells (``None`` as 0: the same inputs give the same plan).
 
     Examples
     --------
