@@ -95,7 +95,12 @@ from fleet.physical.executor import Move, schedule
 from fleet.physical.plan_run import PlanRun
 from fleet.physical.trajectory import check_trajectories
 from fleet.supervision.clearance import Budget
-from fleet.supervision.isupcon import PIBT_FIRST, isupcon, pibt_supervisor, yielding_supervisor
+from fleet.supervision.isupcon import (
+    isupcon,
+    mostly_on_grid,
+    pibt_supervisor,
+    yielding_supervisor,
+)
 from fleet.supervision.replan import (
     WAY_WINDOW,
     clears_off_paths,
@@ -615,7 +620,8 @@ class Controller:
         ):
             # (A failed robot's cell it still avoids stays on record, so that the model is
             # checked again once that cell really clears.)
-            rb.model_blocked = blocked | (rb.model_blocked & frozenset(self.failed_cells.values()))
+            if rb.model_blocked != blocked:
+                rb.model_blocked = blocked | (rb.model_blocked & frozenset(self.failed_cells.values()))
             return m, rb.state
         task = self.current_task(r)
         if slack > 0:
@@ -758,9 +764,8 @@ class Controller:
                         self.slack[r] = MAX_SLACK
                     detoured = cut_off
                     continue
-            on_grid = sum(0 < m.cells[q] < m.delivery for m, q in zip(models, initial, strict=True))
             if self.mode == "default" and not pibt_tried and (
-                    attempts or on_grid > PIBT_FIRST * len(models)):
+                    attempts or mostly_on_grid(models, initial)):
                 # The whole fleet, mostly on the grid, or after a search that failed: PIBT, in
                 # which robots pushed out of their cells back off (fast at any size; nothing is
                 # concluded if it gives up).

@@ -47,7 +47,7 @@ from fleet.types import Event
 
 __all__ = [
     "MODES", "PIBT_FIRST", "SEARCHES", "isupcon", "lower_bound", "split_rounds", "compact_plan",
-    "pibt_supervisor", "yielding_supervisor",
+    "mostly_on_grid", "pibt_supervisor", "yielding_supervisor",
 ]
 
 MODES = ("default", "faithful")
@@ -225,18 +225,23 @@ def isupcon(
                     f"PIBT did not deliver every robot within its rounds or budget "
                     f"({budget.describe()})", tuple(robots))
             return got
-        on_grid = sum(0 < m.cells[q] < m.delivery for m, q in zip(models, start, strict=True))
-        if (search == "auto" and sidings is not None and pibt
-                and on_grid > PIBT_FIRST * len(models)):
+        pibt_left = sidings is not None and pibt  # PIBT runs at most once per call
+
+        def pibt_once() -> Supervisor | None:
+            """PIBT with the states of a budget of its own and the time left, if not tried."""
+            nonlocal pibt_left
+            if not pibt_left or sidings is None:
+                return None
+            pibt_left = False
+            return pibt_supervisor(models, start, sidings, left(max_states), seed)
+
+        if search == "auto" and mostly_on_grid(models, start):
             # Most robots stand on the grid (MAPF rules, a fleet-wide replan mid-run): robots
             # that never back off rarely get past each other there, and PIBT is fast; the
             # searches below run only if it gives up.
-            got = pibt_supervisor(models, start, sidings, left(max_states), seed)
+            got = pibt_once()
             if got is not None:
                 return got
-            pibt_tried = True
-        else:
-            pibt_tried = sidings is None or not pibt
         if search != "clearance":
             t0 = time.perf_counter()
             try:
@@ -247,19 +252,15 @@ def isupcon(
                 # decides, with a budget of its own.
                 # (PIBT first, fast at any size; the space-time search with robots backing off
                 # one way at a time where PIBT goes round in circles, as in a dead end)
-                got = None
-                if sidings:
-                    got = (None if pibt_tried else
-                           pibt_supervisor(models, start, sidings, left(max_states), seed)
-                           ) or yielding_supervisor(models, start, sidings, left(None))
+                got = pibt_once() or (yielding_supervisor(models, start, sidings, left(None))
+                                      if sidings else None)
                 if got is not None:
                     return got
                 budget = left(max_states)
             except BudgetExceededError:
                 # No verdict: PIBT (with sidings), then the clearance search decides, each with
                 # the states of a budget of its own and the time left.
-                got = pibt_supervisor(models, start, sidings, left(max_states), seed) \
-                    if sidings and not pibt_tried else None
+                got = pibt_once()
                 if got is not None:
                     return got
                 budget = left(max_states)
@@ -322,6 +323,12 @@ def yielding_supervisor(
     stats = SearchStats(mode="default", method="spacetime-yielding", expanded=budget.used,
                         seconds=time.perf_counter() - t0, certified_from=0)
     return Supervisor.from_plan(ms, qs, plan, rounds, stats)
+
+
+def mostly_on_grid(models: Sequence[RobotModel], initial: Sequence[int]) -> bool:
+    """More than :data:`PIBT_FIRST` of the robots stand on the grid (where PIBT goes first)."""
+    on = sum(0 < m.cells[q] < m.delivery for m, q in zip(models, initial, strict=True))
+    return on > PIBT_FIRST * len(models)
 
 
 def pibt_supervisor(

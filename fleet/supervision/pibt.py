@@ -43,7 +43,7 @@ import numpy as np
 
 from fleet.models.automaton import DELIVERED, TO_GOAL, TO_ITEM, RobotModel
 from fleet.supervision.clearance import Budget
-from fleet.supervision.yielding import Sidings
+from fleet.supervision.yielding import Sidings, task_from
 from fleet.types import Cell, Event
 
 __all__ = ["chain_model", "descent_model", "pibt_plan"]
@@ -169,8 +169,8 @@ class _Fleet:
         return out
 
     def remodel(self, i: int, v: Cell) -> RobotModel | None:
-        """Robot ``i``'s automaton from cell ``v`` (heading for its item)."""
-        return self.sd.remodel(replace(self.models[i].task, position=v, carrying=False))
+        """Robot ``i``'s automaton from cell ``v``, in its present phase."""
+        return self.sd.remodel(task_from(self.models[i], self.q[i], v))
 
     def apply(self, i: int, e: Event, t: int, v: Cell, new: RobotModel | None,
               back: bool) -> None:
@@ -224,29 +224,23 @@ def pibt_plan(
     Two robots head-on in the top row of a loop: robot 1 pushes robot 2 back a cell and passes.
 
     >>> from fleet.models.layout import Layout, parse_ascii
-    >>> from fleet.models.automaton import GridPaths, build_model
+    >>> from fleet.models.automaton import build_models
+    >>> from fleet.supervision.yielding import grid_sidings
     >>> from fleet.types import Task
-    >>> g = parse_ascii([".....", ".###.", "....."])
-    >>> lay = Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
-    >>> paths = GridPaths(lay)
-    >>> ms = [build_model(lay, t, paths=paths)
-    ...       for t in (Task(1, 1, 4, position=2), Task(2, 5, 2, position=4))]
-    >>> sd = Sidings(lay.neighbour_table, paths.passable,
-    ...              lambda t: build_model(lay, t, paths=paths), paths=paths)
-    >>> plan, rounds, ms2, q = pibt_plan(ms, sidings=sd)
+    >>> def grid(rows):
+    ...     g = parse_ascii(rows)
+    ...     return Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
+    >>> lay = grid([".....", ".###.", "....."])
+    >>> ms = build_models(lay, [Task(1, 1, 4, position=2), Task(2, 5, 2, position=4)])
+    >>> plan, rounds, ms2, q = pibt_plan(ms, sidings=grid_sidings(lay))
     >>> ms2[1].cells  # robot 2 backs off to 5, then follows its shortest path from there
     [4, 5, 4, 3, 2, 16]
 
     In a corridor with no way round, pushing gets nowhere (no verdict):
 
-    >>> g = parse_ascii([".....", "##.##"])
-    >>> lay = Layout(g.rows, g.cols, g.kinds, None, None, access="adjacent")
-    >>> paths = GridPaths(lay)
-    >>> ms = [build_model(lay, t, paths=paths)
-    ...       for t in (Task(1, 1, 5, position=2), Task(2, 5, 1, position=4))]
-    >>> sd = Sidings(lay.neighbour_table, paths.passable,
-    ...              lambda t: build_model(lay, t, paths=paths), paths=paths)
-    >>> pibt_plan(ms, sidings=sd) is None
+    >>> lay = grid([".....", "##.##"])
+    >>> ms = build_models(lay, [Task(1, 1, 5, position=2), Task(2, 5, 1, position=4)])
+    >>> pibt_plan(ms, sidings=grid_sidings(lay)) is None
     True
     """
     start = list(initial) if initial is not None else [m.initial for m in models]
