@@ -62,7 +62,7 @@ import math
 import os
 import random
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -90,6 +90,7 @@ from fleet.models.automaton import (
 )
 from fleet.operations.detection import box_detector
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
+from fleet.physical.dependency import Reusable
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import Move, schedule
 from fleet.physical.plan_run import PlanRun
@@ -245,16 +246,17 @@ class Controller:
     initial_cells: dict[RobotId, Cell] = field(default_factory=dict)
     say: Callable[[str], None] = field(default=lambda msg: None)
     rejected_plans: list[dict[str, object]] = field(default_factory=list)
-    vacate: dict[Cell, float] = field(default_factory=dict)
+    vacate: dict[Cell, Move] = field(default_factory=dict)
     """Dependency policy: cells that moves still under way at :attr:`now` leave (a cut does not
-    wait for them), with their report times; see :meth:`busy`."""
+    wait for them), with those moves; see :meth:`busy`."""
     _planned: tuple[tuple[Supervisor, float, int], list[Move]] | None = field(
         default=None, repr=False)
     _active: PlanRun | None = field(default=None, repr=False)
-    _rest_timed: tuple[Supervisor, dict[RobotId, Timed], dict[RobotId, list[Move]]] | None = field(
+    _rest_timed: tuple[Supervisor, dict[RobotId, Timed], Mapping[RobotId, list[Move]]] | None = field(
         default=None, repr=False)
     """The last rest (:meth:`_cut`) with each robot's timed moves, read off its schedule."""
-    _previous: tuple[Supervisor, dict[RobotId, list[Move]]] | None = field(default=None, repr=False)
+    _previous: tuple[Supervisor, Mapping[RobotId, list[Move]]] | None = field(
+        default=None, repr=False)
     """A plan made by :meth:`_extend` and the kept robots' moves of the schedule it replaces."""
     _paths: dict[frozenset[Cell], GridPaths] = field(default_factory=dict, repr=False)
     _gave_up_on: tuple[frozenset[tuple[RobotId, int, Cell]], frozenset[Cell]] | None = field(
@@ -364,8 +366,9 @@ class Controller:
             self.now = max(self.now, t)
             delivery = self.sc.layout.delivery
             for mv in run.in_flight(self.now):
-                if 0 < mv.src < delivery:
-                    self.vacate[mv.src] = max(self.vacate.get(mv.src, 0.0), mv.report)
+                if 0 < mv.src < delivery and (
+                        mv.src not in self.vacate or self.vacate[mv.src].report < mv.report):
+                    self.vacate[mv.src] = mv
             self._expire()
         else:
             self.now = max(self.now, t, run.last_report())
@@ -376,7 +379,7 @@ class Controller:
 
     def _expire(self) -> None:
         now = self.now
-        self.vacate = {c: x for c, x in self.vacate.items() if x > now}
+        self.vacate = {c: mv for c, mv in self.vacate.items() if mv.report > now}
 
     def status(self, r: RobotId) -> RobotStatus | None:
         """Robot ``r``'s status (``None`` if it was never put in play)."""
@@ -576,12 +579,12 @@ class Controller:
             carrying=carrying and on, rescue=t.rescue,
         )
 
-    def delay(self) -> Callable[[RobotId, int], float]:
-        """Delays of a plan's moves: the ``n``-th move of robot ``r`` in the plan is the robot's
-        move number ``commanded[r] + n`` of the run, and each move number has its own seeded
-        draw, so a move keeps its delay when a replan keeps it."""
+    def delay(self) -> Callable[[RobotId, int], float] | None:
+        """Delays of a plan's moves (``None``: none): the ``n``-th move of robot ``r`` in the
+        plan is the robot's move number ``commanded[r] + n`` of the run, and each move number
+        has its own seeded draw, so a move keeps its delay when a replan keeps it."""
         if self.delay_mean <= 0:
-            return lambda r, n: 0.0
+            return None
         mean = self.delay_mean
         base = dict(self.commanded)
 
@@ -956,7 +959,8 @@ class Controller:
         sup = Supervisor.from_plan(ms, qs, plan, rounds, SearchStats(
             mode="default", method="spacetime-incremental", expanded=expanded))
         kept = {ms[i].robot for i in keep} & same
-        self._previous = (sup, {r: mv for r, mv in untaken.items() if r in kept})
+        self._previous = (sup, untaken.only(kept) if isinstance(untaken, Reusable) else
+                          {r: mv for r, mv in untaken.items() if r in kept})
         return sup, cut
 
     def _records(self, models: list[RobotModel]) -> tuple[dict[RobotId, tuple], dict[RobotId, int]]:

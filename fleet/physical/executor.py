@@ -40,14 +40,22 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
-
-import numpy as np
 
 from fleet.errors import ScenarioError
 from fleet.models.automaton import RobotModel
 from fleet.models.layout import Layout
-from fleet.physical.dynamics import SAFE_SEPARATION, PointMass, integrate, stop_time
+from fleet.physical.dependency import dependency_schedule
+from fleet.physical.dynamics import PointMass
+from fleet.physical.moves import (
+    Move,
+    Point,
+    Timing,
+    Waypoints,
+    can_follow,
+    has_lift,
+    move_position,
+    waypoint,
+)
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, Event, RobotId
 
@@ -57,35 +65,6 @@ __all__ = [
 ]
 
 POLICIES = ("rounds", "dependency")
-Point = tuple[float, float]
-
-
-class Move(NamedTuple):
-    """One commanded move and its timing (a named tuple: a 1,000-robot plan has 10^5)."""
-
-    position: int
-    """Position of the event in the plan it was scheduled for (see :func:`schedule`)."""
-    robot: RobotId
-    event: Event
-    src: Cell
-    dst: Cell
-    command: float
-    start: float
-    report: float
-    x0: Point
-    x1: Point
-    speed: float
-    stop: Point | None = None
-    """Where the robot stopped (within the stop distance of ``x1``); ``None``: at ``x1``."""
-    after: int = -1
-    """The robot's local state (in its plan's model) once the move has reported."""
-    follows: bool = False
-    """Started with the move of the robot leaving its target cell (in the same round, under the
-    rounds policy), not on that move's report (see :func:`can_follow`)."""
-
-    @property
-    def duration(self) -> float:
-        return self.report - self.start
 
 
 @dataclass
@@ -105,116 +84,16 @@ class Execution:
     log: list[tuple[float, RobotId, str, Event, Cell, Cell]] = field(default_factory=list)
 
 
-def has_lift(layout: Layout, model: RobotModel, cell: Cell) -> bool:
-    """True if this robot enters (``cell`` 0) or leaves (``cell`` delivery) the grid by a lift:
-    its start cell is not in the top row, or its goal cell not in the bottom row."""
-    if cell == 0:
-        return layout.above(model.task.start) != 0
-    return cell == layout.delivery and layout.below(model.task.goal) != 0
-
-
-def waypoint(layout: Layout, model: RobotModel, cell: Cell) -> Point:
-    """Waypoint of ``cell`` for this robot (its waiting and delivery points are its own)."""
-    if cell == 0:
-        x, y = layout.centre(model.task.start)
-        return (x, y) if has_lift(layout, model, 0) else (x, y - 1.0)
-    if cell == layout.delivery:
-        x, y = layout.centre(model.task.goal)
-        return (x, y) if has_lift(layout, model, cell) else (x, y + 1.0)
-    return layout.centre(cell)
-
-
-def move_position(pm: PointMass, mv: Move, t: float) -> Point:
-    """Position of the robot of ``mv`` at time ``t`` within the move (closed form)."""
-    tau = min(max(t - mv.start, 0.0), mv.duration) * mv.speed
-    f = np.exp(-pm.F * tau)
-    return (
-        mv.x1[0] + f[0] * (mv.x0[0] - mv.x1[0]),
-        mv.x1[1] + f[1] * (mv.x0[1] - mv.x1[1]),
-    )
-
-
-class _Timing:
-    """Durations and stop positions of moves (closed form, or integrated under saturation)."""
-
-    def __init__(self, pm: PointMass) -> None:
-        self.pm = pm
-        self._cache: dict[tuple[float, float, float], tuple[float, Point]] = {}
-
-    def __call__(self, x0: Point, x1: Point, speed: float) -> tuple[float, Point]:
-        e = (x0[0] - x1[0], x0[1] - x1[1])
-        # Moves repeat a handful of offsets (a cell pitch, plus where the last move stopped):
-        # the duration and the stop offset depend only on the offset and the speed.
-        # Computed from the rounded offset, so that a timing never depends on which offset
-        # first filled the cache (a reused schedule equals a fresh one to the last bit).
-        key = (round(e[0], 12), round(e[1], 12), speed)
-        hit = self._cache.get(key)
-        if hit is None:
-            ek = (key[0], key[1])
-            if self.pm.u_max is None:
-                t = stop_time(self.pm, np.array(ek))
-                f = np.exp(-self.pm.F * t)
-                hit = (t / speed, (float(f[0] * ek[0]), float(f[1] * ek[1])))
-            else:
-                _, traj, stops = integrate(
-                    self.pm, np.array([ek]), np.zeros((1, 2)), dt=0.002, speed=np.array([speed])
-                )
-                end = traj[-1, 0]
-                hit = (float(stops[0]), (float(end[0]), float(end[1])))
-            self._cache[key] = hit
-        dur, rel = hit
-        return dur, (x1[0] + rel[0], x1[1] + rel[1])
-
-
-_AXIS = {1: 1, 5: 1, 3: 0, 7: 0}
-"""Event direction (N, S: y; E, W: x) -> the axis of the gain it moves along."""
-
-
-def can_follow(pm: PointMass, lead: Move, event: Event, speed: float) -> bool:
-    """May a robot moving by ``event`` (speed factor ``speed``) into the cell that ``lead`` leaves
-    start with ``lead``, not on its report? (Neither may use a lift: a robot in a lift stands at
-    its cell's centre for the whole move.)
-
-    Both move one cell on the grid under ``x' = k F (x* - x)`` from within ``d`` (the stop
-    distance) of their cells' centres. Started together, each is at ``x* + f(t) (x0 - x*)`` with
-    ``f = exp(-k F_a t)`` along its axis ``a``. If the follower's rate ``k F_a`` is at most the
-    leader's, its ``f`` stays at least the leader's, and their distance is at least 1 when they
-    move along one line (``1 + f_follower - f_leader``) and at least ``1/sqrt(2)`` at a turn
-    (``sqrt(f_follower^2 + (1 - f_leader)^2)``), less ``2d`` for where they started; a later start
-    of the follower only adds to it. So it may follow when that bound is at least
-    :data:`~fleet.physical.dynamics.SAFE_SEPARATION` and without an input bound (saturated motion is not
-    this closed form). Entry from above the top row and exit below the bottom row are such
-    one-cell moves too (southward).
-
-    >>> pm = PointMass((1.0, 1.0), 0.1)
-    >>> lead = Move(0, 1, 13, 2, 3, 0.0, 0.0, 2.3, (1.0, 0.0), (2.0, 0.0), 1.0)  # 2 -> 3, east
-    >>> can_follow(pm, lead, 23, 1.0), can_follow(pm, lead, 23, 1.5)  # robot 2: 1 -> 2, east
-    (True, False)
-    """
-    if pm.u_max is not None:
-        return False
-    a_f, a_l = _AXIS.get(event % 10), _AXIS.get(lead.event % 10)
-    if a_f is None or a_l is None:
-        return False
-    if speed * pm.gain[a_f] > lead.speed * pm.gain[a_l]:
-        return False
-    bound = 1.0 if a_f == a_l else math.sqrt(0.5)
-    return bound - 2 * pm.stop_distance >= SAFE_SEPARATION
-
-
-def _schedule(
+def _rounds_schedule(
     sup: Supervisor,
     layout: Layout,
-    timing: _Timing,
-    policy: str,
+    timing: Timing,
     t0: float,
     positions: Mapping[RobotId, Point],
     speed: Mapping[RobotId, float],
-    delay: Callable[[RobotId, int], float],
-    busy: Mapping[RobotId, float],
-    vacate: Mapping[Cell, float],
-    previous: Mapping[RobotId, Sequence[Move]],
+    delay: Callable[[RobotId, int], float] | None,
 ) -> list[Move]:
+    """The rounds policy's schedule (module docstring)."""
     models = sup.models
     index = {m.robot: i for i, m in enumerate(models)}
     state = list(sup.initial)
@@ -224,22 +103,8 @@ def _schedule(
         pos[m.robot] = positions.get(m.robot, waypoint(layout, m, c))
     moves: list[Move] = []
     delivery = layout.delivery
-    cols = layout.cols
-    lifts: dict[tuple[RobotId, Cell], bool] = {}
-
-    def point(m: RobotModel, c: Cell) -> Point:
-        if 0 < c < delivery:
-            return (float((c - 1) % cols), float((c - 1) // cols))
-        return waypoint(layout, m, c)
-
-    def lifted(m: RobotModel, src: Cell, dst: Cell) -> bool:
-        """Does the move ``src -> dst`` of ``m``'s robot use a lift (into or out of the grid)?"""
-        if src != 0 and dst != delivery:
-            return False
-        key = (m.robot, 0 if src == 0 else delivery)
-        if key not in lifts:
-            lifts[key] = has_lift(layout, m, key[1])
-        return lifts[key]
+    ways = Waypoints(layout)
+    point, lifted = ways.point, ways.lifted
 
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
@@ -258,7 +123,7 @@ def _schedule(
         src = m.cells[state[i]]
         dst = m.cells[nxt]
         k = float(speed.get(r, 1.0))
-        start = max(command + delay(r, nth[r]), hold)
+        start = max(command + (0.0 if delay is None else delay(r, nth[r])), hold)
         nth[r] += 1
         x0 = pos[r]
         x1 = point(m, dst)
@@ -271,84 +136,27 @@ def _schedule(
         pos[r] = stop
         return mv
 
-    if policy == "rounds":
-        t = t0
-        p = 0
-        for n in sup.rounds:
-            vacated: dict[Cell, Move] = {}  # cell -> the move of this round leaving it
-            end = t
-            for e in sup.plan[p : p + n]:
-                i = index[e // 10]
-                nxt = target(i, e)
-                m, lead = models[i], vacated.get(models[i].cells[nxt])
-                src = m.cells[state[i]]
-                follows = lead is not None and not lifted(m, src, m.cells[nxt]) and not lifted(
-                    models[index[lead.robot]], lead.src, lead.dst) and can_follow(
-                    timing.pm, lead, e, float(speed.get(e // 10, 1.0)))
-                hold = -math.inf if lead is None else lead.start if follows else lead.report
-                mv = make(p, e, t, hold, nxt, follows)
-                if 0 < mv.src < delivery:
-                    vacated[mv.src] = mv
-                end = max(end, mv.report)
-                moves.append(mv)
-                p += 1
-            t = end
-        return moves
-    if policy != "dependency":
-        raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
-    ready = {m.robot: max(t0, busy.get(m.robot, t0)) for m in models}
-    exit_report: dict[Cell, float] = dict(vacate)
-    exit_move: dict[Cell, Move] = {}  # cell -> the move of this schedule that left it last
-
-    def when(m: RobotModel, e: Event, src: Cell, dst: Cell) -> tuple[float, bool]:
-        """Earliest command of ``m``'s move ``src -> dst`` by its cell: the report of the move
-        that left ``dst`` last, or that move's start if the robot may follow it
-        (:func:`can_follow`); and whether it follows."""
-        if not 0 < dst < delivery:
-            return t0, False
-        lead = exit_move.get(dst)
-        if (lead is not None and lead.report == exit_report.get(dst)
-                and not lifted(m, src, dst)
-                and not lifted(models[index[lead.robot]], lead.src, lead.dst)
-                and can_follow(timing.pm, lead, e, float(speed.get(m.robot, 1.0)))):
-            return lead.start, True
-        return exit_report.get(dst, t0), False
-
-    for p, e in enumerate(sup.plan):
-        r = e // 10
-        i = index[r]
-        m = models[i]
-        src = m.cells[state[i]]
-        olds = previous.get(r)
-        k = nth[r]
-        if olds is not None and k < len(olds) and olds[k].event == e and olds[k].src == src:
-            # The same move in the plan this one replaces: if what it waits for (its robot's
-            # last report, the previous occupant's exit of its cell) and where it starts are
-            # unchanged, so is its timing (delays are drawn per robot and move number).
-            old = olds[k]
-            dst = old.dst
-            by_cell, follows = when(m, e, src, dst)
-            command = max(ready[r], by_cell)
-            if (command == old.command and pos[r] == old.x0 and old.follows == follows
-                    and old.start == command + delay(r, k)):
-                nth[r] = k + 1
-                state[i] = old.after
-                pos[r] = old.stop if old.stop is not None else old.x1
-                ready[r] = old.report
-                if 0 < src < delivery:
-                    exit_report[src] = old.report
-                    exit_move[src] = old
-                moves.append(old)
-                continue
-        nxt = target(i, e)
-        dst = m.cells[nxt]
-        by_cell, follows = when(m, e, src, dst)
-        mv = make(p, e, max(ready[r], by_cell), -math.inf, nxt, follows)
-        ready[r] = mv.report
-        if 0 < src < delivery:
-            exit_report[src] = mv.report
-            exit_move[src] = mv
-        moves.append(mv)
+    t = t0
+    p = 0
+    for n in sup.rounds:
+        vacated: dict[Cell, Move] = {}  # cell -> the move of this round leaving it
+        end = t
+        for e in sup.plan[p : p + n]:
+            i = index[e // 10]
+            nxt = target(i, e)
+            m, lead = models[i], vacated.get(models[i].cells[nxt])
+            src = m.cells[state[i]]
+            follows = lead is not None and not lifted(m, src, m.cells[nxt]) and not lifted(
+                models[index[lead.robot]], lead.src, lead.dst) and can_follow(
+                timing.pm, lead, e, float(speed.get(e // 10, 1.0)))
+            hold = -math.inf if lead is None else lead.start if follows else lead.report
+            mv = make(p, e, t, hold, nxt, follows)
+            if 0 < mv.src < delivery:
+                vacated[mv.src] = mv
+            end = max(end, mv.report)
+            moves.append(mv)
+            p += 1
+        t = end
     return moves
 
 
@@ -363,7 +171,7 @@ def schedule(
     speed: Mapping[RobotId, float] | None = None,
     delay: Callable[[RobotId, int], float] | None = None,
     busy: Mapping[RobotId, float] | None = None,
-    vacate: Mapping[Cell, float] | None = None,
+    vacate: Mapping[Cell, Move] | None = None,
     previous: Mapping[RobotId, Sequence[Move]] | None = None,
 ) -> list[Move]:
     """Every move of ``sup``'s whole plan with its times, from ``t0`` (plan order).
@@ -376,7 +184,9 @@ def schedule(
 
     ``busy`` and ``vacate`` (dependency policy) describe moves still under way at ``t0``, from a
     plan cut before they reported: a robot's next command waits for its report (``busy``), and
-    a robot entering a cell that such a move leaves waits for that report (``vacate``).
+    a robot entering a cell that such a move leaves (``vacate``: cell -> that move) waits for
+    it as for a move of the plan: for its report, or for its start if it may follow it (so a
+    cut changes no timing).
 
     Computed once per plan and shared: :func:`execute` cuts it, a world reads its delivery
     times off it. Cutting needs no second pass: a move not commanded before the cut delays every
@@ -386,14 +196,14 @@ def schedule(
     if policy not in POLICIES:
         raise ScenarioError(f"policy {policy!r} is not one of {', '.join(POLICIES)}")
 
-    def no_delay(r: RobotId, p: int) -> float:
-        return 0.0
-
     if policy == "rounds" and (busy or vacate):
         raise ScenarioError("the rounds policy starts from settled robots (no busy or vacate)")
-    return _schedule(sup, layout, _Timing(dynamics), policy, t0, dict(positions or {}),
-                     dict(speed or {}), delay or no_delay, busy or {}, vacate or {},
-                     previous or {})
+    if policy == "rounds":
+        return _rounds_schedule(sup, layout, Timing(dynamics), t0, dict(positions or {}),
+                                dict(speed or {}), delay)
+    return dependency_schedule(sup, layout, Timing(dynamics), t0, dict(positions or {}),
+                               dict(speed or {}), delay, busy or {}, vacate or {},
+                               previous or {})
 
 
 def execute(

@@ -16,10 +16,11 @@ keeps the events it has left, and those are still moves of distinct robots.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 from fleet.models.automaton import RobotModel
-from fleet.physical.executor import Move
+from fleet.physical.dependency import Reusable, Schedule
+from fleet.physical.moves import Move
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Event, RobotId
 
@@ -41,6 +42,7 @@ class PlanRun:
         if len(moves) != len(sup.plan):
             raise ValueError(f"a schedule of {len(moves)} moves for a plan of {len(sup.plan)}")
         self.sup = sup
+        self.schedule = moves if isinstance(moves, Schedule) else None
         self.moves = list(moves)
         commands = [mv.command for mv in self.moves]
         self.order = sorted(range(len(self.moves)), key=commands.__getitem__)  # stable: ties
@@ -96,33 +98,41 @@ class PlanRun:
 
     def rest(
         self,
-    ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], dict[RobotId, list[Move]]]:
+    ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]],
+               Mapping[RobotId, list[Move]]]:
         """The events not yet commanded, as a plan from :attr:`state` (module docstring); each
         robot's moves in it as ``(round, event, local state reached)``; and its scheduled
-        moves not yet commanded (for a schedule that keeps them)."""
+        moves not yet commanded (for a schedule that keeps them: a
+        :class:`~fleet.physical.dependency.Reusable` if the schedule has columns)."""
         sup, done, moves = self.sup, self.done, self.moves
         plan: list[Event] = []
         rounds: list[int] = []
         timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
         untaken: dict[RobotId, list[Move]] = {}
+        at: dict[RobotId, list[int]] = {}
         k = 0
         for n in sup.rounds:
-            left = [moves[p] for p in range(k, k + n) if not done[p]]
+            left = [p for p in range(k, k + n) if not done[p]]
             k += n
             if not left:
                 continue
             t = len(rounds)
             rounds.append(len(left))
-            for mv in left:
+            for p in left:
+                mv = moves[p]
                 plan.append(mv.event)
                 r = mv.robot
                 if r in timed:
                     timed[r].append((t, mv.event, mv.after))
                     untaken[r].append(mv)
+                    at[r].append(p)
                 else:
                     timed[r] = [(t, mv.event, mv.after)]
                     untaken[r] = [mv]
+                    at[r] = [p]
         rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
+        if self.schedule is not None:
+            return rest, timed, Reusable(untaken, at, self.schedule)
         return rest, timed, untaken
 
     def model_of(self, r: RobotId) -> RobotModel:

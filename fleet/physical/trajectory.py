@@ -128,6 +128,10 @@ def sample_positions(
     return times, out
 
 
+WINDOW_SAMPLES = 512
+"""Samples per window of :func:`check_trajectories`: a shorter window has fewer robots within
+one cell of each other to compare (:func:`_window_pairs`)."""
+
 _PAIR_SAMPLES = 2_000_000
 """Samples x pairs compared at once (about 100 MB of positions and distances)."""
 
@@ -206,13 +210,14 @@ def check_trajectories(
     """Smallest separation, collisions (pairs closer than ``safety``) and cell-order violations.
 
     Robots in the shared waiting area and delivery are off the plane and not compared; a robot
-    moving in from the waiting area or out to delivery is. The run is checked in windows of 4,096
-    samples; in each, pairs of robots whose cells never come within one cell of each other are
-    not sampled (:func:`_window_pairs`), which needs the grid width ``cols`` (without it every
-    pair present is sampled), and pairs are compared in slices, so memory stays bounded.
+    moving in from the waiting area or out to delivery is. The run is checked in windows of
+    :data:`WINDOW_SAMPLES` samples; in each, pairs of robots whose cells never come within one
+    cell of each other are not sampled (:func:`_window_pairs`), which needs the grid width
+    ``cols`` (without it every pair present is sampled), and pairs are compared in slices, so
+    memory stays bounded.
     """
     best, pair = math.inf, None
-    window = 4096 * dt
+    window = WINDOW_SAMPLES * dt
     grouped = _group(moves, robots)
     close: set[tuple[int, int]] = set()
     col = {r: k for k, r in enumerate(robots)}
@@ -223,10 +228,14 @@ def check_trajectories(
         a1 = min(t_end, a0 + window)
         ci, cj = _window_pairs(grouped, col, a0, a1, initial_cells, delivery, width)
         if len(ci):
+            # Only the robots of some pair are sampled, in columns of their own.
+            used = np.unique(np.concatenate([ci, cj]))
+            sub = [robots[k] for k in used.tolist()]
             _, chunk = sample_positions(
-                moves, pm, robots, t_end=a1, dt=dt, initial=initial, delivery=delivery,
-                removed=removed, t_start=a0, grouped=grouped,
+                moves, pm, sub, t_end=a1, dt=dt, initial=initial, delivery=delivery,
+                removed=removed, t_start=a0, grouped={r: grouped[r] for r in sub},
             )
+            ci, cj = np.searchsorted(used, ci), np.searchsorted(used, cj)
             samples += len(chunk)
             # Pairs in slices, so that memory stays bounded whatever the fleet size.
             step = max(1, _PAIR_SAMPLES // max(len(chunk), 1))
@@ -239,9 +248,9 @@ def check_trajectories(
                 if m < best:
                     best = m
                     q = int(np.argmin(d.min(axis=0)))
-                    pair = (robots[pi[q]], robots[pj[q]])
+                    pair = (sub[pi[q]], sub[pj[q]])
                 for hit in np.flatnonzero((d < safety).any(axis=0)).tolist():
-                    close.add((int(pi[hit]), int(pj[hit])))
+                    close.add((col[sub[pi[hit]]], col[sub[pj[hit]]]))
         a0 = a1 + dt
     details = [f"robots {robots[i]} and {robots[j]} closer than {safety}" for i, j in sorted(close)]
     # Cell holding intervals.

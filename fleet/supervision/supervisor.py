@@ -20,7 +20,39 @@ from pathlib import Path
 from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
 from fleet.types import Event, RobotId
 
-__all__ = ["Supervisor", "SearchStats"]
+__all__ = ["PathEdges", "Supervisor", "SearchStats"]
+
+
+class PathEdges(Sequence[tuple[int, Event, int]]):
+    """The transitions of a one-path supervisor, ``(k, plan[k], k + 1)``, as a view of its
+    plan: a 1,000-robot plan has 10^5 of them, and the default mode makes one on every change.
+
+    >>> list(PathEdges([13, 25]))
+    [(0, 13, 1), (1, 25, 2)]
+    """
+
+    __slots__ = ("plan",)
+
+    def __init__(self, plan: list[Event]) -> None:
+        self.plan = plan
+
+    def __len__(self) -> int:
+        return len(self.plan)
+
+    def __getitem__(self, k):  # type: ignore[override]
+        if isinstance(k, slice):
+            return [self[j] for j in range(*k.indices(len(self.plan)))]
+        e = self.plan[k]
+        k = k if k >= 0 else k + len(self.plan)
+        return (k, e, k + 1)
+
+    def __iter__(self):  # type: ignore[override]
+        return ((k, e, k + 1) for k, e in enumerate(self.plan))
+
+    def __eq__(self, other: object) -> bool:
+        return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
 
 
 @dataclass
@@ -63,7 +95,7 @@ class Supervisor:
 
     models: tuple[RobotModel, ...]
     initial: tuple[int, ...]
-    edges: list[tuple[int, Event, int]]
+    edges: Sequence[tuple[int, Event, int]]
     num_states: int
     marked: int
     plan: list[Event]
@@ -82,14 +114,14 @@ class Supervisor:
         stats: SearchStats | None = None,
     ) -> Supervisor:
         """A supervisor whose language is the prefixes of one plan (a path of states)."""
-        edges = [(i, e, i + 1) for i, e in enumerate(plan)]
+        path = list(plan)
         return cls(
             tuple(models),
             tuple(initial),
-            edges,
-            len(plan) + 1,
-            len(plan),
-            list(plan),
+            PathEdges(path),
+            len(path) + 1,
+            len(path),
+            path,
             list(rounds),
             stats or SearchStats(),
         )

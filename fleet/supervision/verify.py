@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from fleet.errors import VerificationError
 from fleet.models.automaton import AT_ITEM, RobotModel
 from fleet.models.layout import Layout
-from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.supervisor import PathEdges, Supervisor
 from fleet.types import Cell
 
 __all__ = ["VerificationReport", "verify_supervisor"]
@@ -309,21 +309,173 @@ def _initial_docks(
 def _is_linear(sup: Supervisor) -> bool:
     """One path through states ``0..n`` that spells the plan (the default mode's supervisors)."""
     edges, plan = sup.edges, sup.plan
-    return (
-        len(edges) == len(plan) == sup.num_states - 1 and sup.marked == sup.num_states - 1
-        and all(s == k and t == k + 1 and e == plan[k] for k, (s, e, t) in enumerate(edges))
-    )
+    if not (len(edges) == len(plan) == sup.num_states - 1 and sup.marked == sup.num_states - 1):
+        return False
+    if isinstance(edges, PathEdges) and edges.plan is plan:
+        return True  # (k, plan[k], k + 1) by definition
+    return all(s == k and t == k + 1 and e == plan[k] for k, (s, e, t) in enumerate(edges))
+
+
+_STEPS: weakref.WeakKeyDictionary[RobotModel, list] = weakref.WeakKeyDictionary()
+"""Per model: the layout checked against; its transitions found legal so far,
+``10 a + direction -> b`` (defined, deterministic, and with a layout a move on the grid that
+:func:`_move_problem` accepts); and its last walk to delivery found legal (events, states,
+cells), of which a kept robot's next walk is a suffix."""
 
 
 def _verify_linear(
     sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], rep: VerificationReport,
     docks: Docks,
 ) -> None:
-    """Checks 1-5 for a linear supervisor, walked with a mutable state and an occupancy map
-    (a 1,000-robot plan has 10^5 states of 10^3 robots each). Its one path is deterministic
-    and trim, and every state on it reaches the last, so what remains is: each event a legal,
-    deterministic move of its robot on the grid; no two robots in a cell; the last state
-    all-delivered; the rounds a partition into runs of distinct robots."""
+    """Checks 1-5 for a linear supervisor (a 1,000-robot plan has 10^5 states of 10^3 robots
+    each). Its one path is deterministic and trim, and every state on it reaches the last, so
+    what remains is: each event a legal, deterministic move of its robot on the grid; no two
+    robots in a cell; the last state all-delivered; the rounds a partition into runs of
+    distinct robots. :func:`_linear_clean` decides that robot by robot and cell by cell; only
+    a plan it does not find clean is walked event by event (:func:`_walk_linear`), which
+    names the problems."""
+    if not _linear_clean(sup, layout, blocked, docks):
+        _walk_linear(sup, layout, blocked, rep, docks)
+
+
+def _linear_clean(
+    sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], docks: Docks
+) -> bool:
+    """True if :func:`_walk_linear` would find no problem; computed per robot, then per cell.
+
+    Each robot's events, in plan order, are walked through its own automaton (its transitions
+    found legal are remembered per automaton: automata are immutable), giving the cell it
+    leaves and the cell it enters at each plan position. Then, per grid cell, the entries and
+    exits in plan order must alternate from its initial occupancy (a cumulative sum of +1/-1
+    sorted by cell and position never exceeds 1): since every exit is by the robot that is
+    there (its own walk says so), that is exactly "no two robots in one cell". A failed
+    robot's cell is checked against its rescuer's walk."""
+    import numpy as np
+
+    models, plan, rounds = sup.models, sup.plan, sup.rounds
+    n, total = len(models), len(plan)
+    if sum(rounds) != total or any(r <= 0 for r in rounds):
+        return False
+    delivery = models[0].delivery if models else 0
+    ids = np.array([m.robot for m in models], dtype=np.int64)
+    rank = np.argsort(ids, kind="stable")
+    if n and np.any(ids[rank][1:] == ids[rank][:-1]):
+        return False
+    ev = np.array(plan, dtype=np.int64)
+    who = ev // 10
+    if total:
+        at = np.searchsorted(ids[rank], who)
+        if np.any(at >= n) or np.any(ids[rank][np.minimum(at, n - 1)] != who):
+            return False  # an event of no robot
+        owner = rank[at]
+    else:
+        owner = np.zeros(0, dtype=np.int64)
+    # Rounds of distinct robots.
+    if total:
+        rid = np.repeat(np.arange(len(rounds), dtype=np.int64), rounds)
+        # A robot's events are in plan order (the stable sort below), so a robot moving twice
+        # in one round has two consecutive events with the same round.
+        by_robot = np.argsort(owner, kind="stable")
+        same = owner[by_robot][1:] == owner[by_robot][:-1]
+        if np.any(same & (rid[by_robot][1:] == rid[by_robot][:-1])):
+            return False
+    src = np.zeros(total, dtype=np.int64)
+    dst = np.zeros(total, dtype=np.int64)
+    order = by_robot if total else np.zeros(0, dtype=np.int64)
+    bounds = np.searchsorted(owner[order], np.arange(n + 1))
+    walks: dict[int, tuple[np.ndarray, list[int]]] = {}
+    for i, m in enumerate(models):
+        lo, hi = int(bounds[i]), int(bounds[i + 1])
+        s = sup.initial[i]
+        if lo == hi:
+            if s != m.marked:
+                return False
+            continue
+        memo = _STEPS.get(m)
+        if memo is None or memo[0] is not layout:
+            memo = [layout, {}, None]
+            _STEPS[m] = memo
+        where = order[lo:hi]
+        events = ev[where].tolist()
+        last = memo[2]
+        j = len(last[0]) - len(events) if last is not None else -1
+        if j >= 0 and last[1][j] == s and last[0][j:] == events:
+            # The same walk as last time from a later point (a kept robot further on).
+            states, cells = last[1][j:], last[2][j:]
+        else:
+            steps = memo[1]
+            states = [s]
+            for e in events:
+                key = s * 10 + e % 10
+                b = steps.get(key)
+                if b is None:
+                    targets = [t for ee, t in m.succ[s] if ee == e]
+                    if len(targets) != 1:
+                        return False
+                    b = targets[0]
+                    if layout is not None and _move_problem(layout, m, s, b, e) is not None:
+                        return False
+                    steps[key] = b
+                states.append(b)
+                s = b
+            if s != m.marked:
+                return False
+            cells = [m.cells[q] for q in states]
+            memo[2] = (events, states, cells)
+        src[where] = cells[:-1]
+        dst[where] = cells[1:]
+        if docks:
+            walks[i] = (where, states)
+        if blocked and layout is not None:
+            entered = set(cells[1:]) & blocked
+            if entered and not (m.task.rescue and entered == {m.task.item}):
+                return False
+    # Occupancy: +1 on entering a grid cell, -1 on leaving it, in plan order per cell.
+    first = np.array([m.cells[q] for m, q in zip(models, sup.initial, strict=True)],
+                     dtype=np.int64)
+    first = first[(first > 0) & (first < delivery)]
+    if len(np.unique(first)) != len(first):
+        return False
+    leave = (src > 0) & (src < delivery)
+    enter = (dst > 0) & (dst < delivery)
+    pos = np.arange(total, dtype=np.int64)
+    cell = np.concatenate([first, src[leave], dst[enter]])
+    when = np.concatenate([np.full(len(first), -1, dtype=np.int64), pos[leave], pos[enter]])
+    delta = np.concatenate([np.ones(len(first), dtype=np.int64),
+                            -np.ones(int(leave.sum()), dtype=np.int64),
+                            np.ones(int(enter.sum()), dtype=np.int64)])
+    if len(cell):
+        k = np.lexsort((when, cell))
+        cell, delta = cell[k], delta[k]
+        level = np.cumsum(delta)
+        start = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+        base = np.repeat(np.r_[0, level][start], np.diff(np.r_[start, len(cell)]))
+        occupancy = level - base
+        if occupancy.max() > 1 or occupancy.min() < 0:
+            return False
+    # A failed robot's cell: nobody but its rescuer enters before the rescuer has docked.
+    for c, (j, before) in docks.items():
+        if any(models[i].cells[q] == c and i != j for i, q in enumerate(sup.initial)):
+            return False
+        entries = np.flatnonzero(dst == c)
+        if j >= 0 and j in walks:
+            where_j, states_j = walks[j]
+        else:
+            where_j, states_j = np.zeros(0, dtype=np.int64), [sup.initial[j]] if j >= 0 else []
+        for p in entries.tolist():
+            if owner[p] == j:
+                continue
+            if j < 0 or states_j[int(np.searchsorted(where_j, p))] in before:
+                return False
+    return True
+
+
+def _walk_linear(
+    sup: Supervisor, layout: Layout | None, blocked: frozenset[Cell], rep: VerificationReport,
+    docks: Docks,
+) -> None:
+    """Checks 1-5 for a linear supervisor, walked event by event with a mutable state and an
+    occupancy map: names the problems :func:`_linear_clean` found."""
     models = sup.models
     owner = {m.robot: i for i, m in enumerate(models)}
     delivery = models[0].delivery if models else 0
