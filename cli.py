@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import math
 import shutil
 import signal
@@ -650,7 +651,8 @@ def _main(argv: Sequence[str] | None) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     before = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
-        return int(args.func(args))
+        with long_run_gc():
+            return int(args.func(args))
     except FleetError as exc:
         print(f"fleet: error: {exc}", file=sys.stderr)
         return 2
@@ -663,6 +665,27 @@ def _main(argv: Sequence[str] | None) -> int:
     finally:
         if main_thread:
             signal.signal(signal.SIGTERM, before)
+
+
+LONG_RUN_GC = (50_000, 20, 100)
+"""Garbage-collector thresholds while a command runs (Python's are 700, 10, 10)."""
+
+
+@contextlib.contextmanager
+def long_run_gc() -> Any:
+    """Collect garbage less often while a command runs, then restore the thresholds.
+
+    A simulation keeps its records (every move, the log) and each robot's automaton alive for
+    the whole run, and allocates short-lived tuples by the million; with Python's thresholds
+    the collector walked the long-lived objects again and again (about a fifth of a
+    1,000-robot run, BENCHMARKS.md). Young cycles are still collected, less often.
+    """
+    saved = gc.get_threshold()
+    gc.set_threshold(*LONG_RUN_GC)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*saved)
 
 
 class _Terminated(Exception):

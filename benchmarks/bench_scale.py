@@ -5,6 +5,7 @@ and failures) with the fleet size varied and the arrival rate scaled with it (``
 orders per robot-hour), one seeded run per size on one core. Wall time per simulated hour is
 the run's wall time scaled by ``3600 / horizon``: with a horizon shorter than an hour it includes
 the start-up transient (the whole fleet dispatched at once) at a larger share than a full hour.
+The garbage collector runs with the thresholds of the ``fleet`` commands (``cli.long_run_gc``).
 
     python benchmarks/bench_scale.py [--sizes 50,100,200,500,1000] [--horizon 3600] [--seed 0]
         [--batching SECONDS] [--warmup 600] [--scenario large_warehouse.yaml] [--per-robot 10]
@@ -27,6 +28,7 @@ from _common import ROOT, machine
 
 import fleet.operations.controller
 from analysis.tables import markdown_table, percentile
+from cli import long_run_gc
 from fleet.config.io import load_scenario
 from fleet.operations.world import simulate, world_from_dict
 
@@ -74,7 +76,8 @@ def main() -> None:
                                   arrival_rate=args.per_robot * n)
         _CHECK["seconds"] = 0.0
         t0 = time.perf_counter()
-        res = simulate(sc, cfg, seed=args.seed)
+        with long_run_gc():  # as the fleet commands run
+            res = simulate(sc, cfg, seed=args.seed)
         wall = time.perf_counter() - t0
         check = _CHECK["seconds"]
         t = res.totals()

@@ -218,3 +218,26 @@ def test_a_world_only_scenario_is_refused_by_the_planning_commands(command, caps
     assert main([command, path]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no batches" in err[0] and "fleet montecarlo" in err[0]
+
+
+def test_commands_run_with_long_run_gc_thresholds_then_restore_them(monkeypatch, capsys):
+    import gc
+
+    import cli
+    seen = []
+    real = cli._build_parser
+
+    def parser():
+        p = real()
+        for action in p._subparsers._group_actions[0].choices.values():
+            func = action.get_default("func")
+            if func is not None:
+                action.set_defaults(func=lambda args, f=func: (seen.append(gc.get_threshold()),
+                                                               f(args))[1])
+        return p
+
+    before = gc.get_threshold()
+    monkeypatch.setattr(cli, "_build_parser", parser)
+    assert cli.main(["supervise"]) == 0
+    assert seen == [cli.LONG_RUN_GC]
+    assert gc.get_threshold() == before

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 
+import numpy as np
+
 from fleet.models.automaton import RobotModel
 from fleet.physical.dependency import Reusable, Schedule
 from fleet.physical.moves import Move
@@ -44,9 +46,12 @@ class PlanRun:
         self.sup = sup
         self.schedule = moves if isinstance(moves, Schedule) else None
         self.moves = list(moves)
-        commands = [mv.command for mv in self.moves]
-        self.order = sorted(range(len(self.moves)), key=commands.__getitem__)  # stable: ties
-        # keep plan order
+        if self.schedule is not None:  # (its columns hold the command times)
+            self.order: list[int] = np.argsort(self.schedule.columns["command"],
+                                               kind="stable").tolist()  # ties: plan order
+        else:
+            commands = [mv.command for mv in self.moves]
+            self.order = sorted(range(len(self.moves)), key=commands.__getitem__)  # stable
         self.taken = 0
         """How many moves (in command order) have been commanded."""
         self.done = bytearray(len(self.moves))
