@@ -105,6 +105,13 @@ def test_incremental_schedule_equals_the_plain_pass(inst, seed):
     cut = rng.choice(moves).start + rng.choice([1e-6, 0.5]) if moves else 0.0
     taken, _, _ = run.take(cut)
     rest, timed, untaken = run.rest()
+    # The rest read off the schedule's columns is the rest read off its moves.
+    plain_run = PlanRun(sup, list(moves))
+    plain_run.take(cut)
+    rest2, timed2, untaken2 = plain_run.rest()
+    assert (rest.plan, rest.rounds, rest.initial) == (rest2.plan, rest2.rounds, rest2.initial)
+    assert list(timed.items()) == list(timed2.items())
+    assert list(untaken.items()) == list(untaken2.items())
     busy = {mv.robot: mv.report for mv in taken if mv.report > cut}
     vacate = {mv.src: mv for mv in taken if mv.report > cut and 0 < mv.src < layout.delivery}
     where = {}

@@ -183,3 +183,25 @@ def test_a_robot_with_a_prefix_follows_it_as_far_as_it_fits():
         sup = Supervisor.from_plan(models, initial, plan2, rounds2)
         assert verify_supervisor(sup, layout=case.layout).ok
     assert followed >= 3  # the search alone never starts four rounds late
+
+
+@settings(max_examples=300, deadline=None)
+@given(cells=st.lists(st.integers(0, 30), min_size=1, max_size=10), data=st.data())
+def test_reserve_timed_equals_reserve_of_the_track(cells, data):
+    """A kept robot's reservations, written a stay at a time, equal those of its track."""
+    from fleet.supervision.reservations import Reservations
+    from fleet.supervision.spacetime import _track
+
+    class _Cells:  # an automaton's cells are all _track reads
+        pass
+
+    model = _Cells()
+    model.cells = cells
+    start = data.draw(st.integers(0, len(cells) - 1))
+    gaps = data.draw(st.lists(st.integers(1, 5), max_size=8))
+    rounds = [sum(gaps[: k + 1]) - 1 for k in range(len(gaps))]
+    timed = [(t, 0, data.draw(st.integers(0, len(cells) - 1))) for t in rounds]
+    a, b = Reservations(30), Reservations(30)
+    a.reserve(7, _track(model, start, timed))
+    b.reserve_timed(7, cells, start, timed)
+    assert (a.occ, a.track, a.horizon) == (b.occ, b.track, b.horizon)

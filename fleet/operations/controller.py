@@ -90,7 +90,7 @@ from fleet.models.automaton import (
 )
 from fleet.operations.detection import box_detector
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
-from fleet.physical.dependency import Reusable
+from fleet.physical.dependency import Reusable, Schedule
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import Move, schedule
 from fleet.physical.plan_run import PlanRun
@@ -397,7 +397,13 @@ class Controller:
         if self.sup is None:
             return {}
         delivery = self.sc.layout.delivery
-        return {mv.robot: mv.report for mv in self.planned_moves(self.sup) if mv.dst == delivery}
+        moves = self.planned_moves(self.sup)
+        if isinstance(moves, Schedule):  # off its columns
+            cols = moves.columns
+            out = np.flatnonzero(cols["dst"] == delivery)
+            return dict(zip((cols["event"][out] // 10).tolist(), cols["report"][out].tolist(),
+                            strict=True))
+        return {mv.robot: mv.report for mv in moves if mv.dst == delivery}
 
     def free_at(self, r: RobotId) -> float:
         """When robot ``r``'s moves commanded so far have all reported."""

@@ -3,9 +3,11 @@ falling free, and a rescuer docking: the interrupts of plan execution."""
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 
 from fleet.config.scenario import TimedEvent
+from fleet.models.automaton import RobotModel
 from fleet.physical.executor import Move
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId
@@ -39,11 +41,7 @@ def box_detector(
 def _robot_detector(sup: Supervisor, box: TimedEvent) -> Callable[[Move], float | None]:
     """A robot notices the box on reaching the cell before it on its own route (the paper's
     robot travelling to 44, above 54), or when it is about to enter the box cell."""
-    before: dict[RobotId, set[Cell]] = {}
-    for m in sup.models:
-        before[m.robot] = {
-            m.cells[s] for s, _, t in m.transitions() if m.cells[t] == box.target
-        }
+    before = {m.robot: _cells_before(m, box.target) for m in sup.models}
 
     def detect(mv: Move) -> float | None:
         if mv.dst == box.target and mv.report > box.at:
@@ -53,3 +51,18 @@ def _robot_detector(sup: Supervisor, box: TimedEvent) -> Callable[[Move], float 
         return None
 
     return detect
+
+
+_BEFORE: weakref.WeakKeyDictionary[RobotModel, dict[Cell, frozenset[Cell]]] = (
+    weakref.WeakKeyDictionary())
+"""Per automaton (immutable), the cells before each box cell asked about: the world looks at
+the fleet many times while a box waits to be noticed, each time with the same automata."""
+
+
+def _cells_before(m: RobotModel, target: Cell) -> frozenset[Cell]:
+    """Cells from which ``m``'s automaton moves into ``target``."""
+    memo = _BEFORE.setdefault(m, {})
+    if target not in memo:
+        memo[target] = frozenset(m.cells[s] for s, _, t in m.transitions()
+                                 if m.cells[t] == target)
+    return memo[target]

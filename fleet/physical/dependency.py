@@ -33,11 +33,11 @@ from fleet.types import Cell, RobotId
 __all__ = ["COLUMNS", "Reusable", "Schedule", "dependency_schedule"]
 
 COLUMNS = ("event", "src", "dst", "command", "start", "report", "lead_robot", "lead_report",
-           "speed", "follows")
+           "speed", "follows", "after")
 """The fields of :class:`~fleet.physical.moves.Move` a schedule also keeps as columns."""
 _FIELD = {f: itemgetter(Move._fields.index(f)) for f in COLUMNS}
 _EVENT = _FIELD["event"]
-_INT = frozenset({"event", "src", "dst", "lead_robot"})
+_INT = frozenset({"event", "src", "dst", "lead_robot", "after"})
 
 
 def _columns(moves: Sequence[Move]) -> dict[str, np.ndarray]:

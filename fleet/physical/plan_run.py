@@ -109,6 +109,8 @@ class PlanRun:
         robot's moves in it as ``(round, event, local state reached)``; and its scheduled
         moves not yet commanded (for a schedule that keeps them: a
         :class:`~fleet.physical.dependency.Reusable` if the schedule has columns)."""
+        if self.schedule is not None:
+            return self._rest_off_columns(self.schedule)
         sup, done, moves = self.sup, self.done, self.moves
         plan: list[Event] = []
         rounds: list[int] = []
@@ -136,9 +138,41 @@ class PlanRun:
                     untaken[r] = [mv]
                     at[r] = [p]
         rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
-        if self.schedule is not None:
-            return rest, timed, Reusable(untaken, at, self.schedule)
         return rest, timed, untaken
+
+    def _rest_off_columns(
+        self, schedule: Schedule,
+    ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], Reusable]:
+        """:meth:`rest` read off the schedule's columns (numpy), with the same result."""
+        sup, moves, cols = self.sup, self.moves, schedule.columns
+        left = np.flatnonzero(np.frombuffer(self.done, dtype=np.uint8) == 0)
+        of_round = np.repeat(np.arange(len(sup.rounds), dtype=np.int64), sup.rounds)[left]
+        # Each round keeps its events left, in order; rounds left empty are dropped.
+        renumbered = np.zeros(len(left), dtype=np.int64)
+        if len(left):
+            renumbered[1:] = np.cumsum(of_round[1:] != of_round[:-1])
+        sizes = np.bincount(renumbered).tolist() if len(left) else []
+        events = cols["event"][left]
+        by_robot = np.argsort(events // 10, kind="stable")
+        robots = (events // 10)[by_robot]
+        cuts = [0, *(np.flatnonzero(robots[1:] != robots[:-1]) + 1).tolist(), len(left)]
+        pos = left[by_robot].tolist()
+        round_of = renumbered[by_robot].tolist()
+        event_of = events[by_robot].tolist()
+        after_of = cols["after"][left][by_robot].tolist()
+        move_of = list(map(moves.__getitem__, pos))
+        timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
+        untaken: dict[RobotId, list[Move]] = {}
+        at: dict[RobotId, list[int]] = {}
+        groups = range(len(cuts) - 1) if len(left) else range(0)
+        for g in sorted(groups, key=lambda g: pos[cuts[g]]):  # robots by their first event left
+            a, b = cuts[g], cuts[g + 1]
+            r = event_of[a] // 10
+            timed[r] = list(zip(round_of[a:b], event_of[a:b], after_of[a:b], strict=True))
+            untaken[r] = move_of[a:b]
+            at[r] = pos[a:b]
+        rest = Supervisor.from_plan(sup.models, self.state, events.tolist(), sizes, sup.stats)
+        return rest, timed, Reusable(untaken, at, schedule)
 
     def model_of(self, r: RobotId) -> RobotModel:
         return self.sup.models[self._index[r]]

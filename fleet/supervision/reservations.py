@@ -43,6 +43,29 @@ class Reservations:
         self.track[i] = list(cells)
         self.horizon = max(self.horizon, last)
 
+    def reserve_timed(self, i: int, cells: Sequence[int], start: int,
+                      timed: Sequence[tuple[int, int, int]]) -> None:
+        """:meth:`reserve` of the track of a robot that starts in local state ``start`` and
+        moves at the given rounds (``(round, event, state reached)``; ``cells`` of its
+        automaton's states), a stay at a time (a kept robot may wait hundreds of rounds)."""
+        d, stride, occ = self.delivery, self.stride, self.occ
+        track: list[int] = []
+        c, since, last = cells[start], 0, 0
+        for t, _, b in timed:
+            # In cell c over rounds since..t, in cells[b] from round t + 1.
+            track.extend([c] * (t + 1 - since))
+            if 0 < c < d:
+                occ.update(dict.fromkeys(range(since * stride + c, (t + 1) * stride + c, stride),
+                                         i))
+                last = t + 1
+            c, since = cells[b], t + 1
+        track.append(c)
+        if 0 < c < d:
+            occ[since * stride + c] = i
+            last = since + 1
+        self.track[i] = track
+        self.horizon = max(self.horizon, last)
+
     def holder(self, cell: int, t: int) -> int | None:
         return self.occ.get(t * self.stride + cell)
 
