@@ -23,6 +23,8 @@ from _common import ROOT, machine
 
 import fleet.operations.controller as controller
 import fleet.physical.plan_run as plan_run
+import fleet.supervision.reservations as reservations
+import fleet.supervision.spacetime as spacetime
 from analysis.tables import markdown_table
 from cli import long_run_gc
 from fleet.config.io import load_scenario
@@ -36,6 +38,10 @@ STEPS = [
     (controller, "verify_supervisor", "plan check (verifier)"),
     (controller, "schedule", "schedule (dependency policy)"),
     (controller.Controller, "_cut", "cut at a change"),
+    (plan_run.PlanRun, "rest", "the rest of the plan (at a cut)"),
+    (reservations.Reservations, "reserve_timed", "kept robots' reservations"),
+    (spacetime, "_insert", "new robots' moves inserted into the plan"),
+    (spacetime, "plan_robot", "one robot's space-time search"),
     (plan_run.PlanRun, "__init__", "plan run set-up"),
     (controller.Controller, "advance", "execution (advance)"),
 ]

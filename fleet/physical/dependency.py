@@ -295,9 +295,11 @@ def dependency_schedule(
         start = command + (0.0 if delay is None else delay(r, nth_l[p]))
         old = final[p] if kept_l[p] else None
         if (old is not None and old.command == command and old.start == start
-                and old.follows == follows and old.x0 == x0 and old.lead_robot == lead_robot
-                and old.lead_report == lead_report):
-            continue  # unchanged: nothing downstream changes either
+                and old.follows == follows and old.x0 == x0):
+            # Unchanged: nothing downstream changes either. (Its lead may now be none, the
+            # move it waited for having reported: a lead it names that is no longer in the
+            # plan only makes the next schedule look at it again.)
+            continue
         k = spd[r]
         x1 = point(m, b)
         if lifted(m, a, b):
