@@ -295,7 +295,7 @@ def dependency_schedule(
         start = command + (0.0 if delay is None else delay(r, nth_l[p]))
         old = final[p] if kept_l[p] else None
         if (old is not None and old.command == command and old.start == start
-                and old.follows == follows and old.x0 == x0):
+                and old.follows == follows and old.x0 == x0 and old.speed == spd[r]):
             # Unchanged: nothing downstream changes either. (Its lead may now be none, the
             # move it waited for having reported: a lead it names that is no longer in the
             # plan only makes the next schedule look at it again.)

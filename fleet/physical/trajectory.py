@@ -100,6 +100,9 @@ def sample_positions(
     out = np.full((len(times), len(robots), 2), np.nan)
     col = {r: k for k, r in enumerate(robots)}
     groups = grouped if grouped is not None else _group(moves, robots)
+    closed = pm.u_max is None
+    segments: list[tuple[int, int, int, Move]] = []
+    gone: list[tuple[int, int]] = []
     for r, (mvs, reports) in groups.items():
         k = col[r]
         here: np.ndarray | None = None
@@ -118,14 +121,41 @@ def sample_positions(
                 out[_at(tl, t_here) : _at(tl, mv.start), k] = here
             a, b = _at(tl, mv.start), _at(tl, mv.report, right=True)
             if b > a:
-                out[a:b, k] = _move_samples(pm, mv, times[a:b])
+                if closed:
+                    segments.append((k, a, b, mv))  # sampled below, all at once
+                else:
+                    out[a:b, k] = _move_samples(pm, mv, times[a:b])
             here = None if mv.dst == delivery else _end(pm, mv)
             t_here = mv.report
         if here is not None:
             out[_at(tl, t_here) :, k] = here
         if removed and r in removed:
-            out[_at(tl, removed[r]) :, k] = np.nan
+            gone.append((k, _at(tl, removed[r])))
+    if segments:
+        _sample_moves(pm, times, out, segments)
+    for k, a in gone:
+        out[a:, k] = np.nan
     return times, out
+
+
+def _sample_moves(pm: PointMass, times: np.ndarray, out: np.ndarray,
+                  segments: list[tuple[int, int, int, Move]]) -> None:
+    """:func:`_move_samples` of many moves at once (closed form): ``out[a:b, k]`` for each
+    ``(k, a, b, move)``."""
+    k = np.array([s[0] for s in segments], dtype=np.int64)
+    a = np.array([s[1] for s in segments], dtype=np.int64)
+    n = np.array([s[2] - s[1] for s in segments], dtype=np.int64)
+    mv = [s[3] for s in segments]
+    x0 = np.array([m.x0 for m in mv], dtype=float)
+    x1 = np.array([m.x1 for m in mv], dtype=float)
+    start = np.array([m.start for m in mv], dtype=float)
+    dur = np.array([m.report - m.start for m in mv], dtype=float)
+    speed = np.array([m.speed for m in mv], dtype=float)
+    seg = np.repeat(np.arange(len(segments)), n)
+    row = np.repeat(a, n) + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+    tau = np.minimum(np.maximum(times[row] - start[seg], 0.0), dur[seg]) * speed[seg]
+    f = np.exp(-pm.F[None, :] * tau[:, None])
+    out[row, k[seg]] = x1[seg] + f * (x0[seg] - x1[seg])
 
 
 WINDOW_SAMPLES = 512
