@@ -19,7 +19,7 @@ the schedule a pass over the whole plan gives, move for move.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from operator import itemgetter
 
 import numpy as np
@@ -47,7 +47,7 @@ def _columns(moves: Sequence[Move]) -> dict[str, np.ndarray]:
             for f in COLUMNS}
 
 
-class Schedule(list):  # type: ignore[type-arg]
+class Schedule(list[Move]):
     """A schedule's moves in plan order (a list), with :data:`COLUMNS` of them as arrays, in
     the same order, for the schedule that replaces it."""
 
@@ -79,7 +79,7 @@ class Reusable(Mapping[RobotId, list[Move]]):
     def __getitem__(self, r: RobotId) -> list[Move]:
         return self.moves[r]
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[RobotId]:
         return iter(self.moves)
 
     def __len__(self) -> int:
@@ -164,7 +164,8 @@ def dependency_schedule(
     kept_at: list[np.ndarray] = []  # positions of kept robots' moves ...
     kept_moves: list[Move] = []  # ... and those moves, in the same order
     old_at: list[list[int]] = []  # ... and their positions in the old schedule
-    columns = previous.schedule.columns if isinstance(previous, Reusable) else None
+    reusable = previous if isinstance(previous, Reusable) else None
+    columns = reusable.schedule.columns if reusable is not None else None
     for i, m in enumerate(models):
         lo, hi = bounds[i], bounds[i + 1]
         if lo == hi:
@@ -173,8 +174,8 @@ def dependency_schedule(
         olds = previous.get(m.robot)
         here = m.cells[sup.initial[i]]
         if olds is not None and len(olds) >= hi - lo and olds[0].src == here:
-            if columns is not None:
-                mine_at = previous.at[m.robot][: hi - lo]  # type: ignore[union-attr]
+            if reusable is not None and columns is not None:
+                mine_at = reusable.at[m.robot][: hi - lo]
                 same_events = np.array_equal(columns["event"][mine_at], ev[where])
             else:
                 same_events = list(map(_EVENT, olds[: hi - lo])) == ev[where].tolist()
@@ -222,7 +223,7 @@ def dependency_schedule(
         # ``at``; ``report`` is wanted by plan position.)
         report = np.empty(n)
         report[at] = col["report"]
-        lead_robot = col["lead_robot"]
+        lead_robot_a = col["lead_robot"]
         robot_l = [m.robot for m in models]
         robot_at = np.asarray(robot_l, dtype=np.int64)[owner]
         delays = 0.0 if delay is None else np.array(
@@ -232,15 +233,15 @@ def dependency_schedule(
         q = lead[at]
         has = q >= 0
         qk = np.where(has, q, 0)
-        same_lead = has & kept[qk] & (robot_at[qk] == lead_robot) & (
+        same_lead = has & kept[qk] & (robot_at[qk] == lead_robot_a) & (
             report[qk] == col["lead_report"])
         pa = prev_a[at]
-        ready = np.where(pa >= 0, report[np.maximum(pa, 0)], -np.inf)
+        ready_a = np.where(pa >= 0, report[np.maximum(pa, 0)], -np.inf)
         d = dst[at]
         leaving = np.zeros(delivery + 1, dtype=bool)  # cells that moves under way leave
         leaving[[c for c in vacate if 0 < c < delivery]] = True
-        no_lead_same = (~has) & ~leaving[d] & (lead_robot < 0) & ~col["follows"] & (
-            d > 0) & (d < delivery) & (np.maximum(ready, t0) == col["command"])
+        no_lead_same = (~has) & ~leaving[d] & (lead_robot_a < 0) & ~col["follows"] & (
+            d > 0) & (d < delivery) & (np.maximum(ready_a, t0) == col["command"])
         clean = (same_lead | no_lead_same) & (pa >= 0) & (
             col["start"] == col["command"] + delays) & (col["speed"] == want[at])
         todo[at[~clean]] = True

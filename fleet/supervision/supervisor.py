@@ -13,9 +13,10 @@ physical level (DESIGN.md, "Specification and supervisor").
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from fleet.models.automaton import TO_GOAL, TO_ITEM, RobotModel
 from fleet.types import Event, RobotId
@@ -39,14 +40,14 @@ class PathEdges(Sequence[tuple[int, Event, int]]):
     def __len__(self) -> int:
         return len(self.plan)
 
-    def __getitem__(self, k):  # type: ignore[override]
+    def __getitem__(self, k: Any) -> Any:
         if isinstance(k, slice):
             return [self[j] for j in range(*k.indices(len(self.plan)))]
         e = self.plan[k]
         k = k if k >= 0 else k + len(self.plan)
         return (k, e, k + 1)
 
-    def __iter__(self):  # type: ignore[override]
+    def __iter__(self) -> Iterator[tuple[int, Event, int]]:
         return ((k, e, k + 1) for k, e in enumerate(self.plan))
 
     def __eq__(self, other: object) -> bool:
