@@ -142,3 +142,43 @@ def test_incremental_schedule_equals_the_plain_pass(inst, seed):
         assert _facts(again) == _reference(fewer, layout, pm, cut, where, speed, later, busy,
                                            vacate)
     assert not math.isnan(sum(mv.report for mv in again))
+
+
+@settings(max_examples=150, deadline=None)
+@given(inst=instances(robots=(3, 5), rows=(3, 6), cols=(3, 6)), seed=st.integers(0, 10**6))
+def test_a_chain_of_schedules_each_reusing_the_last_equals_fresh_ones(inst, seed):
+    """Robots dropped and taken back over four schedules, each reusing the moves of the one
+    before: a move reused once with another lead must not be trusted later on the old one."""
+    layout, tasks = inst
+    rng = random.Random(seed)
+    try:
+        models = build_models(layout, tasks)
+    except FleetError:
+        return
+    state, plan, live = [m.initial for m in models], [], list(range(len(models)))
+    while live and len(plan) < 300:  # any interleaving: a schedule does not need a safe plan
+        i = rng.choice(live)
+        if not models[i].succ[state[i]]:
+            live.remove(i)
+            continue
+        e, state[i] = rng.choice(models[i].succ[state[i]])
+        plan.append(e)
+    pm = PointMass((1.0, 1.0), 0.1)
+
+    def delay(r, n):
+        return random.Random(hash((seed, r, n))).choice([0.0, 0.0, 0.5])
+
+    last: list = []
+    for _ in range(4):
+        robots = set(rng.sample([m.robot for m in models], rng.randint(1, len(models))))
+        mine = [i for i, m in enumerate(models) if m.robot in robots]
+        sub = Supervisor.from_plan([models[i] for i in mine], [models[i].initial for i in mine],
+                                   [e for e in plan if e // 10 in robots],
+                                   [1] * sum(e // 10 in robots for e in plan))
+        speed = {r: rng.choice([1.0, 1.0, 2.0]) for r in robots}
+        previous = {r: [mv for mv in last if mv.robot == r] for r in robots}
+        got = schedule(sub, layout, pm, policy="dependency", delay=delay, speed=speed,
+                       previous=previous)
+        assert _facts(got) == _facts(schedule(sub, layout, pm, policy="dependency",
+                                              delay=delay, speed=speed))
+        last = got

@@ -257,7 +257,8 @@ def dependency_schedule(
     # Marked positions, visited in plan order; a changed move marks the later moves that
     # depend on it.
     mark = bytearray(todo.astype(np.uint8).tobytes())
-    made: list[Move] = []
+    made: list[Move] = []  # moves new or changed (their columns are written at the end) ...
+    made_at: list[int] = []  # ... and their positions
     for p in range(int(np.argmax(todo)) if todo.any() else n, n):
         if not mark[p]:
             continue
@@ -297,9 +298,13 @@ def dependency_schedule(
         old = final[p] if kept_l[p] else None
         if (old is not None and old.command == command and old.start == start
                 and old.follows == follows and old.x0 == x0 and old.speed == spd[r]):
-            # Unchanged: nothing downstream changes either. (Its lead may now be none, the
-            # move it waited for having reported: a lead it names that is no longer in the
-            # plan only makes the next schedule look at it again.)
+            # Unchanged: nothing downstream changes either. Its lead may be another move now
+            # (or none: the move it waited for has reported); it is recorded, so that the
+            # next schedule compares with the lead these times were checked against.
+            if (old.lead_robot, old.lead_report) != (lead_robot, lead_report):
+                final[p] = old._replace(lead_robot=lead_robot, lead_report=lead_report)
+                made.append(final[p])  # type: ignore[arg-type]
+                made_at.append(p)
             continue
         k = spd[r]
         x1 = point(m, b)
@@ -311,6 +316,7 @@ def dependency_schedule(
         final[p] = mv = Move(p, r, e, a, b, command, start, start + dur, x0, x1, k, stop,
                              state, follows, lead_robot, lead_report)
         made.append(mv)
+        made_at.append(p)
         for d in (nxt_l[p], *entries_l[fol_at[p] : fol_at[p + 1]]):
             if d >= 0:
                 mark[d] = 1
@@ -321,7 +327,7 @@ def dependency_schedule(
             out[f][at] = col[f]
     if made:
         fresh = _columns(made)
-        where_made = np.fromiter((mv.position for mv in made), dtype=np.int64, count=len(made))
+        where_made = np.array(made_at, dtype=np.int64)
         for f in COLUMNS:
             out[f][where_made] = fresh[f]
     return Schedule(final, out)  # type: ignore[arg-type]
