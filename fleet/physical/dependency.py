@@ -37,13 +37,13 @@ COLUMNS = ("event", "src", "dst", "command", "start", "report", "lead_robot", "l
 """The fields of :class:`~fleet.physical.moves.Move` a schedule also keeps as columns."""
 _FIELD = {f: itemgetter(Move._fields.index(f)) for f in COLUMNS}
 _EVENT = _FIELD["event"]
-_INT = frozenset({"event", "src", "dst", "lead_robot", "after"})
+_DTYPE = {f: np.int64 if f in {"event", "src", "dst", "lead_robot", "after"} else
+          bool if f == "follows" else float for f in COLUMNS}
 
 
 def _columns(moves: Sequence[Move]) -> dict[str, np.ndarray]:
     """:data:`COLUMNS` of ``moves`` as arrays."""
-    return {f: np.fromiter(map(_FIELD[f], moves), dtype=np.int64 if f in _INT else
-                           bool if f == "follows" else float, count=len(moves))
+    return {f: np.fromiter(map(_FIELD[f], moves), dtype=_DTYPE[f], count=len(moves))
             for f in COLUMNS}
 
 
@@ -320,8 +320,7 @@ def dependency_schedule(
         for d in (nxt_l[p], *entries_l[fol_at[p] : fol_at[p + 1]]):
             if d >= 0:
                 mark[d] = 1
-    out = {f: np.empty(n, dtype=np.int64 if f in _INT else bool if f == "follows" else float)
-           for f in COLUMNS}
+    out = {f: np.empty(n, dtype=_DTYPE[f]) for f in COLUMNS}
     if kept_moves:
         for f in COLUMNS:
             out[f][at] = col[f]

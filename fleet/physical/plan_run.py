@@ -116,27 +116,23 @@ class PlanRun:
         rounds: list[int] = []
         timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
         untaken: dict[RobotId, list[Move]] = {}
-        at: dict[RobotId, list[int]] = {}
         k = 0
         for n in sup.rounds:
-            left = [p for p in range(k, k + n) if not done[p]]
+            left = [moves[p] for p in range(k, k + n) if not done[p]]
             k += n
             if not left:
                 continue
             t = len(rounds)
             rounds.append(len(left))
-            for p in left:
-                mv = moves[p]
+            for mv in left:
                 plan.append(mv.event)
                 r = mv.robot
                 if r in timed:
                     timed[r].append((t, mv.event, mv.after))
                     untaken[r].append(mv)
-                    at[r].append(p)
                 else:
                     timed[r] = [(t, mv.event, mv.after)]
                     untaken[r] = [mv]
-                    at[r] = [p]
         rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
         return rest, timed, untaken
 

@@ -36,11 +36,11 @@ class TrajectoryReport:
     details: list[str] = field(default_factory=list)
 
 
-def _move_samples(pm: PointMass, mv: Move, ts: np.ndarray) -> np.ndarray:
+def _saturated_samples(pm: PointMass, mv: Move, ts: np.ndarray) -> np.ndarray:
+    """Positions of ``mv``'s robot at ``ts`` under input saturation (integrated); without it
+    :func:`_sample_moves` samples many moves at once in closed form."""
     x0, x1 = np.array(mv.x0), np.array(mv.x1)
     tau = np.clip(ts - mv.start, 0.0, mv.duration) * mv.speed
-    if pm.u_max is None:
-        return x1 + np.exp(-pm.F * tau[:, None]) * (x0 - x1)
     times, traj, _ = integrate(pm, (x0 - x1)[None], np.zeros((1, 2)), dt=0.002)
     return x1 + np.stack([np.interp(tau, times, traj[:, 0, k]) for k in (0, 1)], axis=1)
 
@@ -54,7 +54,7 @@ def _end(pm: PointMass, mv: Move) -> np.ndarray:
     """Where ``mv`` leaves its robot: the closed form at the report (scalar maths, it runs once
     per move), or the integrated trajectory's end under saturation."""
     if pm.u_max is not None:
-        return _move_samples(pm, mv, np.array([mv.report]))[0]
+        return _saturated_samples(pm, mv, np.array([mv.report]))[0]
     tau = mv.duration * mv.speed
     fx, fy = math.exp(-pm.gain[0] * tau), math.exp(-pm.gain[1] * tau)
     return np.array((mv.x1[0] + fx * (mv.x0[0] - mv.x1[0]), mv.x1[1] + fy * (mv.x0[1] - mv.x1[1])))
@@ -124,7 +124,7 @@ def sample_positions(
                 if closed:
                     segments.append((k, a, b, mv))  # sampled below, all at once
                 else:
-                    out[a:b, k] = _move_samples(pm, mv, times[a:b])
+                    out[a:b, k] = _saturated_samples(pm, mv, times[a:b])
             here = None if mv.dst == delivery else _end(pm, mv)
             t_here = mv.report
         if here is not None:
@@ -140,7 +140,7 @@ def sample_positions(
 
 def _sample_moves(pm: PointMass, times: np.ndarray, out: np.ndarray,
                   segments: list[tuple[int, int, int, Move]]) -> None:
-    """:func:`_move_samples` of many moves at once (closed form): ``out[a:b, k]`` for each
+    """Positions in closed form of many moves at once: ``out[a:b, k]`` for each
     ``(k, a, b, move)``."""
     k = np.array([s[0] for s in segments], dtype=np.int64)
     a = np.array([s[1] for s in segments], dtype=np.int64)
