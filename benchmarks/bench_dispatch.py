@@ -21,7 +21,9 @@ from typing import Any
 
 from _common import ROOT, machine
 
-import fleet.operations.controller as controller
+import fleet.operations.control.controller as controller
+import fleet.operations.control.incremental as incremental
+import fleet.operations.control.reconfigure as reconfigure
 import fleet.physical.plan_run as plan_run
 import fleet.supervision.reservations as reservations
 import fleet.supervision.spacetime as spacetime
@@ -32,10 +34,11 @@ from fleet.operations.world import simulate, world_from_dict
 
 STEPS = [
     (controller.Controller, "dispatch", "dispatch: orders in, a new plan"),
-    (controller.Controller, "_recompute", "recomputation"),
-    (controller.Controller, "model_for", "automata (kept or built)"),
-    (controller, "yielding_plan", "space-time planning of the new robots"),
-    (controller, "verify_supervisor", "plan check (verifier)"),
+    (reconfigure, "_recompute", "recomputation"),
+    (reconfigure, "model_for", "automata (kept or built)"),
+    (incremental, "model_for", "automata (kept or built)"),
+    (incremental, "yielding_plan", "space-time planning of the new robots"),
+    (reconfigure, "verify_supervisor", "plan check (verifier)"),
     (controller, "schedule", "schedule (dependency policy)"),
     (controller.Controller, "_cut", "cut at a change"),
     (plan_run.PlanRun, "rest", "the rest of the plan (at a cut)"),
@@ -81,15 +84,15 @@ def main() -> None:
 
     for owner, name, label in STEPS:
         timed(owner, name, label)
-    real_recompute = controller.Controller.recompute
+    real_recompute = controller.Controller._recompute
     wall = [0.0]
 
-    def recompute(self: Any, t: float, *a: Any, **kw: Any) -> Any:
-        if not on[0] and t >= args.start:
+    def recompute(self: Any, change: reconfigure.Change) -> Any:
+        if not on[0] and change.time >= args.start:
             on[0], wall[0] = True, time.perf_counter()
-        return real_recompute(self, t, *a, **kw)
+        return real_recompute(self, change)
 
-    controller.Controller.recompute = recompute  # type: ignore[method-assign]
+    controller.Controller._recompute = recompute  # type: ignore[method-assign]
     started: dict[str, float] = {}
 
     def collector(phase: str, info: dict[str, int]) -> None:

@@ -26,14 +26,14 @@ import time
 
 from _common import ROOT, machine
 
-import fleet.operations.controller
+import fleet.operations.control.controller
 from analysis.tables import markdown_table, percentile
 from cli import long_run_gc
 from fleet.config.io import load_scenario
 from fleet.operations.world import simulate, world_from_dict
 
 _CHECK = {"seconds": 0.0}
-_check = fleet.operations.controller.check_trajectories
+_check = fleet.operations.control.controller.check_trajectories
 
 
 def _timed_check(*a, **kw):  # type: ignore[no-untyped-def]
@@ -45,7 +45,7 @@ def _timed_check(*a, **kw):  # type: ignore[no-untyped-def]
         _CHECK["seconds"] += time.perf_counter() - t0
 
 
-fleet.operations.controller.check_trajectories = _timed_check  # type: ignore[assignment]
+fleet.operations.control.controller.check_trajectories = _timed_check  # type: ignore[assignment]
 
 
 def main() -> None:

@@ -164,7 +164,7 @@ def test_faithful_giving_up_is_no_verdict(capsys):
 def test_run_exits_3_when_robots_hold_because_a_search_gave_up(tmp_path, monkeypatch, capsys):
     """Robots left with no plan because every search ran out of budget are no deadlock of a
     supervisor and no proof of anything: fleet run says so and exits 3."""
-    import fleet.operations.controller as fc
+    import fleet.operations.control.reconfigure as fc
     from fleet.errors import BudgetExceededError
 
     def out_of_budget(models, **kw):

@@ -1,4 +1,4 @@
-"""Incremental reconfiguration keeps the plans a change does not touch (fleet.operations.controller).
+"""Incremental reconfiguration keeps the plans a change does not touch (fleet.operations.control).
 
 Oracles: the plan cut at the change (its rest, read off the run), the independent verifier
 (every plan passes it before execution; the suite runs with FLEET_STRICT=1, so a plan that fails
@@ -13,7 +13,7 @@ import pytest
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.config.scenario import TimedEvent
-from fleet.operations.controller import Controller, RobotStatus
+from fleet.operations.control import Controller, RobotStatus
 from fleet.physical.dynamics import PointMass
 from fleet.supervision.spacetime import timed_events
 
@@ -47,7 +47,7 @@ def test_a_box_beside_every_route_keeps_every_plan(policy, at, robots):
     before = _plans(rest)
     route = {rest.models[i].cells[s] for i, m in enumerate(rest.models)
              for s in _states(m, rest.initial[i], rest.plan)}
-    held = {rb.cell for rb in c.robots.values() if rb.status is RobotStatus.ACTIVE}
+    held = {rb.cell for rb in c.state.robots.values() if rb.status is RobotStatus.ACTIVE}
     lay = CASE.layout
     candidates = sorted(
         x for m in rest.models for x in m.cell_set()
@@ -66,7 +66,7 @@ def test_a_box_beside_every_route_keeps_every_plan(policy, at, robots):
     assert rebuilt and all(m is not old_models[m.robot] and x not in m.cell_set()
                            for m in rebuilt)
     c.advance(math.inf)
-    assert all(rb.status is RobotStatus.DELIVERED for rb in c.robots.values())
+    assert all(rb.status is RobotStatus.DELIVERED for rb in c.state.robots.values())
 
 
 def _states(m, q, plan):
@@ -82,7 +82,7 @@ def _states(m, q, plan):
 def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
     """When every search runs out of budget nobody's order is reported impossible: the robots
     hold with no plan, and a later change that leaves the grid as it was does not search again."""
-    import fleet.operations.controller as fc
+    import fleet.operations.control.reconfigure as fc
     from fleet.errors import BudgetExceededError
     from fleet.operations.records import OrderStatus
 
@@ -100,20 +100,20 @@ def test_a_search_out_of_budget_is_no_verdict_and_the_robots_hold(monkeypatch):
     c.dispatch(tasks[:5], 0.0)
     assert c.sup is None
     assert calls  # searched (extended budget, then detours for the one robot named)
-    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
-    assert c.recomputations[-1].outcome.startswith("gave up (no verdict)")
-    assert all(rb.status is RobotStatus.ACTIVE for rb in c.robots.values())
+    assert all(o.status is OrderStatus.OPEN for o in c.state.orders.values())
+    assert c.records.recomputations[-1].outcome.startswith("gave up (no verdict)")
+    assert all(rb.status is RobotStatus.ACTIVE for rb in c.state.robots.values())
     searched = len(calls)
     c.dispatch(tasks[5:7], 1.0)  # new robots wait off the grid: the grid is unchanged
     assert len(calls) == searched
-    assert "the grid is as when the last search gave up" in c.recomputations[-1].outcome
-    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
+    assert "the grid is as when the last search gave up" in c.records.recomputations[-1].outcome
+    assert all(o.status is OrderStatus.OPEN for o in c.state.orders.values())
 
 
 def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
     """Algorithm 1 as printed can give up without proving anything (``proven`` false): the run
     must not report orders impossible on that; the robots hold, as after a budget give-up."""
-    import fleet.operations.controller as fc
+    import fleet.operations.control.reconfigure as fc
     from fleet.errors import NoSupervisorError
     from fleet.operations.records import OrderStatus
 
@@ -128,5 +128,5 @@ def test_faithful_algorithm_giving_up_reports_no_order_impossible(monkeypatch):
     c = _controller("rounds")
     c.dispatch(CASE.tasks()[:5], 0.0)
     assert c.sup is None
-    assert all(o.status is OrderStatus.OPEN for o in c.orders.values())
-    assert c.recomputations[-1].outcome.startswith("gave up (no verdict)")
+    assert all(o.status is OrderStatus.OPEN for o in c.state.orders.values())
+    assert c.records.recomputations[-1].outcome.startswith("gave up (no verdict)")

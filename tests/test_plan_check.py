@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-import fleet.operations.controller as controller
+import fleet.operations.control.reconfigure as controller
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import VerificationError
 from fleet.operations.run import run_scenario

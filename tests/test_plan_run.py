@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
-from fleet.operations.controller import Controller, RobotStatus
+from fleet.operations.control import Controller, RobotStatus
 from fleet.operations.world import simulate, world_from_dict
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import schedule
@@ -42,9 +42,9 @@ def test_looking_at_the_fleet_does_not_cut_the_plan(policy):
         looked.advance(t)
         assert looked.sup is not None
     looked.advance(math.inf)
-    assert _timings(looked.moves) == _timings(once.moves)
+    assert _timings(looked.records.moves) == _timings(once.records.moves)
     assert looked.sup is None
-    assert all(rb.status is RobotStatus.DELIVERED for rb in looked.robots.values())
+    assert all(rb.status is RobotStatus.DELIVERED for rb in looked.state.robots.values())
 
 
 def test_a_change_cuts_the_plan_and_the_moves_under_way_carry_on():
@@ -54,16 +54,16 @@ def test_a_change_cuts_the_plan_and_the_moves_under_way_carry_on():
     tasks = CASE.tasks()
     c.dispatch(tasks[:15], 0.0)
     c.advance(9.0)
-    under_way = [mv for mv in c.moves if mv.report > 9.0]
+    under_way = [mv for mv in c.records.moves if mv.report > 9.0]
     assert under_way  # some robots are between cells at the cut
     c.dispatch(tasks[15:], 9.0)
     assert c.now == 9.0
-    n = len(c.moves)
+    n = len(c.records.moves)
     c.advance(math.inf)
-    later = c.moves[n:]
+    later = c.records.moves[n:]
     assert min(mv.command for mv in later) >= 9.0
     last = {}
-    for mv in sorted(c.moves, key=lambda m: m.command):
+    for mv in sorted(c.records.moves, key=lambda m: m.command):
         assert mv.command >= last.get(mv.robot, -1.0) - 1e-9
         last[mv.robot] = mv.report
     res = c.result("cut")
@@ -73,7 +73,7 @@ def test_a_change_cuts_the_plan_and_the_moves_under_way_carry_on():
 def test_reused_schedules_equal_fresh_ones(monkeypatch):
     """Every schedule a world run computes with reuse equals a fresh schedule of the same plan
     (busy, vacate, positions and delays as the controller gives them)."""
-    ctl = sys.modules["fleet.operations.controller"]
+    ctl = sys.modules["fleet.operations.control.controller"]
     seen = {"reused": 0}
     real = ctl.schedule
 

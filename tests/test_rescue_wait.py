@@ -13,7 +13,7 @@ from fleet.config.scenario import scenario_from_dict
 from fleet.errors import FleetError
 from fleet.models.automaton import TO_GOAL, build_model, build_models
 from fleet.models.layout import parse_ascii
-from fleet.operations.controller import Controller
+from fleet.operations.control import FleetState
 from fleet.operations.run import run_scenario
 from fleet.supervision.rescue import rescue_ends, rescue_plan
 from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
@@ -159,7 +159,7 @@ def test_robot_behind_a_failed_one_waits_for_the_rescue(policy, ahead):
 def test_without_waiting_for_the_rescue_the_corridor_is_cut(monkeypatch):
     """With the failed robot's cell an obstacle for good, robot 2 has no way out: its order is
     reported impossible (what the waiting above avoids)."""
-    monkeypatch.setattr(Controller, "awaiting_rescue", lambda self: {})
+    monkeypatch.setattr(FleetState, "awaiting_rescue", lambda self: {})
     res = run_scenario(scenario_from_dict(CORRIDOR), policy="rounds")
     assert res.orders[2].status == "impossible"
 

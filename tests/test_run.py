@@ -255,7 +255,7 @@ def test_replacement_takes_over_the_order_after_the_rescue():
 def test_out_of_budget_is_retried_with_more_budget_not_with_detours(monkeypatch):
     """Running out of budget is no verdict: the controller searches again with a larger budget
     before it gives any robot a detour (it used to give every robot one)."""
-    import fleet.operations.controller as controller
+    import fleet.operations.control.reconfigure as controller
 
     monkeypatch.setattr(controller, "RECOMPUTE_STATES", 40)
     monkeypatch.setattr(controller, "pibt_supervisor", lambda *a: None)  # (else PIBT plans it)

@@ -1,11 +1,11 @@
 """Operations: the running fleet and its changes over time (paper 3.3).
 
-The controller (execution with online reconfiguration, :mod:`~fleet.operations.controller`), the
+The controller (execution with online reconfiguration, :mod:`~fleet.operations.control`), the
 detection of changes that interrupt execution, a scenario's run and its records, the stochastic
 SimPy world with its dispatcher, Monte Carlo batches and their summary statistics.
 """
 
-from fleet.operations.controller import (
+from fleet.operations.control import (
     DETOUR_CORE,
     EXTENDED_BUDGET,
     MAX_SLACK,

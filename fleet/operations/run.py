@@ -1,6 +1,6 @@
 """A run of a scenario: its timed changes fed to the fleet controller.
 
-See :mod:`fleet.operations.controller` for the reconfiguration semantics and the decisions made there.
+See :mod:`fleet.operations.control` for the reconfiguration semantics and the decisions made there.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import random
 from collections.abc import Callable
 
 from fleet.config.scenario import Scenario, TimedEvent
-from fleet.operations.controller import Controller
+from fleet.operations.control import Controller
 from fleet.operations.records import OrderRecord, Recomputation, RunResult
 from fleet.physical.dynamics import PointMass
 

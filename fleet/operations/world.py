@@ -1,6 +1,6 @@
 """The stochastic warehouse world in SimPy: orders, boxes, failures, a fleet and its dispatcher.
 
-SimPy processes generate the changes; the fleet :class:`~fleet.operations.controller.Controller` executes and
+SimPy processes generate the changes; the fleet :class:`~fleet.operations.control.Controller` executes and
 reconfigures exactly as in a scenario run (no second implementation). The environment is passed
 explicitly and every random draw comes from a stream seeded by ``(seed, source)``, so the same
 world and seed give the same records, and two dispatchers or fleet sizes see the same orders.
@@ -41,7 +41,7 @@ from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import ScenarioError
 from fleet.models.layout import Layout
 from fleet.models.tasks import pickable_items
-from fleet.operations.controller import Controller, RobotStatus
+from fleet.operations.control import Controller, RobotStatus
 from fleet.operations.records import OrderStatus, RunResult
 from fleet.operations.stats import percentile
 from fleet.physical.dynamics import PointMass

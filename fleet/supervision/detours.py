@@ -8,7 +8,7 @@ ends with a supervisor, or with the search's verdict once every robot it names a
 largest slack: that :class:`~fleet.errors.NoSupervisorError` is a proof for the models of the last
 attempt (shortest paths for some robots, detours up to ``max_slack`` for the others), not for every
 conceivable route. A deviation from the paper, which keeps shortest paths only; the controller
-escalates the same way online (:mod:`fleet.operations.controller`).
+escalates the same way online (:mod:`fleet.operations.control.reconfigure`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """What a replan keeps: pure functions over robot automata and timed plans.
 
-Used by the controller (:mod:`fleet.operations.controller`) on every change: whether a robot's automaton
+Used by the controller (:mod:`fleet.operations.control`) on every change: whether a robot's automaton
 survives a cleared box (:func:`clears_off_paths`), whether its planned moves survive a rebuilt
 automaton (:func:`replay`), and which kept robots are in the way of a robot the incremental
 search could not plan (:func:`in_the_way`).
