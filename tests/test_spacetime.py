@@ -186,22 +186,29 @@ def test_a_robot_with_a_prefix_follows_it_as_far_as_it_fits():
 
 
 @settings(max_examples=300, deadline=None)
-@given(cells=st.lists(st.integers(0, 30), min_size=1, max_size=10), data=st.data())
-def test_reserve_timed_equals_reserve_of_the_track(cells, data):
-    """A kept robot's reservations, written a stay at a time, equal those of its track."""
+@given(robots=st.integers(1, 4), data=st.data())
+def test_reserve_kept_equals_reserve_of_each_track(robots, data):
+    """Kept robots' reservations, laid out all at once, equal those of their tracks written
+    one robot after another (robots that wait, that never move, that leave the grid)."""
     from fleet.supervision.reservations import Reservations
     from fleet.supervision.spacetime import _track
 
     class _Cells:  # an automaton's cells are all _track reads
-        pass
+        def __init__(self, cells):
+            self.cells = cells
 
-    model = _Cells()
-    model.cells = cells
-    start = data.draw(st.integers(0, len(cells) - 1))
-    gaps = data.draw(st.lists(st.integers(1, 5), max_size=8))
-    rounds = [sum(gaps[: k + 1]) - 1 for k in range(len(gaps))]
-    timed = [(t, 0, data.draw(st.integers(0, len(cells) - 1))) for t in rounds]
+    kept = []
+    for i in range(robots):
+        cells = data.draw(st.lists(st.integers(0, 30), min_size=1, max_size=10))
+        start = data.draw(st.integers(0, len(cells) - 1))
+        gaps = data.draw(st.lists(st.integers(1, 5), max_size=8))
+        rounds = [sum(gaps[: k + 1]) - 1 for k in range(len(gaps))]
+        timed = [(t, 0, data.draw(st.integers(0, len(cells) - 1))) for t in rounds]
+        kept.append((3 * i + 1, cells, start, timed))
     a, b = Reservations(30), Reservations(30)
-    a.reserve(7, _track(model, start, timed))
-    b.reserve_timed(7, cells, start, timed)
+    a.reserve(99, [5, 6])  # reservations made before are kept
+    b.reserve(99, [5, 6])
+    for i, cells, start, timed in kept:
+        a.reserve(i, _track(_Cells(cells), start, timed))
+    b.reserve_kept(kept)
     assert (a.occ, a.track, a.horizon) == (b.occ, b.track, b.horizon)

@@ -67,12 +67,12 @@ class Reusable(Mapping[RobotId, list[Move]]):
     moves
         Robot -> its moves not yet commanded, in plan order.
     at
-        Robot -> their positions in ``schedule``.
+        Robot -> their positions in ``schedule`` (an integer array).
     schedule
         The schedule they come from.
     """
 
-    def __init__(self, moves: dict[RobotId, list[Move]], at: dict[RobotId, list[int]],
+    def __init__(self, moves: dict[RobotId, list[Move]], at: dict[RobotId, np.ndarray],
                  schedule: Schedule) -> None:
         self.moves, self.at, self.schedule = moves, at, schedule
 
@@ -163,27 +163,39 @@ def dependency_schedule(
     after = [0] * n  # local state reached (new moves)
     kept_at: list[np.ndarray] = []  # positions of kept robots' moves ...
     kept_moves: list[Move] = []  # ... and those moves, in the same order
-    old_at: list[list[int]] = []  # ... and their positions in the old schedule
+    old_at: list[np.ndarray] = []  # ... and their positions in the old schedule
     reusable = previous if isinstance(previous, Reusable) else None
     columns = reusable.schedule.columns if reusable is not None else None
+    # Robots whose moves left in the old schedule begin with this plan's events for them
+    # (checked at once off the old columns, or per robot off the moves).
+    candidates: list[int] = []
+    for i, m in enumerate(models):
+        lo, hi = bounds[i], bounds[i + 1]
+        olds = previous.get(m.robot)
+        if lo < hi and olds is not None and len(olds) >= hi - lo and (
+                olds[0].src == m.cells[sup.initial[i]]):
+            candidates.append(i)
+    reused = set(candidates)
+    if candidates and reusable is not None and columns is not None:
+        mine = [reusable.at[models[i].robot][: bounds[i + 1] - bounds[i]] for i in candidates]
+        new_at = order[np.concatenate([np.arange(bounds[i], bounds[i + 1]) for i in candidates])]
+        equal = columns["event"][np.concatenate(mine)] == ev[new_at]
+        sizes = np.array([bounds[i + 1] - bounds[i] for i in candidates], dtype=np.int64)
+        all_equal = np.logical_and.reduceat(equal, np.r_[0, np.cumsum(sizes)[:-1]])
+        reused = {i for i, ok in zip(candidates, all_equal.tolist(), strict=True) if ok}
+        old_at = [a for a, ok in zip(mine, all_equal.tolist(), strict=True) if ok]
     for i, m in enumerate(models):
         lo, hi = bounds[i], bounds[i + 1]
         if lo == hi:
             continue
         where = order[lo:hi]
-        olds = previous.get(m.robot)
         here = m.cells[sup.initial[i]]
-        if olds is not None and len(olds) >= hi - lo and olds[0].src == here:
-            if reusable is not None and columns is not None:
-                mine_at = reusable.at[m.robot][: hi - lo]
-                same_events = np.array_equal(columns["event"][mine_at], ev[where])
-            else:
-                same_events = list(map(_EVENT, olds[: hi - lo])) == ev[where].tolist()
-            if same_events:
+        if i in reused:
+            olds = previous[m.robot]
+            if columns is not None or (
+                    list(map(_EVENT, olds[: hi - lo])) == ev[where].tolist()):
                 kept_at.append(where)
                 kept_moves.extend(olds[: hi - lo])
-                if columns is not None:
-                    old_at.append(mine_at)
                 continue
         events = ev[where].tolist()
         s = sup.initial[i]
@@ -199,8 +211,11 @@ def dependency_schedule(
     if kept_moves:
         at = np.concatenate(kept_at)
         # The kept moves' fields: off the old schedule's columns, or off the moves.
-        col = ({f: columns[f][np.concatenate(old_at)] for f in COLUMNS} if columns is not None
-               else _columns(kept_moves))
+        if columns is not None:
+            old = np.concatenate(old_at)
+            col = {f: columns[f][old] for f in COLUMNS}
+        else:
+            col = _columns(kept_moves)
         src[at], dst[at] = col["src"], col["dst"]
     lead = _leads(src, dst, delivery)
     # Followers of each exit (the entries whose lead it is), as slices of one sorted array.
@@ -208,14 +223,15 @@ def dependency_schedule(
     entries = entries[np.argsort(lead[entries], kind="stable")]
     fol_at = np.searchsorted(lead[entries], np.arange(n + 1)).tolist()
     entries_l = entries.tolist()
-    final: list[Move | None] = [None] * n
     kept = np.zeros(n, dtype=bool)
     spd = {m.robot: float(speed.get(m.robot, 1.0)) for m in models}
     todo = np.ones(n, dtype=bool)
+    placed = np.full(n, None, dtype=object)
+    if kept_moves:
+        placed[at] = np.fromiter(kept_moves, dtype=object, count=len(kept_moves))
+    final: list[Move | None] = placed.tolist()
     if kept_moves:
         kept[at] = True
-        for p, o in zip(at.tolist(), kept_moves, strict=True):
-            final[p] = o
         todo[at] = False
         # Kept moves that must be looked at again: a robot's first move (what it waits for
         # comes from outside the plan), moves whose lead is not the move they waited for, and
@@ -259,9 +275,8 @@ def dependency_schedule(
     mark = bytearray(todo.astype(np.uint8).tobytes())
     made: list[Move] = []  # moves new or changed (their columns are written at the end) ...
     made_at: list[int] = []  # ... and their positions
-    for p in range(int(np.argmax(todo)) if todo.any() else n, n):
-        if not mark[p]:
-            continue
+    p = mark.find(1)
+    while p >= 0:
         e = plan[p]
         r = e // 10
         m = models[owner_l[p]]
@@ -302,9 +317,10 @@ def dependency_schedule(
             # (or none: the move it waited for has reported); it is recorded, so that the
             # next schedule compares with the lead these times were checked against.
             if (old.lead_robot, old.lead_report) != (lead_robot, lead_report):
-                final[p] = old._replace(lead_robot=lead_robot, lead_report=lead_report)
-                made.append(final[p])  # type: ignore[arg-type]
+                final[p] = mv = Move._make((*old[:-2], lead_robot, lead_report))
+                made.append(mv)
                 made_at.append(p)
+            p = mark.find(1, p + 1)
             continue
         k = spd[r]
         x1 = point(m, b)
@@ -319,7 +335,8 @@ def dependency_schedule(
         made_at.append(p)
         for d in (nxt_l[p], *entries_l[fol_at[p] : fol_at[p + 1]]):
             if d >= 0:
-                mark[d] = 1
+                mark[d] = 1  # (always later in the plan than p)
+        p = mark.find(1, p + 1)
     out = {f: np.empty(n, dtype=_DTYPE[f]) for f in COLUMNS}
     if kept_moves:
         for f in COLUMNS:

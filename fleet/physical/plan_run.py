@@ -152,21 +152,22 @@ class PlanRun:
         by_robot = np.argsort(events // 10, kind="stable")
         robots = (events // 10)[by_robot]
         cuts = [0, *(np.flatnonzero(robots[1:] != robots[:-1]) + 1).tolist(), len(left)]
-        pos = left[by_robot].tolist()
+        pos_a = left[by_robot]
+        pos = pos_a.tolist()
         round_of = renumbered[by_robot].tolist()
         event_of = events[by_robot].tolist()
         after_of = cols["after"][left][by_robot].tolist()
         move_of = list(map(moves.__getitem__, pos))
         timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
         untaken: dict[RobotId, list[Move]] = {}
-        at: dict[RobotId, list[int]] = {}
+        at: dict[RobotId, np.ndarray] = {}
         groups = range(len(cuts) - 1) if len(left) else range(0)
         for g in sorted(groups, key=lambda g: pos[cuts[g]]):  # robots by their first event left
             a, b = cuts[g], cuts[g + 1]
             r = event_of[a] // 10
             timed[r] = list(zip(round_of[a:b], event_of[a:b], after_of[a:b], strict=True))
             untaken[r] = move_of[a:b]
-            at[r] = pos[a:b]
+            at[r] = pos_a[a:b]
         rest = Supervisor.from_plan(sup.models, self.state, events.tolist(), sizes, sup.stats)
         return rest, timed, Reusable(untaken, at, schedule)
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import heapq
 from collections.abc import Sequence
 
+import numpy as np
+
 from fleet.models.automaton import RobotModel
 from fleet.supervision.clearance import find_path
 
@@ -43,28 +45,46 @@ class Reservations:
         self.track[i] = list(cells)
         self.horizon = max(self.horizon, last)
 
-    def reserve_timed(self, i: int, cells: Sequence[int], start: int,
-                      timed: Sequence[tuple[int, int, int]]) -> None:
-        """:meth:`reserve` of the track of a robot that starts in local state ``start`` and
-        moves at the given rounds (``(round, event, state reached)``; ``cells`` of its
-        automaton's states), a stay at a time (a kept robot may wait hundreds of rounds)."""
-        d, stride, occ = self.delivery, self.stride, self.occ
-        track: list[int] = []
-        c, since, last = cells[start], 0, 0
-        for t, _, b in timed:
-            # In cell c over rounds since..t, in cells[b] from round t + 1.
-            track.extend([c] * (t + 1 - since))
-            if 0 < c < d:
-                occ.update(dict.fromkeys(range(since * stride + c, (t + 1) * stride + c, stride),
-                                         i))
-                last = t + 1
-            c, since = cells[b], t + 1
-        track.append(c)
-        if 0 < c < d:
-            occ[since * stride + c] = i
-            last = since + 1
-        self.track[i] = track
-        self.horizon = max(self.horizon, last)
+    def reserve_kept(
+        self, robots: Sequence[tuple[int, Sequence[int], int, Sequence[tuple[int, int, int]]]],
+    ) -> None:
+        """:meth:`reserve` of the tracks of robots that keep their moves, all at once:
+        ``(i, cells, start, timed)`` per robot, which starts in local state ``start`` and moves
+        at the given rounds (``(round, event, state reached)``; ``cells`` of its automaton's
+        states). A kept robot may wait hundreds of rounds, and a 1,000-robot plan keeps about
+        a quarter of a million (cell, round) pairs: they are laid out with numpy."""
+        if not robots:
+            return
+        seg_cell: list[int] = []  # each robot's stays: the cell ...
+        seg_end: list[int] = []  # ... and the last round in it
+        first: list[int] = []  # index of each robot's first stay
+        for _, cells, start, timed in robots:
+            first.append(len(seg_cell))
+            seg_cell.append(cells[start])
+            seg_cell += [cells[b] for _, _, b in timed]
+            seg_end += [t for t, _, _ in timed]
+            # The last stay lasts one round (the track's last entry).
+            seg_end.append(timed[-1][0] + 1 if timed else 0)
+        end = np.asarray(seg_end, dtype=np.int64)
+        since = np.empty_like(end)
+        since[0] = 0
+        since[1:] = end[:-1] + 1
+        since[first] = 0
+        length = end - since + 1
+        cell = np.repeat(np.asarray(seg_cell, dtype=np.int64), length)
+        offset = np.cumsum(length) - length  # where each stay begins in the flat tracks
+        rounds = np.arange(len(cell), dtype=np.int64) - np.repeat(offset - since, length)
+        per_robot = np.add.reduceat(length, first)
+        owner = np.repeat(np.asarray([i for i, _, _, _ in robots], dtype=np.int64), per_robot)
+        on = (cell > 0) & (cell < self.delivery)
+        if on.any():
+            keys = rounds[on] * self.stride + cell[on]
+            self.occ.update(zip(keys.tolist(), owner[on].tolist(), strict=True))
+            self.horizon = max(self.horizon, int(rounds[on].max()) + 1)
+        flat = cell.tolist()
+        bounds = np.r_[0, np.cumsum(per_robot)].tolist()
+        for k, (i, _, _, _) in enumerate(robots):
+            self.track[i] = flat[bounds[k] : bounds[k + 1]]
 
     def holder(self, cell: int, t: int) -> int | None:
         return self.occ.get(t * self.stride + cell)

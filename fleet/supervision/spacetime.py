@@ -274,7 +274,7 @@ def _prioritized(
     plans: list[Timed | None] = [None] * len(models)
     for i, timed in (keep or {}).items():
         plans[i] = list(timed)
-        res.reserve_timed(i, models[i].cells, pos[i], timed)
+    res.reserve_kept([(i, models[i].cells, pos[i], timed) for i, timed in (keep or {}).items()])
     pending = {i: c for i, c in (rescues or {}).items() if plans[i] is None}
     for i, c in (rescues or {}).items():
         if i not in pending:
