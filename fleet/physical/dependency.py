@@ -212,8 +212,8 @@ def dependency_schedule(
         at = np.concatenate(kept_at)
         # The kept moves' fields: off the old schedule's columns, or off the moves.
         if columns is not None:
-            old = np.concatenate(old_at)
-            col = {f: columns[f][old] for f in COLUMNS}
+            old_pos = np.concatenate(old_at)
+            col = {f: columns[f][old_pos] for f in COLUMNS}
         else:
             col = _columns(kept_moves)
         src[at], dst[at] = col["src"], col["dst"]
