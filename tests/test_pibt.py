@@ -146,3 +146,20 @@ def test_mapf_instance_proven_infeasible_for_shortest_paths_is_solved():
     rep = verify_supervisor(sup, layout=lay)
     assert rep.ok, rep.problems
     assert len(sup.models) == 200
+
+
+def test_a_plan_leaves_no_reference_cycles_behind():
+    """A round's recursive ``decide`` is released when the round ends: the plan's fleet state
+    is freed by reference counting, not left for the garbage collector (which, at 1,000
+    robots, walked a million tuples of it at every collection)."""
+    import gc
+
+    lay = _open([".....", ".###.", "....."])
+    models = build_models(lay, [Task(1, 1, 4, position=2), Task(2, 5, 2, position=4)])
+    gc.collect()
+    gc.disable()
+    try:
+        assert pibt_plan(models, sidings=_sidings(lay)) is not None
+        assert gc.collect() == 0
+    finally:
+        gc.enable()

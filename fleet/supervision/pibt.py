@@ -347,7 +347,7 @@ def _round(fl: _Fleet, alive: list[int]) -> dict[int, _Move]:
             nxt[i] = mv
             if j is not None and j not in nxt:
                 stack.add(here)
-                ok = decide(j, True)
+                ok = decide(j, True)  # noqa: F821 (deleted after the round)
                 stack.discard(here)
                 if not ok:
                     claim[v] = j  # it could not leave: it waits there
@@ -359,9 +359,14 @@ def _round(fl: _Fleet, alive: list[int]) -> dict[int, _Move]:
             claim[here] = i
         return False
 
-    for i in alive:
-        if i not in nxt:
-            decide(i, False)
+    try:
+        for i in alive:
+            if i not in nxt:
+                decide(i, False)
+    finally:
+        # ``decide`` refers to itself through its closure: without this the round's fleet
+        # state stays alive in a reference cycle until the garbage collector runs.
+        del decide
     return {i: mv for i, mv in nxt.items() if mv is not None}
 
 
