@@ -1,5 +1,7 @@
 import networkx as nx
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 from fleet.errors import ScenarioError, UnreachableError
 from fleet.models.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model, build_models
@@ -134,3 +136,70 @@ def test_item_without_access_cell():
 def test_duplicate_robot_ids(case_layout):
     with pytest.raises(ScenarioError, match="duplicate robot id 3"):
         build_models(case_layout, [Task(3, 1, 61, 32), Task(3, 2, 62, 32)])
+
+
+def _oracle_edges(g, a, b):
+    """Edges on shortest ``a -> b`` paths, from networkx distances: (u, v) is on one exactly
+    when d(a, u) + 1 + d(v, b) = d(a, b)."""
+    da = nx.single_source_shortest_path_length(g, a)
+    db = nx.single_source_shortest_path_length(g, b)
+    return {(u, v) for u in g for v in g[u]
+            if u in da and v in db and da[u] + 1 + db[v] == da[b]}
+
+
+@st.composite
+def _grid_tasks(draw):
+    """A random open grid (rows of '.', '#' shelves), blocked cells, and a task from a cell on
+    it, with an item picked from an adjacent aisle or none."""
+    rows, cols = draw(st.integers(2, 7)), draw(st.integers(2, 8))
+    shelf = draw(st.lists(st.booleans(), min_size=rows * cols, max_size=rows * cols))
+    lines = ["".join("#" if shelf[r * cols + c] else "." for c in range(cols))
+             for r in range(rows)]
+    lay = parse_ascii(lines, access="adjacent", default_ends=False)
+    aisle = lay.aisle_cells()
+    assume(len(aisle) >= 2)
+    start, goal = draw(st.sampled_from(aisle)), draw(st.sampled_from(aisle))
+    here = draw(st.sampled_from(aisle))
+    blocked = set(draw(st.lists(st.sampled_from(aisle), max_size=3))) - {start, goal, here}
+    shelves = [c for c in range(1, lay.size + 1) if lay.is_shelf(c) and lay.access_cells(c)]
+    item = draw(st.sampled_from(shelves)) if shelves and draw(st.booleans()) else None
+    on_grid = draw(st.booleans())
+    return lay, Task(1, start, goal, item=item, position=here if on_grid else None), blocked
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(_grid_tasks())
+def test_models_have_exactly_the_shortest_paths_networkx_finds(inst):
+    """Every transition of a model, and no other, lies on a shortest path of its legs (the
+    access cell the one minimising the whole trip, lowest cell on ties), by networkx."""
+    lay, task, blocked = inst
+    g = _grid_graph(lay, blocked)
+    entry = task.start if task.position is None else task.position
+    legs = []
+    if task.item is None:
+        legs.append((entry, task.goal))
+    else:
+        d = dict(nx.all_pairs_shortest_path_length(g))
+        options = [(d[entry][a] + d[a][task.goal], a) for a in lay.access_cells(task.item)
+                   if a in g and a in d[entry] and task.goal in d[a]]
+        if options:
+            access = min(options)[1]
+            legs += [(entry, access), (access, task.goal)]
+    try:
+        m = build_model(lay, task, blocked=blocked)
+    except UnreachableError:
+        assert not legs or any(b not in nx.node_connected_component(g, a) for a, b in legs)
+        return
+    expected = set().union(*(_oracle_edges(g, a, b) for a, b in legs))
+    expected.add((task.goal, lay.delivery))
+    if task.position is None:
+        expected.add((0, task.start))
+    got = {(m.cells[s], m.cells[t]) for s, _, t in m.transitions()}
+    assert got == expected
+    # Events name the direction of a move on the grid: 1 N, 3 E, 5 S, 7 W.
+    for s, e, t in m.transitions():
+        a, b = m.cells[s], m.cells[t]
+        if a > 0 and b < lay.delivery:
+            assert e % 10 == {-lay.cols: 1, 1: 3, lay.cols: 5, -1: 7}[b - a]
+    assert m.trip_length() == sum(nx.shortest_path_length(g, a, b) for a, b in legs) + 1 + (
+        task.position is None)

@@ -47,6 +47,7 @@ __all__ = [
 ]
 
 WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
+_DIRECTIONS = (1, 3, 5, 7)  # event codes of the neighbour table's rows N, E, S, W
 _INF = np.iinfo(np.int32).max
 
 
@@ -250,7 +251,14 @@ class _Builder:
         return i
 
     def edge(self, a: int, direction: int, b: int) -> None:
-        self.succ[a].append((10 * self.robot + direction, b))
+        e = 10 * self.robot + direction
+        # The search, the executor and the verifier read a plan's event as one move: a state
+        # with an event of two targets would let them disagree on where the robot is. (A
+        # leg's own edges have one direction each, so only these extra edges are checked.)
+        if any(x == e for x, _ in self.succ[a]):  # pragma: no cover - a defect
+            raise RuntimeError(
+                f"robot {self.robot}: automaton is nondeterministic at cell {self.cells[a]}")
+        self.succ[a].append((e, b))
 
 
 def _segment(
@@ -263,57 +271,57 @@ def _segment(
     what: str,
     end_key: tuple[int, Cell] | None = None,
 ) -> None:
-    """Add the DAG of all shortest paths ``src -> dst`` in ``phase``; ``offset`` events follow."""
-    layout = paths.layout
-    da, db = paths.dist(src), paths.dist(dst)
-    length = int(da[dst])
+    """Add the DAG of all shortest paths ``src -> dst`` in ``phase``; ``offset`` events follow.
+
+    Only the distances to ``dst`` are read (the grid is undirected): the cells on shortest
+    paths from ``src`` are those reached from it by steps that each come one closer to
+    ``dst``, found layer by layer, and those steps are the DAG's edges. Distance rows of the
+    targets (goals, item access cells) are shared by many robots, so building a robot's model
+    from wherever it stands costs no search of the grid from its cell. Each layer's new states
+    are numbered in cell order, so index order is topological along the leg.
+    """
+    db = paths.dist(dst).data  # (a memoryview: indexing it gives Python ints, fast)
+    length = db[src]
     if length >= _INF:
         raise UnreachableError(
             f"robot {b.robot}: {what} cell {dst} cannot be reached from cell {src}"
         )
-    on = (da < _INF) & (db < _INF) & (da.astype(np.int64) + db == length)
-    on[0] = False
-    nodes = np.flatnonzero(on)
-    # Order nodes by distance from src so that index order is topological along the leg.
-    nodes = nodes[np.argsort(da[nodes], kind="stable")]
-    cells = nodes.tolist()
-    rem = (db[nodes].astype(np.int64) + offset).tolist()
-    # Only the leg's ends can exist already (the state a previous leg or the caller made); the
-    # other states are new, numbered in order (bulk list and dict operations: this loop runs
-    # for every state of every model).
-    index = b.index
-    keys = [(phase, c) for c in cells]
-    if end_key is not None:
-        keys[cells.index(dst)] = end_key
-    ids: list[int] = []
-    fresh_cells: list[Cell] = []
-    fresh_rem: list[int] = []
-    fresh_keys: list[tuple[int, Cell]] = []
-    nxt = len(b.cells)
-    for key, c, r in zip(keys, cells, rem, strict=True):
-        i = index.get(key) if c in (src, dst) else None
+    # Only the leg's ends can exist already (the state a previous leg or the caller made), and
+    # only they are looked up later (in ``b.index``): the other states are new, numbered a layer
+    # at a time (bulk list operations: this runs for every state of every model).
+    index, cells, phases, remaining, succ = b.index, b.cells, b.phases, b.remaining, b.succ
+
+    def end(c: Cell) -> int:
+        key = end_key if end_key is not None and c == dst else (phase, c)
+        i = index.get(key)
         if i is None:
-            i = nxt
-            nxt += 1
-            fresh_cells.append(key[1])
-            fresh_rem.append(r)
-            fresh_keys.append(key)
-        ids.append(i)
-    index.update(zip(fresh_keys, range(len(b.cells), nxt), strict=True))
-    b.cells.extend(fresh_cells)
-    b.phases.extend(k[0] for k in fresh_keys)
-    b.remaining.extend(fresh_rem)
-    b.succ.extend([] for _ in fresh_keys)
-    pos = np.zeros(len(on), dtype=np.int64)
-    pos[nodes] = ids
-    nbr = layout.neighbour_table
-    succ, base = b.succ, 10 * b.robot
-    for k, direction in enumerate((1, 3, 5, 7)):
-        v = nbr[k, nodes]
-        ok = (v > 0) & on[v] & (da[v] == da[nodes] + 1)
-        e = base + direction
-        for u, w in zip(pos[nodes[ok]].tolist(), pos[v[ok]].tolist(), strict=True):
-            succ[u].append((e, w))
+            i = len(cells)
+            index[key] = i
+            cells.append(key[1])
+            phases.append(key[0])
+            remaining.append(db[c] + offset)
+            succ.append([])
+        return i
+
+    nbr = [row.data for row in paths.layout.neighbour_table]
+    steps = [(nbr[k], 10 * b.robot + d) for k, d in enumerate(_DIRECTIONS)]
+    layer = {src: end(src)}
+    for level in range(length - 1, -1, -1):
+        found = [(i, e, v) for u, i in layer.items() for row, e in steps
+                 if db[v := row[u]] == level]
+        if level:
+            ahead = sorted({v for _, _, v in found})
+            first = len(cells)
+            ids = dict(zip(ahead, range(first, first + len(ahead)), strict=True))
+            cells.extend(ahead)
+            phases.extend([phase] * len(ahead))
+            remaining.extend([level + offset] * len(ahead))
+            succ.extend([] for _ in ahead)
+        else:
+            ids = {dst: end(dst)}
+        for i, e, v in found:
+            succ[i].append((e, ids[v]))
+        layer = ids
 
 
 def build_model(
@@ -422,7 +430,7 @@ def build_model(
             access = _best_access(paths, layout, task, entry)
             length3 = _leg_length(paths, access, task.goal, task.robot, "goal")
             first_key = (TO_GOAL, entry) if entry == access else (TO_ITEM, entry)
-            length1 = int(paths.dist(entry)[access])
+            length1 = int(paths.dist(access)[entry])
             first = b.node(first_key[0], first_key[1], length1 + length3 + 1)
             _segment(b, paths, TO_ITEM, entry, access, length3 + 1, "item access", (TO_GOAL, access))
             _segment(b, paths, TO_GOAL, access, task.goal, 1, "goal")
@@ -435,7 +443,7 @@ def build_model(
 
 
 def _leg_length(paths: GridPaths, src: Cell, dst: Cell, robot: RobotId, what: str) -> int:
-    d = int(paths.dist(src)[dst])
+    d = int(paths.dist(dst)[src])  # (read from the target's row, shared by many robots)
     if d >= _INF:
         raise UnreachableError(f"robot {robot}: {what} cell {dst} cannot be reached from cell {src}")
     return d
@@ -443,9 +451,10 @@ def _leg_length(paths: GridPaths, src: Cell, dst: Cell, robot: RobotId, what: st
 
 def _best_access(paths: GridPaths, layout: Layout, task: Task, entry: Cell) -> Cell:
     item = task.item if task.item is not None else 0
-    de, dg = paths.dist(entry), paths.dist(task.goal)
+    dg = paths.dist(task.goal)
     options = [
-        (int(de[a]) + int(dg[a]), a) for a in layout.access_cells(item) if paths.passable[a]
+        (int(paths.dist(a)[entry]) + int(dg[a]), a)
+        for a in layout.access_cells(item) if paths.passable[a]
     ]
     options = [o for o in options if o[0] < _INF]
     if not options:
@@ -469,10 +478,12 @@ def _leave(b: _Builder, task: Task) -> None:
     b.edge(b.index[(TO_GOAL, task.goal)], SOUTH, done)
 
 
-def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) -> RobotModel:
-    for s, out in enumerate(b.succ):
-        # The search, the executor and the verifier read a plan's event as one move: a state
-        # with an event of two targets would let them disagree on where the robot is.
+def _freeze(
+    b: _Builder, task: Task, initial: int, marked: int | None = None, *, check: bool = False,
+) -> RobotModel:
+    """The model ``b`` built; with ``check``, every state's events checked to be distinct (as
+    :meth:`_Builder.edge` checks those it adds)."""
+    for s, out in enumerate(b.succ if check else ()):
         if len(out) > 1 and len({e for e, _ in out}) != len(out):  # pragma: no cover - a defect
             raise RuntimeError(
                 f"robot {task.robot}: automaton is nondeterministic at cell {b.cells[s]}"
@@ -503,14 +514,12 @@ def build_models(
             raise ScenarioError(f"duplicate robot id {t.robot}")
         seen.add(t.robot)
     paths = GridPaths(layout, blocked)
-    sources: set[Cell] = set()
+    sources: set[Cell] = set()  # the legs' targets: models read distances to them only
     for t in tasks:
-        sources.update((t.start, t.goal))
-        if t.position is not None and layout.is_aisle(t.position):
-            sources.add(t.position)
+        sources.add(t.goal)
         if t.item is not None and layout.is_shelf(t.item):
             if layout.access == "above-below":
-                sources.update(c for c in (layout.above(t.item), layout.below(t.item)) if c)
+                sources.add(layout.above(t.item))
             else:
                 sources.update(layout.access_cells(t.item))
     paths.prefetch(c for c in sources if 1 <= c <= layout.size)
@@ -716,4 +725,4 @@ def build_detour_model(
                         seen.add((y, k + 1))
                         nxt_layer.append((y, k + 1))
         layer = nxt_layer
-    return _freeze(b, task, s0, ids[(goal, 0)])
+    return _freeze(b, task, s0, ids[(goal, 0)], check=True)
