@@ -4,7 +4,8 @@ Two variants: robots wait off the grid and enter at their start cell (every inst
 solvable), and robots start on their start cells (MAPF rules: some instances have no solution on
 shortest paths). Times include model building. Off-grid entry compares the default search
 (space-time) with the sequential-clearance search, beside LaCAM3's figures from
-``../shared/benchmarks/peers/``.
+``../shared/benchmarks/peers/``. The garbage collector runs with the thresholds of the ``fleet``
+commands (``cli.long_run_gc``), as ``fleet supervise`` computes these supervisors.
 
     python benchmarks/bench_movingai.py [--scens 3] [--sizes 100,200,500,1000]
 """
@@ -18,6 +19,7 @@ import time
 from _common import MOVINGAI, machine, timed
 
 from analysis.tables import markdown_table
+from cli import long_run_gc
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
 from fleet.models.automaton import GridPaths, build_models
@@ -40,6 +42,11 @@ def _lacam3() -> dict[tuple[str, int], int]:
 
 
 def main() -> None:
+    with long_run_gc():  # as the fleet commands run
+        _main()
+
+
+def _main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scens", type=int, default=3)
     ap.add_argument("--sizes", default="100,200,500,1000")

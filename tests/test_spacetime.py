@@ -8,7 +8,7 @@ order of the robots on the grid exists, which is exactly when the planner must n
 from __future__ import annotations
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from fleet.errors import FleetError
@@ -212,3 +212,51 @@ def test_reserve_kept_equals_reserve_of_each_track(robots, data):
         a.reserve(i, _track(_Cells(cells), start, timed))
     b.reserve_kept(kept)
     assert (a.occ, a.track, a.horizon) == (b.occ, b.track, b.horizon)
+
+
+@SETTINGS
+@given(instances(robots=(3, 6), on_grid_weight=0), st.integers(1, 40))
+def test_a_search_that_gives_up_bounds_every_plan_from_below(inst, cap):
+    """``plan_robot``'s last priority when its expansions run out is a lower bound: the last
+    robot's optimal plan (uncapped A*, the oracle) ends no earlier."""
+    from fleet.supervision.reservations import Reservations, plan_robot
+
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    res = Reservations(models[0].delivery)
+    for i, m in enumerate(models[:-1]):  # the others' tracks: any plan that fits
+        states, _, _ = plan_robot(m, m.initial, res)
+        assert states is not None
+        res.reserve(i, [m.cells[s] for s in states])
+    last = models[-1]
+    best, _, end = plan_robot(last, last.initial, res)
+    assert best is not None and end == len(best) - 1
+    got, used, floor = plan_robot(last, last.initial, res, max_expansions=cap)
+    if got is None:
+        event("gave up")
+        assert used > cap and floor <= end
+    else:
+        assert len(got) == len(best)
+
+
+@SETTINGS
+@given(instances(robots=(3, 6), on_grid_weight=0))
+def test_waiting_robots_whose_search_gives_up_are_searched_again_later(inst):
+    """With searches that give up almost at once, every plan is still complete and verified
+    (the delayed searches, then wait-then-go). (Shorter than with wait-then-go alone in a few
+    per cent of the examples; not always, as one robot's earlier plan can delay later ones.)"""
+    import fleet.supervision.spacetime as sp
+
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    start = [m.initial for m in models]
+    saved = sp.EXPANSIONS_PER_EVENT, sp.DELAYED_ENTRY_TRIES
+    try:
+        sp.EXPANSIONS_PER_EVENT = 1  # (a cap of the trip plus the rounds reserved)
+        plan, rounds = prioritized_plan(models)
+        sp.DELAYED_ENTRY_TRIES = 0
+        _, rounds0 = prioritized_plan(models)
+    finally:
+        sp.EXPANSIONS_PER_EVENT, sp.DELAYED_ENTRY_TRIES = saved
+    _check(lay, models, start, plan, rounds)
+    event("shorter than wait-then-go" if len(rounds) < len(rounds0) else "not shorter")

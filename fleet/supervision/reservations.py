@@ -125,9 +125,11 @@ def plan_robot(
     max_expansions: int | None = None,
     t0: int = 0,
     tail_walls: frozenset[int] | set[int] | None = None,
-) -> tuple[list[int] | None, int]:
+) -> tuple[list[int] | None, int, int]:
     """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
-    and the number of (state, round) pairs expanded.
+    the number of (state, round) pairs expanded, and the search's last priority (rounds: with
+    no plan found, every plan ending in an earlier round was ruled out, since the heuristic,
+    the events left on the automaton, never overestimates and never drops by more than a move).
 
     A* over (state, round) with waiting allowed, avoiding cells in ``walls`` and cells other
     robots hold in ``res`` (following a robot that leaves is allowed, see :func:`cycle_free`).
@@ -144,19 +146,20 @@ def plan_robot(
     seen: dict[int, int] = {t0 * big + start: -1}  # key t * big + s -> parent key
     heap = [(t0 + rem[start], -t0, start, t0)]
     expanded = 0
+    f = t0 + rem[start]
     while heap:
-        _, negt, s, t = heapq.heappop(heap)
+        f, negt, s, t = heapq.heappop(heap)
         key = t * big + s
         if s == marked:
-            return _unwind(seen, key, big), expanded
+            return _unwind(seen, key, big), expanded, f
         if t >= horizon:
             tail = find_path(model, s, after.__contains__, lambda c: 0)
             if tail is not None:
-                return _unwind(seen, key, big) + tail, expanded
+                return _unwind(seen, key, big) + tail, expanded, f
             continue
         expanded += 1
         if max_expansions is not None and expanded > max_expansions:
-            return None, expanded
+            return None, expanded, f
         c = cells[s]
         t1 = t + 1
         base = t1 * big
@@ -179,7 +182,7 @@ def plan_robot(
             if k2 not in seen:
                 seen[k2] = key
                 heapq.heappush(heap, (t1 + rem[s2], -t1, s2, t1))
-    return None, expanded
+    return None, expanded, f
 
 
 def _unwind(seen: dict[int, int], key: int, big: int) -> list[int]:

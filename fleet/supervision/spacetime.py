@@ -13,7 +13,9 @@ Why every plan is complete, collision-free and nonblocking:
 1. A robot in the waiting area can always wait there (it is shared and unbounded). Once the last
    planned robot has left the grid (round ``H``), the grid is free, so the robot can enter and
    drive along any path of its automaton: a plan always exists, and the A* search, which tries
-   waiting at every state, finds one or gives up at its budget, in which case that wait-then-go
+   waiting at every state, finds one or gives up at its budget. Giving up, it has shown that no
+   plan ends before some round: the robot then waits off the grid until it could just make that
+   round and is searched again from there (a few times), and failing that the wait-then-go
    plan is used.
 2. Robots that stand on the grid are planned first, greedily: a robot is planned only when its
    automaton has a path avoiding the cells of every on-grid robot not yet planned, and its
@@ -65,6 +67,10 @@ __all__ = ["StuckError", "order_round", "prioritized_plan", "timed_events", "yie
 EXPANSIONS_PER_EVENT = 64
 """A* budget of one robot: this many expansions per event of its trip plus per round of the
 reservations; beyond that the wait-then-go plan (always valid for a waiting robot) is used."""
+
+DELAYED_ENTRY_TRIES = 4
+"""Searches again, each with the robot waiting off the grid for as long as the last one proved
+necessary, before a waiting robot falls back to the wait-then-go plan."""
 
 
 class StuckError(FleetError):
@@ -406,11 +412,23 @@ def _plan_one(
         head = _per_round(start, prefix)
         head = head[: _fitting(m, head, res, walls)]
         if len(head) > 1 and (
-                states := _search(m, head[-1], len(head) - 1, res, walls, budget)) is not None:
+                states := _search(m, head[-1], len(head) - 1, res, walls, budget)[0]) is not None:
             return head[:-1] + states
-    states = _search(m, start, 0, res, walls, budget)
+    states, floor = _search(m, start, 0, res, walls, budget)
     if states is not None:
         return states
+    if not 0 < m.cells[start] < res.delivery:
+        # In the waiting area: no plan ends before round ``floor``, so search again with the
+        # robot waiting there until it could just make that round, skipping the rounds the
+        # search spent its expansions on; a few times, before waiting for the grid to clear.
+        wait = 0
+        for _ in range(DELAYED_ENTRY_TRIES):
+            wait = max(floor - m.remaining[start], wait + 1)
+            if wait >= res.horizon:
+                break
+            states, floor = _search(m, start, wait, res, walls, budget)
+            if states is not None:
+                return [start] * wait + states
     return _wait_then_go(m, [start], res, walls, guaranteed)
 
 
@@ -422,7 +440,7 @@ def _plan_after(
     siding, already reserved) and from there a search as in :func:`_plan_one`; failing that,
     with ``guaranteed``, it holds the siding (a wall to everyone planned after it backed off)
     until the grid is free and leaves then."""
-    states = _search(m, head[-1], len(head) - 1, res, walls, budget)
+    states, _ = _search(m, head[-1], len(head) - 1, res, walls, budget)
     if states is not None:
         return head[:-1] + states
     return _wait_then_go(m, head, res, walls, guaranteed)
@@ -430,17 +448,18 @@ def _plan_after(
 
 def _search(
     m: RobotModel, state: int, t0: int, res: Reservations, walls: set[int], budget: Budget,
-) -> list[int] | None:
+) -> tuple[list[int] | None, int]:
     """:func:`plan_robot` from ``state`` at round ``t0`` with the per-robot expansion cap,
-    charged to ``budget``."""
+    charged to ``budget``: the states from round ``t0`` (or ``None``) and the round before
+    which no plan ends."""
     cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
-    states, used = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
+    states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
     if not budget.spend(used, check_clock=True):
         raise BudgetExceededError(
             f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
             (m.robot,),
         )
-    return states
+    return states, floor
 
 
 def _wait_then_go(

@@ -73,7 +73,7 @@ def weave(
         res.reserve(i, tr)
     if max_expansions is None:
         max_expansions = EXPANSIONS_PER_EVENT * (rm.remaining[initial[new]] + res.horizon + 1)
-    states, _ = plan_robot(rm, initial[new], res, set(avoid), max_expansions, tail_walls=held)
+    states, _, _ = plan_robot(rm, initial[new], res, set(avoid), max_expansions, tail_walls=held)
     if states is None:
         return None
     mine = [(t, next(e for e, b in rm.succ[states[t]] if b == states[t + 1]),
