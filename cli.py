@@ -668,9 +668,9 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 LONG_RUN_GC = (500_000, 20, 100)
-"""Garbage-collector thresholds while a command runs (Python's are 700, 10, 10): at 1,000
-robots a world ran 5-7 % faster than with 50,000 young objects per collection, at the same
-peak memory (three side-by-side pairs of runs; benchmarks/bench_scale.py measures the hour)."""
+"""Garbage-collector thresholds while a command runs (Python's are 700, 10, 10). 500,000 young
+objects per collection rather than 50,000: 1,000-robot worlds ran a few per cent faster at the
+same peak memory, side by side (``benchmarks/bench_scale.py --gc-young`` compares)."""
 
 
 @contextlib.contextmanager

@@ -9,7 +9,7 @@ The garbage collector runs with the thresholds of the ``fleet`` commands (``cli.
 
     python benchmarks/bench_scale.py [--sizes 50,100,200,500,1000] [--horizon 3600] [--seed 0]
         [--batching SECONDS] [--warmup 600] [--scenario large_warehouse.yaml] [--per-robot 10]
-        [--changes]
+        [--changes] [--gc-young N]
 
 Throughput is given over the whole run and over the steady part after ``--warmup`` seconds
 (deliveries then, per hour, against the orders that arrived then): an hour that starts with an
@@ -26,6 +26,7 @@ import time
 
 from _common import ROOT, machine
 
+import cli
 import fleet.operations.control.controller
 from analysis.tables import markdown_table, percentile
 from cli import long_run_gc
@@ -60,7 +61,14 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=600.0, help="seconds before steady state")
     ap.add_argument("--changes", action="store_true",
                     help="also list every recomputation after a box, a clear or a failure")
+    ap.add_argument("--gc-young", type=int, default=None,
+                    help="young objects per collection (default: the fleet commands' "
+                         f"{cli.LONG_RUN_GC[0]})")
     args = ap.parse_args()
+    if args.gc_young is not None:
+        if args.gc_young < 1:
+            ap.error("--gc-young must be at least 1")
+        cli.LONG_RUN_GC = (args.gc_young, *cli.LONG_RUN_GC[1:])
     print(f"machine: {machine()}")
     sc = load_scenario(ROOT / "scenarios" / args.scenario)
     base = world_from_dict(dict(sc.world or {}))
@@ -68,7 +76,8 @@ def main() -> None:
         base = dataclasses.replace(base, batching_window=args.batching)
     print(f"world: {args.scenario}, horizon {args.horizon:g} s, {args.per_robot:g} orders per "
           f"robot-hour, box_rate {base.box_rate:g}/h, failure_rate {base.failure_rate:g} per "
-          f"robot-hour, dispatch batching window {base.batching_window:g} s, seed {args.seed}\n",
+          f"robot-hour, dispatch batching window {base.batching_window:g} s, seed {args.seed}, "
+          f"garbage-collector thresholds {cli.LONG_RUN_GC}\n",
           flush=True)
     rows = []
     for n in [int(s) for s in args.sizes.split(",")]:
