@@ -103,6 +103,12 @@ class Budget:
             and time.perf_counter() - self.start > self.seconds
         )
 
+    def check(self, doing: str) -> None:
+        """Raise :class:`BudgetExceededError` if the time is up (reads the clock): for work
+        that spends no states, so that a time limit holds there too."""
+        if self.seconds is not None and time.perf_counter() - self.start > self.seconds:
+            raise BudgetExceededError(f"search budget ({self.describe()}) exhausted {doing}")
+
     def describe(self) -> str:
         parts = []
         if self.max_states is not None:
@@ -201,13 +207,15 @@ def postorder(model: RobotModel, start: int) -> list[int]:
 
 
 def peel(
-    models: Sequence[RobotModel], pos: Sequence[int], robots: Sequence[int], delivery: int
+    models: Sequence[RobotModel], pos: Sequence[int], robots: Sequence[int], delivery: int,
+    budget: Budget | None = None,
 ) -> tuple[list[int], dict[int, list[int]], list[int]]:
     """Greedy sequential-clearance check of the robots ``robots`` (indices) standing on the grid.
 
     Returns ``(order, paths, core)``: robots in an order in which each can drive to delivery along
     ``paths[i]`` while the robots after it stay put, and the robots for which no such order
     exists. Removing a robot only frees cells, so the greedy peel is exact for this property.
+    A ``budget``'s time limit is checked before each robot.
     """
     occ: dict[int, int] = {}
     for i in robots:
@@ -222,6 +230,8 @@ def peel(
         progress = False
         still = []
         for i in remaining:
+            if budget is not None:
+                budget.check("checking the robots on the grid")
 
             def held_by_other(c: int, i: int = i) -> bool:
                 return occ.get(c, i) != i
@@ -244,7 +254,8 @@ class _Engine:
     """Incremental state of the certified search (indices are positions in ``models``)."""
 
     def __init__(
-        self, models: Sequence[RobotModel], pos: list[int], rng: random.Random | None
+        self, models: Sequence[RobotModel], pos: list[int], rng: random.Random | None,
+        budget: Budget | None = None,
     ) -> None:
         self.models = models
         self.n = len(models)
@@ -260,7 +271,11 @@ class _Engine:
             c = m.cells[pos[i]]
             if 0 < c < self.delivery:
                 self.occ[c] = i
-        self.required = [m.required_cells for m in models]
+        self.required = []
+        for k, m in enumerate(models):
+            if budget is not None and k % 16 == 0:
+                budget.check("setting up the search")
+            self.required.append(m.required_cells)
         self.round = 0
         self.backoff = [0] * self.n
         self.fails = [0] * self.n
@@ -498,6 +513,14 @@ class _Engine:
             self.rounds.append(len(run))
 
     # -- rounds -----------------------------------------------------------------------------
+    def _check(self, budget: Budget, robots: list[int]) -> None:
+        """The time limit, within a round (a round of hundreds of robots takes a while)."""
+        try:
+            budget.check(f"after {len(self.plan)} events")
+        except BudgetExceededError as exc:
+            raise BudgetExceededError(str(exc), tuple(self.models[i].robot for i in robots)) \
+                from None
+
     def run_rounds(self, active: list[int], waiting: list[int], budget: Budget) -> None:
         """Rounds until every robot of ``active`` and ``waiting`` is delivered."""
         marked = [m.marked for m in self.models]
@@ -508,11 +531,15 @@ class _Engine:
             self.round += 1
             self.renumber()
             on_grid.sort(key=lambda i: self.prio[i] or 0.0)
-            for i in on_grid:
+            for k, i in enumerate(on_grid):
+                if k % 8 == 0:
+                    self._check(budget, on_grid + waiting)
                 self.try_move(i)
             still_waiting = []
             failures = 0
-            for i in waiting:
+            for k, i in enumerate(waiting):
+                if k % 8 == 0:
+                    self._check(budget, on_grid + waiting)
                 if failures < 64 and self.try_move(i):
                     on_grid.append(i)
                 else:
@@ -568,7 +595,7 @@ def _core_search(
         on = [i for i in idx if models[i].cells[local[i]] != delivery]
         if prog and len(on) < len(idx):
             return True
-        order, _, rest = peel(models, local, on, delivery)
+        order, _, rest = peel(models, local, on, delivery, budget)
         return bool(order) if prog else not rest
 
     cellsets = {i: models[i].cell_set() for i in core}
@@ -833,12 +860,12 @@ def certified_plan(
         return [], [], stats
     delivery = models[0].delivery
     rng = random.Random(seed) if seed is not None else None
-    eng = _Engine(models, pos, rng)
+    eng = _Engine(models, pos, rng, budget)
     on_grid = [i for i, m in enumerate(models) if 0 < m.cells[pos[i]] < delivery]
     waiting = [i for i, m in enumerate(models) if m.cells[pos[i]] == 0]
     tie = {i: (rng.random() if rng else 0.0) for i in waiting}
     waiting.sort(key=_ENTRY_RULES[entry](models, pos, tie))
-    order, paths, core = peel(models, pos, on_grid, delivery)
+    order, paths, core = peel(models, pos, on_grid, delivery, budget)
     for rank, i in enumerate(order):
         eng.prio[i] = float(rank * 1024)
         eng.set_path(i, paths[i])
@@ -870,7 +897,7 @@ def certified_plan(
                 core = first_core
             eng.apply_events(events or [])
             left = [i for i in core if eng.pos[i] != models[i].marked]
-            order, paths, core = peel(models, eng.pos, left, delivery)
+            order, paths, core = peel(models, eng.pos, left, delivery, budget)
             for rank, i in enumerate(order):
                 eng.prio[i] = float(rank * 1024)
                 eng.set_path(i, paths[i])

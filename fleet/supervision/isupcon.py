@@ -86,9 +86,14 @@ def split_rounds(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[in
 
 
 def compact_plan(
-    models: Sequence[RobotModel], initial: Sequence[int], plan: Sequence[Event]
+    models: Sequence[RobotModel], initial: Sequence[int], plan: Sequence[Event],
+    *, budget: Budget | None = None, rounds: Sequence[int] | None = None,
 ) -> tuple[list[Event], list[int]]:
     """Re-time a plan as early as possible under the round rule; returns ``(plan, rounds)``.
+
+    With a ``budget`` whose time runs out meanwhile, the plan as it was and its ``rounds`` are
+    returned (a valid plan, not compacted), or without ``rounds``
+    :class:`~fleet.errors.BudgetExceededError` is raised.
 
     Each event goes into the earliest round after its robot's previous event, and not before
     the round in which the previous occupant of its target cell (in plan order) leaves it; the
@@ -103,7 +108,11 @@ def compact_plan(
     last_round = [-1] * len(models)
     exit_round: dict[int, int] = {}
     slot: list[int] = []
-    for e in plan:
+    for p, e in enumerate(plan):
+        if budget is not None and not p & 4095 and not budget.spend(0, check_clock=True):
+            if rounds is None:
+                budget.check("compacting the plan")
+            return list(plan), list(rounds or ())
         i = index[e // 10]
         m = models[i]
         src = m.cells[pos[i]]
@@ -293,7 +302,7 @@ def isupcon(
                 break  # the space-time plan stands
             # The certified search fixes paths and the order of robots in every cell;
             # compaction then moves each event to the earliest round that order allows.
-            plan, rounds = compact_plan(models, start, plan)
+            plan, rounds = compact_plan(models, start, plan, budget=left(None), rounds=rounds)
             if best is None or len(rounds) < len(best[1]):
                 best = (plan, rounds, stats)
             if not waiting or stats.core:
@@ -316,10 +325,10 @@ def yielding_supervisor(
     t0 = time.perf_counter()
     start = list(initial)
     try:
-        plan, _, ms, qs = yielding_plan(models, start, sidings=sidings, budget=budget)
+        plan, rounds, ms, qs = yielding_plan(models, start, sidings=sidings, budget=budget)
     except (StuckError, BudgetExceededError):
         return None
-    plan, rounds = compact_plan(ms, qs, plan)
+    plan, rounds = compact_plan(ms, qs, plan, budget=budget, rounds=rounds)
     stats = SearchStats(mode="default", method="spacetime-yielding", expanded=budget.used,
                         seconds=time.perf_counter() - t0, certified_from=0)
     return Supervisor.from_plan(ms, qs, plan, rounds, stats)
@@ -343,8 +352,8 @@ def pibt_supervisor(
     got = pibt_plan(models, initial, sidings=sidings, budget=budget, seed=seed)
     if got is None:
         return None
-    plan, _, ms, qs = got
-    plan, rounds = compact_plan(ms, qs, plan)
+    plan, rounds, ms, qs = got
+    plan, rounds = compact_plan(ms, qs, plan, budget=budget, rounds=rounds)
     stats = SearchStats(mode="default", method="pibt", expanded=budget.used,
                         seconds=time.perf_counter() - t0, certified_from=0)
     return Supervisor.from_plan(ms, qs, plan, rounds, stats)
@@ -373,7 +382,7 @@ def _reordered(
             if best is None:
                 raise
             break
-        plan, rounds = compact_plan(models, start, plan)
+        plan, rounds = compact_plan(models, start, plan, budget=budget, rounds=rounds)
         if best is None or len(rounds) < len(best[1]):
             best = (plan, rounds)
         if k + 1 < passes and rounds:

@@ -41,6 +41,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from fleet.errors import BudgetExceededError
 from fleet.models.automaton import DELIVERED, TO_GOAL, TO_ITEM, RobotModel
 from fleet.supervision.clearance import Budget
 from fleet.supervision.yielding import Sidings, task_from
@@ -88,7 +89,7 @@ class _Fleet:
     """
 
     def __init__(self, models: Sequence[RobotModel], initial: Sequence[int], sidings: Sidings,
-                 seed: int | None) -> None:
+                 seed: int | None, budget: Budget | None = None) -> None:
         self.models = list(models)
         self.original = list(models)
         self.q = list(initial)
@@ -113,7 +114,11 @@ class _Fleet:
         self._goal_rows: dict[Cell, array[int]] = {}
         self._targets: dict[int, tuple[RobotModel, Cell | None]] = {}
         if sidings.paths is not None:
-            sidings.paths.prefetch({m.task.goal for m in models})
+            goals = sorted({m.task.goal for m in models})
+            for k in range(0, len(goals), 16):  # (a few ms each: the time limit holds)
+                if budget is not None:
+                    budget.check("computing distances for PIBT")
+                sidings.paths.prefetch(goals[k:k + 16])
 
     def enterable(self, i: int, v: Cell) -> bool:
         """Robot ``i`` may stand in grid cell ``v`` (a move of its automaton)."""
@@ -246,7 +251,10 @@ def pibt_plan(
     start = list(initial) if initial is not None else [m.initial for m in models]
     if not models:
         return [], [], [], []
-    fl = _Fleet(models, start, sidings, seed)
+    try:
+        fl = _Fleet(models, start, sidings, seed, budget)
+    except BudgetExceededError:
+        return None  # (out of time while computing distances: no verdict)
     n = len(models)
     if max_rounds is None:
         longest = max(m.remaining[q] for m, q in zip(models, start, strict=True))
@@ -278,6 +286,8 @@ def pibt_plan(
         sys.setrecursionlimit(old_limit)
     out_models, out_initial = [], []
     for i in range(n):
+        if budget is not None and i % 16 == 0 and not budget.spend(0, check_clock=True):
+            return None  # (the automata of robots that backed off take a while: the time limit)
         if not fl.backed[i]:
             out_models.append(fl.original[i])
             out_initial.append(start[i])

@@ -10,6 +10,7 @@ leaves in the same round, but a swap or a rotation around a cycle is refused
 from __future__ import annotations
 
 import heapq
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -125,6 +126,7 @@ def plan_robot(
     max_expansions: int | None = None,
     t0: int = 0,
     tail_walls: frozenset[int] | set[int] | None = None,
+    deadline: float | None = None,
 ) -> tuple[list[int] | None, int, int]:
     """Local states of ``model`` at rounds ``0, 1, ...`` from ``start`` to its marked state,
     the number of (state, round) pairs expanded, and the search's last priority (rounds: with
@@ -136,7 +138,9 @@ def plan_robot(
     From round ``res.horizon`` on the grid is free but for ``walls``: the rest is any path of the
     automaton avoiding them (and ``tail_walls``, if given: cells held for good from then on).
     ``None`` when ``max_expansions`` run out or no path exists. With ``t0`` the robot is in
-    ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 + 1, ...``.
+    ``start`` at round ``t0`` and the states are those of rounds ``t0, t0 + 1, ...``. Past
+    ``deadline`` (a ``time.perf_counter()`` reading, checked every 1,024 expansions) it stops as
+    if its expansions had run out.
     """
     after = walls if tail_walls is None else walls | tail_walls
     cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
@@ -159,6 +163,8 @@ def plan_robot(
             continue
         expanded += 1
         if max_expansions is not None and expanded > max_expansions:
+            return None, expanded, f
+        if deadline is not None and not expanded & 1023 and time.perf_counter() > deadline:
             return None, expanded, f
         c = cells[s]
         t1 = t + 1

@@ -351,6 +351,7 @@ def _plan_on_grid(
     while on_grid:
         left = []
         for i in on_grid:
+            budget.check("planning the robots on the grid")
             m = models[i]
             head = heads.get(i)
             q = head[-1] if head else pos[i]
@@ -453,7 +454,9 @@ def _search(
     charged to ``budget``: the states from round ``t0`` (or ``None``) and the round before
     which no plan ends."""
     cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
-    states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0)
+    deadline = None if budget.seconds is None else budget.start + budget.seconds
+    states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0,
+                                     deadline=deadline)
     if not budget.spend(used, check_clock=True):
         raise BudgetExceededError(
             f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
