@@ -339,6 +339,32 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
+    from analysis.store import RunStore
+
+    stored, store = None, None
+    if args.resume:
+        if not args.out:
+            raise FleetError("--resume needs --out FOLDER: the batch to complete")
+        out = Path(args.out)
+        if not (out / "runs.sqlite").is_file():
+            raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
+        store = RunStore(out, existing=True)
+        stored = store.meta("config")
+        if not (isinstance(stored, dict) and {"scenario", "data", "seed", "sweep"} <= stored.keys()
+                and isinstance(stored["data"], dict) and stored["data"]):
+            store.close()
+            raise FleetError(f"--resume: {out} holds no batch configuration fleet can read")
+    try:
+        return _montecarlo(args, stored, store)
+    except BaseException:
+        if store is not None:
+            store.close()  # (a store left open would hold the batch's lock)
+        raise
+
+
+def _montecarlo(args: argparse.Namespace, stored: dict | None, store: Any) -> int:
+    """:func:`_cmd_montecarlo` once a resumed batch's store is open (``store``, its
+    configuration ``stored``) or none is."""
     import json
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -346,46 +372,39 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
 
     from analysis.store import RunStore
     from analysis.tables import markdown_table
-    from fleet.config.io import load_scenario_data, yaml_value
-    from fleet.config.scenario import scenario_from_dict
-    from fleet.operations.montecarlo import apply_override, parse_assignment, run_job, summarise
-    from fleet.operations.world import world_from_dict
+    from fleet.operations.montecarlo import run_job, summarise
 
-    path = Path(args.scenario)
-    data = load_scenario_data(path)
-    if not isinstance(data, dict):
-        raise FleetError(f"{path}: top level: expected a mapping")
-    for text in args.set or []:
-        key, value = parse_assignment(text)
-        data = apply_override(data, key, yaml_value(value))
-    sweep_key, values = None, ["-"]
-    if args.sweep:
-        sweep_key, raw = parse_assignment(args.sweep, "--sweep")
-        values = [v.strip() for v in raw.split(",") if v.strip()]
-        if not values:
-            raise FleetError(f"--sweep {args.sweep}: no values")
-        seen: dict[str, str] = {}
-        for v in values:
-            parsed = repr(yaml_value(v))
-            if parsed in seen:
-                raise FleetError(f"--sweep {_clip(sweep_key)}: the values {_clip(seen[parsed])} "
-                                 f"and {_clip(v)} are the same (each value is one variant)")
-            seen[parsed] = v
-    if not 1 <= args.runs <= MAX_RUNS:
-        raise FleetError(f"--runs {shorten(args.runs)} must be between 1 and {MAX_RUNS:,}")
+    runs = args.runs if args.runs is not None else int((stored or {}).get("runs", 10))
+    seed = args.seed if args.seed is not None else int((stored or {}).get("seed", 0))
+    if not 1 <= runs <= MAX_RUNS:
+        raise FleetError(f"--runs {shorten(runs)} must be between 1 and {MAX_RUNS:,}")
     if not 1 <= args.jobs <= MAX_JOBS:
         raise FleetError(f"--jobs {shorten(args.jobs)} must be between 1 and {MAX_JOBS}")
-    if not -(2**63) <= args.seed <= 2**63 - 1 - args.runs:
-        raise FleetError(f"--seed {shorten(str(args.seed))} must be a 64-bit integer (the seeds of the runs "
+    if not -(2**63) <= seed <= 2**63 - 1 - runs:
+        raise FleetError(f"--seed {shorten(str(seed))} must be a 64-bit integer (the seeds of the runs "
                          "are stored as SQLite integers)")
-    variants: dict[str, dict] = {}
-    for v in values:
-        d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
-        sc = scenario_from_dict(d, source=str(path), base=path.parent)
-        if sc.world is None:
-            raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
-        world_from_dict(dict(sc.world), str(path))
-        variants[v] = d
+    if args.scenario is None:
+        # The batch's own configuration, as it was started (--set and --sweep included).
+        if stored is None:
+            raise FleetError("montecarlo: give a scenario file (or --resume --out FOLDER to "
+                             "complete a batch)")
+        if args.set or args.sweep:
+            raise FleetError("--set and --sweep need the scenario file: a batch resumed from "
+                             "its folder keeps its own")
+        path = Path(str(stored["scenario"]))
+        base = str(stored.get("base") or path.parent.resolve())
+        variants: dict[str, dict] = stored["data"]
+        sweep_key, values = stored["sweep"], list(variants)
+    else:
+        path = Path(args.scenario)
+        base = str(path.parent.resolve())
+        sweep_key, values, variants = _variants(args, path)
+    config = {"scenario": str(path), "data": variants, "seed": seed, "sweep": sweep_key}
+    if stored is not None and {k: stored[k] for k in config} != json.loads(json.dumps(config)):
+        assert store is not None
+        store.close()
+        raise FleetError(f"--resume: {args.out} was started with another scenario, seed or "
+                         "overrides")
     out = Path(args.out) if args.out else Path(
         f"fleet-mc-{safe_name(path.stem)}-{time.strftime('%Y%m%d-%H%M%S')}")
     if not args.resume:
@@ -402,16 +421,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             client = Client(args.dask, timeout="10s")
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise FleetError(f"--dask {args.dask}: cannot reach the scheduler ({exc})") from exc
-    config = {"scenario": str(path), "data": variants, "seed": args.seed, "sweep": sweep_key}
-    if args.resume:
-        if not (out / "runs.sqlite").is_file():
-            raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
-        store = RunStore(out, existing=True)
-        if store.meta("config") != json.loads(json.dumps(config)):
-            raise FleetError(f"--resume: {out} was started with another scenario, seed or overrides")
-    else:
+    if store is None:
         # The folder appears complete (its store and configuration written) or not at all, so
-        # that a batch killed at once can be started afresh or resumed.
+        # that a batch killed at once can be started afresh or resumed (from the folder alone).
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
             part = Path(tempfile.mkdtemp(prefix=f".{out.name}.part-", dir=out.parent))
@@ -419,7 +431,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             raise OutputError(f"--out {out}: cannot create the folder ({exc.strerror})") from exc
         try:
             new = RunStore(part)
-            new.set_meta("config", config)
+            new.set_meta("config", {**config, "runs": runs, "base": base})
             new.close()
             part.rename(out)
         except OSError as exc:  # made or made impossible since the check
@@ -428,11 +440,10 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         store = RunStore(out, existing=True)
     done = store.done()
     jobs = [
-        {"data": variants[v], "base": str(path.parent.resolve()), "source": str(path),
-         "sweep": v, "seed": args.seed + i}
-        for v in values for i in range(args.runs) if (v, args.seed + i) not in done
+        {"data": variants[v], "base": base, "source": str(path), "sweep": v, "seed": seed + i}
+        for v in values for i in range(runs) if (v, seed + i) not in done
     ]
-    print(f"fleet montecarlo: {path} -> {out}: {len(values)} value(s) x {args.runs} runs, "
+    print(f"fleet montecarlo: {path} -> {out}: {len(values)} value(s) x {runs} runs, "
           f"{len(jobs)} to do, {args.jobs} process(es)")
     bad = 0
     with tqdm(total=len(jobs), unit="run", disable=not jobs) as bar:
@@ -511,6 +522,43 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[str], dict[str, dict]]:
+    """The scenario data of each sweep value (``--set`` applied), each one checked."""
+    from fleet.config.io import load_scenario_data, yaml_value
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.montecarlo import apply_override, parse_assignment
+    from fleet.operations.world import world_from_dict
+
+    data = load_scenario_data(path)
+    if not isinstance(data, dict):
+        raise FleetError(f"{path}: top level: expected a mapping")
+    for text in args.set or []:
+        key, value = parse_assignment(text)
+        data = apply_override(data, key, yaml_value(value))
+    sweep_key, values = None, ["-"]
+    if args.sweep:
+        sweep_key, raw = parse_assignment(args.sweep, "--sweep")
+        values = [v.strip() for v in raw.split(",") if v.strip()]
+        if not values:
+            raise FleetError(f"--sweep {args.sweep}: no values")
+        seen: dict[str, str] = {}
+        for v in values:
+            parsed = repr(yaml_value(v))
+            if parsed in seen:
+                raise FleetError(f"--sweep {_clip(sweep_key)}: the values {_clip(seen[parsed])} "
+                                 f"and {_clip(v)} are the same (each value is one variant)")
+            seen[parsed] = v
+    variants: dict[str, dict] = {}
+    for v in values:
+        d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
+        sc = scenario_from_dict(d, source=str(path), base=path.parent)
+        if sc.world is None:
+            raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
+        world_from_dict(dict(sc.world), str(path))
+        variants[v] = d
+    return sweep_key, values, variants
+
+
 def _num(x: float) -> str:
     """A number for the console, or "-" where there is none (nothing delivered)."""
     return "-" if math.isnan(x) else f"{x:.1f}"
@@ -581,9 +629,13 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="seconds per time unit")
     rp.set_defaults(func=_cmd_report)
     mc = sub.add_parser("montecarlo", help="seeded runs of a stochastic world, in parallel")
-    mc.add_argument("scenario", help="scenario YAML with a 'world' section")
-    mc.add_argument("--runs", type=int, default=10, help="runs per sweep value")
-    mc.add_argument("--seed", type=int, default=0, help="seed of the first run")
+    mc.add_argument("scenario", nargs="?",
+                    help="scenario YAML with a 'world' section (with --resume: optional, the "
+                         "batch's own by default)")
+    mc.add_argument("--runs", type=int, default=None,
+                    help="runs per sweep value (default: 10, or the resumed batch's)")
+    mc.add_argument("--seed", type=int, default=None,
+                    help="seed of the first run (default: 0, or the resumed batch's)")
     mc.add_argument("--jobs", type=int, default=1, help="worker processes")
     mc.add_argument("--out", help="output folder (new, or existing with --resume)")
     mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")

@@ -235,3 +235,45 @@ def test_sigterm_stops_the_batch_and_its_workers(tmp_path):
     db = sqlite3.connect(out / "runs.sqlite")
     assert db.execute("PRAGMA quick_check").fetchone()[0] == "ok"
     db.close()
+
+
+def test_a_batch_resumes_from_its_folder_alone(tmp_path, capsys, monkeypatch):
+    """``--resume --out DIR`` with no scenario, seed, runs or overrides completes the batch as
+    it was started (its configuration is in the folder), from any working directory."""
+    full, part = tmp_path / "full", tmp_path / "part"
+    sweep = ["--sweep", "world.arrival_rate=60,600", "--seed", "7"]
+    assert main(["montecarlo", DAY, "--runs", "3", "--out", str(full), *SHORT, *sweep]) == 0
+    assert main(["montecarlo", DAY, "--runs", "3", "--out", str(part), *SHORT, *sweep]) == 0
+    db = sqlite3.connect(part / "runs.sqlite")  # as if killed: two runs' records gone
+    for (table,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'").fetchall():
+        if "seed" in [c[1] for c in db.execute(f"PRAGMA table_info({table})")]:
+            db.execute(f"DELETE FROM {table} WHERE seed = 9")  # noqa: S608 (the store's names)
+    db.commit()
+    db.close()
+    (part / "summary.csv").unlink()
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(["montecarlo", "--resume", "--out", "part"]) == 0
+    assert "2 to do" in capsys.readouterr().out
+    assert _rows(part)[0] == _rows(full)[0]
+    assert _summary(part) == _summary(full)
+    # Overrides need the scenario file; a scenario that differs is refused, in one line each.
+    assert main(["montecarlo", "--resume", "--out", "part", "--set", "world.fleet=3"]) == 2
+    assert "--set and --sweep need the scenario file" in capsys.readouterr().err
+    assert main(["montecarlo", DAY, "--resume", "--out", "part"]) == 2
+    assert "was started with another scenario, seed or overrides" in capsys.readouterr().err
+    assert main(["montecarlo", "--resume"]) == 2
+    assert "--resume needs --out FOLDER" in capsys.readouterr().err
+    assert main(["montecarlo"]) == 2
+    assert "give a scenario file" in capsys.readouterr().err
+
+
+def _summary(folder):
+    """summary.csv less its one timing column."""
+    import csv
+
+    with open(folder / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r.pop("slowest recompute (ms)")
+    return rows
