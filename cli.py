@@ -31,9 +31,15 @@ from fleet.supervision.yielding import grid_sidings
 __all__ = ["main"]
 
 
+def _one_line(text: str) -> str:
+    """``text`` with every character that is not printable (line breaks, control characters
+    a bad argument or file name may hold) written as an escape, so a message stays one line."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2
-        self.exit(2, f"fleet: error: {message} (see 'fleet --help')\n")
+        self.exit(2, f"fleet: error: {_one_line(message)} (see 'fleet --help')\n")
 
 
 def _within(low: float, high: float, cast: type = float) -> Callable[[str], Any]:
@@ -706,7 +712,7 @@ def _main(argv: Sequence[str] | None) -> int:
         with long_run_gc():
             return int(args.func(args))
     except FleetError as exc:
-        print(f"fleet: error: {exc}", file=sys.stderr)
+        print(f"fleet: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("fleet: interrupted", file=sys.stderr)

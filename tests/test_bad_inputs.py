@@ -180,6 +180,8 @@ CASES += [
     ("speed-min-text", {"s.yaml": OK}, RUN + ["--speed-min", "fast"], "argument --speed-min:"),
     ("batches-zero", {"s.yaml": OK}, SUP + ["--batches", "0"], "argument --batches: expected a"),
     ("batches-negative", {"s.yaml": OK}, SUP + ["--batches=-1"], "argument --batches: expected a"),
+    ("export-control-character", {"s.yaml": OK}, ["supervise", "{s}", "--export", "x\x1ey"],
+     "--export x\\x1ey: unknown format"),
     ("baseline-limit-nan", {"s.yaml": OK}, ["baseline", "{s}", "--time-limit", "nan"],
      "argument --time-limit: expected a finite number"),
     ("report-time-unit-inf", {"s.yaml": OK}, ["report", "{d}", "--time-unit", "inf"],
