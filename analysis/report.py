@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.run_outputs import figure_size
 from analysis.tables import markdown_table, percentile
 from fleet.errors import FleetError
 
@@ -192,7 +193,7 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
         inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
         np.add.at(heat, (cy[inside], cx[inside]), dt)
         shelf = np.array([[ch != "." for ch in r] for r in rows])
-        fig, ax = plt.subplots(figsize=(max(4, w * 0.45), max(3, h * 0.45)))
+        fig, ax = plt.subplots(figsize=figure_size(h, w, 0.45))
         im = ax.imshow(np.ma.masked_where(shelf & (heat == 0), heat), cmap="magma_r")
         ax.imshow(np.ma.masked_where(~shelf, shelf), cmap="Greys", alpha=0.35)
         fig.colorbar(im, ax=ax, label="robot time in cell")

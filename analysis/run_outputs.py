@@ -24,7 +24,7 @@ from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import Move
 from fleet.physical.trajectory import sample_positions
 
-__all__ = ["write_run_outputs", "summary_document"]
+__all__ = ["write_run_outputs", "summary_document", "figure_size", "MAX_FIGURE_INCHES"]
 
 
 def summary_document(result: RunResult) -> dict[str, Any]:
@@ -39,14 +39,34 @@ def summary_document(result: RunResult) -> dict[str, Any]:
     return doc
 
 
+MAX_FIGURE_INCHES = (16.0, 10.0)
+"""Largest plot of a layout (width, height): half an inch per cell up to that, so a 1000 x 1000
+map is drawn in a few megapixels, not billions."""
+
+_KIND_RGB = np.array([[0xF4, 0xF4, 0xF4], [0x33, 0x33, 0x33], [0x9A, 0x6B, 0x3F]]) / 255.0
+
+
+def figure_size(rows: int, cols: int, per_cell: float = 0.5) -> tuple[float, float]:
+    """Inches for a plot of a ``rows`` x ``cols`` map: ``per_cell`` inches a cell, capped at
+    :data:`MAX_FIGURE_INCHES` (one scale for both sides)."""
+    scale = min(per_cell, MAX_FIGURE_INCHES[0] / max(cols, 1),
+                MAX_FIGURE_INCHES[1] / max(rows + 2, 1))
+    return max(4.0, cols * scale), max(3.0, rows * scale + 1)
+
+
 def _plot_layout(ax: Any, layout: Layout, boxes: list[int]) -> None:
+    """The map as one image (aisles light, walls dark, shelves brown), cell edges on small maps,
+    fallen boxes in red."""
     from matplotlib.patches import Rectangle
 
-    for c in range(1, layout.size + 1):
-        x, y = layout.centre(c)
-        kind = layout.kind(c)
-        colour = {0: "#f4f4f4", 1: "#333333", 2: "#9a6b3f"}[kind]
-        ax.add_patch(Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=colour, edgecolor="#cccccc"))
+    kinds = np.asarray(layout.kinds).reshape(layout.rows, layout.cols)
+    ax.imshow(_KIND_RGB[kinds], extent=(-0.5, layout.cols - 0.5, layout.rows - 0.5, -0.5),
+              interpolation="nearest")
+    if layout.rows * layout.cols <= 10_000:
+        ax.hlines(np.arange(layout.rows + 1) - 0.5, -0.5, layout.cols - 0.5, color="#cccccc",
+                  lw=0.5)
+        ax.vlines(np.arange(layout.cols + 1) - 0.5, -0.5, layout.rows - 0.5, color="#cccccc",
+                  lw=0.5)
     for b in boxes:
         x, y = layout.centre(b)
         ax.add_patch(Rectangle((x - 0.4, y - 0.4), 0.8, 0.8, facecolor="#d62728", alpha=0.8))
@@ -110,7 +130,7 @@ def write_run_outputs(
             tmp / "trajectories.npz", times=times, positions=pos, robots=np.array(result.robots)
         )
         boxes = sorted({int(str(b["cell"])) for b in result.boxes if "detected" in b})
-        fig, ax = plt.subplots(figsize=(max(4, layout.cols * 0.5), max(3, layout.rows * 0.5 + 1)))
+        fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
         _plot_layout(ax, layout, boxes)
         cmap = plt.get_cmap("tab20")
         for k in range(len(result.robots)):
@@ -125,7 +145,7 @@ def write_run_outputs(
         if animation:
             step = max(1, int(np.ceil(len(times) / max_frames)))
             frames = list(range(0, len(times), step))
-            fig, ax = plt.subplots(figsize=(max(4, layout.cols * 0.5), max(3, layout.rows * 0.5 + 1)))
+            fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
             _plot_layout(ax, layout, boxes)
             dots = ax.scatter([], [], s=60, c=[], cmap="tab20", vmin=0, vmax=19, zorder=3)
             label = ax.text(0.0, -1.0, "", fontsize=8)

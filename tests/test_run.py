@@ -328,3 +328,15 @@ def test_a_follower_allowed_to_start_with_its_leader_keeps_its_distance(
     x_fol = np.array(a) + f_fol * (np.array(c0) - np.array(a))
     dist = np.hypot(*(x_lead - x_fol).T)
     assert dist.min() >= SAFE_SEPARATION - 1e-9
+
+
+def test_plots_of_a_huge_map_stay_a_few_megapixels(tmp_path):
+    """A 1000 x 1000 map is drawn at most 16 x 10 inches (it was half an inch a cell: 60,000
+    pixels a side, which ran out of memory), a small one at half an inch a cell."""
+    from analysis.run_outputs import MAX_FIGURE_INCHES, figure_size
+
+    w, h = figure_size(1000, 1000)
+    assert w <= MAX_FIGURE_INCHES[0] and h <= MAX_FIGURE_INCHES[1] + 1
+    assert figure_size(7, 10) == (5.0, 4.5)
+    w, h = figure_size(63, 161)
+    assert w == pytest.approx(16.0) and h < 10
