@@ -418,7 +418,7 @@ def _plan_one(
     states, floor = _search(m, start, 0, res, walls, budget)
     if states is not None:
         return states
-    if not 0 < m.cells[start] < res.delivery:
+    if m.cells[start] == 0:
         # In the waiting area: no plan ends before round ``floor``, so search again with the
         # robot waiting there until it could just make that round, skipping the rounds the
         # search spent its expansions on; a few times, before waiting for the grid to clear.
