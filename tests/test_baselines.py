@@ -142,3 +142,19 @@ def test_fleet_baseline_prints_ratios(capsys):
         assert name in out
     assert "PLAN FAILED" not in out
     assert main(["baseline", "--time-limit", "0"]) == 2
+
+
+def test_a_cp_sat_model_too_large_to_build_is_not_built(monkeypatch):
+    """Beyond MAX_CPSAT_PAIRS (state, step) pairs the baseline says "too large" at once (one
+    robot on a 1000 x 1000 map took minutes to build in `fleet report`); just below it solves."""
+    import fleet.supervision.baselines as bl
+    from fleet.models.layout import parse_ascii
+
+    lay = parse_ascii(["...", "..."], start_cells=[1, 3], goal_cells=[4, 6])
+    models = build_models(lay, [Task(1, 1, 6, position=1), Task(2, 3, 4, position=3)])
+    pairs = sum((8 - m.remaining[m.initial] + 1) * m.num_states for m in models)
+    monkeypatch.setattr(bl, "MAX_CPSAT_PAIRS", pairs - 1)
+    got = optimal_makespan(models, time_limit=10, horizon=8, hint=[])
+    assert got.status == "too large" and got.makespan is None and not got.steps
+    monkeypatch.setattr(bl, "MAX_CPSAT_PAIRS", pairs)
+    assert optimal_makespan(models, time_limit=10, horizon=8, hint=[]).status == "optimal"

@@ -33,6 +33,7 @@ from fleet.types import Event
 
 __all__ = [
     "BaselineResult",
+    "MAX_CPSAT_PAIRS",
     "lower_bound",
     "optimal_makespan",
     "schedule_paths",
@@ -48,7 +49,8 @@ class BaselineResult:
 
     name: str
     status: str
-    """``optimal``, ``feasible`` (with ``bound``), ``unknown`` or ``failed``."""
+    """``optimal``, ``feasible`` (with ``bound``), ``unknown``, ``failed`` or ``too large`` (not
+    modelled: more than :data:`MAX_CPSAT_PAIRS` (state, step) pairs)."""
     makespan: int | None
     bound: int | None
     seconds: float
@@ -103,6 +105,12 @@ def order_steps(models: Sequence[RobotModel], steps: Sequence[Sequence[tuple[int
     return out
 
 
+MAX_CPSAT_PAIRS = 300_000
+"""The CP-SAT baseline is not built beyond this many (state, step) pairs of the robots'
+automata (its "at" variables, one per state a robot can be in at a step): larger models take
+minutes to build."""
+
+
 def optimal_makespan(
     models: Sequence[RobotModel],
     *,
@@ -134,6 +142,11 @@ def optimal_makespan(
     lb = lower_bound(models)
     if lb > H:
         return BaselineResult("cp-sat optimum", "failed", None, lb, 0.0)
+    pairs = sum(max(0, H - g.remaining[g.initial] + 1) * g.num_states for g in models)
+    if pairs > MAX_CPSAT_PAIRS:
+        # Building the model alone would take minutes (a 1,843-state robot over 1,842 steps:
+        # about a million variables); no verdict.
+        return BaselineResult("cp-sat optimum", "too large", None, lb, time.perf_counter() - t0)
     D = models[0].delivery if models else 0
     m: Any = cp_model.CpModel()
     at: list[dict[tuple[int, int], cp_model.IntVar]] = []
