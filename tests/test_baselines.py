@@ -158,3 +158,19 @@ def test_a_cp_sat_model_too_large_to_build_is_not_built(monkeypatch):
     assert got.status == "too large" and got.makespan is None and not got.steps
     monkeypatch.setattr(bl, "MAX_CPSAT_PAIRS", pairs)
     assert optimal_makespan(models, time_limit=10, horizon=8, hint=[]).status == "optimal"
+
+
+def test_prioritized_planning_too_large_to_run_is_not_run(monkeypatch):
+    """Beyond MAX_PRIORITIZED_PAIRS the prioritized-planning baseline says "too large" at once;
+    at the limit it plans."""
+    import fleet.supervision.baselines as bl
+    from fleet.models.layout import parse_ascii
+
+    lay = parse_ascii(["...", "..."], start_cells=[1, 3], goal_cells=[4, 6])
+    models = build_models(lay, [Task(1, 1, 6, position=1), Task(2, 3, 4, position=3)])
+    pairs = sum(m.num_states * m.trip_length() for m in models)
+    monkeypatch.setattr(bl, "MAX_PRIORITIZED_PAIRS", pairs - 1)
+    got = bl.prioritized_plan(models)
+    assert got.status == "too large" and got.makespan is None and not got.steps
+    monkeypatch.setattr(bl, "MAX_PRIORITIZED_PAIRS", pairs)
+    assert bl.prioritized_plan(models).status != "too large"

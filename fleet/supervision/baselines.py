@@ -34,6 +34,7 @@ from fleet.types import Event
 __all__ = [
     "BaselineResult",
     "MAX_CPSAT_PAIRS",
+    "MAX_PRIORITIZED_PAIRS",
     "lower_bound",
     "optimal_makespan",
     "schedule_paths",
@@ -50,7 +51,8 @@ class BaselineResult:
     name: str
     status: str
     """``optimal``, ``feasible`` (with ``bound``), ``unknown``, ``failed`` or ``too large`` (not
-    modelled: more than :data:`MAX_CPSAT_PAIRS` (state, step) pairs)."""
+    run: more (state, step) pairs than :data:`MAX_CPSAT_PAIRS` or
+    :data:`MAX_PRIORITIZED_PAIRS`)."""
     makespan: int | None
     bound: int | None
     seconds: float
@@ -109,6 +111,11 @@ MAX_CPSAT_PAIRS = 300_000
 """The CP-SAT baseline is not built beyond this many (state, step) pairs of the robots'
 automata (its "at" variables, one per state a robot can be in at a step): larger models take
 minutes to build."""
+
+
+MAX_PRIORITIZED_PAIRS = 2_000_000
+"""The prioritized-planning baseline is not run beyond this many (state, step) pairs, the sum
+over robots of automaton states times trip length (about what its searches visit)."""
 
 
 def optimal_makespan(
@@ -402,6 +409,11 @@ def prioritized_plan(
     t0 = time.perf_counter()
     n = len(models)
     D = models[0].delivery if models else 0
+    if sum(g.num_states * g.trip_length() for g in models) > MAX_PRIORITIZED_PAIRS:
+        # Each robot's search visits about every state at every step of its trip: beyond
+        # this it takes minutes (one robot across a 1000 x 1000 map: 3.4 million); no verdict.
+        return BaselineResult("prioritized planning", "too large", None, None,
+                              time.perf_counter() - t0)
     if order is None:
         order = sorted(range(n), key=lambda r: (-models[r].trip_length(), models[r].robot))
     limit = max_steps or (sum(g.trip_length() for g in models) + 1)
