@@ -347,30 +347,30 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     from analysis.store import RunStore
 
-    stored, store = None, None
-    if args.resume:
-        if not args.out:
-            raise FleetError("--resume needs --out FOLDER: the batch to complete")
-        out = Path(args.out)
-        if not (out / "runs.sqlite").is_file():
-            raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
-        store = RunStore(out, existing=True)
-        stored = store.meta("config")
-        if not (isinstance(stored, dict) and {"scenario", "data", "seed", "sweep"} <= stored.keys()
-                and isinstance(stored["data"], dict) and stored["data"]):
-            store.close()
-            raise FleetError(f"--resume: {out} holds no batch configuration fleet can read")
-    try:
-        return _montecarlo(args, stored, store)
-    except BaseException:
-        if store is not None:
-            store.close()  # (a store left open would hold the batch's lock)
-        raise
+    # Every store opened here is closed on the way out, error or not (it holds the batch's lock).
+    with contextlib.ExitStack() as stack:
+        stored, store = None, None
+        if args.resume:
+            if not args.out:
+                raise FleetError("--resume needs --out FOLDER: the batch to complete")
+            out = Path(args.out)
+            if not (out / "runs.sqlite").is_file():
+                raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
+            store = RunStore(out, existing=True)
+            stack.callback(store.close)
+            stored = store.meta("config")
+            if not (isinstance(stored, dict)
+                    and {"scenario", "data", "seed", "sweep"} <= stored.keys()
+                    and isinstance(stored["data"], dict) and stored["data"]):
+                raise FleetError(f"--resume: {out} holds no batch configuration fleet can read")
+        return _montecarlo(args, stored, store, stack)
 
 
-def _montecarlo(args: argparse.Namespace, stored: dict | None, store: Any) -> int:
+def _montecarlo(
+    args: argparse.Namespace, stored: dict | None, store: Any, stack: contextlib.ExitStack,
+) -> int:
     """:func:`_cmd_montecarlo` once a resumed batch's store is open (``store``, its
-    configuration ``stored``) or none is."""
+    configuration ``stored``) or none is; a new store is closed by ``stack``."""
     import json
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -407,8 +407,6 @@ def _montecarlo(args: argparse.Namespace, stored: dict | None, store: Any) -> in
         sweep_key, values, variants = _variants(args, path)
     config = {"scenario": str(path), "data": variants, "seed": seed, "sweep": sweep_key}
     if stored is not None and {k: stored[k] for k in config} != json.loads(json.dumps(config)):
-        assert store is not None
-        store.close()
         raise FleetError(f"--resume: {args.out} was started with another scenario, seed or "
                          "overrides")
     out = Path(args.out) if args.out else Path(
@@ -444,6 +442,7 @@ def _montecarlo(args: argparse.Namespace, stored: dict | None, store: Any) -> in
             shutil.rmtree(part, ignore_errors=True)
             raise OutputError(f"--out {out}: cannot create the folder ({exc.strerror})") from exc
         store = RunStore(out, existing=True)
+        stack.callback(store.close)
     done = store.done()
     jobs = [
         {"data": variants[v], "base": base, "source": str(path), "sweep": v, "seed": seed + i}
@@ -524,7 +523,6 @@ def _montecarlo(args: argparse.Namespace, stored: dict | None, store: Any) -> in
                      "slowest recompute (ms)", "collisions", "deadlocks"])
         w.writerows(numeric)
     tmp.replace(out / "summary.csv")
-    store.close()
     return 1 if bad else 0
 
 
@@ -732,8 +730,9 @@ same peak memory, side by side (``benchmarks/bench_scale.py --gc-young`` compare
 
 
 @contextlib.contextmanager
-def long_run_gc() -> Any:
-    """Collect garbage less often while a command runs, then restore the thresholds.
+def long_run_gc(thresholds: tuple[int, int, int] | None = None) -> Any:
+    """Collect garbage less often while a command runs (``thresholds``, default
+    :data:`LONG_RUN_GC`), then restore the thresholds.
 
     A simulation keeps its records (every move, the log) and each robot's automaton alive for
     the whole run, and allocates short-lived tuples by the million; with Python's thresholds
@@ -741,7 +740,7 @@ def long_run_gc() -> Any:
     1,000-robot run, BENCHMARKS.md). Young cycles are still collected, less often.
     """
     saved = gc.get_threshold()
-    gc.set_threshold(*LONG_RUN_GC)
+    gc.set_threshold(*(thresholds or LONG_RUN_GC))
     try:
         yield
     finally:

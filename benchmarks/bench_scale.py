@@ -65,10 +65,10 @@ def main() -> None:
                     help="young objects per collection (default: the fleet commands' "
                          f"{cli.LONG_RUN_GC[0]})")
     args = ap.parse_args()
-    if args.gc_young is not None:
-        if args.gc_young < 1:
-            ap.error("--gc-young must be at least 1")
-        cli.LONG_RUN_GC = (args.gc_young, *cli.LONG_RUN_GC[1:])
+    if args.gc_young is not None and args.gc_young < 1:
+        ap.error("--gc-young must be at least 1")
+    thresholds = cli.LONG_RUN_GC if args.gc_young is None else (
+        args.gc_young, *cli.LONG_RUN_GC[1:])
     print(f"machine: {machine()}")
     sc = load_scenario(ROOT / "scenarios" / args.scenario)
     base = world_from_dict(dict(sc.world or {}))
@@ -77,7 +77,7 @@ def main() -> None:
     print(f"world: {args.scenario}, horizon {args.horizon:g} s, {args.per_robot:g} orders per "
           f"robot-hour, box_rate {base.box_rate:g}/h, failure_rate {base.failure_rate:g} per "
           f"robot-hour, dispatch batching window {base.batching_window:g} s, seed {args.seed}, "
-          f"garbage-collector thresholds {cli.LONG_RUN_GC}\n",
+          f"garbage-collector thresholds {thresholds}\n",
           flush=True)
     rows = []
     for n in [int(s) for s in args.sizes.split(",")]:
@@ -85,7 +85,7 @@ def main() -> None:
                                   arrival_rate=args.per_robot * n)
         _CHECK["seconds"] = 0.0
         t0 = time.perf_counter()
-        with long_run_gc():  # as the fleet commands run
+        with long_run_gc(thresholds):  # as the fleet commands run
             res = simulate(sc, cfg, seed=args.seed)
         wall = time.perf_counter() - t0
         check = _CHECK["seconds"]

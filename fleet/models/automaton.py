@@ -253,8 +253,8 @@ class _Builder:
     def edge(self, a: int, direction: int, b: int) -> None:
         e = 10 * self.robot + direction
         # The search, the executor and the verifier read a plan's event as one move: a state
-        # with an event of two targets would let them disagree on where the robot is. (A
-        # leg's own edges have one direction each, so only these extra edges are checked.)
+        # with an event of two targets would let them disagree on where the robot is. (Every
+        # edge but a shortest-path leg's is added here; a leg's have one direction each.)
         if any(x == e for x, _ in self.succ[a]):  # pragma: no cover - a defect
             raise RuntimeError(
                 f"robot {self.robot}: automaton is nondeterministic at cell {self.cells[a]}")
@@ -478,16 +478,7 @@ def _leave(b: _Builder, task: Task) -> None:
     b.edge(b.index[(TO_GOAL, task.goal)], SOUTH, done)
 
 
-def _freeze(
-    b: _Builder, task: Task, initial: int, marked: int | None = None, *, check: bool = False,
-) -> RobotModel:
-    """The model ``b`` built; with ``check``, every state's events checked to be distinct (as
-    :meth:`_Builder.edge` checks those it adds)."""
-    for s, out in enumerate(b.succ if check else ()):
-        if len(out) > 1 and len({e for e, _ in out}) != len(out):  # pragma: no cover - a defect
-            raise RuntimeError(
-                f"robot {task.robot}: automaton is nondeterministic at cell {b.cells[s]}"
-            )
+def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) -> RobotModel:
     return RobotModel(
         robot=task.robot,
         task=task,
@@ -720,9 +711,9 @@ def build_detour_model(
                 continue
             for d, y in edges[x]:
                 if y in dist and k + 1 + dist[y] <= limit:
-                    b.succ[state(x, k)].append((10 * r + d, state(y, k + 1)))
+                    b.edge(state(x, k), d, state(y, k + 1))
                     if (y, k + 1) not in seen and y != goal:
                         seen.add((y, k + 1))
                         nxt_layer.append((y, k + 1))
         layer = nxt_layer
-    return _freeze(b, task, s0, ids[(goal, 0)], check=True)
+    return _freeze(b, task, s0, ids[(goal, 0)])

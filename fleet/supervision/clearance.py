@@ -85,6 +85,8 @@ class Budget:
         self.seconds = seconds
         self.of = of
         self.start = time.perf_counter()
+        self.deadline = None if seconds is None else self.start + seconds
+        """The ``time.perf_counter()`` reading at which the time is up (``None``: never)."""
         self.used = 0
 
     def spend(self, n: int = 1, check_clock: bool = False) -> bool:
@@ -97,16 +99,16 @@ class Budget:
         self.used += n
         if self.max_states is not None and self.used > self.max_states:
             return False
-        return not (
-            self.seconds is not None
-            and (check_clock or before // 256 != self.used // 256)
-            and time.perf_counter() - self.start > self.seconds
-        )
+        return not ((check_clock or before // 256 != self.used // 256) and self.expired())
+
+    def expired(self) -> bool:
+        """Whether the time is up (reads the clock)."""
+        return self.deadline is not None and time.perf_counter() > self.deadline
 
     def check(self, doing: str) -> None:
         """Raise :class:`BudgetExceededError` if the time is up (reads the clock): for work
         that spends no states, so that a time limit holds there too."""
-        if self.seconds is not None and time.perf_counter() - self.start > self.seconds:
+        if self.expired():
             raise BudgetExceededError(f"search budget ({self.describe()}) exhausted {doing}")
 
     def describe(self) -> str:
@@ -513,13 +515,12 @@ class _Engine:
             self.rounds.append(len(run))
 
     # -- rounds -----------------------------------------------------------------------------
-    def _check(self, budget: Budget, robots: list[int]) -> None:
-        """The time limit, within a round (a round of hundreds of robots takes a while)."""
-        try:
-            budget.check(f"after {len(self.plan)} events")
-        except BudgetExceededError as exc:
-            raise BudgetExceededError(str(exc), tuple(self.models[i].robot for i in robots)) \
-                from None
+    def _exhausted(self, budget: Budget, robots: list[int]) -> BudgetExceededError:
+        """The error of a budget run out during the rounds, naming the robots not delivered."""
+        return BudgetExceededError(
+            f"search budget ({budget.describe()}) exhausted after {len(self.plan)} events",
+            tuple(self.models[i].robot for i in robots),
+        )
 
     def run_rounds(self, active: list[int], waiting: list[int], budget: Budget) -> None:
         """Rounds until every robot of ``active`` and ``waiting`` is delivered."""
@@ -531,15 +532,16 @@ class _Engine:
             self.round += 1
             self.renumber()
             on_grid.sort(key=lambda i: self.prio[i] or 0.0)
+            # (The clock every 8 robots too: a round of hundreds of robots takes a while.)
             for k, i in enumerate(on_grid):
-                if k % 8 == 0:
-                    self._check(budget, on_grid + waiting)
+                if not k & 7 and budget.expired():
+                    raise self._exhausted(budget, on_grid + waiting)
                 self.try_move(i)
             still_waiting = []
             failures = 0
             for k, i in enumerate(waiting):
-                if k % 8 == 0:
-                    self._check(budget, on_grid + waiting)
+                if not k & 7 and budget.expired():
+                    raise self._exhausted(budget, on_grid + waiting)
                 if failures < 64 and self.try_move(i):
                     on_grid.append(i)
                 else:
@@ -561,10 +563,7 @@ class _Engine:
                 )
             self.rounds.append(moved)
             if not budget.spend(moved):
-                raise BudgetExceededError(
-                    f"search budget ({budget.describe()}) exhausted after {len(self.plan)} events",
-                    tuple(self.models[i].robot for i in on_grid + waiting),
-                )
+                raise self._exhausted(budget, on_grid + waiting)
 
 
 def _core_search(

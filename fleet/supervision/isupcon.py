@@ -109,10 +109,11 @@ def compact_plan(
     exit_round: dict[int, int] = {}
     slot: list[int] = []
     for p, e in enumerate(plan):
-        if budget is not None and not p & 4095 and not budget.spend(0, check_clock=True):
+        if budget is not None and not p & 4095 and budget.expired():
             if rounds is None:
-                budget.check("compacting the plan")
-            return list(plan), list(rounds or ())
+                raise BudgetExceededError(
+                    f"search budget ({budget.describe()}) exhausted compacting the plan")
+            return list(plan), list(rounds)
         i = index[e // 10]
         m = models[i]
         src = m.cells[pos[i]]

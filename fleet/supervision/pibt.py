@@ -286,7 +286,7 @@ def pibt_plan(
         sys.setrecursionlimit(old_limit)
     out_models, out_initial = [], []
     for i in range(n):
-        if budget is not None and i % 16 == 0 and not budget.spend(0, check_clock=True):
+        if budget is not None and i % 16 == 0 and budget.expired():
             return None  # (the automata of robots that backed off take a while: the time limit)
         if not fl.backed[i]:
             out_models.append(fl.original[i])

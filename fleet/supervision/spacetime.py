@@ -454,9 +454,8 @@ def _search(
     charged to ``budget``: the states from round ``t0`` (or ``None``) and the round before
     which no plan ends."""
     cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
-    deadline = None if budget.seconds is None else budget.start + budget.seconds
     states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0,
-                                     deadline=deadline)
+                                     deadline=budget.deadline)
     if not budget.spend(used, check_clock=True):
         raise BudgetExceededError(
             f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
