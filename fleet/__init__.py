@@ -25,10 +25,10 @@ from fleet.errors import (
 from fleet.models.automaton import (
     GridPaths,
     RobotModel,
-    build_detour_model,
     build_model,
     build_models,
 )
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout, parse_ascii
 from fleet.models.tasks import random_tasks
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError, NoSupervisorError
-from fleet.models.automaton import build_detour_model, build_model, build_models
+from fleet.models.automaton import build_model, build_models
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import parse_ascii
 from fleet.supervision.detours import supervise_with_detours
 from fleet.supervision.isupcon import isupcon
@@ -132,3 +133,66 @@ def test_issue_14_reproduction_200_robots():
                                   "warehouse-10-20-10-2-1-random-3.scen"])
 def test_issue_14_reproduction_500_robots(scen):
     _sound_or_proven(500, scen)
+
+
+def _same_model(a, b):
+    return (a.cells, list(a.succ), a.remaining, a.phases, a.initial, a.marked) == (
+        b.cells, list(b.succ), b.remaining, b.phases, b.initial, b.marked)
+
+
+def _build_or_error(*args, **kw):
+    try:
+        return build_detour_model(*args, **kw)
+    except FleetError as exc:
+        return type(exc), str(exc)
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(instances(on_grid_weight=3, access=("above-below", "adjacent"), rows=(3, 7), cols=(2, 7),
+                 robots=(1, 1)),
+       st.integers(0, 8), st.sampled_from([0, 1, 3, 5, 7]), st.data())
+def test_detour_models_explore_only_what_they_keep(monkeypatch, inst, slack, heading, data):
+    """The detour graph explored within a lower bound of the walks kept (grid distances) gives
+    the very model that exploring all of it gives (a bound of 0: every node is explored)."""
+    lay, (task,) = inst
+    blocked = data.draw(st.sets(st.sampled_from(lay.aisle_cells()), max_size=2)) - {
+        task.start, task.goal, task.position, task.item}
+    pruned = _build_or_error(lay, task, blocked=blocked, slack=slack, heading=heading)
+    import fleet.models.detour as detour
+    with monkeypatch.context() as mp:
+        mp.setattr(detour, "_detour_lower_bound", lambda *a: (lambda x: 0.0))
+        full = _build_or_error(lay, task, blocked=blocked, slack=slack, heading=heading)
+    if isinstance(full, tuple) or isinstance(pruned, tuple):
+        assert pruned == full
+        event("no model")
+    else:
+        assert _same_model(pruned, full)
+        event("model")
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_detour_models_on_the_movingai_map_explore_only_what_they_keep(monkeypatch, seed):
+    """The same on the large map, for robots on their way with boxes about (where the bound
+    saves most: the whole map's graph against the walks near the shortest)."""
+    import random
+
+    import fleet.models.detour as detour
+    lay = read_map(movingai_file("warehouse-10-20-10-2-1.map"))
+    rng = random.Random(seed)
+    aisles = lay.aisle_cells()
+    done = 0
+    while done < 4:
+        start, goal, here = rng.sample(aisles, 3)
+        task = Task(1, start, goal, position=here)
+        blocked = set(rng.sample(aisles, 3)) - {start, goal, here}
+        kw = dict(blocked=blocked, slack=rng.choice([2, 8]), heading=rng.choice([0, 1, 3, 5, 7]))
+        pruned = _build_or_error(lay, task, **kw)
+        with monkeypatch.context() as mp:
+            mp.setattr(detour, "_detour_lower_bound", lambda *a: (lambda x: 0.0))
+            full = _build_or_error(lay, task, **kw)
+        if isinstance(pruned, tuple) or isinstance(full, tuple):
+            assert pruned == full
+            continue
+        assert _same_model(pruned, full)
+        done += 1

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import FleetError, UnreachableError
-from fleet.models.automaton import build_detour_model, build_model, without_reversing
+from fleet.models.automaton import build_model, without_reversing
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import parse_ascii
 from fleet.operations.records import OrderStatus
 from fleet.operations.run import run_scenario

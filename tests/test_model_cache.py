@@ -8,7 +8,8 @@ from hypothesis import strategies as st
 from strategies import instances
 
 from fleet.errors import UnreachableError
-from fleet.models.automaton import AT_ITEM, TO_GOAL, GridPaths, build_detour_model, build_model
+from fleet.models.automaton import AT_ITEM, TO_GOAL, GridPaths, build_model
+from fleet.models.detour import build_detour_model
 from fleet.supervision.replan import clears_off_paths
 from fleet.types import Task
 

@@ -293,7 +293,7 @@ def test_a_rescuer_that_may_pass_the_cell_again_counts_as_docked_once_it_has():
     """A detour automaton of a rescuer can pass the failed robot's cell again after docking;
     the verifier's check 6 must count it as docked from its first visit (it once rejected safe
     plans of robots following such a rescuer into the cell)."""
-    from fleet.models.automaton import build_detour_model
+    from fleet.models.detour import build_detour_model
     from fleet.supervision.verify import _docks
 
     lay = parse_ascii(["...."] * 4, default_ends=False)

@@ -1,7 +1,8 @@
 """Models: the warehouse grid, the robots' automata and their tasks (paper 3.1.1).
 
 Layouts and their ASCII maps (:mod:`~fleet.models.layout`), the per-robot automata G_k from all
-shortest paths and the detour models (:mod:`~fleet.models.automaton`), and seeded random tasks
+shortest paths (:mod:`~fleet.models.automaton`) and the detour models
+(:mod:`~fleet.models.detour`), and seeded random tasks
 (:mod:`~fleet.models.tasks`). Plain data in memory; every other stage builds on these.
 """
 
@@ -13,11 +14,11 @@ from fleet.models.automaton import (
     WAITING,
     GridPaths,
     RobotModel,
-    build_detour_model,
     build_model,
     build_models,
     validate_task,
 )
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import ACCESS_RULES, AISLE, MAX_CELLS, SHELF, WALL, Layout, parse_ascii
 from fleet.models.tasks import pickable_items, random_tasks
 

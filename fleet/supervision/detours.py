@@ -2,7 +2,7 @@
 
 When the shortest-path models admit no supervisor, the search names the robots of its uncertified
 core (those that cannot get past each other). They get detour models
-(:func:`fleet.models.automaton.build_detour_model`: paths up to ``slack`` events longer, never
+(:func:`fleet.models.detour.build_detour_model`: paths up to ``slack`` events longer, never
 reversing), ``step`` more events at a time up to ``max_slack``, and iSupCon runs again. The loop
 ends with a supervisor, or with the search's verdict once every robot it names already has the
 largest slack: that :class:`~fleet.errors.NoSupervisorError` is a proof for the models of the last
@@ -17,7 +17,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from fleet.errors import NoSupervisorError, ScenarioError
-from fleet.models.automaton import RobotModel, build_detour_model, build_models
+from fleet.models.automaton import RobotModel, build_models
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.supervisor import Supervisor

@@ -15,10 +15,10 @@ from fleet.models.automaton import (
     REVERSE,
     GridPaths,
     RobotModel,
-    build_detour_model,
     build_model,
     without_reversing,
 )
+from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
 from fleet.operations.control.state import FleetState
 from fleet.supervision.replan import clears_off_paths, same_task
