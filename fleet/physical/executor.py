@@ -199,9 +199,9 @@ def schedule(
     if policy == "rounds" and (busy or vacate):
         raise ScenarioError("the rounds policy starts from settled robots (no busy or vacate)")
     if policy == "rounds":
-        return _rounds_schedule(sup, layout, Timing(dynamics), t0, dict(positions or {}),
+        return _rounds_schedule(sup, layout, Timing.of(dynamics), t0, dict(positions or {}),
                                 dict(speed or {}), delay)
-    return dependency_schedule(sup, layout, Timing(dynamics), t0, dict(positions or {}),
+    return dependency_schedule(sup, layout, Timing.of(dynamics), t0, dict(positions or {}),
                                dict(speed or {}), delay, busy or {}, vacate or {},
                                previous or {})
 

@@ -8,6 +8,7 @@ move, and when a robot may start with the robot it follows (:func:`can_follow`).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -114,13 +115,29 @@ def move_position(pm: PointMass, mv: Move, t: float) -> Point:
 
 
 class Timing:
-    """Durations and stop positions of moves (closed form, or integrated under saturation)."""
+    """Durations and stop positions of moves (closed form, or integrated under saturation).
+
+    One instance per dynamics serves every schedule of a run (:meth:`of`): its caches keep at
+    most :attr:`CACHE_LIMIT` entries each (emptied when full: a long run meets ever new
+    starting points of robots caught mid-move at a cut)."""
+
+    CACHE_LIMIT = 200_000
 
     def __init__(self, pm: PointMass) -> None:
         self.pm = pm
         self._cache: dict[tuple[float, float, float], tuple[float, Point]] = {}
+        self._exact: dict[tuple[Point, Point, float], tuple[float, Point]] = {}
+
+    @staticmethod
+    @functools.lru_cache(maxsize=16)
+    def of(pm: PointMass) -> Timing:
+        """The shared instance for ``pm`` (dynamics are frozen, so equal ones share it)."""
+        return Timing(pm)
 
     def __call__(self, x0: Point, x1: Point, speed: float) -> tuple[float, Point]:
+        exact = self._exact.get((x0, x1, speed))
+        if exact is not None:
+            return exact
         e = (x0[0] - x1[0], x0[1] - x1[1])
         # Moves repeat a handful of offsets (a cell pitch, plus where the last move stopped):
         # the duration and the stop offset depend only on the offset and the speed.
@@ -140,9 +157,15 @@ class Timing:
                 )
                 end = traj[-1, 0]
                 hit = (float(stops[0]), (float(end[0]), float(end[1])))
+            if len(self._cache) >= self.CACHE_LIMIT:
+                self._cache.clear()
             self._cache[key] = hit
         dur, rel = hit
-        return dur, (x1[0] + rel[0], x1[1] + rel[1])
+        out = (dur, (x1[0] + rel[0], x1[1] + rel[1]))
+        if len(self._exact) >= self.CACHE_LIMIT:
+            self._exact.clear()
+        self._exact[(x0, x1, speed)] = out
+        return out
 
 
 _AXIS = {1: 1, 5: 1, 3: 0, 7: 0}
