@@ -92,8 +92,25 @@ def _table(rows: Sequence[tuple[str, object]]) -> str:
     return "\n".join(f"  {k.ljust(width)}  {v}" for k, v in rows)
 
 
+def _scenario_path(args: argparse.Namespace) -> Path:
+    """The scenario argument, or the built-in case study when none is given."""
+    if args.scenario is None:
+        return builtin_scenario("case_study")
+    if not args.scenario.strip():
+        raise FleetError("the scenario path is empty (leave it out for the built-in case study)")
+    return Path(args.scenario)
+
+
+def _out_arg(value: str | None, option: str) -> str | None:
+    """An output path option; an empty one is refused (an unset variable in a script)."""
+    if value is not None and not value.strip():
+        raise FleetError(f"{option}: the path is empty (leave the option out for the default)")
+    return value
+
+
 def _cmd_supervise(args: argparse.Namespace) -> int:
-    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    path = _scenario_path(args)
+    _out_arg(args.export, "--export")
     if args.export and Path(args.export).suffix not in (".gen", ".dot", ".gv"):
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.export:
@@ -197,7 +214,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from fleet.operations.run import run_scenario
 
-    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    path = _scenario_path(args)
     sc = _planned_scenario(path)
     if args.speed_min is not None or args.speed_max is not None:
         lo = args.speed_min if args.speed_min is not None else 1.0
@@ -207,7 +224,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         speed: tuple[float, float] | None = (lo, hi)
     else:
         speed = None
-    out = Path(args.out) if args.out else Path(
+    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
         f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     check_new_folder(out)
     print(f"fleet run: {sc.name} ({path}), policy {args.policy}, mode {args.mode}, seed {args.seed}")
@@ -270,7 +287,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     )
     from fleet.supervision.verify import verify_supervisor
 
-    path = Path(args.scenario) if args.scenario else builtin_scenario("case_study")
+    path = _scenario_path(args)
     sc = _planned_scenario(path)
     tasks = sc.tasks(args.batches)
     models = build_models(sc.layout, tasks)
@@ -351,7 +368,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         stored, store = None, None
         if args.resume:
-            if not args.out:
+            if not _out_arg(args.out, "--out"):
                 raise FleetError("--resume needs --out FOLDER: the batch to complete")
             out = Path(args.out)
             if not (out / "runs.sqlite").is_file():
@@ -402,14 +419,14 @@ def _montecarlo(
         variants: dict[str, dict] = stored["data"]
         sweep_key, values = stored["sweep"], list(variants)
     else:
-        path = Path(args.scenario)
+        path = _scenario_path(args)
         base = str(path.parent.resolve())
         sweep_key, values, variants = _variants(args, path)
     config = {"scenario": str(path), "data": variants, "seed": seed, "sweep": sweep_key}
     if stored is not None and {k: stored[k] for k in config} != json.loads(json.dumps(config)):
         raise FleetError(f"--resume: {args.out} was started with another scenario, seed or "
                          "overrides")
-    out = Path(args.out) if args.out else Path(
+    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
         f"fleet-mc-{safe_name(path.stem)}-{time.strftime('%Y%m%d-%H%M%S')}")
     if not args.resume:
         if out.is_dir():
@@ -541,10 +558,13 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
         data = apply_override(data, key, yaml_value(value))
     sweep_key, values = None, ["-"]
     if args.sweep:
-        sweep_key, raw = parse_assignment(args.sweep, "--sweep")
+        if len(args.sweep) > 1:
+            raise FleetError(f"--sweep given {len(args.sweep)} times: a batch sweeps one key "
+                             f"(got {', '.join(_clip(v) for v in args.sweep[:3])})")
+        sweep_key, raw = parse_assignment(args.sweep[0], "--sweep")
         values = [v.strip() for v in raw.split(",") if v.strip()]
         if not values:
-            raise FleetError(f"--sweep {args.sweep}: no values")
+            raise FleetError(f"--sweep {_clip(args.sweep[0])}: no values")
         seen: dict[str, str] = {}
         for v in values:
             parsed = repr(yaml_value(v))
@@ -647,7 +667,8 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="run on a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)")
     mc.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a scenario value, e.g. world.horizon=600")
-    mc.add_argument("--sweep", metavar="KEY=V1,V2,...", help="one row per value")
+    mc.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
+                    help="one row per value (one key per batch)")
     mc.set_defaults(func=_cmd_montecarlo)
     return p
 

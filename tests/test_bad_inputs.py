@@ -1,4 +1,6 @@
-"""A corpus of bad inputs, each run through the command line (issue 11).
+"""A corpus of bad inputs, each run through the command line (issue 11); continued by
+:mod:`tests.test_bad_fields` (a scenario's fields) and :mod:`tests.test_bad_arguments` (options,
+output folders and stores).
 
 Every case is a few small files in ``tmp_path`` and a command; each must exit 2 with exactly one
 line on standard error that names the problem (the field or the file), no traceback, and
@@ -264,6 +266,12 @@ def _one_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
 @pytest.mark.parametrize(("files", "argv", "message"), [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
 def test_bad_input_is_one_line_exit_2(tmp_path, capsys, files, argv, message):
+    check_case(tmp_path, capsys, files, argv, message)
+
+
+def check_case(tmp_path: Path, capsys: pytest.CaptureFixture[str], files: Files, argv: list[str],
+               message: str) -> None:
+    """Run one case of a corpus: exit 2, one line holding ``message``, nothing written."""
     path = _bad_files(tmp_path, files)
     err = _one_line(capsys, [a.format(s=path, d=tmp_path) for a in argv])
     assert message.format(d=tmp_path) in err, err

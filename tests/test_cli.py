@@ -200,7 +200,9 @@ def test_run_finishes_and_writes_its_files_when_its_reader_goes_away(tmp_path):
 def test_baseline_gives_ratios_in_time_units_and_no_verdict_for_faithful(capsys):
     """Beside the rounds, each plan's time under the same policy and dynamics against the
     optimum's; faithful Algorithm 1 giving up is reported as that, not as 'no supervisor'."""
-    assert main(["baseline", "--time-limit", "5"]) == 0
+    # (a limit well above the proof's second or so: CP-SAT stops once optimal, and a loaded
+    # machine must not turn the optimum into "feasible")
+    assert main(["baseline", "--time-limit", "60"]) == 0
     out = capsys.readouterr().out
     rows = {ln[2:30].strip(): ln[30:].split() for ln in out.splitlines() if ln.startswith("  ")}
     assert rows["iSupCon faithful"][:2] == ["gave", "up"]

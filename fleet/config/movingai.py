@@ -52,15 +52,15 @@ def parse_map(text: str, *, name: str = "movingai") -> Layout:
     if not 1 <= height * width <= MAX_CELLS:
         raise ScenarioError(f"{name}: MovingAI header says height {shorten(given['height'])}, "
                             f"width {shorten(given['width'])}: a map has 1 to {MAX_CELLS:,} cells")
-    rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + height]]
+    rows = [ln.rstrip() for ln in lines[i + 1 : i + 1 + height]]
     if len(rows) != height:
         raise ScenarioError(f"{name}: header says height {height}, found {len(rows)} rows")
     for r, row in enumerate(rows):
-        if len(row) < width:
+        if len(row) != width:
             raise ScenarioError(f"{name}: row {r + 1} has {len(row)} characters, width is {width}")
     kinds = np.empty(height * width, dtype=np.int8)
     for r, row in enumerate(rows):
-        for c, ch in enumerate(row[:width]):
+        for c, ch in enumerate(row):
             if ch in _FREE:
                 kinds[r * width + c] = AISLE
             elif ch in _BLOCKED:
@@ -78,8 +78,12 @@ def read_map(path: str | Path) -> Layout:
     return parse_map(read_text(p, "map file"), name=p.name)
 
 
-def parse_scen(text: str, *, name: str = "scen") -> list[tuple[int, int, int, int]]:
-    """Parse a ``.scen`` text into ``(start_x, start_y, goal_x, goal_y)`` tuples, file order."""
+def parse_scen(
+    text: str, *, name: str = "scen", size: tuple[int, int] | None = None,
+) -> list[tuple[int, int, int, int]]:
+    """Parse a ``.scen`` text into ``(start_x, start_y, goal_x, goal_y)`` tuples, file order.
+
+    With ``size`` (the map's width and height) every line must be for a map of that size."""
     out: list[tuple[int, int, int, int]] = []
     for ln_no, line in enumerate(text.splitlines(), start=1):
         parts = line.split()
@@ -91,14 +95,18 @@ def parse_scen(text: str, *, name: str = "scen") -> list[tuple[int, int, int, in
             sx, sy, gx, gy = (int(v) for v in parts[4:8])
         except ValueError as exc:
             raise ScenarioError(f"{name}: line {ln_no}: coordinates are not integers") from exc
+        if size is not None and (parts[2], parts[3]) != (str(size[0]), str(size[1])):
+            raise ScenarioError(
+                f"{name}: line {ln_no} is for a map of width {shorten(parts[2])} and height "
+                f"{shorten(parts[3])}; the map is {size[0]} x {size[1]}")
         out.append((sx, sy, gx, gy))
     return out
 
 
-def read_scen(path: str | Path) -> list[tuple[int, int, int, int]]:
-    """Read a MovingAI ``.scen`` file."""
+def read_scen(path: str | Path, size: tuple[int, int] | None = None) -> list[tuple[int, int, int, int]]:
+    """Read a MovingAI ``.scen`` file (see :func:`parse_scen` for ``size``)."""
     p = Path(path)
-    return parse_scen(read_text(p, "scenario file"), name=p.name)
+    return parse_scen(read_text(p, "scenario file"), name=p.name, size=size)
 
 
 def scen_tasks(

@@ -285,17 +285,20 @@ def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
     if not p.is_absolute() and base is not None:
         p = base / p
     try:
-        found = p.is_file()
+        # Outside first: whether a file exists elsewhere is not the scenario's to learn.
+        outside = base is not None and not p.resolve().is_relative_to(base.resolve())
+        found, folder = p.is_file(), p.is_dir()
     except (OSError, ValueError) as exc:  # a name too long, a NUL byte
         why = exc.strerror if isinstance(exc, OSError) else str(exc)
         raise ctx.fail(where, f"file {shorten(value, 100)} cannot be looked up ({why})") from exc
-    if not found:
-        raise ctx.fail(where, f"file {shorten(value, 100)} does not exist")
-    if base is not None and not p.resolve().is_relative_to(base.resolve()):
+    if outside:
         # A scenario reads files from its own folder only (an untrusted scenario must not make
         # fleet read, and quote, files elsewhere).
         raise ctx.fail(where, f"file {shorten(value, 100)} is outside the scenario's folder "
                               "(map and scen files are read from it or below it)")
+    if not found:
+        raise ctx.fail(where, f"file {shorten(value, 100)} "
+                              + ("is a folder" if folder else "does not exist"))
     return p
 
 
@@ -326,9 +329,10 @@ def _batch(
     at = ctx.number(d.get("at", 0.0), f"{where}.at", 0.0, MAX_TIME)
     tasks: list[Task] = []
     labels: list[str] = []
-    for k, t in enumerate(ctx.seq(d.get("tasks", []), f"{where}.tasks")):
-        # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
-        label = f"tasks[{k}]" if where == "tasks" else f"{where}.tasks[{k}]"
+    # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
+    named = "tasks" if where == "tasks" else f"{where}.tasks"
+    for k, t in enumerate(ctx.seq(d.get("tasks", []), named)):
+        label = f"{named}[{k}]"
         tasks.append(_task(ctx, t, label))
         labels.append(f"{label}.position")
     if "movingai_scen" in d:
@@ -339,7 +343,7 @@ def _batch(
         if not isinstance(on_grid, bool):
             raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {shorten(on_grid)}")
         try:
-            scen = scen_tasks(layout, read_scen(path), count, on_grid=on_grid,
+            scen = scen_tasks(layout, read_scen(path, (layout.cols, layout.rows)), count, on_grid=on_grid,
                               first_robot=next_robot + len(tasks))
         except ScenarioError as exc:
             raise ctx.fail(f"{where}.movingai_scen", str(exc)) from exc
