@@ -119,11 +119,20 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         raise FleetError("--search pibt lets robots back off: it cannot go with --no-back-off")
     sc = _planned_scenario(path)
     tasks = sc.tasks(args.batches)
-    # Boxes known from the start (t = 0, detected at once) are obstacles for the supervisor;
-    # later events are the controller's (fleet run).
-    at_start = [ev for ev in sc.events if ev.at <= 0]
-    blocked = {ev.target for ev in at_start if ev.kind == "box" and ev.detect == "immediate"}
-    blocked -= {ev.target for ev in at_start if ev.kind == "clear"}
+    # The events that hold at t = 0 are applied: boxes on the grid then are obstacles (also
+    # those fleet run leaves to a robot to find: the supervisor computed here knows the grid
+    # as it is), cleared boxes are not; a failure then is refused (fleet run simulates it).
+    # Later events are the controller's (fleet run).
+    at_start = [(k, ev) for k, ev in enumerate(sc.events) if ev.at <= 0]
+    failed = [(k, ev) for k, ev in at_start if ev.kind == "failure"]
+    if failed:
+        k, ev = failed[0]
+        raise FleetError(f"{path}: events[{k}]: robot {ev.target} fails at t = 0; fleet supervise "
+                         "plans the fleet as it starts (fleet run simulates failures)")
+    blocked = {ev.target for _, ev in at_start if ev.kind == "box"}
+    blocked -= {ev.target for _, ev in at_start if ev.kind == "clear"}
+    found_later = sorted({ev.target for _, ev in at_start
+                          if ev.kind == "box" and ev.detect != "immediate"} & blocked)
     t0 = time.perf_counter()
     models = build_models(sc.layout, tasks, blocked=blocked)
     t_build = time.perf_counter() - t0
@@ -136,7 +145,9 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         ("model building", f"{t_build * 1000:.1f} ms"),
     ]
     if blocked:
-        rows.insert(2, ("boxes at t=0", ", ".join(str(c) for c in sorted(blocked))))
+        rows.insert(2, ("boxes at t=0", ", ".join(str(c) for c in sorted(blocked)) + (
+            f" (known here from the start; fleet run leaves {', '.join(map(str, found_later))} "
+            "to a robot to find)" if found_later else "")))
     code = 0
     sup = None
     t1 = time.perf_counter()

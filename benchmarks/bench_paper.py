@@ -25,7 +25,22 @@ from analysis.tables import markdown_table
 from fleet.config.io import load_scenario
 from fleet.models.automaton import build_models
 from fleet.operations.run import run_scenario
+from fleet.physical.dynamics import PointMass
+from fleet.physical.executor import schedule
 from fleet.supervision.isupcon import isupcon, lower_bound
+from fleet.supervision.supervisor import Supervisor
+
+
+def _one_at_a_time(models: list) -> Supervisor:
+    """The plan in which the robots go one after another, each along a shortest path of its
+    automaton, one event per round (the paper's point of comparison)."""
+    plan = []
+    for m in models:
+        q = m.initial
+        while q != m.marked:
+            e, q = min(m.succ[q], key=lambda et: (m.remaining[et[1]], et[0]))
+            plan.append(e)
+    return Supervisor.from_plan(models, [m.initial for m in models], plan, [1] * len(plan))
 
 
 def main() -> None:
@@ -69,11 +84,17 @@ def main() -> None:
     models = build_models(sc.layout, tasks)
     sup, dt = timed(lambda: isupcon(models))
     serial = sum(m.trip_length() for m in models)
+    # Both plans executed under the scenario's dynamics and the rounds policy, from t = 0.
+    pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
+    t_ours, t_serial = (max(mv.report for mv in schedule(p, sc.layout, pm))
+                        for p in (sup, _one_at_a_time(models)))
     rows.append(["time-efficient (many robots per round)",
                  "30 robots dispatched at once (offline)",
                  f"{sup.makespan_rounds} rounds against {serial} one robot at a time "
-                 f"({serial / sup.makespan_rounds:.1f} x fewer)",
-                 f"lower bound {lower_bound(models)} rounds; computed in {dt * 1000:.1f} ms"])
+                 f"({serial / sup.makespan_rounds:.1f} x fewer); {t_ours:.1f} against "
+                 f"{t_serial:.1f} time units ({t_serial / t_ours:.1f} x less)",
+                 f"lower bound {lower_bound(models)} rounds; computed in {dt * 1000:.1f} ms; "
+                 "time units: each plan executed (rounds policy, the scenario's dynamics)"])
     rows.append(["time-efficient (many robots per round)", "the run, in time units",
                  f"makespan {s['makespan']:.1f} time units", "rounds policy, F = I"])
 
@@ -83,8 +104,9 @@ def main() -> None:
     rows.append(["box on 54 found by the robot heading to 44",
                  f"detected at t = {box['detected']:.1f}" if box else "not detected",
                  f"by robot {box['by']} in cell {box['at_cell']}" if box else "-",
-                 f"{len(rc.affected)} robots' models contained 54 and were recomputed: "
-                 f"{', '.join(map(str, rc.affected))}"])
+                 f"{len(rc.affected)} robots could still enter 54 (the record's affected "
+                 f"robots): {', '.join(map(str, rc.affected))}; every automaton containing "
+                 "54 was rebuilt"])
 
     # 5. The monolithic supervisor's growth.
     plant: dict[int, float] = {}

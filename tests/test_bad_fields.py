@@ -224,6 +224,8 @@ _case("event-detect-unknown", E("[{at: 1, box: 4, detect: psychic}]"), SUP,
       "events[0].detect: 'psychic' is not one of robot, immediate")
 _case("event-failure-unknown-robot", E("[{at: 1, failure: 7}]"), SUP,
       'events[0].failure: robot 7 does not exist')
+_case("event-failure-at-start", E("[{at: 0, failure: 1}]"), SUP,
+      "events[0]: robot 1 fails at t = 0; fleet supervise plans the fleet as it starts")
 _case("event-unknown-key", E("[{at: 1, box: 4, colour: red}]"), SUP,
       "events[0]: unknown key 'colour' (allowed: at, box, clear, detect, failure)")
 def W(**kw):  # noqa: N802 - a short name for the table below

@@ -131,10 +131,12 @@ def test_bad_budgets_are_one_line_errors(args, message, capsys):
     assert message in err and "\n" not in err
 
 
-def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys):
-    """A box at t = 0 detected at once is an obstacle for the supervisor: the verification, which
-    checks every move against the obstacles, passes, so no robot is driven through it (without
-    the box the case study's plan does use cell 54; a box found later is the controller's)."""
+@pytest.mark.parametrize("detect", ["immediate", "robot"])
+def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys, detect):
+    """A box at t = 0 is an obstacle for the supervisor, however fleet run would detect it: the
+    verification, which checks every move against the obstacles, passes, so no robot is driven
+    through it (without the box the case study's plan does use cell 54; a box falling later is
+    the controller's)."""
     import yaml
 
     from fleet.config.io import load_scenario, load_scenario_data
@@ -145,7 +147,7 @@ def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys):
     free = isupcon(build_models(sc.layout, sc.tasks()))
     assert any(54 in cells for cells in free.plan_cells())
     doc = load_scenario_data(CASE)
-    doc["events"] = [{"at": 0.0, "box": 54, "detect": "immediate"}]
+    doc["events"] = [{"at": 0.0, "box": 54, "detect": detect}]
     p = tmp_path / "box_at_start.yaml"
     p.write_text(yaml.safe_dump(doc))
     assert main(["supervise", str(p), "--verify"]) == 0

@@ -65,6 +65,42 @@ def test_case_study_box_found_at_44_as_in_the_paper():
 
 
 @pytest.mark.parametrize("policy", ["rounds", "dependency"])
+def test_box_recomputation_records_the_robots_whose_routes_used_54(monkeypatch, policy):
+    """The record of the box recomputation names exactly the active robots whose automata, from
+    where they stood, could still enter cell 54 (found here by a breadth-first walk over each
+    automaton just before the recomputation, independently of the controller's own)."""
+    import fleet.operations.control.reconfigure as reconfigure
+    from fleet.operations.control.state import RobotStatus
+
+    seen: dict[str, set[int]] = {}
+    real = reconfigure._recompute
+
+    def spy(state, change, *args, **kw):
+        if change.cell == 54:
+            reach = set()
+            for r, rb in state.robots.items():
+                if rb.status is not RobotStatus.ACTIVE or rb.model is None:
+                    continue
+                todo, got = [rb.state], {rb.state}
+                while todo:
+                    q = todo.pop()
+                    for _, t in rb.model.succ[q]:
+                        if t not in got:
+                            got.add(t)
+                            todo.append(t)
+                if any(rb.model.cells[q] == 54 for q in got):
+                    reach.add(r)
+            seen.setdefault(change.cause, reach)
+        return real(state, change, *args, **kw)
+
+    monkeypatch.setattr(reconfigure, "_recompute", spy)
+    res = run_scenario(CASE, policy=policy)
+    (cause,) = seen
+    (rec,) = [r for r in res.recomputations if r.cause == cause]
+    assert seen[cause] and set(rec.affected) == seen[cause]
+
+
+@pytest.mark.parametrize("policy", ["rounds", "dependency"])
 @pytest.mark.parametrize("seed", range(4))
 def test_speed_factors_and_delays_stay_safe(policy, seed):
     res = run_scenario(CASE, policy=policy, seed=seed, speed_range=(0.5, 1.5), delay_mean=0.5)
