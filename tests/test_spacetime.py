@@ -260,3 +260,29 @@ def test_waiting_robots_whose_search_gives_up_are_searched_again_later(inst):
         sp.EXPANSIONS_PER_EVENT, sp.DELAYED_ENTRY_TRIES = saved
     _check(lay, models, start, plan, rounds)
     event("shorter than wait-then-go" if len(rounds) < len(rounds0) else "not shorter")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances(on_grid_weight=0, robots=(4, 6)), st.integers(50, 3000))
+def test_delayed_searches_spend_at_most_their_share_of_the_budget(inst, states):
+    """The delayed searches are optional work: they start only while they fit, with the ones
+    before them, in OPTIONAL_SHARE of the state budget (so trying to do better leaves the
+    searches every robot needs most of it); whatever the outcome, they never spent more."""
+    import fleet.supervision.spacetime as sp
+    from fleet.errors import BudgetExceededError
+    from fleet.supervision.clearance import Budget
+
+    lay, tasks = inst
+    models = _models(lay, tasks)
+    saved = sp.EXPANSIONS_PER_EVENT
+    budget = Budget(states)
+    try:
+        sp.EXPANSIONS_PER_EVENT = 1  # searches that give up, so that delayed ones are tried
+        prioritized_plan(models, budget=budget)
+        event("plan")
+    except BudgetExceededError:
+        event("budget exhausted")
+    finally:
+        sp.EXPANSIONS_PER_EVENT = saved
+    assert budget.optional <= sp.OPTIONAL_SHARE * states
+    event("delayed searches tried" if budget.optional else "none tried")

@@ -88,6 +88,9 @@ class Budget:
         self.deadline = None if seconds is None else self.start + seconds
         """The ``time.perf_counter()`` reading at which the time is up (``None``: never)."""
         self.used = 0
+        self.optional = 0
+        """Of :attr:`used`, the states spent on optional work (work a search may skip, such as
+        trying to improve a plan it already has): callers bound it themselves."""
 
     def spend(self, n: int = 1, check_clock: bool = False) -> bool:
         """Count ``n`` expansions; ``False`` once the budget is exhausted.

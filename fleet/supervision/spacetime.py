@@ -15,8 +15,8 @@ Why every plan is complete, collision-free and nonblocking:
    drive along any path of its automaton: a plan always exists, and the A* search, which tries
    waiting at every state, finds one or gives up at its budget. Giving up, it has shown that no
    plan ends before some round: the robot then waits off the grid until it could just make that
-   round and is searched again from there (a few times), and failing that the wait-then-go
-   plan is used.
+   round and is searched again from there (a few times, as long as these optional searches fit
+   in a quarter of the budget), and failing that the wait-then-go plan is used.
 2. Robots that stand on the grid are planned first, greedily: a robot is planned only when its
    automaton has a path avoiding the cells of every on-grid robot not yet planned, and its
    search treats those cells as walls for all time. So nobody planned before a robot ever
@@ -49,6 +49,7 @@ off its kept moves.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, TypedDict
 
@@ -425,9 +426,9 @@ def _plan_one(
         wait = 0
         for _ in range(DELAYED_ENTRY_TRIES):
             wait = max(floor - m.remaining[start], wait + 1)
-            if wait >= res.horizon:
+            if wait >= res.horizon or not _spare(budget, _cap(m, start, res)):
                 break
-            states, floor = _search(m, start, wait, res, walls, budget)
+            states, floor = _search(m, start, wait, res, walls, budget, optional=True)
             if states is not None:
                 return [start] * wait + states
     return _wait_then_go(m, [start], res, walls, guaranteed)
@@ -447,15 +448,40 @@ def _plan_after(
     return _wait_then_go(m, head, res, walls, guaranteed)
 
 
+def _cap(m: RobotModel, state: int, res: Reservations) -> int:
+    """The per-robot expansion cap of a search from ``state`` (:data:`EXPANSIONS_PER_EVENT`)."""
+    return EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
+
+
+OPTIONAL_SHARE = 0.25
+"""Share of a search's state budget that optional work (the delayed searches) may spend in all,
+and share of its time limit after which no optional work starts."""
+
+
+def _spare(budget: Budget, cap: int) -> bool:
+    """Whether optional work of at most ``cap`` expansions may start: it must fit in
+    :data:`OPTIONAL_SHARE` of ``budget``'s states with the optional work before it, and start
+    within that share of its time, so that trying to do better rarely leaves the searches every
+    robot needs short (online, at 1,000 robots, delayed searches with no such limit exhausted
+    the incremental replans, which then fell back to replanning the whole fleet)."""
+    if budget.max_states is not None and budget.optional + cap > OPTIONAL_SHARE * budget.max_states:
+        return False
+    return budget.deadline is None or (
+        time.perf_counter() < budget.start + OPTIONAL_SHARE * (budget.deadline - budget.start))
+
+
 def _search(
     m: RobotModel, state: int, t0: int, res: Reservations, walls: set[int], budget: Budget,
+    optional: bool = False,
 ) -> tuple[list[int] | None, int]:
     """:func:`plan_robot` from ``state`` at round ``t0`` with the per-robot expansion cap,
-    charged to ``budget``: the states from round ``t0`` (or ``None``) and the round before
-    which no plan ends."""
-    cap = EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
+    charged to ``budget`` (and to its optional work, with ``optional``): the states from round
+    ``t0`` (or ``None``) and the round before which no plan ends."""
+    cap = _cap(m, state, res)
     states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0,
                                      deadline=budget.deadline)
+    if optional:
+        budget.optional += used
     if not budget.spend(used, check_clock=True):
         raise BudgetExceededError(
             f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
