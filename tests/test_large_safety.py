@@ -39,3 +39,20 @@ def test_ten_faulty_runs_on_the_large_map():
 def test_two_hundred_faulty_runs_on_the_large_map():
     seen = [_check(seed) for seed in range(10, 210)]
     assert sum(t["failures"] for t in seen) >= 200
+
+
+@pytest.mark.slow
+def test_a_thousand_robots_keep_their_plans_incremental():
+    """1,000 robots on the large map for 1,500 s (the scenario's faults): every recomputation
+    finds a plan, and hardly any falls back to replanning the whole fleet. (Since a change of the
+    space-time search, retries of new robots used up the incremental replans' budget at this
+    scale: from t = 1,265 s the whole fleet was replanned with hundreds of robots backing off,
+    and at t = 1,370 s a search gave up and the fleet held to the end of the run.)"""
+    cfg = dataclasses.replace(world_from_dict(dict(SC.world or {})), fleet=1000,
+                              arrival_rate=10_000.0, horizon=1500.0)
+    res = simulate(SC, cfg, seed=0)
+    t = res.totals()
+    assert t["collisions"] == 0 and t["deadlocks"] == 0 and res.accounted(), t
+    outcomes = [r.outcome for r in res.run.recomputations]
+    assert not [o for o in outcomes if "gave up" in o or "no supervisor" in o]
+    assert sum("by PIBT" in o for o in outcomes) <= 3, [o for o in outcomes if "by PIBT" in o]

@@ -95,12 +95,20 @@ def parse_scen(
             sx, sy, gx, gy = (int(v) for v in parts[4:8])
         except ValueError as exc:
             raise ScenarioError(f"{name}: line {ln_no}: coordinates are not integers") from exc
-        if size is not None and (parts[2], parts[3]) != (str(size[0]), str(size[1])):
+        if size is not None and _size_of(parts) != size:
             raise ScenarioError(
                 f"{name}: line {ln_no} is for a map of width {shorten(parts[2])} and height "
                 f"{shorten(parts[3])}; the map is {size[0]} x {size[1]}")
         out.append((sx, sy, gx, gy))
     return out
+
+
+def _size_of(parts: list[str]) -> tuple[int, int] | None:
+    """The map width and height a ``.scen`` line is for (``None`` if they are not integers)."""
+    try:
+        return int(parts[2]), int(parts[3])
+    except ValueError:
+        return None
 
 
 def read_scen(path: str | Path, size: tuple[int, int] | None = None) -> list[tuple[int, int, int, int]]:

@@ -119,9 +119,10 @@ class Timing:
 
     One instance per dynamics serves every schedule of a run (:meth:`of`): its caches keep at
     most :attr:`CACHE_LIMIT` entries each (emptied when full: a long run meets ever new
-    starting points of robots caught mid-move at a cut)."""
+    starting points of robots caught mid-move at a cut; otherwise the keys are each robot's
+    speed factor times a few offsets)."""
 
-    CACHE_LIMIT = 200_000
+    CACHE_LIMIT = 50_000
 
     def __init__(self, pm: PointMass) -> None:
         self.pm = pm

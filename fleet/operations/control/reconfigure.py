@@ -55,8 +55,12 @@ __all__ = [
 SLACK_STEP = 4
 """Detour allowance added per failed attempt: more freedom makes certification easier."""
 RECOMPUTE_STATES = 200_000
-RECOMPUTE_SECONDS = 1.0
-"""Search budget of one online recomputation attempt (states and seconds)."""
+RECOMPUTE_SECONDS = 5.0
+"""Search budget of one online recomputation attempt (states and seconds). The seconds are a
+backstop: the states run out first (200,000 take well under a second at 1,000 robots), so that
+what a recomputation finds does not depend on the machine's speed or load. With 1 s, a loaded
+machine cut searches that an idle one finished, and the same seeded 1,000-robot hour took
+different courses."""
 EXTENDED_BUDGET = 20
 """An attempt that runs out of budget is no verdict: it is retried once with this many times the
 budget (a first plan for 1,000 robots takes several seconds) before detours or giving up."""
