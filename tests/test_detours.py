@@ -182,7 +182,9 @@ def test_detour_models_on_the_movingai_map_explore_only_what_they_keep(monkeypat
     rng = random.Random(seed)
     aisles = lay.aisle_cells()
     done = 0
-    while done < 4:
+    for _ in range(40):  # (bounded: a draw may be a task with no model)
+        if done == 4:
+            break
         start, goal, here = rng.sample(aisles, 3)
         task = Task(1, start, goal, position=here)
         blocked = set(rng.sample(aisles, 3)) - {start, goal, here}
@@ -196,3 +198,4 @@ def test_detour_models_on_the_movingai_map_explore_only_what_they_keep(monkeypat
             continue
         assert _same_model(pruned, full)
         done += 1
+    assert done == 4, "too few of the drawn tasks have a detour model"
