@@ -20,6 +20,8 @@ def _case(case_id: str, files: Files, argv: list[str], message: str) -> None:
 
 F = {"s.yaml": OK}
 WF = {"s.yaml": OK + "world: {fleet: 2, horizon: 50}\n"}
+_case("cli-no-command", F, [],
+      "fleet: error: give a command: supervise, run, baseline, report or montecarlo")
 _case("cli-unknown-command", F, ["fly"],
       "argument command: invalid choice: 'fly' (choose from 'supervise', 'run', 'baseline', 'repo")
 _case("cli-scenario-missing", F, ["supervise", "{d}/nope.yaml"],
