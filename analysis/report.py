@@ -103,7 +103,8 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
         elif key in start:
             busy[key[0]] = busy.get(key[0], 0.0) + t - start.pop(key)
     util = [[r, f"{busy.get(r, 0.0):.1f}", f"{busy.get(r, 0.0) / span:.1%}"] for r in run.robots]
-    recs = [[f"{r['time']:.2f}", r["cause"], r["robots"], r["states"], r["rounds"],
+    recs = [[f"{r['time']:.2f}", r["cause"], r["robots"], len(r.get("affected") or ()),
+             " ".join(map(str, r.get("affected") or ())), r["states"], r["rounds"],
              f"{r['seconds'] * 1000:.2f}", r["outcome"][:60]]
             for r in s.get("recomputation_log", [])]
     faults = [["box", b.get("cell"), b.get("fell"), b.get("detected", "-"), b.get("by", "-")]
@@ -117,7 +118,8 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
     return {
         "headline": (["measure", "value"], headline),
         "utilisation": (["robot", "moving (time units)", "share of makespan"], util),
-        "recomputations": (["time", "cause", "robots", "states", "rounds", "ms", "outcome"], recs),
+        "recomputations": (["time", "cause", "robots", "affected", "affected robots", "states",
+                            "rounds", "ms", "outcome"], recs),
         "faults": (["kind", "cell", "time", "detected / rescue", "by / replacement"], faults),
         "orders": (["robot", "item", "goal", "dispatched", "picked", "delivered", "status"], orders),
         "latency": (["robot", "latency (time units)"],

@@ -33,6 +33,11 @@ def test_report_from_a_run(tmp_path, capsys):
     with open(rep / "recomputations.csv") as f:
         recs = list(csv.DictReader(f))
     assert len(recs) == len(summary["recomputation_log"]) == 4
+    # The box recomputation names the robots its cell concerned (the affected ones).
+    (box,) = [r for r in recs if r["cause"].startswith("box")]
+    logged = next(r for r in summary["recomputation_log"] if r["cause"].startswith("box"))
+    assert int(box["affected"]) == len(logged["affected"]) > 0
+    assert box["affected robots"].split() == [str(r) for r in logged["affected"]]
     assert "<img" in (rep / "report.html").read_text()
 
 
