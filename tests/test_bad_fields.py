@@ -228,53 +228,49 @@ _case("event-failure-at-start", E("[{at: 0, failure: 1}]"), SUP,
       "events[0]: robot 1 fails at t = 0; fleet supervise plans the fleet as it starts")
 _case("event-unknown-key", E("[{at: 1, box: 4, colour: red}]"), SUP,
       "events[0]: unknown key 'colour' (allowed: at, box, clear, detect, failure)")
-def W(**kw):  # noqa: N802 - a short name for the table below
-    return _world(**kw)
-
-
 _case("world-not-mapping", {"s.yaml": OK + "world: 5\n"}, SUP,
       'world: expected a mapping, got 5')
-_case("world-unknown-key", W(colour="red"), SUP,
+_case("world-unknown-key", _world(colour="red"), SUP,
       "world: unknown key 'colour' (allowed: abc, arrival_rate, batching_window, box_rate, clear_")
-_case("world-fleet-zero", W(fleet="0"), SUP,
+_case("world-fleet-zero", _world(fleet="0"), SUP,
       'world.fleet: Input should be greater than or equal to 1, got 0')
-_case("world-fleet-negative", W(fleet="-3"), SUP,
+_case("world-fleet-negative", _world(fleet="-3"), SUP,
       'world.fleet: Input should be greater than or equal to 1, got -3')
-_case("world-fleet-float", W(fleet="2.5"), SUP,
+_case("world-fleet-float", _world(fleet="2.5"), SUP,
       'world.fleet: Input should be a valid integer, got a number with a fractional part, got 2.5')
-_case("world-fleet-text", W(fleet="many"), SUP,
+_case("world-fleet-text", _world(fleet="many"), SUP,
       "world.fleet: Input should be a valid integer, unable to parse string as an integer, got 'm")
-_case("world-policy-unknown", W(policy="chaos"), SUP,
+_case("world-policy-unknown", _world(policy="chaos"), SUP,
       "world.policy: Input should be 'rounds' or 'dependency', got 'chaos'")
-_case("world-dispatch-unknown", W(dispatch="random-ish"), SUP,
+_case("world-dispatch-unknown", _world(dispatch="random-ish"), SUP,
       "world.dispatch: 'random-ish' is not one of fifo, shortest")
-_case("world-popularity-unknown", W(popularity="famous"), SUP,
+_case("world-popularity-unknown", _world(popularity="famous"), SUP,
       "world.popularity: Input should be 'uniform', 'zipf' or 'abc', got 'famous'")
-_case("world-horizon-text", W(horizon="long"), SUP,
+_case("world-horizon-text", _world(horizon="long"), SUP,
       "world.horizon: Input should be a valid number, unable to parse string as a number, got 'lo")
-_case("world-arrival-negative", W(arrival_rate="-1"), SUP,
+_case("world-arrival-negative", _world(arrival_rate="-1"), SUP,
       'world.arrival_rate: Input should be greater than or equal to 0, got -1')
-_case("world-box-rate-negative", W(box_rate="-1"), SUP,
+_case("world-box-rate-negative", _world(box_rate="-1"), SUP,
       'world.box_rate: Input should be greater than or equal to 0, got -1')
-_case("world-failure-rate-negative", W(failure_rate="-0.1"), SUP,
+_case("world-failure-rate-negative", _world(failure_rate="-0.1"), SUP,
       'world.failure_rate: Input should be greater than or equal to 0, got -0.1')
-_case("world-rate-table-text", W(rate_table="busy"), SUP,
+_case("world-rate-table-text", _world(rate_table="busy"), SUP,
       "world.rate_table: Input should be a valid tuple, got 'busy'")
-_case("world-schedule-text", W(schedule="often"), SUP,
+_case("world-schedule-text", _world(schedule="often"), SUP,
       "world.schedule: Input should be a valid tuple, got 'often'")
-_case("world-abc-short", W(popularity="abc", abc="[0.5, 0.5]"), SUP,
+_case("world-abc-short", _world(popularity="abc", abc="[0.5, 0.5]"), SUP,
       'world.abc.2: Field required, got [0.5, 0.5]')
-_case("world-zipf-negative", W(zipf_s="-1"), SUP,
+_case("world-zipf-negative", _world(zipf_s="-1"), SUP,
       'world.zipf_s: Input should be greater than or equal to 0, got -1')
-_case("world-return-negative", W(return_mean="-5"), SUP,
+_case("world-return-negative", _world(return_mean="-5"), SUP,
       'world.return_mean: Input should be greater than or equal to 0, got -5')
-_case("world-clear-negative", W(clear_mean="-5"), SUP,
+_case("world-clear-negative", _world(clear_mean="-5"), SUP,
       'world.clear_mean: Input should be greater than or equal to 0, got -5')
-_case("world-window-negative", W(batching_window="-1"), SUP,
+_case("world-window-negative", _world(batching_window="-1"), SUP,
       'world.batching_window: Input should be greater than or equal to 0, got -1')
-_case("world-time-unit-negative", W(time_unit_seconds="-1"), SUP,
+_case("world-time-unit-negative", _world(time_unit_seconds="-1"), SUP,
       'world.time_unit_seconds: Input should be greater than or equal to 0.000001, got -1')
-_case("world-fleet-bool", W(fleet="true"), SUP,
+_case("world-fleet-bool", _world(fleet="true"), SUP,
       'world.fleet: expected a number or text, got True')
 def D(body):  # noqa: N802 - a short name for the table below
     return {"s.yaml": OK + "dynamics: " + body + "\n"}

@@ -40,10 +40,11 @@ _Node = tuple[int, int, int]
 
 
 def _detour_lower_bound(paths: GridPaths, layout: Layout, task: Task, access: Cell | None,
-                        carrying: bool) -> Callable[[_Node], float]:
+                        first: int) -> Callable[[_Node], float]:
     """A lower bound of the events from a detour-graph node to the goal cell, from grid
     distances over the passable cells (every move of the detour graph is such a grid move,
-    except the step into a shelf item from above): never more than the graph's own distance."""
+    except the step into a shelf item from above): never more than the graph's own distance.
+    ``first``: the phase in which a robot enters from the waiting area."""
     dg = paths.dist(task.goal).tolist()
     to_access = paths.dist(access).tolist() if access is not None else None
     item = task.item
@@ -52,9 +53,6 @@ def _detour_lower_bound(paths: GridPaths, layout: Layout, task: Task, access: Ce
         up, down = layout.above(item), layout.below(item)
     to_up = paths.dist(up).tolist() if up and down else None
     via_item = 2 + dg[down] if to_up is not None else 0
-    first = TO_GOAL if carrying else TO_ITEM
-    if first == TO_ITEM and access == task.start:
-        first = TO_GOAL
 
     def lower(x: _Node) -> float:
         phase, c, _ = x
@@ -153,6 +151,8 @@ def build_detour_model(
             access = task.item
         elif layout.access == "adjacent":
             access = _best_access(paths, layout, task, here if here is not None else task.start)
+    # The phase in which the robot enters from the waiting area.
+    first = TO_GOAL if carrying or access == task.start else TO_ITEM
     # A shelf item picked from above: entered by "south" from the cell above it.
     shelf_item = task.item if (task.item is not None and layout.is_shelf(task.item)
                                and layout.access == "above-below") else -1
@@ -161,10 +161,7 @@ def build_detour_model(
         phase, c, h = x
         out: list[tuple[int, _Node]] = []
         if phase == WAITING:
-            p = TO_GOAL if carrying else TO_ITEM
-            if p == TO_ITEM and access == task.start:
-                p = TO_GOAL
-            return [(SOUTH, (p, task.start, SOUTH))] if passable[task.start] else []
+            return [(SOUTH, (first, task.start, SOUTH))] if passable[task.start] else []
         if phase == AT_ITEM:
             down = layout.below(c)
             return [(SOUTH, (TO_GOAL, down, SOUTH))] if down and passable[down] else []
@@ -194,7 +191,7 @@ def build_detour_model(
     else:
         start = (TO_GOAL if carrying or here == access else TO_ITEM, here,
                  heading if heading in REVERSE else 0)
-    lower = _detour_lower_bound(paths, layout, task, access, carrying)
+    lower = _detour_lower_bound(paths, layout, task, access, first)
     goal = (DELIVERED, D, 0)
     # Only the nodes on walks at most ``slack`` longer than the shortest are wanted: explore
     # the nodes whose distance from the start plus a lower bound of what is left stays within a

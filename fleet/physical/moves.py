@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -158,15 +158,17 @@ class Timing:
                 )
                 end = traj[-1, 0]
                 hit = (float(stops[0]), (float(end[0]), float(end[1])))
-            if len(self._cache) >= self.CACHE_LIMIT:
-                self._cache.clear()
-            self._cache[key] = hit
+            self._keep(self._cache, key, hit)
         dur, rel = hit
         out = (dur, (x1[0] + rel[0], x1[1] + rel[1]))
-        if len(self._exact) >= self.CACHE_LIMIT:
-            self._exact.clear()
-        self._exact[(x0, x1, speed)] = out
+        self._keep(self._exact, (x0, x1, speed), out)
         return out
+
+    def _keep(self, cache: dict[Any, Any], key: Any, value: Any) -> None:
+        """Remember ``value`` under ``key``, emptying ``cache`` first when it is full."""
+        if len(cache) >= self.CACHE_LIMIT:
+            cache.clear()
+        cache[key] = value
 
 
 _AXIS = {1: 1, 5: 1, 3: 0, 7: 0}

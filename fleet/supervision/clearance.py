@@ -90,19 +90,30 @@ class Budget:
         self.used = 0
         self.optional = 0
         """Of :attr:`used`, the states spent on optional work (work a search may skip, such as
-        trying to improve a plan it already has): callers bound it themselves."""
+        trying to improve a plan it already has; see :meth:`spares`)."""
 
-    def spend(self, n: int = 1, check_clock: bool = False) -> bool:
-        """Count ``n`` expansions; ``False`` once the budget is exhausted.
+    def spend(self, n: int = 1, check_clock: bool = False, optional: bool = False) -> bool:
+        """Count ``n`` expansions (also as optional work, with ``optional``); ``False`` once
+        the budget is exhausted.
 
         The clock is read every 256 units, or at once with ``check_clock`` (callers that spend
         many units at a time).
         """
         before = self.used
         self.used += n
+        if optional:
+            self.optional += n
         if self.max_states is not None and self.used > self.max_states:
             return False
         return not ((check_clock or before // 256 != self.used // 256) and self.expired())
+
+    def spares(self, n: int, share: float) -> bool:
+        """Whether optional work of at most ``n`` states may start: with the optional work
+        before it, it fits in ``share`` of the states, and that share of the time has not
+        passed (reads the clock); the rest stays for the work a search cannot skip."""
+        if self.max_states is not None and self.optional + n > share * self.max_states:
+            return False
+        return self.seconds is None or time.perf_counter() < self.start + share * self.seconds
 
     def expired(self) -> bool:
         """Whether the time is up (reads the clock)."""

@@ -49,7 +49,6 @@ off its kept moves.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, TypedDict
 
@@ -72,6 +71,13 @@ reservations; beyond that the wait-then-go plan (always valid for a waiting robo
 DELAYED_ENTRY_TRIES = 4
 """Searches again, each with the robot waiting off the grid for as long as the last one proved
 necessary, before a waiting robot falls back to the wait-then-go plan."""
+
+OPTIONAL_SHARE = 0.25
+"""Share of a search's state budget that optional work (the delayed searches) may spend in all,
+and share of its time limit after which no optional work starts (:meth:`Budget.spares`): so
+that trying to do better rarely leaves the searches every robot needs short (online, at 1,000
+robots, delayed searches with no such limit exhausted the incremental replans, which then fell
+back to replanning the whole fleet)."""
 
 
 class StuckError(FleetError):
@@ -426,7 +432,7 @@ def _plan_one(
         wait = 0
         for _ in range(DELAYED_ENTRY_TRIES):
             wait = max(floor - m.remaining[start], wait + 1)
-            if wait >= res.horizon or not _spare(budget, _cap(m, start, res)):
+            if wait >= res.horizon or not budget.spares(_cap(m, start, res), OPTIONAL_SHARE):
                 break
             states, floor = _search(m, start, wait, res, walls, budget, optional=True)
             if states is not None:
@@ -453,23 +459,6 @@ def _cap(m: RobotModel, state: int, res: Reservations) -> int:
     return EXPANSIONS_PER_EVENT * (m.remaining[state] + res.horizon + 1)
 
 
-OPTIONAL_SHARE = 0.25
-"""Share of a search's state budget that optional work (the delayed searches) may spend in all,
-and share of its time limit after which no optional work starts."""
-
-
-def _spare(budget: Budget, cap: int) -> bool:
-    """Whether optional work of at most ``cap`` expansions may start: it must fit in
-    :data:`OPTIONAL_SHARE` of ``budget``'s states with the optional work before it, and start
-    within that share of its time, so that trying to do better rarely leaves the searches every
-    robot needs short (online, at 1,000 robots, delayed searches with no such limit exhausted
-    the incremental replans, which then fell back to replanning the whole fleet)."""
-    if budget.max_states is not None and budget.optional + cap > OPTIONAL_SHARE * budget.max_states:
-        return False
-    return budget.deadline is None or (
-        time.perf_counter() < budget.start + OPTIONAL_SHARE * (budget.deadline - budget.start))
-
-
 def _search(
     m: RobotModel, state: int, t0: int, res: Reservations, walls: set[int], budget: Budget,
     optional: bool = False,
@@ -480,9 +469,7 @@ def _search(
     cap = _cap(m, state, res)
     states, used, floor = plan_robot(m, state, res, walls, max_expansions=cap, t0=t0,
                                      deadline=budget.deadline)
-    if optional:
-        budget.optional += used
-    if not budget.spend(used, check_clock=True):
+    if not budget.spend(used, check_clock=True, optional=optional):
         raise BudgetExceededError(
             f"space-time planning: budget ({budget.describe()}) exhausted at robot {m.robot}",
             (m.robot,),
