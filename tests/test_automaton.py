@@ -203,3 +203,79 @@ def test_models_have_exactly_the_shortest_paths_networkx_finds(inst):
             assert e % 10 == {-lay.cols: 1, 1: 3, lay.cols: 5, -1: 7}[b - a]
     assert m.trip_length() == sum(nx.shortest_path_length(g, a, b) for a, b in legs) + 1 + (
         task.position is None)
+
+
+_FIELDS = ("robot", "task", "cells", "phases", "succ", "remaining", "initial", "marked", "delivery")
+
+
+@st.composite
+def _fleet_tasks(draw):
+    """A random grid under either access rule, blocked cells, and up to 12 robots with tasks of
+    every shape: off or on the grid, carrying, picking, without an item, standing in the item
+    cell, rescuing another robot."""
+    access = draw(st.sampled_from(["adjacent", "above-below"]))
+    rows, cols = draw(st.integers(2, 7)), draw(st.integers(2, 8))
+    shelf = draw(st.lists(st.booleans(), min_size=rows * cols, max_size=rows * cols))
+    lines = ["".join("#" if shelf[r * cols + c] else "." for c in range(cols)) for r in range(rows)]
+    lay = parse_ascii(lines, access=access, default_ends=False)
+    aisle = lay.aisle_cells()
+    assume(len(aisle) >= 2)
+    blocked = frozenset(draw(st.lists(st.sampled_from(aisle), max_size=3)))
+    shelves = [c for c in range(1, lay.size + 1) if lay.is_shelf(c)]
+    tasks = []
+    for r in range(1, draw(st.integers(1, 12)) + 1):
+        start, goal = draw(st.sampled_from(aisle)), draw(st.sampled_from(aisle))
+        item = draw(st.sampled_from(shelves)) if shelves and draw(st.booleans()) else None
+        shape = draw(st.sampled_from(["off", "on", "carrying", "in item", "rescue"]))
+        here = draw(st.sampled_from(aisle))
+        if shape == "rescue":
+            tasks.append(Task(r, start, goal, item=draw(st.sampled_from(aisle)), rescue=True,
+                              position=None if draw(st.booleans()) else here))
+        elif shape == "in item" and item is not None:
+            tasks.append(Task(r, start, goal, item=item, position=item))
+        else:
+            tasks.append(Task(r, start, goal, item=item, position=None if shape == "off" else here,
+                              carrying=shape == "carrying"))
+    return lay, tasks, blocked
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(_fleet_tasks())
+def test_models_built_together_are_the_models_built_one_by_one(inst):
+    """build_models expands every robot's legs at once (fleet.models.paths); build_model one
+    leg at a time: the same automata, state for state and move for move, or the same error."""
+    from fleet.errors import FleetError
+    from fleet.models.paths import GridPaths
+
+    lay, tasks, blocked = inst
+    paths = GridPaths(lay, blocked)
+    one_by_one, errors = [], []
+    for t in tasks:
+        try:
+            one_by_one.append(build_model(lay, t, blocked=blocked, paths=None if t.rescue else paths))
+        except FleetError as exc:
+            errors.append(str(exc))
+    try:
+        together = build_models(lay, tasks, blocked=blocked)
+    except FleetError as exc:
+        assert str(exc) in errors
+        return
+    assert not errors
+    for a, b in zip(together, one_by_one, strict=True):
+        assert [getattr(a, f) for f in _FIELDS] == [getattr(b, f) for f in _FIELDS]
+
+
+@settings(max_examples=100, deadline=None)
+@given(_fleet_tasks())
+def test_distance_rows_are_networkx_shortest_path_lengths(inst):
+    from fleet.models.paths import INF, GridPaths
+
+    lay, _, blocked = inst
+    g = _grid_graph(lay, blocked)
+    paths = GridPaths(lay, blocked)
+    sources = sorted(g)[:9]
+    paths.prefetch(sources)
+    for s in sources:
+        want = nx.single_source_shortest_path_length(g, s)
+        row = paths.dist(s)
+        assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want

@@ -1,6 +1,7 @@
 """Models: the warehouse grid, the robots' automata and their tasks (paper 3.1.1).
 
-Layouts and their ASCII maps (:mod:`~fleet.models.layout`), the per-robot automata G_k from all
+Layouts and their ASCII maps (:mod:`~fleet.models.layout`), distances and the DAGs of all shortest
+paths over the aisles (:mod:`~fleet.models.paths`), the per-robot automata G_k from all
 shortest paths (:mod:`~fleet.models.automaton`) and the detour models
 (:mod:`~fleet.models.detour`), and seeded random tasks
 (:mod:`~fleet.models.tasks`). Plain data in memory; every other stage builds on these.
@@ -12,7 +13,6 @@ from fleet.models.automaton import (
     TO_GOAL,
     TO_ITEM,
     WAITING,
-    GridPaths,
     RobotModel,
     build_model,
     build_models,
@@ -20,6 +20,7 @@ from fleet.models.automaton import (
 )
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import ACCESS_RULES, AISLE, MAX_CELLS, SHELF, WALL, Layout, parse_ascii
+from fleet.models.paths import GridPaths
 from fleet.models.tasks import pickable_items, random_tasks
 
 __all__ = [

@@ -14,6 +14,11 @@ shortcut that skips the item. Phases: 0 waiting, 1 heading to the item, 2 in the
 Under the ``adjacent`` access rule (MovingAI maps, whose shelves cannot be crossed) the robot picks
 from the aisle cell next to the shelf that minimises its whole trip (ties: lowest cell number),
 without entering the shelf; that cell ends phase 1 and starts phase 3.
+
+:func:`build_model` builds one automaton a leg at a time; :func:`build_models` builds many at
+once, expanding every robot's legs together with numpy
+(:func:`fleet.models.paths.shortest_path_layers`) into the same automata, state for state (the
+tests compare the two). :class:`~fleet.models.paths.GridPaths` is re-exported here.
 """
 
 from __future__ import annotations
@@ -21,13 +26,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from operator import itemgetter
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 from fleet.errors import LayoutError, ScenarioError, UnreachableError
-from fleet.models.layout import AISLE, Layout
+from fleet.models.layout import Layout
+from fleet.models.paths import DIRECTIONS, INF, GridPaths, shortest_path_layers
 from fleet.types import SOUTH, Cell, Event, RobotId, Task
 
 __all__ = [
@@ -46,8 +51,6 @@ __all__ = [
 ]
 
 WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
-_DIRECTIONS = (1, 3, 5, 7)  # event codes of the neighbour table's rows N, E, S, W
-_INF = np.iinfo(np.int32).max
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,60 +132,6 @@ class RobotModel:
     def trip_length(self) -> int:
         """Events from the initial state to delivery."""
         return self.remaining[self.initial]
-
-
-class GridPaths:
-    """Breadth-first distances over the passable aisle cells of a layout.
-
-    Cells in ``blocked`` (fallen boxes, failed robots) and non-aisle cells are impassable. Rows of
-    distances are computed in C (scipy) in batches and cached, so building many models is cheap.
-    """
-
-    def __init__(self, layout: Layout, blocked: Iterable[Cell] = ()) -> None:
-        self.layout = layout
-        self.blocked = frozenset(int(c) for c in blocked)
-        n = layout.size
-        passable = np.zeros(n + 2, dtype=bool)
-        passable[1 : n + 1] = layout.kinds == AISLE
-        for c in self.blocked:
-            if 1 <= c <= n:
-                passable[c] = False
-        self.passable = passable
-        nbr = layout.neighbour_table
-        src, dst = [], []
-        cells = np.flatnonzero(passable)
-        for d in (1, 2):  # east and south; the graph is undirected
-            v = nbr[d, cells]
-            ok = (v > 0) & passable[v]
-            src.append(cells[ok])
-            dst.append(v[ok])
-        s, t = np.concatenate(src), np.concatenate(dst)
-        self._graph = csr_matrix((np.ones(len(s)), (s, t)), shape=(n + 2, n + 2))
-        self._rows: dict[Cell, np.ndarray] = {}
-
-    def prefetch(self, sources: Iterable[Cell]) -> None:
-        """Compute and cache the distance rows of ``sources`` in one batched call.
-
-        The cache keeps at most about 32 MB of rows (the oldest go first), so that one instance
-        can serve a long run of model building."""
-        todo = sorted({int(c) for c in sources} - self._rows.keys())
-        cap = max(256, 2**25 // (4 * len(self.passable)))
-        while self._rows and len(self._rows) + len(todo) > cap:
-            del self._rows[next(iter(self._rows))]
-        for i in range(0, len(todo), 256):
-            chunk = todo[i : i + 256]
-            d = shortest_path(self._graph, directed=False, unweighted=True, indices=chunk)
-            d = np.where(np.isinf(d), _INF, d).astype(np.int32)
-            for j, c in enumerate(chunk):
-                self._rows[c] = d[j]
-
-    def dist(self, source: Cell) -> np.ndarray:
-        """Distances from ``source`` to every cell (``_INF`` where unreachable)."""
-        row = self._rows.get(source)
-        if row is None:
-            self.prefetch([source])
-            row = self._rows[source]
-        return row
 
 
 def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozenset()) -> None:
@@ -281,7 +230,7 @@ def _segment(
     """
     db = paths.dist(dst).data  # (a memoryview: indexing it gives Python ints, fast)
     length = db[src]
-    if length >= _INF:
+    if length >= INF:
         raise UnreachableError(
             f"robot {b.robot}: {what} cell {dst} cannot be reached from cell {src}"
         )
@@ -303,7 +252,7 @@ def _segment(
         return i
 
     nbr = [row.data for row in paths.layout.neighbour_table]
-    steps = [(nbr[k], 10 * b.robot + d) for k, d in enumerate(_DIRECTIONS)]
+    steps = [(nbr[k], 10 * b.robot + d) for k, d in enumerate(DIRECTIONS)]
     layer = {src: end(src)}
     for level in range(length - 1, -1, -1):
         found = [(i, e, v) for u, i in layer.items() for row, e in steps
@@ -388,12 +337,7 @@ def build_model(
         raise UnreachableError(f"robot {task.robot}: start cell {entry} is blocked")
     if here is None:
         s0 = b.node(WAITING, 0, 0)
-    if carrying:
-        length3 = _leg_length(paths, entry, task.goal, task.robot, "goal")
-        first = b.node(TO_GOAL, entry, length3 + 1)
-        _segment(b, paths, TO_GOAL, entry, task.goal, 1, "goal")
-        _leave(b, task)
-    elif task.item is not None and task.rescue and layout.is_aisle(task.item):
+    if not carrying and task.item is not None and task.rescue and layout.is_aisle(task.item):
         target = task.item
         length3 = _leg_length(paths, target, task.goal, task.robot, "goal")
         length1 = _leg_length(paths, entry, target, task.robot, "rescue target")
@@ -402,38 +346,8 @@ def build_model(
         _segment(b, paths, TO_ITEM, entry, target, length3 + 1, "rescue target", (TO_GOAL, target))
         _segment(b, paths, TO_GOAL, target, task.goal, 1, "goal")
         _leave(b, task)
-    elif task.item is not None:
-        if task.item in paths.blocked:
-            raise UnreachableError(
-                f"robot {task.robot}: item cell {task.item} is blocked (a fallen box or a robot)"
-            )
-        if layout.access == "above-below":
-            up, down = layout.above(task.item), layout.below(task.item)
-            if up in paths.blocked or down in paths.blocked:
-                cut = up if up in paths.blocked else down
-                raise UnreachableError(
-                    f"robot {task.robot}: item cell {task.item} cannot be reached: its access "
-                    f"cell {cut} is blocked"
-                )
-            length3 = _leg_length(paths, down, task.goal, task.robot, "goal")
-            length1 = _leg_length(paths, entry, up, task.robot, "item access")
-            first = b.node(TO_ITEM, entry, length1 + length3 + 3)
-            _segment(b, paths, TO_ITEM, entry, up, length3 + 3, "item access")
-            item = b.node(AT_ITEM, task.item, length3 + 2)
-            below = b.node(TO_GOAL, down, length3 + 1)
-            b.edge(b.index[(TO_ITEM, up)], SOUTH, item)
-            b.edge(item, SOUTH, below)
-            _segment(b, paths, TO_GOAL, down, task.goal, 1, "goal")
-            _leave(b, task)
-        else:
-            access = _best_access(paths, layout, task, entry)
-            length3 = _leg_length(paths, access, task.goal, task.robot, "goal")
-            first_key = (TO_GOAL, entry) if entry == access else (TO_ITEM, entry)
-            length1 = int(paths.dist(access)[entry])
-            first = b.node(first_key[0], first_key[1], length1 + length3 + 1)
-            _segment(b, paths, TO_ITEM, entry, access, length3 + 1, "item access", (TO_GOAL, access))
-            _segment(b, paths, TO_GOAL, access, task.goal, 1, "goal")
-            _leave(b, task)
+    else:
+        first = _expand(b, paths, task, _plan(layout, task, paths, entry))
     if here is None:
         b.remaining[s0] = b.remaining[first] + 1
         b.edge(s0, SOUTH, first)
@@ -441,9 +355,80 @@ def build_model(
     return _freeze(b, task, initial=first)
 
 
+_CARRY, _ABOVE_BELOW, _ADJACENT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The shape of a model from ``entry``: ``kind`` (carrying, or picking by the
+    above-below or the adjacent rule), leg 1 from ``entry`` to ``target`` (the cell above the
+    item, or the access cell; none when carrying) and leg 3 from ``resume`` (below the item, the
+    access cell, or ``entry``) to ``goal``, of ``length1`` and ``length3`` events."""
+
+    kind: int
+    entry: Cell
+    target: Cell
+    resume: Cell
+    goal: Cell
+    length1: int
+    length3: int
+
+
+def _plan(layout: Layout, task: Task, paths: GridPaths, entry: Cell) -> _Plan:
+    """The legs of ``task`` from ``entry`` (not a rescue of a robot in an aisle), or the
+    :class:`UnreachableError` that building its model raises."""
+    goal = task.goal
+    if task.carrying or task.item is None:
+        length3 = _leg_length(paths, entry, goal, task.robot, "goal")
+        return _Plan(_CARRY, entry, entry, entry, goal, 0, length3)
+    if task.item in paths.blocked:
+        raise UnreachableError(
+            f"robot {task.robot}: item cell {task.item} is blocked (a fallen box or a robot)"
+        )
+    if layout.access == "above-below":
+        up, down = layout.above(task.item), layout.below(task.item)
+        if up in paths.blocked or down in paths.blocked:
+            cut = up if up in paths.blocked else down
+            raise UnreachableError(
+                f"robot {task.robot}: item cell {task.item} cannot be reached: its access "
+                f"cell {cut} is blocked"
+            )
+        length3 = _leg_length(paths, down, goal, task.robot, "goal")
+        length1 = _leg_length(paths, entry, up, task.robot, "item access")
+        return _Plan(_ABOVE_BELOW, entry, up, down, goal, length1, length3)
+    access = _best_access(paths, layout, task, entry)
+    length3 = _leg_length(paths, access, goal, task.robot, "goal")
+    return _Plan(_ADJACENT, entry, access, access, goal, int(paths.dist(access)[entry]), length3)
+
+
+def _expand(b: _Builder, paths: GridPaths, task: Task, plan: _Plan) -> int:
+    """Add the states of ``plan`` to ``b``, one leg at a time; the first state's index."""
+    entry, length1, length3 = plan.entry, plan.length1, plan.length3
+    if plan.kind == _CARRY:
+        first = b.node(TO_GOAL, entry, length3 + 1)
+        _segment(b, paths, TO_GOAL, entry, plan.goal, 1, "goal")
+    elif plan.kind == _ABOVE_BELOW:
+        up, down = plan.target, plan.resume
+        first = b.node(TO_ITEM, entry, length1 + length3 + 3)
+        _segment(b, paths, TO_ITEM, entry, up, length3 + 3, "item access")
+        item = b.node(AT_ITEM, task.item or 0, length3 + 2)
+        below = b.node(TO_GOAL, down, length3 + 1)
+        b.edge(b.index[(TO_ITEM, up)], SOUTH, item)
+        b.edge(item, SOUTH, below)
+        _segment(b, paths, TO_GOAL, down, plan.goal, 1, "goal")
+    else:
+        access = plan.target
+        first_key = (TO_GOAL, entry) if entry == access else (TO_ITEM, entry)
+        first = b.node(first_key[0], first_key[1], length1 + length3 + 1)
+        _segment(b, paths, TO_ITEM, entry, access, length3 + 1, "item access", (TO_GOAL, access))
+        _segment(b, paths, TO_GOAL, access, plan.goal, 1, "goal")
+    _leave(b, task)
+    return first
+
+
 def _leg_length(paths: GridPaths, src: Cell, dst: Cell, robot: RobotId, what: str) -> int:
     d = int(paths.dist(dst)[src])  # (read from the target's row, shared by many robots)
-    if d >= _INF:
+    if d >= INF:
         raise UnreachableError(f"robot {robot}: {what} cell {dst} cannot be reached from cell {src}")
     return d
 
@@ -455,7 +440,7 @@ def _best_access(paths: GridPaths, layout: Layout, task: Task, entry: Cell) -> C
         (int(paths.dist(a)[entry]) + int(dg[a]), a)
         for a in layout.access_cells(item) if paths.passable[a]
     ]
-    options = [o for o in options if o[0] < _INF]
+    options = [o for o in options if o[0] < INF]
     if not options:
         raise UnreachableError(
             f"robot {task.robot}: item cell {task.item} has no reachable access cell from {entry}"
@@ -494,9 +479,14 @@ def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) ->
 def build_models(
     layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = ()
 ) -> list[RobotModel]:
-    """Build the models of many robots, sharing one batched distance computation.
+    """Build the models of many robots: the automata of :func:`build_model`, state for state.
 
-    Raises :class:`ScenarioError` on duplicate robot ids.
+    Distances to every leg's target come from one batched breadth-first search, and the legs of
+    all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse: about
+    1 s, where one model at a time took 2-2.5 s; BENCHMARKS.md).
+
+    Raises :class:`ScenarioError` on duplicate robot ids, and the error :func:`build_model`
+    raises for a task that does not fit.
     """
     seen: set[RobotId] = set()
     for t in tasks:
@@ -513,10 +503,131 @@ def build_models(
             else:
                 sources.update(layout.access_cells(t.item))
     paths.prefetch(c for c in sources if 1 <= c <= layout.size)
+    # The common shapes are built together (:func:`_build_many`); a rescue and a robot standing
+    # in its item cell one by one (:func:`build_model`: the same models, as the tests check).
+    planned: list[tuple[Task, _Plan]] = []
+    for t in tasks:
+        if t.rescue or (t.position is not None and t.position == t.item and not t.carrying):
+            continue
+        validate_task(layout, t, paths.blocked)
+        entry = t.position if t.position is not None else t.start
+        if entry in paths.blocked:
+            raise UnreachableError(f"robot {t.robot}: start cell {entry} is blocked")
+        planned.append((t, _plan(layout, t, paths, entry)))
+    built = {m.robot: m for m in _build_many(layout, paths, planned)}
     return [
-        build_model(layout, t, blocked=paths.blocked, paths=None if t.rescue else paths)
+        built.get(t.robot) or build_model(
+            layout, t, blocked=paths.blocked, paths=None if t.rescue else paths)
         for t in tasks
     ]
+
+
+def _build_many(
+    layout: Layout, paths: GridPaths, planned: Sequence[tuple[Task, _Plan]]
+) -> list[RobotModel]:
+    """The models of ``planned``, numbered exactly as :func:`_expand` numbers them, with every
+    leg expanded together by :func:`~fleet.models.paths.shortest_path_layers`.
+
+    A model is laid out as: the waiting area (if the robot is off the grid), leg 1's states,
+    the item cell (above-below), leg 3's states (adjacent: less its first, which is leg 1's
+    last, its phase that of leg 3), the delivered state.
+    """
+    if not planned:
+        return []
+    n = len(planned)
+    kind = np.array([p.kind for _, p in planned])
+    wait = np.array([t.position is None for t, _ in planned], dtype=np.int64)
+    robot = np.array([t.robot for t, _ in planned], dtype=np.int64)
+    len3 = np.array([p.length3 for _, p in planned], dtype=np.int64)
+    has1 = kind != _CARRY
+    # legs: leg 1 of the models that pick, then leg 3 of every model
+    owner = np.concatenate([np.flatnonzero(has1), np.arange(n)])
+    is3 = np.arange(len(owner)) >= int(has1.sum())
+    src = np.array([p.entry for _, p in planned if p.kind != _CARRY]
+                   + [p.resume for _, p in planned], dtype=np.int64)
+    dst = [p.target for _, p in planned if p.kind != _CARRY] + [p.goal for _, p in planned]
+    targets = sorted(set(dst))
+    row_of = np.searchsorted(np.array(targets), np.array(dst))
+    rows = np.stack([paths.dist(c) for c in targets])
+    L = shortest_path_layers(layout.neighbour_table, rows, row_of, src)
+    size_leg = np.bincount(L.state_leg, minlength=len(owner))
+    n1 = np.zeros(n, dtype=np.int64)
+    n1[owner[~is3]] = size_leg[~is3]
+    n3 = size_leg[is3]
+    ab, adj = kind == _ABOVE_BELOW, kind == _ADJACENT
+    base3 = wait + n1 + ab - adj  # leg 3's first state (adjacent: leg 1's last)
+    size = base3 + n3 + 1
+    offset = np.concatenate([[0], np.cumsum(size)[:-1]])
+    base = np.where(is3, base3[owner], wait[owner]) + offset[owner]  # per leg, global
+    total = int(size.sum())
+    cells = np.zeros(total, dtype=np.int64)
+    phases = np.zeros(total, dtype=np.int64)
+    remaining = np.zeros(total, dtype=np.int64)
+    # leg states (an adjacent model's leg-3 start is its leg-1 end, written once)
+    keep = ~(is3[L.state_leg] & adj[owner[L.state_leg]] & (L.state_local == 0))
+    g = base[L.state_leg] + L.state_local
+    leg_phase = np.where(is3, TO_GOAL, TO_ITEM)
+    leg_offset = np.where(is3, 1, len3[owner] + np.where(ab[owner], 3, 1))
+    cells[g[keep]] = L.state_cell[keep]
+    phases[g[keep]] = leg_phase[L.state_leg[keep]]
+    remaining[g[keep]] = L.state_level[keep] + leg_offset[L.state_leg[keep]]
+    phases[(offset + wait + n1 - 1)[adj]] = TO_GOAL  # the access cell ends leg 1, starts leg 3
+    item_at = (offset + wait + n1)[ab]
+    cells[item_at] = [t.item or 0 for t, p in planned if p.kind == _ABOVE_BELOW]
+    phases[item_at] = AT_ITEM
+    remaining[item_at] = len3[ab] + 2
+    done = offset + size - 1
+    cells[done], phases[done] = layout.delivery, DELIVERED
+    first = offset + wait
+    s0 = offset[wait == 1]
+    remaining[s0] = remaining[first[wait == 1]] + 1  # (cells and phases of s0 are 0 already)
+    # edges: the legs', then the south moves joining the pieces
+    e_src = [base[L.edge_leg] + L.edge_from]
+    e_dst = [base[L.edge_leg] - offset[owner[L.edge_leg]] + L.edge_to]
+    e_ev = [10 * robot[owner[L.edge_leg]] + np.asarray(DIRECTIONS)[L.edge_dir]]
+    goal_at = offset + base3 + n3 - 1
+    joins = [(s0, (first - offset)[wait == 1], wait == 1),
+             (item_at - 1, item_at - offset[ab], ab),
+             (item_at, item_at + 1 - offset[ab], ab),
+             (goal_at, size - 1, np.ones(n, dtype=bool))]
+    for frm, to, mask in joins:
+        e_src.append(frm)
+        e_dst.append(to)
+        e_ev.append(10 * robot[mask] + SOUTH)
+    src_all, dst_all, ev_all = (np.concatenate(x) for x in (e_src, e_dst, e_ev))
+    order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
+    succ = _group(list(zip(ev_all[order].tolist(), dst_all[order].tolist(), strict=True)),
+                  np.bincount(src_all, minlength=total))
+    cells_l, phases_l, remaining_l = cells.tolist(), phases.tolist(), remaining.tolist()
+    out = []
+    for k, (t, _) in enumerate(planned):
+        a, b = int(offset[k]), int(offset[k] + size[k])
+        out.append(RobotModel(
+            robot=t.robot, task=t, cells=cells_l[a:b], phases=phases_l[a:b], succ=succ[a:b],
+            remaining=remaining_l[a:b], initial=0, marked=b - a - 1, delivery=layout.delivery))
+    return out
+
+
+def _group(pairs: list[tuple[Event, int]], counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
+    """``pairs`` cut into consecutive tuples of ``counts[s]`` items, one per state ``s``:
+    states of equally many moves are done together (``itemgetter`` and ``zip`` run in C; a
+    tuple per state built in Python took half the time of building all the models)."""
+    out = np.empty(len(counts), dtype=object)
+    out[:] = [()] * len(counts)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for k in range(1, int(counts.max(initial=0)) + 1):
+        states = np.flatnonzero(counts == k)
+        if len(states):
+            cols = [_pick(pairs, starts[states] + j) for j in range(k)]
+            # (fromiter keeps each tuple one object; a list would become a 3-d array)
+            out[states] = np.fromiter(zip(*cols, strict=True), dtype=object, count=len(states))
+    result: list[tuple[tuple[Event, int], ...]] = out.tolist()
+    return result
+
+
+def _pick(items: list[tuple[Event, int]], idx: np.ndarray) -> tuple[tuple[Event, int], ...]:
+    got = itemgetter(*idx.tolist())(items)
+    return (got,) if len(idx) == 1 else got
 
 
 REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}

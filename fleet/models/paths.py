@@ -1,0 +1,201 @@
+"""Shortest paths over a layout's aisle cells: distance rows, and the DAGs of all shortest paths.
+
+:class:`GridPaths` computes breadth-first distances from many cells at once and caches them.
+:func:`shortest_path_layers` expands the DAGs of all shortest paths of many legs (source cell,
+target cell) at once, a layer of every leg per numpy step: building a thousand robots'
+automata this way costs a few hundred array operations instead of a Python loop over every
+state (:func:`fleet.models.automaton.build_models`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import breadth_first_order
+
+from fleet.models.layout import AISLE, Layout
+from fleet.types import Cell
+
+__all__ = ["INF", "DIRECTIONS", "GridPaths", "Layers", "shortest_path_layers"]
+
+INF = int(np.iinfo(np.int32).max)
+"""Distance of an unreachable cell."""
+DIRECTIONS = (1, 3, 5, 7)
+"""Event codes (N, E, S, W) of the rows of :attr:`Layout.neighbour_table`."""
+
+
+class GridPaths:
+    """Breadth-first distances over the passable aisle cells of a layout.
+
+    Cells in ``blocked`` (fallen boxes, failed robots) and non-aisle cells are impassable. Rows of
+    distances are computed in batches and cached, so building many models is cheap.
+    """
+
+    def __init__(self, layout: Layout, blocked: Iterable[Cell] = ()) -> None:
+        self.layout = layout
+        self.blocked = frozenset(int(c) for c in blocked)
+        n = layout.size
+        passable = np.zeros(n + 2, dtype=bool)
+        passable[1 : n + 1] = layout.kinds == AISLE
+        for c in self.blocked:
+            if 1 <= c <= n:
+                passable[c] = False
+        self.passable = passable
+        nbr = layout.neighbour_table
+        src, dst = [], []
+        cells = np.flatnonzero(passable)
+        for d in range(4):  # both directions of every edge: a directed search needs no copy
+            v = nbr[d, cells]
+            ok = (v > 0) & passable[v]
+            src.append(cells[ok])
+            dst.append(v[ok])
+        s, t = np.concatenate(src), np.concatenate(dst)
+        self._graph = csr_matrix((np.ones(len(s), dtype=np.int8), (s, t)), shape=(n + 2, n + 2))
+        self._rows: dict[Cell, np.ndarray] = {}
+
+    def prefetch(self, sources: Iterable[Cell]) -> None:
+        """Compute and cache the distance rows of ``sources``.
+
+        The cache keeps at most about 32 MB of rows (the oldest go first), so that one instance
+        can serve a long run of model building."""
+        todo = sorted({int(c) for c in sources} - self._rows.keys())
+        cap = max(256, 2**25 // (4 * len(self.passable)))
+        while self._rows and len(self._rows) + len(todo) > cap:
+            del self._rows[next(iter(self._rows))]
+        for i in range(0, len(todo), 256):
+            chunk = todo[i : i + 256]
+            for c, row in zip(chunk, _bfs_rows(self._graph, chunk), strict=True):
+                self._rows[c] = row
+
+    def dist(self, source: Cell) -> np.ndarray:
+        """Distances from ``source`` to every cell (:data:`INF` where unreachable)."""
+        row = self._rows.get(source)
+        if row is None:
+            self.prefetch([source])
+            row = self._rows[source]
+        return row
+
+
+def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
+    """Distance rows (int32, :data:`INF` where unreachable) from each of ``sources``.
+
+    scipy's ``shortest_path`` returns float rows and took twice as long; its
+    ``breadth_first_order`` gives each source's visiting order and predecessors, from which
+    all depths follow at once: in one visiting order a node's parent comes earlier, and the
+    parents' positions never decrease, so each level ends where the parents of the level
+    before end (a ``searchsorted`` per level over every source's order at once).
+    """
+    n = graph.shape[0]
+    rank = np.empty(n, dtype=np.int64)
+    orders, parents, offsets = [], [], [0]
+    for s in sources:
+        order, pred = breadth_first_order(graph, s, directed=True, return_predecessors=True)
+        rank[order] = np.arange(offsets[-1], offsets[-1] + len(order))
+        parent = np.empty(len(order), dtype=np.int64)
+        parent[0] = offsets[-1] - 1  # the root: before its own first child's parent
+        parent[1:] = rank[pred[order[1:]]]
+        orders.append(order)
+        parents.append(parent)
+        offsets.append(offsets[-1] + len(order))
+    order_all, parent_all = np.concatenate(orders), np.concatenate(parents)
+    start, stop = np.asarray(offsets[:-1]), np.asarray(offsets[1:])
+    bounds = [start, start + 1]  # level 0 is the root
+    while True:
+        ends = np.minimum(np.searchsorted(parent_all, bounds[-1]), stop)
+        if (ends == bounds[-1]).all():
+            break
+        bounds.append(ends)
+    runs = np.diff(np.stack(bounds), axis=0).T.reshape(-1)  # level lengths, source by source
+    levels = np.tile(np.arange(len(bounds) - 1, dtype=np.int32), len(sources))
+    rows = np.full(len(sources) * n, INF, dtype=np.int32)
+    rows[order_all + np.repeat(np.arange(len(sources), dtype=np.int64) * n, stop - start)] = (
+        np.repeat(levels, runs))
+    return rows.reshape(len(sources), n)
+
+
+@dataclass(frozen=True)
+class Layers:
+    """The DAGs of all shortest paths of many legs, as flat arrays.
+
+    A leg's states are numbered from 0 (its source) layer by layer, each layer in cell order,
+    its target last: ``state_leg``, ``state_local``, ``state_cell`` and ``state_level``
+    (distance to the target) list them a layer of every leg at a time, each leg's states in
+    that order. Edges run one step closer to the target: ``edge_leg``, ``edge_from``,
+    ``edge_dir`` (index into :data:`DIRECTIONS`) and ``edge_to``, listed in the order of their
+    source states, each state's in direction order.
+    """
+
+    state_leg: np.ndarray
+    state_local: np.ndarray
+    state_cell: np.ndarray
+    state_level: np.ndarray
+    edge_leg: np.ndarray
+    edge_from: np.ndarray
+    edge_dir: np.ndarray
+    edge_to: np.ndarray
+
+
+def shortest_path_layers(
+    neighbours: np.ndarray, rows: np.ndarray, row_of: np.ndarray, src: np.ndarray
+) -> Layers:
+    """Expand the DAG of all shortest paths of every leg ``k``: from cell ``src[k]`` to the
+    target whose distance row is ``rows[row_of[k]]`` (every source must reach its target).
+
+    The same DAG as a walk that steps from each layer to every neighbour one closer to the
+    target, done for all legs together: each step is a few array operations over the current
+    layers of every leg.
+
+    Examples
+    --------
+    >>> from fleet.models.layout import parse_ascii
+    >>> lay = parse_ascii(["...", "...", "..."])
+    >>> p = GridPaths(lay)
+    >>> L = shortest_path_layers(lay.neighbour_table, p.dist(9)[None, :], np.array([0]),
+    ...                          np.array([1]))
+    >>> L.state_cell.tolist(), L.state_level.tolist()
+    ([1, 2, 4, 3, 5, 7, 6, 8, 9], [4, 3, 3, 2, 2, 2, 1, 1, 0])
+    """
+    legs = len(src)
+    width = rows.shape[1]
+    flat = rows.reshape(-1)
+    base = row_of.astype(np.int64) * width
+    length = flat[base + src].astype(np.int64)
+    if (length >= INF).any():
+        raise ValueError("shortest_path_layers: a source does not reach its target")
+    count = np.ones(legs, dtype=np.int64)  # states numbered so far, per leg
+    s_leg: list[np.ndarray] = [np.arange(legs)]
+    s_local: list[np.ndarray] = [np.zeros(legs, np.int64)]
+    s_cell: list[np.ndarray] = [src]
+    s_level: list[np.ndarray] = [length]
+    e_leg: list[np.ndarray] = []
+    e_from: list[np.ndarray] = []
+    e_dir: list[np.ndarray] = []
+    e_to: list[np.ndarray] = []
+    f_leg = np.flatnonzero(length > 0)
+    f_local, f_cell, f_level = np.zeros(len(f_leg), np.int64), src[f_leg], length[f_leg]
+    while len(f_leg):
+        c = np.concatenate([np.stack([f_leg, f_local, np.full(len(f_leg), d), neighbours[d][f_cell]])
+                            for d in range(4)], axis=1)
+        ahead = np.tile(f_level - 1, 4)
+        ok = flat[base[c[0]] + c[3]] == ahead  # one step closer to the target
+        c, ahead = c[:, ok], ahead[ok]
+        new, inverse = np.unique(c[0] * width + c[3], return_inverse=True)
+        n_leg, n_cell = new // width, new % width
+        n_local = count[n_leg] + np.arange(len(new)) - np.searchsorted(n_leg, n_leg)
+        n_level = np.empty(len(new), dtype=np.int64)
+        n_level[inverse] = ahead
+        np.add.at(count, n_leg, 1)
+        for out, part in zip((s_leg, s_local, s_cell, s_level, e_leg, e_from, e_dir, e_to),
+                             (n_leg, n_local, n_cell, n_level, c[0], c[1], c[2], n_local[inverse]),
+                             strict=True):
+            out.append(part)
+        more = n_level > 0
+        f_leg, f_local, f_cell, f_level = n_leg[more], n_local[more], n_cell[more], n_level[more]
+    return _gather(s_leg, s_local, s_cell, s_level, e_leg, e_from, e_dir, e_to)
+
+
+def _gather(*parts: list[np.ndarray]) -> Layers:
+    return Layers(*(np.concatenate(p) if p else np.zeros(0, np.int64) for p in parts))
