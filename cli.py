@@ -372,6 +372,32 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from fleet.config.schema import json_schema
+
+    text = json.dumps(json_schema(), indent=2) + "\n"
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    _out_arg(args.out, "--out")
+    out = Path(args.out)
+    check_new_file(out, "--out")
+    # written beside the target and renamed over it: never half a file
+    try:
+        with tempfile.NamedTemporaryFile("w", dir=out.parent, prefix=f".{out.name}.",
+                                         delete=False, encoding="utf-8") as f:
+            f.write(text)
+        Path(f.name).replace(out)
+    except OSError as exc:
+        with contextlib.suppress(OSError, UnboundLocalError):
+            Path(f.name).unlink()
+        raise OutputError(f"--out {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
+    print(f"fleet schema: {out}")
+    return 0
+
+
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     from analysis.store import RunStore
 
@@ -681,6 +707,9 @@ def _build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
                     help="one row per value (one key per batch)")
     mc.set_defaults(func=_cmd_montecarlo)
+    sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)")
+    sch.add_argument("--out", metavar="FILE", help="write it to FILE instead (replaced if present)")
+    sch.set_defaults(func=_cmd_schema)
     return p
 
 

@@ -213,7 +213,7 @@ _case("event-unknown-kind", E("[{at: 1, flood: 4}]"), SUP,
 _case("event-two-kinds", E("[{at: 1, box: 4, failure: 1}]"), SUP,
       'events[0]: give exactly one of box, clear, failure')
 _case("event-no-at", E("[{box: 4}]"), SUP,
-      'events[0].at: expected a number, got None')
+      "events[0]: missing key 'at'")
 _case("event-box-wall", E("[{at: 1, box: 5}]"), SUP,
       'events[0].box: cell 5 is not an aisle cell')
 _case("event-box-outside", E("[{at: 1, box: 99}]"), SUP,
@@ -289,7 +289,7 @@ _case("dynamics-gain-text", D("{gain: strong}"), SUP,
 _case("dynamics-gain-negative", D("{gain: [-1, 1]}"), SUP,
       'dynamics.gain[0]: must be a finite number from 0.01 to 100, got -1')
 _case("dynamics-stop-zero", D("{stop_distance: 0}"), SUP,
-      'dynamics.stop_distance: must be in (0, 0.5), got 0.0')
+      'dynamics.stop_distance: must be a finite number in (0, 0.5), got 0.0')
 _case("dynamics-stop-large", D("{stop_distance: 0.6}"), SUP,
       'dynamics.stop_distance: must be a finite number from 0 to 0.5, got 0.6')
 _case("dynamics-umax-negative", D("{u_max: -1}"), SUP,

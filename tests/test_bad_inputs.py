@@ -84,7 +84,7 @@ CASES: list[tuple[str, Files, list[str], str]] = [
     ("name-too-long", {"s.yaml": f"name: {'n' * 500}\n" + OK}, SUP, "name: at most 100 characters"),
     ("description-mapping", {"s.yaml": "description: {a: 1}\n" + OK}, SUP, "description: expected text"),
     ("map-name-too-long", {"s.yaml": "layout: {movingai: " + "m" * 5000 + ".map}\n"}, SUP,
-     "... cannot be looked up (File name too long)"),
+     "layout.movingai: at most 4,096 characters, got 5,004"),
     ("map-name-nul", {"s.yaml": 'layout: {movingai: "m\\0.map"}\n'}, SUP,
      "layout.movingai: file 'm\\x00.map' "),
     # -- MovingAI headers checked before anything is allocated ---------------------------------

@@ -1,6 +1,7 @@
 """Configuration at the edge: what comes in from files and where results go.
 
-Scenarios as validated plain data (:mod:`~fleet.config.scenario`), YAML scenario files
+The scenario file's schema (:mod:`~fleet.config.schema`), scenarios as validated plain data
+(:mod:`~fleet.config.scenario`), YAML scenario files
 (:mod:`~fleet.config.io`), MovingAI ``.map`` and ``.scen`` files (:mod:`~fleet.config.movingai`),
 bounded and strictly decoded input files (:mod:`~fleet.config.inputs`) and output paths checked
 before any work starts (:mod:`~fleet.config.outputs`).

@@ -1,10 +1,12 @@
 """Scenarios as plain data: a layout, batches of tasks and timed events.
 
 :func:`scenario_from_dict` validates a dictionary (as read from YAML by :mod:`fleet.config.io`) and
-raises a one-line :class:`ScenarioError` naming the source, the field and the value. The core
-never reads files itself except MovingAI maps named by the scenario, resolved relative to it.
+raises a one-line :class:`ScenarioError` naming the source, the field and the value: first
+against the schema (the pydantic models of :mod:`fleet.config.schema`, whose JSON Schema
+``fleet schema`` prints), then against the layout. The core never reads files itself except
+MovingAI maps named by the scenario, resolved relative to it.
 
-Schema (all keys besides ``layout`` optional)::
+A scenario with every key (all besides ``layout`` optional)::
 
     name: case-study
     description: free text
@@ -52,7 +54,6 @@ of one batch already on the grid (``position``, on-grid ``.scen`` starts) on dis
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,31 +61,22 @@ from typing import Any
 
 import numpy as np
 
-from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
+from fleet.config.inputs import MAX_ROBOTS, shorten
 from fleet.config.movingai import read_map, read_scen, scen_tasks
+from fleet.config.schema import (
+    GAIN_RANGE,
+    MAX_NAME,
+    LayoutDoc,
+    ScenRef,
+    TaskDoc,
+    validate_document,
+)
 from fleet.errors import FleetError, ScenarioError
 from fleet.models.automaton import validate_task
-from fleet.models.layout import ACCESS_RULES, AISLE, SHELF, WALL, Layout, parse_ascii
-from fleet.types import Task
+from fleet.models.layout import AISLE, SHELF, WALL, Layout, parse_ascii
+from fleet.types import Cell, Task
 
 __all__ = ["GAIN_RANGE", "Batch", "TimedEvent", "Dynamics", "Scenario", "scenario_from_dict"]
-
-_TOP_KEYS = {"name", "description", "layout", "tasks", "batches", "events", "dynamics", "world"}
-_LAYOUT_KEYS = {"map", "movingai", "shelves", "start_cells", "goal_cells", "access"}
-SIDES = ("left", "right", "top", "bottom")
-"""Names of a layout side for ``start_cells`` / ``goal_cells``: the aisle cells of the outermost
-column or row on that side that has any (workstations along the map's edge)."""
-_TASK_KEYS = {"robot", "start", "item", "goal", "position", "carrying"}
-_EVENT_KINDS = ("box", "clear", "failure")
-_EVENT_KEYS = {"at", "box", "clear", "failure", "detect"}
-_DETECT = ("robot", "immediate")
-_MAX_NAME = 100
-_MAX_DESCRIPTION = 10_000
-_MAX_INT = 10**9
-"""No robot id, cell or count of a scenario is larger."""
-_MAX_EVENTS = 100_000
-GAIN_RANGE = (0.01, 100.0)
-"""Allowed diagonal entries of ``dynamics.gain`` (smaller ones make moves take ages to integrate)."""
 
 
 @dataclass(frozen=True)
@@ -140,106 +132,39 @@ class _Ctx:
     def fail(self, where: str, msg: str) -> ScenarioError:
         return ScenarioError(f"{self.source}: {where}: {msg}")
 
-    def mapping(self, value: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            raise self.fail(where, f"expected a mapping, got {type(value).__name__} {shorten(value)}")
-        unknown = sorted(set(map(str, value)) - allowed)
-        if unknown:
-            raise self.fail(
-                where, f"unknown key {shorten(unknown[0])} (allowed: {', '.join(sorted(allowed))})"
-            )
-        return value
 
-    def integer(self, value: Any, where: str, *, minimum: int | None = None,
-                maximum: int = _MAX_INT) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"expected an integer, got {shorten(value)}")
-        if minimum is not None and value < minimum:
-            raise self.fail(where, f"must be >= {minimum}, got {value}")
-        if value > maximum:
-            raise self.fail(where, f"must be <= {maximum:,}, got {shorten(value)}")
-        return value
-
-    def number(self, value: Any, where: str, low: float, high: float) -> float:
-        """A finite number in ``[low, high]`` (NaN and infinities are never in range)."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(where, f"expected a number, got {shorten(value)}")
-        if not (math.isfinite(value) and low <= value <= high):
-            raise self.fail(where, f"must be a finite number from {low:g} to {high:g}, "
-                                   f"got {shorten(value)}")
-        return float(value)
-
-    def text(self, value: Any, where: str, longest: int) -> str:
-        # Numbers are fine as names (``name: 2024``); anything else is never str()-ed, since a
-        # list can be huge once its aliases are written out.
-        if isinstance(value, bool) or not isinstance(value, str | int | float):
-            raise self.fail(where, f"expected text, got {type(value).__name__} {shorten(value)}")
-        text = str(value)
-        if len(text) > longest:
-            raise self.fail(where, f"at most {longest} characters, got {len(text)}: {shorten(text)}")
-        return text
-
-    def seq(self, value: Any, where: str) -> list[Any]:
-        if not isinstance(value, list):
-            raise self.fail(where, f"expected a list, got {type(value).__name__} {shorten(value)}")
-        return value
-
-
-def _layout(ctx: _Ctx, raw: Any, base: Path | None) -> Layout:
-    d = ctx.mapping(raw, "layout", _LAYOUT_KEYS)
-    access = d.get("access")
-    if access is not None and access not in ACCESS_RULES:
-        raise ctx.fail("layout.access", f"{shorten(access)} is not one of {', '.join(ACCESS_RULES)}")
-    starts = d.get("start_cells")
-    goals = d.get("goal_cells")
-    shelves = d.get("shelves", False)
-    if not isinstance(shelves, bool):
-        raise ctx.fail("layout.shelves", f"expected true or false, got {shorten(shelves)}")
-    if shelves and "movingai" not in d:
+def _layout(ctx: _Ctx, d: LayoutDoc, base: Path | None) -> Layout:
+    access: str | None = d.access
+    starts, goals, shelves = d.start_cells, d.goal_cells, d.shelves
+    if shelves and d.movingai is None:
         raise ctx.fail("layout.shelves", "applies to MovingAI maps only ('#' marks ASCII shelves)")
     if shelves and access == "above-below":
         raise ctx.fail("layout.access", "shelves of a MovingAI map are picked from an adjacent "
                                         "aisle: access must be adjacent")
-    sides = {}
-    for key, cells in (("start_cells", starts), ("goal_cells", goals)):
-        if isinstance(cells, str):
-            if cells not in SIDES:
-                raise ctx.fail(f"layout.{key}", f"{shorten(cells)} is not a list of cells or one of "
-                                                f"{', '.join(SIDES)}")
-            sides[key] = cells
-        elif cells is not None:
-            for k, c in enumerate(ctx.seq(cells, f"layout.{key}")):
-                ctx.integer(c, f"layout.{key}[{k}]", minimum=1)
-    if ("map" in d) == ("movingai" in d):
+    if (d.map is None) == (d.movingai is None):
         raise ctx.fail("layout", "give exactly one of 'map' (ASCII) or 'movingai' (a .map file)")
     try:
-        if "map" in d:
-            text = d["map"]
-            if not isinstance(text, str):
-                raise ctx.fail("layout.map", f"expected a multi-line string, got {shorten(text)}")
-            return parse_ascii(
-                text,
-                start_cells=starts,
-                goal_cells=goals,
-                access=access or "above-below",
-                name=ctx.source,
-            )
-        path = _resolve(ctx, d["movingai"], "layout.movingai", base)
-        lay = read_map(path)
-        if starts is None and goals is None and access is None and not shelves:
+        listed_starts = None if isinstance(starts, str) else starts
+        listed_goals = None if isinstance(goals, str) else goals
+        if d.map is not None:
+            lay = parse_ascii(d.map, start_cells=listed_starts, goal_cells=listed_goals,
+                              access=access or "above-below", name=ctx.source)
+            kinds = lay.kinds
+        else:
+            lay = read_map(_resolve(ctx, d.movingai or "", "layout.movingai", base))
+            if starts is None and goals is None and access is None and not shelves:
+                return lay
+            kinds = _shelves(lay) if shelves else lay.kinds
+            access = access or lay.access
+        if d.map is not None and listed_starts is starts and listed_goals is goals:
             return lay
-        kinds = _shelves(lay) if shelves else lay.kinds
-        if "start_cells" in sides:
-            starts = _side(lay, kinds, sides["start_cells"])
-        if "goal_cells" in sides:
-            goals = _side(lay, kinds, sides["goal_cells"])
         return Layout(
             lay.rows,
             lay.cols,
             kinds,
-            frozenset(starts) if starts is not None else None,
-            frozenset(goals) if goals is not None else None,
-            access=access or lay.access,
+            _ends(lay, kinds, starts, lay.start_cells if d.map is not None else None),
+            _ends(lay, kinds, goals, lay.goal_cells if d.map is not None else None),
+            access=access or "above-below",
             name=lay.name,
         )
     except ScenarioError as exc:
@@ -263,6 +188,16 @@ def _shelves(lay: Layout) -> Any:
     return k.reshape(-1)
 
 
+def _ends(lay: Layout, kinds: Any, given: list[int] | str | None,
+          parsed: frozenset[Cell] | None) -> frozenset[Cell] | None:
+    """Start or goal cells: a side's aisle cells, the listed cells, or the layout's own."""
+    if isinstance(given, str):
+        return frozenset(_side(lay, kinds, given))
+    if given is not None:
+        return frozenset(given)
+    return parsed
+
+
 def _side(lay: Layout, kinds: Any, side: str) -> list[int]:
     """Aisle cells of the outermost column or row on ``side`` that has any."""
     grid = np.asarray(kinds).reshape(lay.rows, lay.cols) == AISLE
@@ -278,9 +213,7 @@ def _side(lay: Layout, kinds: Any, side: str) -> list[int]:
     raise ScenarioError(f"layout {lay.name!r} has no aisle cell on its {side} side")
 
 
-def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
-    if not isinstance(value, str):
-        raise ctx.fail(where, f"expected a file path, got {shorten(value)}")
+def _resolve(ctx: _Ctx, value: str, where: str, base: Path | None) -> Path:
     p = Path(value)
     if not p.is_absolute() and base is not None:
         p = base / p
@@ -302,53 +235,28 @@ def _resolve(ctx: _Ctx, value: Any, where: str, base: Path | None) -> Path:
     return p
 
 
-def _task(ctx: _Ctx, raw: Any, where: str) -> Task:
-    d = ctx.mapping(raw, where, _TASK_KEYS)
-    for key in ("robot", "start", "goal"):
-        if key not in d:
-            raise ctx.fail(where, f"missing key {shorten(key)}")
-    item = d.get("item")
-    pos = d.get("position")
-    carrying = d.get("carrying", False)
-    if not isinstance(carrying, bool):
-        raise ctx.fail(f"{where}.carrying", f"expected true or false, got {shorten(carrying)}")
-    return Task(
-        robot=ctx.integer(d["robot"], f"{where}.robot", minimum=1),
-        start=ctx.integer(d["start"], f"{where}.start"),
-        goal=ctx.integer(d["goal"], f"{where}.goal"),
-        item=None if item is None else ctx.integer(item, f"{where}.item"),
-        position=None if pos is None else ctx.integer(pos, f"{where}.position"),
-        carrying=carrying,
-    )
+def _task(d: TaskDoc) -> Task:
+    return Task(robot=d.robot, start=d.start, goal=d.goal, item=d.item, position=d.position,
+                carrying=d.carrying)
 
 
 def _batch(
-    ctx: _Ctx, raw: Any, where: str, layout: Layout, base: Path | None, next_robot: int
+    ctx: _Ctx, at: float, docs: list[TaskDoc], scen: ScenRef | None, where: str, layout: Layout,
+    base: Path | None, next_robot: int,
 ) -> Batch:
-    d = ctx.mapping(raw, where, {"at", "tasks", "movingai_scen"})
-    at = ctx.number(d.get("at", 0.0), f"{where}.at", 0.0, MAX_TIME)
-    tasks: list[Task] = []
-    labels: list[str] = []
+    tasks = [_task(t) for t in docs]
     # the top-level ``tasks:`` form is one batch: its tasks are named tasks[k]
     named = "tasks" if where == "tasks" else f"{where}.tasks"
-    for k, t in enumerate(ctx.seq(d.get("tasks", []), named)):
-        label = f"{named}[{k}]"
-        tasks.append(_task(ctx, t, label))
-        labels.append(f"{label}.position")
-    if "movingai_scen" in d:
-        s = ctx.mapping(d["movingai_scen"], f"{where}.movingai_scen", {"file", "count", "on_grid"})
-        path = _resolve(ctx, s.get("file"), f"{where}.movingai_scen.file", base)
-        count = ctx.integer(s.get("count"), f"{where}.movingai_scen.count", minimum=1)
-        on_grid = s.get("on_grid", False)
-        if not isinstance(on_grid, bool):
-            raise ctx.fail(f"{where}.movingai_scen.on_grid", f"expected true or false, got {shorten(on_grid)}")
+    labels = [f"{named}[{k}].position" for k in range(len(tasks))]
+    if scen is not None:
+        path = _resolve(ctx, scen.file, f"{where}.movingai_scen.file", base)
         try:
-            scen = scen_tasks(layout, read_scen(path, (layout.cols, layout.rows)), count, on_grid=on_grid,
-                              first_robot=next_robot + len(tasks))
+            agents = scen_tasks(layout, read_scen(path, (layout.cols, layout.rows)), scen.count,
+                                on_grid=scen.on_grid, first_robot=next_robot + len(tasks))
         except ScenarioError as exc:
             raise ctx.fail(f"{where}.movingai_scen", str(exc)) from exc
-        tasks += scen
-        labels += [f"{where}.movingai_scen agent {k + 1} start" for k in range(len(scen))]
+        tasks += agents
+        labels += [f"{where}.movingai_scen agent {k + 1} start" for k in range(len(agents))]
     _distinct_positions(ctx, layout, tasks, labels)
     return Batch(at, tuple(tasks))
 
@@ -367,27 +275,14 @@ def _distinct_positions(ctx: _Ctx, layout: Layout, tasks: list[Task], labels: li
         first[t.position] = f"robot {t.robot} ({label})"
 
 
-def _event(ctx: _Ctx, raw: Any, where: str) -> TimedEvent:
-    d = ctx.mapping(raw, where, _EVENT_KEYS)
-    kinds = [k for k in _EVENT_KINDS if k in d]
-    if len(kinds) != 1:
-        raise ctx.fail(where, f"give exactly one of {', '.join(_EVENT_KINDS)}")
-    kind = kinds[0]
-    detect = d.get("detect", "robot")
-    if detect not in _DETECT:
-        raise ctx.fail(f"{where}.detect", f"{shorten(detect)} is not one of {', '.join(_DETECT)}")
-    return TimedEvent(
-        at=ctx.number(d.get("at"), f"{where}.at", 0.0, MAX_TIME),
-        kind=kind,
-        target=ctx.integer(d[kind], f"{where}.{kind}", minimum=1),
-        detect=detect,
-    )
-
-
 def scenario_from_dict(
     data: Any, *, source: str = "<scenario>", base: Path | None = None
 ) -> Scenario:
     """Validate ``data`` and build a :class:`Scenario`.
+
+    The document is checked against the schema (:func:`fleet.config.schema.validate_document`),
+    then against its layout: cells that exist and are aisles, robots on distinct cells, events
+    on aisle cells and robots that exist.
 
     Parameters
     ----------
@@ -405,33 +300,29 @@ def scenario_from_dict(
     >>> [t.item for t in sc.tasks()]
     [5]
     """
+    doc = validate_document(data, source)
     ctx = _Ctx(source)
-    d = ctx.mapping(data, "top level", _TOP_KEYS)
-    if "layout" not in d:
-        raise ctx.fail("top level", "missing key 'layout'")
-    layout = _layout(ctx, d["layout"], base)
+    layout = _layout(ctx, doc.layout, base)
     if not layout.aisle_cells():
         raise ctx.fail("layout", "the map has no free (aisle) cell: no robot can move")
+    form = "tasks" if doc.tasks is not None else "batches"
+    raw: list[tuple[float, list[TaskDoc], ScenRef | None]] = (
+        [(0.0, doc.tasks, None)] if doc.tasks is not None
+        else [(b.at, b.tasks, b.movingai_scen) for b in doc.batches or []])
     batches: list[Batch] = []
-    if "tasks" in d and "batches" in d:
-        raise ctx.fail("top level", "give 'tasks' or 'batches', not both")
-    raw_batches = (
-        [{"at": 0.0, "tasks": d["tasks"]}] if "tasks" in d else ctx.seq(d.get("batches", []), "batches")
-    )
     next_robot = 1
-    for k, b in enumerate(raw_batches):
-        where = "tasks" if "tasks" in d else f"batches[{k}]"
-        batch = _batch(ctx, b, where, layout, base, next_robot)
+    for k, (at, docs, scen) in enumerate(raw):
+        batch = _batch(ctx, at, docs, scen, "tasks" if form == "tasks" else f"batches[{k}]",
+                       layout, base, next_robot)
         batches.append(batch)
         next_robot = max([next_robot - 1] + [t.robot for t in batch.tasks]) + 1
     robots = sum(len(b.tasks) for b in batches)
     if robots > MAX_ROBOTS:
-        raise ctx.fail("tasks" if "tasks" in d else "batches",
-                       f"{robots:,} tasks; a scenario has at most {MAX_ROBOTS:,} robots")
+        raise ctx.fail(form, f"{robots:,} tasks; a scenario has at most {MAX_ROBOTS:,} robots")
     seen: dict[int, str] = {}
     for k, batch in enumerate(batches):
         for j, t in enumerate(batch.tasks):
-            where = f"batches[{k}].tasks[{j}]" if "batches" in d else f"tasks[{j}]"
+            where = f"batches[{k}].tasks[{j}]" if form == "batches" else f"tasks[{j}]"
             if t.robot in seen:
                 raise ctx.fail(f"{where}.robot", f"duplicate robot id {t.robot} (also {seen[t.robot]})")
             seen[t.robot] = where
@@ -439,31 +330,12 @@ def scenario_from_dict(
                 validate_task(layout, t)
             except FleetError as exc:
                 raise ctx.fail(where, str(exc)) from exc
-    raw_events = ctx.seq(d.get("events", []), "events")
-    if len(raw_events) > _MAX_EVENTS:
-        raise ctx.fail("events", f"{len(raw_events):,} events; at most {_MAX_EVENTS:,}")
-    events = tuple(_event(ctx, e, f"events[{k}]") for k, e in enumerate(raw_events))
+    events = tuple(TimedEvent(e.at, e.kind, e.target, e.detect) for e in doc.events)
     for k, ev in enumerate(events):
         if ev.kind in ("box", "clear") and not layout.is_aisle(ev.target):
             raise ctx.fail(f"events[{k}].{ev.kind}", f"cell {ev.target} is not an aisle cell")
         if ev.kind == "failure" and ev.target not in seen:
             raise ctx.fail(f"events[{k}].failure", f"robot {ev.target} does not exist")
-    dyn = Dynamics()
-    if "dynamics" in d:
-        dd = ctx.mapping(d["dynamics"], "dynamics", {"gain", "stop_distance"})
-        gain = dd.get("gain", [1.0, 1.0])
-        g = ctx.seq(gain, "dynamics.gain")
-        if len(g) != 2:
-            raise ctx.fail("dynamics.gain", f"expected two diagonal entries, got {shorten(gain)}")
-        gx = ctx.number(g[0], "dynamics.gain[0]", *GAIN_RANGE)
-        gy = ctx.number(g[1], "dynamics.gain[1]", *GAIN_RANGE)
-        sd = ctx.number(dd.get("stop_distance", 0.1), "dynamics.stop_distance", 0.0, 0.5)
-        if not 0 < sd < 0.5:
-            raise ctx.fail("dynamics.stop_distance", f"must be in (0, 0.5), got {sd}")
-        dyn = Dynamics((gx, gy), sd)
-    name = ctx.text(d.get("name", Path(source).stem), "name", _MAX_NAME)
-    desc = ctx.text(d.get("description", ""), "description", _MAX_DESCRIPTION)
-    world = d.get("world")
-    if world is not None and not isinstance(world, Mapping):
-        raise ctx.fail("world", f"expected a mapping, got {shorten(world)}")
-    return Scenario(name, layout, tuple(batches), events, dyn, desc, world)
+    dyn = Dynamics(doc.dynamics.gain, doc.dynamics.stop_distance)
+    name = doc.name if doc.name is not None else Path(source).stem[:MAX_NAME]
+    return Scenario(name, layout, tuple(batches), events, dyn, doc.description, doc.world)

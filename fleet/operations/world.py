@@ -47,7 +47,8 @@ from fleet.operations.stats import percentile
 from fleet.physical.dynamics import PointMass
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["DISPATCH_POLICIES", "MAX_EVENTS", "MAX_FLEET", "MAX_RATE", "WorldConfig", "WorldResult", "simulate", "world_from_dict"]
+__all__ = ["DISPATCH_POLICIES", "MAX_EVENTS", "MAX_FLEET", "MAX_RATE", "WorldConfig", "WorldResult",
+           "simulate", "world_from_dict", "world_schema"]
 
 
 @dataclass(frozen=True)
@@ -432,7 +433,7 @@ would not end in any useful time, whatever each field says on its own."""
 
 
 @functools.cache
-def _schema() -> Any:
+def world_schema() -> Any:
     """The pydantic model of a scenario's ``world`` section (built lazily): every number finite
     and within a range, so the message names the field and no run can hang on ``.inf``."""
     from dataclasses import fields
@@ -490,7 +491,7 @@ def world_from_dict(data: Any, source: str = "<scenario>") -> WorldConfig:
             raise ScenarioError(f"{source}: world.{str(k)[:40]}: expected a number or text, "
                                 f"got {shorten(v)}")
     try:
-        m = _schema()(**data)
+        m = world_schema()(**data)
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(x) for x in err["loc"]) or "world"
