@@ -25,6 +25,7 @@ from fleet.config.io import builtin_scenario, load_scenario
 from fleet.config.outputs import check_new_file, check_new_folder, safe_name
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
 from fleet.models.automaton import GridPaths, build_models
+from fleet.supervision.clearance import MAX_STATES
 from fleet.supervision.isupcon import MODES, SEARCHES, isupcon, lower_bound
 from fleet.supervision.yielding import grid_sidings
 
@@ -656,7 +657,7 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
     s.add_argument("--batches", type=_within(1, 10**9, int), default=None,
                    help="use only the first N batches")
-    s.add_argument("--max-states", type=int, default=2_000_000, help="search budget (states)")
+    s.add_argument("--max-states", type=int, default=MAX_STATES, help="search budget (states)")
     s.add_argument("--time-limit", type=float, default=None, help="search budget (seconds)")
     s.add_argument("--verify", action="store_true", help="check with the independent verifier")
     s.add_argument("--export", metavar="FILE", help="write the supervisor (.gen or .dot)")

@@ -23,6 +23,7 @@ from cli import long_run_gc
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
 from fleet.models.automaton import GridPaths, build_models
+from fleet.supervision.clearance import MAX_STATES
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.verify import verify_supervisor
 from fleet.supervision.yielding import grid_sidings
@@ -50,7 +51,7 @@ def _main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scens", type=int, default=3)
     ap.add_argument("--sizes", default="100,200,500,1000")
-    ap.add_argument("--budget", type=int, default=2_000_000)
+    ap.add_argument("--budget", type=int, default=MAX_STATES)
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     print(f"machine: {machine()}\n")

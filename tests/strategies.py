@@ -9,7 +9,7 @@ from fleet.models.layout import AISLE, SHELF, WALL, Layout
 from fleet.models.tasks import pickable_items
 from fleet.types import Task
 
-__all__ = ["instances", "head_on"]
+__all__ = ["instances", "head_on", "models_or_reject"]
 
 
 @st.composite
@@ -81,3 +81,17 @@ def head_on(draw, *, robots=(2, 3)):
         for k, p in enumerate(where)
     ]
     return lay, tasks
+
+
+def models_or_reject(lay, tasks):
+    """The robots' automata, or the example rejected (a task the layout cannot serve)."""
+    from hypothesis import assume
+
+    from fleet.errors import FleetError
+    from fleet.models.automaton import build_models
+
+    try:
+        return build_models(lay, tasks)
+    except FleetError:
+        assume(False)
+        raise  # (assume raises)

@@ -1,7 +1,9 @@
 """Supervision: supervisors over the robots' automata (paper 3.1, Algorithm 1) and their checks.
 
-iSupCon in both modes (:mod:`~fleet.supervision.isupcon`) with its searches (space-time planning,
-PIBT and robots backing off, clearance certificates), the supervisor itself, detour escalation, the independent verifier, the
+iSupCon in both modes (:mod:`~fleet.supervision.isupcon`) with its searches (space-time planning
+and its improvement by replanned neighbourhoods, PIBT and robots backing off, clearance
+certificates), plans re-timed as early as possible (:mod:`~fleet.supervision.compact`), the
+supervisor itself, detour escalation, the independent verifier, the
 monolithic libFAUDES supervisor and the CP-SAT makespan baselines; and the plan-level steps of an
 online change: what a replan keeps, rerouting, the rescue of a failed robot and weaving a trip
 into a running plan.

@@ -69,11 +69,17 @@ __all__ = [
 _INF = float("inf")
 
 
+MAX_STATES = 4_000_000
+"""The default state budget of a search (``isupcon``, ``fleet supervise --max-states``): at
+1,000 robots on the MovingAI warehouse a space-time plan takes about 1.7 million states and its
+improvement (:mod:`fleet.supervision.neighbourhood`) up to 0.4 times as many more."""
+
+
 class Budget:
     """A search budget: joint states expanded and wall-clock seconds (``None``: unlimited)."""
 
     def __init__(
-        self, max_states: int | None = 2_000_000, seconds: float | None = None,
+        self, max_states: int | None = MAX_STATES, seconds: float | None = None,
         of: float | None = None,
     ) -> None:
         """``of``: the time limit these ``seconds`` are what is left of (named in messages)."""

@@ -20,6 +20,7 @@ from fleet.errors import NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel, build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
+from fleet.supervision.clearance import MAX_STATES
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
@@ -46,7 +47,7 @@ def supervise_with_detours(
     slack: Mapping[RobotId, int] | None = None,
     step: int = 4,
     max_slack: int = 8,
-    max_states: int | None = 2_000_000,
+    max_states: int | None = MAX_STATES,
     time_limit: float | None = None,
 ) -> DetourResult:
     """A verified-by-construction supervisor for ``tasks``, escalating detours where needed.

@@ -38,7 +38,9 @@ from collections.abc import Sequence
 
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import ENTRY_RULES, Budget, certified_plan
+from fleet.supervision.clearance import ENTRY_RULES, MAX_STATES, Budget, certified_plan
+from fleet.supervision.compact import compact_plan
+from fleet.supervision.neighbourhood import improve
 from fleet.supervision.pibt import pibt_plan
 from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
@@ -85,63 +87,13 @@ def split_rounds(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[in
     return rounds
 
 
-def compact_plan(
-    models: Sequence[RobotModel], initial: Sequence[int], plan: Sequence[Event],
-    *, budget: Budget | None = None, rounds: Sequence[int] | None = None,
-) -> tuple[list[Event], list[int]]:
-    """Re-time a plan as early as possible under the round rule; returns ``(plan, rounds)``.
-
-    With a ``budget`` whose time runs out meanwhile, the plan as it was and its ``rounds`` are
-    returned (a valid plan, not compacted), or without ``rounds``
-    :class:`~fleet.errors.BudgetExceededError` is raised.
-
-    Each event goes into the earliest round after its robot's previous event, and not before
-    the round in which the previous occupant of its target cell (in plan order) leaves it; the
-    same round is allowed, with the leader first. Every such dependency points to an earlier
-    event of the plan, so the events sorted by (round, plan position) are again a collision-free
-    plan; each robot keeps its path and each cell its order of occupants, and no round is longer
-    than the input's.
-    """
-    index = {m.robot: i for i, m in enumerate(models)}
-    delivery = models[0].delivery if models else 0
-    pos = list(initial)
-    last_round = [-1] * len(models)
-    exit_round: dict[int, int] = {}
-    slot: list[int] = []
-    for p, e in enumerate(plan):
-        if budget is not None and not p & 4095 and budget.expired():
-            if rounds is None:
-                raise BudgetExceededError(
-                    f"search budget ({budget.describe()}) exhausted compacting the plan")
-            return list(plan), list(rounds)
-        i = index[e // 10]
-        m = models[i]
-        src = m.cells[pos[i]]
-        nxt = dict(m.succ[pos[i]])[e]
-        dst = m.cells[nxt]
-        k = last_round[i] + 1
-        if 0 < dst < delivery:
-            k = max(k, exit_round.get(dst, 0))
-        slot.append(k)
-        last_round[i] = k
-        if 0 < src < delivery:
-            exit_round[src] = k
-        pos[i] = nxt
-    order = sorted(range(len(plan)), key=lambda p: (slot[p], p))
-    new_plan = [plan[p] for p in order]
-    counts: dict[int, int] = {}
-    for k in slot:
-        counts[k] = counts.get(k, 0) + 1
-    return new_plan, [counts[k] for k in sorted(counts)]
-
-
 def isupcon(
     models: Sequence[RobotModel],
     *,
     mode: str = "default",
     initial: Sequence[int] | None = None,
     seed: int | None = None,
-    max_states: int | None = 2_000_000,
+    max_states: int | None = MAX_STATES,
     time_limit: float | None = None,
     d_scope: str = "global",
     entry: str = "auto",
@@ -371,8 +323,17 @@ def _reordered(
     of the rounds moved to the front of the priority order (the order hurt the robots that set
     the makespan);
     the plan with the fewest rounds is kept. Every pass is a complete plan, so stopping early
-    (the budget) keeps the best so far."""
+    (the budget) keeps the best so far. Beyond :data:`REORDER_PASSES`' sizes a pass costs
+    seconds: one plan, improved by replanning neighbourhoods of it
+    (:func:`~fleet.supervision.neighbourhood.improve`)."""
     passes = next((k for n, k in sorted(REORDER_PASSES.items()) if len(models) <= n), 1)
+    if passes == 1:
+        # Beyond the sizes with passes: one plan, then its latest robots replanned with the
+        # robots in their way (fleet/supervision/neighbourhood.py), within its share of states.
+        used = budget.used
+        plan, rounds = prioritized_plan(models, start, budget=budget)
+        plan, rounds = compact_plan(models, start, plan, budget=budget, rounds=rounds)
+        return improve(models, start, plan, rounds, budget, budget.used - used)
     best: tuple[list[Event], list[int]] | None = None
     first: list[int] = []
     index = {m.robot: i for i, m in enumerate(models)}
