@@ -135,7 +135,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     found_later = sorted({ev.target for _, ev in at_start
                           if ev.kind == "box" and ev.detect != "immediate"} & blocked)
     t0 = time.perf_counter()
-    models = build_models(sc.layout, tasks, blocked=blocked)
+    paths = GridPaths(sc.layout, blocked)
+    models = build_models(sc.layout, tasks, blocked=blocked, paths=paths)
     t_build = time.perf_counter() - t0
     rows: list[tuple[str, object]] = [
         ("scenario", f"{sc.name} ({path})"),
@@ -164,7 +165,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             # Robots on the grid may back off to let others pass, as in fleet run.
             # (--monolithic compares with the supervisor of the paper's automata: none back off)
             sidings=None if args.no_back_off or args.monolithic else grid_sidings(
-                sc.layout, GridPaths(sc.layout, blocked)),
+                sc.layout, paths),
         )
         outcome = "supervisor found"
         backed = sum(m is not m0 for m, m0 in zip(sup.models, models, strict=True))

@@ -161,7 +161,7 @@ def _lacam3_ms() -> dict[tuple[str, int], float]:
 def _on_grid(layout, ents, n):  # type: ignore[no-untyped-def]
     """The models of the first ``n`` agents on their start cells, and the grid distances."""
     paths = GridPaths(layout)
-    return build_models(layout, scen_tasks(layout, ents, n, on_grid=True)), paths
+    return build_models(layout, scen_tasks(layout, ents, n, on_grid=True), paths=paths), paths
 
 
 if __name__ == "__main__":

@@ -279,3 +279,16 @@ def test_distance_rows_are_networkx_shortest_path_lengths(inst):
         want = nx.single_source_shortest_path_length(g, s)
         row = paths.dist(s)
         assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want
+
+
+def test_build_models_shares_the_distances_it_is_given(case_layout):
+    from fleet.errors import LayoutError
+    from fleet.models.paths import GridPaths
+
+    paths = GridPaths(case_layout, {54})
+    tasks = [Task(1, 1, 61, 32), Task(2, 2, 62, 33)]
+    assert [m.cells for m in build_models(case_layout, tasks, blocked={54}, paths=paths)] == [
+        m.cells for m in build_models(case_layout, tasks, blocked={54})]
+    assert 61 in paths._rows  # the goal's row is now cached for later searches
+    with pytest.raises(LayoutError, match="another layout or blocked cells"):
+        build_models(case_layout, tasks, paths=paths)

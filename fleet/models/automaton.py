@@ -477,13 +477,17 @@ def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) ->
 
 
 def build_models(
-    layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = ()
+    layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = (),
+    paths: GridPaths | None = None,
 ) -> list[RobotModel]:
     """Build the models of many robots: the automata of :func:`build_model`, state for state.
 
     Distances to every leg's target come from one batched breadth-first search, and the legs of
     all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse: about
     1 s, where one model at a time took 2-2.5 s; BENCHMARKS.md).
+
+    ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
+    distances serve later searches too, such as PIBT's).
 
     Raises :class:`ScenarioError` on duplicate robot ids, and the error :func:`build_model`
     raises for a task that does not fit.
@@ -493,7 +497,11 @@ def build_models(
         if t.robot in seen:
             raise ScenarioError(f"duplicate robot id {t.robot}")
         seen.add(t.robot)
-    paths = GridPaths(layout, blocked)
+    blocked_set = frozenset(int(c) for c in blocked)
+    if paths is None:
+        paths = GridPaths(layout, blocked_set)
+    elif paths.blocked != blocked_set or paths.layout is not layout:
+        raise LayoutError("build_models: 'paths' was built for another layout or blocked cells")
     sources: set[Cell] = set()  # the legs' targets: models read distances to them only
     for t in tasks:
         sources.add(t.goal)

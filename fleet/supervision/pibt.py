@@ -135,7 +135,9 @@ class _Fleet:
         row = self._goal_rows.get(goal)
         if row is None:
             assert self.sd.paths is not None
-            row = self._goal_rows[goal] = array("i", self.sd.paths.dist(goal).astype(np.int32))
+            row = self._goal_rows[goal] = array("i")
+            # (from the bytes: array("i", row) reads the numpy row an element at a time)
+            row.frombytes(self.sd.paths.dist(goal).astype(f"i{row.itemsize}").tobytes())
         return row
 
     def heuristic(self, i: int) -> array[int] | np.ndarray | None:
