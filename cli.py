@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from fleet.config.inputs import shorten
-from fleet.config.io import builtin_scenario, load_scenario
+from fleet.config.io import SCENARIO_DIR, builtin_scenario, load_scenario
 from fleet.config.outputs import check_new_file, check_new_folder, safe_name
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
 from fleet.models.automaton import GridPaths, build_models
@@ -94,12 +94,18 @@ def _table(rows: Sequence[tuple[str, object]]) -> str:
 
 
 def _scenario_path(args: argparse.Namespace) -> Path:
-    """The scenario argument, or the built-in case study when none is given."""
+    """The scenario argument, or the built-in case study when none is given; a bare name that
+    is no file here (``large_warehouse``) names a shipped scenario (``fleet scenarios``)."""
     if args.scenario is None:
         return builtin_scenario("case_study")
     if not args.scenario.strip():
         raise FleetError("the scenario path is empty (leave it out for the built-in case study)")
-    return Path(args.scenario)
+    p = Path(args.scenario)
+    if p.name == args.scenario and not p.suffix and not p.exists() and p.name.isidentifier():
+        shipped = SCENARIO_DIR / f"{p.name}.yaml"
+        if shipped.is_file():
+            return shipped
+    return p
 
 
 def _out_arg(value: str | None, option: str) -> str | None:
@@ -400,6 +406,26 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    import textwrap
+
+    from analysis.tables import markdown_table
+
+    rows = []
+    for path in sorted(SCENARIO_DIR.glob("*.yaml")):
+        sc = load_scenario(path)
+        commands = (["supervise", "run", "baseline"] if sc.batches else []) + (
+            ["montecarlo"] if sc.world is not None else [])
+        fleet_size = sc.world.get("fleet") if sc.world is not None else None
+        rows.append([path.stem, sum(len(b.tasks) for b in sc.batches),
+                     "" if fleet_size is None else fleet_size, ", ".join(commands),
+                     textwrap.shorten(sc.description, 90, placeholder=" ...")])
+    print(f"Scenarios shipped in {SCENARIO_DIR} (give a command the path, or the name alone):\n")
+    print(markdown_table(["scenario", "robots (tasks)", "world fleet", "commands", "description"],
+                         rows))
+    return 0
+
+
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
     from analysis.store import RunStore
 
@@ -642,6 +668,9 @@ def _bad(rec: dict) -> int:
 
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fleet", description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    import fleet
+
+    p.add_argument("--version", action="version", version=f"fleet {fleet.__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     s = sub.add_parser("supervise", help="compute (and verify) a supervisor for a scenario")
     s.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
@@ -709,6 +738,8 @@ def _build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
                     help="one row per value (one key per batch)")
     mc.set_defaults(func=_cmd_montecarlo)
+    sc_ = sub.add_parser("scenarios", help="list the shipped scenarios and the commands they suit")
+    sc_.set_defaults(func=_cmd_scenarios)
     sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)")
     sch.add_argument("--out", metavar="FILE", help="write it to FILE instead (replaced if present)")
     sch.set_defaults(func=_cmd_schema)

@@ -245,3 +245,29 @@ def test_commands_run_with_long_run_gc_thresholds_then_restore_them(monkeypatch,
     assert cli.main(["supervise"]) == 0
     assert seen == [cli.LONG_RUN_GC]
     assert gc.get_threshold() == before
+
+
+def test_version_is_the_package_version(capsys):
+    import fleet
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"fleet {fleet.__version__}"
+
+
+def test_scenarios_lists_every_shipped_scenario_with_the_commands_it_suits(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split("|")[1].strip(): line.split("|")[4].strip()
+            for line in out.splitlines() if line.startswith("| ") and "---" not in line}
+    shipped = {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
+    assert set(rows) - {"scenario"} == shipped
+    assert rows["case_study"] == "supervise, run, baseline"
+    assert rows["baseline_day"] == "montecarlo"
+
+
+def test_a_shipped_scenario_is_named_by_its_name_alone(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["supervise", "robot_failure"]) == 0
+    assert "robot_failure" in capsys.readouterr().out
+    (tmp_path / "robot_failure").write_text("not yaml: [")  # a file here wins over the name
+    assert main(["supervise", "robot_failure"]) == 2
