@@ -2,7 +2,8 @@
 
 The public API, re-exported from one module per concept:
 
-- layouts: :class:`Layout`, :func:`parse_ascii`, MovingAI :func:`read_map` / :func:`read_scen`;
+- layouts: :class:`Layout`, :func:`parse_ascii`, MovingAI :func:`read_map` / :func:`read_scen`,
+  :func:`grid_graph` (the aisles as a networkx graph), :class:`GridPaths` (distances);
 - robot automata: :class:`RobotModel`, :func:`build_model`, :func:`build_models`,
   :func:`build_detour_model`; :func:`supervise_with_detours` (iSupCon with detour escalation);
 - supervisors: :func:`isupcon` (default and faithful modes), :func:`prioritized_plan` (the
@@ -23,13 +24,13 @@ from fleet.errors import (
     VerificationError,
 )
 from fleet.models.automaton import (
-    GridPaths,
     RobotModel,
     build_model,
     build_models,
 )
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout, parse_ascii
+from fleet.models.paths import GridPaths, grid_graph
 from fleet.models.tasks import random_tasks
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
 from fleet.physical.dynamics import PointMass, closed_form, integrate, stop_time
@@ -70,6 +71,7 @@ __all__ = [
     "build_detour_model",
     "build_model",
     "build_models",
+    "grid_graph",
     "closed_form",
     "integrate",
     "isupcon",

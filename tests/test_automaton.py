@@ -292,3 +292,17 @@ def test_build_models_shares_the_distances_it_is_given(case_layout):
     assert 61 in paths._rows  # the goal's row is now cached for later searches
     with pytest.raises(LayoutError, match="another layout or blocked cells"):
         build_models(case_layout, tasks, paths=paths)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_fleet_tasks())
+def test_grid_graph_is_the_oracle_graph(inst):
+    """fleet.grid_graph (for users' own analyses) has the nodes and edges of the tests'
+    independent grid graph, with each cell's row and column."""
+    from fleet import grid_graph
+
+    lay, _, blocked = inst
+    g, oracle = grid_graph(lay, blocked), _grid_graph(lay, blocked)
+    assert set(g.nodes) == set(oracle.nodes)
+    assert {frozenset(e) for e in g.edges} == {frozenset(e) for e in oracle.edges}
+    assert all(lay.rc(c) == (d["row"], d["col"]) for c, d in g.nodes(data=True))

@@ -20,7 +20,7 @@ from fleet.models.automaton import (
 )
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import ACCESS_RULES, AISLE, MAX_CELLS, SHELF, WALL, Layout, parse_ascii
-from fleet.models.paths import GridPaths
+from fleet.models.paths import GridPaths, grid_graph
 from fleet.models.tasks import pickable_items, random_tasks
 
 __all__ = [
@@ -40,6 +40,7 @@ __all__ = [
     "build_detour_model",
     "build_model",
     "build_models",
+    "grid_graph",
     "parse_ascii",
     "pickable_items",
     "random_tasks",

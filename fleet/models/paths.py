@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -19,7 +20,7 @@ from scipy.sparse.csgraph import breadth_first_order
 from fleet.models.layout import AISLE, Layout
 from fleet.types import Cell
 
-__all__ = ["INF", "DIRECTIONS", "GridPaths", "Layers", "shortest_path_layers"]
+__all__ = ["INF", "DIRECTIONS", "GridPaths", "Layers", "grid_graph", "shortest_path_layers"]
 
 INF = int(np.iinfo(np.int32).max)
 """Distance of an unreachable cell."""
@@ -77,6 +78,32 @@ class GridPaths:
             self.prefetch([source])
             row = self._rows[source]
         return row
+
+
+def grid_graph(layout: Layout, blocked: Iterable[Cell] = ()) -> Any:
+    """The layout's passable aisle cells as a :class:`networkx.Graph`, for one's own analyses
+    (centrality of aisles, cuts, paths): a node per cell number with its ``row`` and ``col``
+    (1-based), an edge between grid neighbours; cells in ``blocked`` left out.
+
+    Examples
+    --------
+    >>> from fleet.models.layout import parse_ascii
+    >>> g = grid_graph(parse_ascii(["...", ".#.", "..."]))
+    >>> g.number_of_nodes(), g.number_of_edges(), g.nodes[4]
+    (8, 8, {'row': 2, 'col': 1})
+    """
+    import networkx as nx
+
+    paths = GridPaths(layout, blocked)
+    cells = np.flatnonzero(paths.passable)
+    g = nx.Graph()
+    g.add_nodes_from((int(c), {"row": (int(c) - 1) // layout.cols + 1,
+                               "col": (int(c) - 1) % layout.cols + 1}) for c in cells)
+    for d in (1, 2):  # east and south: each edge once
+        v = layout.neighbour_table[d, cells]
+        ok = (v > 0) & paths.passable[v]
+        g.add_edges_from(zip(cells[ok].tolist(), v[ok].tolist(), strict=True))
+    return g
 
 
 def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
