@@ -82,9 +82,11 @@ def _planned_scenario(path: Path) -> Any:
     baseline); a world-only scenario (no batches) is refused in one line, naming the command
     that runs it."""
     sc = load_scenario(path)
+    if not sc.batches and sc.world is None:
+        raise FleetError(f"{path}: no batches of tasks and no world section: nothing to run")
     if not sc.batches:
         raise FleetError(f"{path}: no batches of tasks to plan (a stochastic world only); run it "
-                         f"with 'fleet montecarlo {path} --runs 1'")
+                         f"with 'fleet run {path}' (one run) or 'fleet montecarlo {path}'")
     return sc
 
 
@@ -234,6 +236,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fleet.operations.run import run_scenario
 
     path = _scenario_path(args)
+    sc = load_scenario(path)
+    if not sc.batches and sc.world is not None:
+        return _run_world(args, path, sc)
     sc = _planned_scenario(path)
     if args.speed_min is not None or args.speed_max is not None:
         lo = args.speed_min if args.speed_min is not None else 1.0
@@ -246,10 +251,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if _out_arg(args.out, "--out") else Path(
         f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     check_new_folder(out)
-    print(f"fleet run: {sc.name} ({path}), policy {args.policy}, mode {args.mode}, seed {args.seed}")
+    print(f"fleet run: {sc.name} ({path}), policy {args.policy or 'rounds'}, mode "
+          f"{args.mode or 'default'}, seed {args.seed}")
     t0 = time.perf_counter()
     res = run_scenario(
-        sc, policy=args.policy, mode=args.mode, seed=args.seed, speed_range=speed,
+        sc, policy=args.policy or "rounds", mode=args.mode or "default", seed=args.seed,
+        speed_range=speed,
         delay_mean=args.delay, progress=lambda msg: print(f"  {msg}", flush=True),
     )
     print("\ncomputations")
@@ -271,18 +278,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("searches that gave up", s["gave_up"]),
         ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
     ]))
-    from analysis.run_outputs import write_run_outputs
-    from fleet.physical.dynamics import PointMass
-
-    print(f"\nwriting {out}/ ...", flush=True)
-    try:  # written into a temporary folder, renamed at the end: nothing half-written is left
-        files = write_run_outputs(
-            res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
-            animation=not args.no_animation, scenario_path=path,
-        )
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot write the outputs ({exc.strerror})") from exc
-    print("  " + ", ".join(f.name for f in files))
+    _write_outputs(args, res, sc, out, path)
     tr = res.trajectory
     unsafe = len(res.rejected_plans) + (
         tr.collisions + tr.cell_order_violations if tr is not None else 0
@@ -293,6 +289,77 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  {res.deadlocks} robots hold with no plan: a search gave up (no verdict)")
         return 3
     return 1 if res.deadlocks else 0
+
+
+def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
+                   dt: float = 0.1) -> None:
+    from analysis.run_outputs import ANIMATION_MAX_CELLS, write_run_outputs
+    from fleet.physical.dynamics import PointMass
+
+    animation = not args.no_animation
+    if animation and sc.layout.size > ANIMATION_MAX_CELLS:
+        print(f"\nno animation: the map has {sc.layout.size:,} cells (a GIF is drawn up to "
+              f"{ANIMATION_MAX_CELLS:,}); layout.png shows the paths")
+        animation = False
+    print(f"\nwriting {out}/ ...", flush=True)
+    try:  # written into a temporary folder, renamed at the end: nothing half-written is left
+        files = write_run_outputs(
+            res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
+            animation=animation, scenario_path=path, dt=dt,
+        )
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write the outputs ({exc.strerror})") from exc
+    print("  " + ", ".join(f.name for f in files))
+
+
+def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
+    """``fleet run`` of a world-only scenario: one seeded replication of its world, with the
+    outputs of any run (``fleet montecarlo`` runs many)."""
+    import dataclasses
+
+    from fleet.operations.world import simulate, world_from_dict
+
+    if args.speed_min is not None or args.speed_max is not None or args.delay:
+        raise FleetError("--speed-min, --speed-max and --delay apply to a scenario's batches of "
+                         f"tasks; {path} is a stochastic world only")
+    cfg = world_from_dict(dict(sc.world), str(path))
+    cfg = dataclasses.replace(cfg, policy=args.policy or cfg.policy, mode=args.mode or cfg.mode)
+    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
+        f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
+    check_new_folder(out)
+    print(f"fleet run: {sc.name} ({path}), one run of its world: {cfg.fleet} robots, "
+          f"{cfg.horizon:g} time units, policy {cfg.policy}, mode {cfg.mode}, seed {args.seed}")
+    t0 = time.perf_counter()
+    with long_run_gc():
+        wr = simulate(sc, cfg, seed=args.seed, progress=lambda t: print(
+            f"  t = {t:,.0f} of {cfg.horizon:,.0f} ({time.perf_counter() - t0:.0f} s)", flush=True))
+    t = wr.totals()
+
+    def num(x: float | None, unit: str = "") -> str:
+        return "-" if x is None else f"{x:.1f}{unit}"
+
+    print("\ntotals")
+    print(_table([
+        ("orders arrived", t["generated"]),
+        ("delivered", t["delivered"]),
+        ("unfinished (with reasons)", t["unfinished"]),
+        ("all orders accounted for", wr.accounted()),
+        ("throughput", f"{num(t['throughput_per_hour'])} orders/h"),
+        ("latency p50 / p95", f"{num(t['latency_p50'])} / {num(t['latency_p95'])} time units"),
+        ("boxes, failures", f"{t['boxes']}, {t['failures']}"),
+        ("recomputations", f"{t['recomputations']} (slowest "
+                           f"{t['max_recompute_seconds'] * 1000:.1f} ms)"),
+        ("collisions", t["collisions"]),
+        ("cell-order violations", t["cell_order_violations"]),
+        ("deadlocks", t["deadlocks"]),
+        ("rejected plans", t["rejected_plans"]),
+        ("searches that gave up", t["gave_up"]),
+        ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
+    ]))
+    # (a day of a large fleet: samples every 0.1 time units would not fit in memory)
+    _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000))
+    unsafe = t["collisions"] + t["cell_order_violations"] + t["rejected_plans"]
+    return 1 if unsafe or t["deadlocks"] or not wr.accounted() else 0
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
@@ -696,8 +763,10 @@ def _build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_supervise)
     r = sub.add_parser("run", help="run a scenario end to end (default: the paper's case study)")
     r.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
-    r.add_argument("--policy", choices=("rounds", "dependency"), default="rounds")
-    r.add_argument("--mode", choices=MODES, default="default")
+    r.add_argument("--policy", choices=("rounds", "dependency"), default=None,
+                   help="execution policy (default rounds; a world-only scenario: its world's)")
+    r.add_argument("--mode", choices=MODES, default=None,
+                   help="iSupCon mode (default 'default'; a world-only scenario: its world's)")
     r.add_argument("--seed", type=int, default=0, help="seed of speed factors and delays")
     r.add_argument("--speed-min", type=_SPEEDS, default=None, help="robot speed factors from ...")
     r.add_argument("--speed-max", type=_SPEEDS, default=None, help="... to (uniform per robot)")

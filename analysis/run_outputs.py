@@ -24,7 +24,7 @@ from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import Move
 from fleet.physical.trajectory import sample_positions
 
-__all__ = ["write_run_outputs", "summary_document", "figure_size", "MAX_FIGURE_INCHES"]
+__all__ = ["ANIMATION_MAX_CELLS", "MAX_FIGURE_INCHES", "figure_size", "summary_document", "write_run_outputs"]
 
 
 def summary_document(result: RunResult) -> dict[str, Any]:
@@ -75,6 +75,11 @@ def _plot_layout(ax: Any, layout: Layout, boxes: list[int]) -> None:
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
+
+
+ANIMATION_MAX_CELLS = 2_500
+"""The largest map drawn as a GIF (``fleet run`` skips the animation beyond, and says so):
+a GIF of the 161 x 63 MovingAI map took 11 minutes and 11 GB."""
 
 
 def write_run_outputs(

@@ -73,7 +73,7 @@ _case("baseline-method-unknown", F, ["baseline", "{s}", "--method", "magic"],
 _case("baseline-time-limit-negative", F, ["baseline", "{s}", "--time-limit=-3"],
       "argument --time-limit: expected a finite number from 0.001 to 86400, got '-3' (see 'fleet")
 _case("baseline-world-only", {"s.yaml": GRID + "world: {fleet: 2}\n"}, ["baseline", "{s}"],
-      "no batches of tasks to plan (a stochastic world only); run it with 'fleet montecarlo {d}/s")
+      "no batches of tasks to plan (a stochastic world only); run it with 'fleet run {d}/s")
 _case("report-missing-folder", F, ["report", "{d}/nothing"],
       '{d}/nothing: no such run folder')
 _case("report-a-file", F, ["report", "{s}"],

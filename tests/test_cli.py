@@ -214,10 +214,11 @@ def test_baseline_gives_ratios_in_time_units_and_no_verdict_for_faithful(capsys)
     assert float(ours[5]) == pytest.approx(float(ours[4]) / float(opt[4]), abs=0.01)
 
 
-@pytest.mark.parametrize("command", ["run", "supervise", "baseline"])
+@pytest.mark.parametrize("command", ["supervise", "baseline"])
 def test_a_world_only_scenario_is_refused_by_the_planning_commands(command, capsys):
     """peak_hour.yaml has a stochastic world and no batches: one line naming the command that
-    runs it, exit 2 (not a run of 0 robots that 'found a supervisor')."""
+    runs it, exit 2 (not a run of 0 robots that 'found a supervisor'); ``fleet run`` runs one
+    replication of the world (below)."""
     path = str(ROOT / "scenarios" / "peak_hour.yaml")
     assert main([command, path]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -271,3 +272,58 @@ def test_a_shipped_scenario_is_named_by_its_name_alone(tmp_path, capsys, monkeyp
     assert "robot_failure" in capsys.readouterr().out
     (tmp_path / "robot_failure").write_text("not yaml: [")  # a file here wins over the name
     assert main(["supervise", "robot_failure"]) == 2
+
+
+WORLD = """name: tiny-world
+layout:
+  map: |
+{rows}
+world: {{fleet: 4, horizon: {horizon}, arrival_rate: 240, box_rate: 2, clear_mean: 30,
+         failure_rate: 0.5, policy: dependency}}
+"""
+
+
+def _world_file(tmp_path, rows, horizon=300):
+    text = WORLD.format(rows="\n".join("    " + r for r in rows), horizon=horizon)
+    p = tmp_path / "w.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_run_of_a_world_only_scenario_runs_one_replication_with_all_outputs(tmp_path, capsys):
+    import csv
+    import json
+
+    p = _world_file(tmp_path, ["..........", ".##.##.##.", "..........", ".##.##.##.",
+                               ".........."])
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--seed", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "one run of its world: 4 robots, 300 time units, policy dependency" in text
+    assert "t = 150 of 300" in text  # progress
+    names = {f.name for f in out.iterdir()}
+    assert {"summary.json", "orders.csv", "log.csv", "layout.png", "animation.gif",
+            "trajectories.npz"} <= names
+    doc = json.loads((out / "summary.json").read_text())
+    with open(out / "orders.csv") as f:
+        delivered = sum(r["status"] == "delivered" for r in csv.DictReader(f))
+    assert delivered == doc["deliveries"] > 0
+    printed = [line.split() for line in text.splitlines() if line.split()[:1] == ["delivered"]]
+    assert printed == [["delivered", str(delivered)]]
+    assert doc["collisions"] == 0 and doc["deadlocks"] == 0
+
+
+def test_run_of_a_large_world_skips_the_animation_and_says_so(tmp_path, capsys):
+    p = _world_file(tmp_path, ["." * 60] * 45, horizon=40)
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out), "--seed", "1"]) == 0
+    assert "no animation: the map has 2,700 cells" in capsys.readouterr().out
+    assert not (out / "animation.gif").exists() and (out / "layout.png").exists()
+
+
+def test_run_of_a_world_refuses_options_of_batches(tmp_path, capsys):
+    p = _world_file(tmp_path, ["....", "...."])
+    assert main(["run", str(p), "--delay", "2", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "apply to a scenario's batches of tasks" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()

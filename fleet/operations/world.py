@@ -33,6 +33,7 @@ from __future__ import annotations
 import bisect
 import functools
 import random
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -384,10 +385,18 @@ def _manhattan(lay: Layout, a: Cell, b: Cell) -> int:
     return abs(ra - rb) + abs(ca - cb)
 
 
+def _ticks(env: Any, horizon: float, progress: Callable[[float], None]) -> Any:
+    while True:
+        yield env.timeout(horizon / 20)
+        progress(env.now)
+
+
 def simulate(
-    sc: Scenario, cfg: WorldConfig, seed: int, *, check: bool = True
+    sc: Scenario, cfg: WorldConfig, seed: int, *, check: bool = True,
+    progress: Callable[[float], None] | None = None,
 ) -> WorldResult:
-    """One seeded run of the world over ``cfg.horizon`` time units."""
+    """One seeded run of the world over ``cfg.horizon`` time units; ``progress`` is called
+    with the simulated time every twentieth of the horizon."""
     import simpy
 
     if cfg.fleet < 1:
@@ -401,6 +410,8 @@ def simulate(
     if w.box_cells:
         env.process(w.poisson("boxes", cfg.box_rate, w._drop_box))
     env.process(w.poisson("failures", cfg.failure_rate * cfg.fleet, w._fail))
+    if progress is not None:
+        env.process(_ticks(env, cfg.horizon, progress))
     env.run(until=cfg.horizon)
     w.ctrl.advance(cfg.horizon)
     run = w.ctrl.result(sc.name, check=check)
