@@ -377,3 +377,25 @@ def test_plots_of_a_huge_map_stay_a_few_megapixels(tmp_path):
     assert figure_size(7, 10) == (5.0, 4.5)
     w, h = figure_size(63, 161)
     assert w == pytest.approx(16.0) and h < 10
+
+
+def test_a_robot_parked_in_its_shelf_by_a_box_resumes_when_the_box_clears():
+    """A box falls below the shelf cell a robot is picking from: it cannot leave and parks.
+    When the box is cleared it resumes and delivers (it used to hold the shelf cell for good,
+    and every later order of that item was impossible)."""
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.records import OrderStatus
+    from fleet.operations.run import run_scenario
+
+    sc = scenario_from_dict({
+        "layout": {"map": "...\n.#.\n..."},
+        "tasks": [{"robot": 1, "start": 2, "item": 5, "goal": 7}],
+        "events": [{"at": 2.5, "box": 8, "detect": "immediate"}, {"at": 20, "clear": 8}]})
+    res = run_scenario(sc)
+    (order,) = res.orders.values()
+    assert order.status is OrderStatus.DELIVERED and order.delivered > 20
+    assert "resumed at t=20.0" in order.note and "cannot leave item cell 5" in order.note
+    s = res.summary()
+    assert s["collisions"] == 0 and s["deadlocks"] == 0 and s["impossible"] == 0
+    assert [(src, dst) for t, _, kind, _, src, dst in res.log if kind == "command" and t >= 20][0] \
+        == (5, 8)

@@ -41,7 +41,9 @@ def apply_event(state: FleetState, ev: TimedEvent, t: float, recorder: Recorder)
         if ev.target not in state.boxes:
             return None
         state.boxes.discard(ev.target)
-        recorder.say(f"t={t:.1f}: box on {ev.target} cleared")
+        revived = state.unpark(f"resumed at t={t:.1f}, box on {ev.target} cleared")
+        recorder.say(f"t={t:.1f}: box on {ev.target} cleared" + (
+            f"; parked robots {', '.join(map(str, revived))} resume" if revived else ""))
         return Change(t, f"box on {ev.target} cleared")
     return fail_robot(state, ev, t, recorder)
 

@@ -224,6 +224,21 @@ class FleetState:
         if order is not None and order.status in UNDER_WAY:
             order.status, order.note = OrderStatus.IMPOSSIBLE, note
 
+    def unpark(self, note: str) -> list[RobotId]:
+        """Give the parked robots their tasks back (a clear may have opened their way: a robot
+        picking in a shelf cell when a box fell below it): active again, their orders under
+        way, ``note`` added to the order; one still cut off parks again at the replan. Without
+        this a robot parked in a shelf cell held that item's cell for the rest of a day, and
+        every later order of the item was impossible."""
+        revived = sorted(self.parked)
+        for r in revived:
+            self.robots[r].status = RobotStatus.ACTIVE
+            order = self.order_of(r)
+            if order is not None and order.status is OrderStatus.IMPOSSIBLE:
+                order.status, order.note = OrderStatus.OPEN, f"{note} (after: {order.note})"
+        self.parked.clear()
+        return revived
+
     def absorb(self, moves: list[Move], model_of: Callable[[RobotId], RobotModel]) -> None:
         """Record commanded moves (plan order; ``model_of``: each robot's automaton in the plan
         they come from): robots' cells, phases and headings, picks, dockings, deliveries."""
