@@ -115,7 +115,7 @@ _case("mc-set-unknown-key", WF, MC + ["--set", "world.colour=red"],
 _case("mc-set-bad-yaml", WF, MC + ["--set", "world.fleet=[1,"],
       "value '[1,': malformed YAML at line 2, column 1: did not find expected node content")
 _case("mc-set-bad-value", WF, MC + ["--set", "world.fleet=many"],
-      "world.fleet: Input should be a valid integer, unable to parse string as an integer, got 'm")
+      "world.fleet: Input should be a valid integer, got 'many'")
 _case("mc-set-not-world", WF, MC + ["--set", "layout.map=x"],
       "layout '{d}/s.yaml': unknown map character 'x' at row 1, column 1 (allowed: '.' aisle, '#'")
 _case("mc-set-empty-key", WF, MC + ["--set", "=3"],
@@ -125,7 +125,7 @@ _case("mc-sweep-no-values", WF, MC + ["--sweep", "world.fleet="],
 _case("mc-sweep-no-equals", WF, MC + ["--sweep", "world.fleet"],
       "--sweep 'world.fleet': expected key=value")
 _case("mc-sweep-bad-value", WF, MC + ["--sweep", "world.fleet=2,x"],
-      "world.fleet: Input should be a valid integer, unable to parse string as an integer, got 'x")
+      "world.fleet: Input should be a valid integer, got 'x'")
 _case("mc-sweep-unknown-key", WF, MC + ["--sweep", "world.colour=1,2"],
       "world: unknown key 'colour' (allowed: abc, arrival_rate, batching_window, box_rate, clear_")
 _case("mc-sweep-twice-key", WF, MC + ["--sweep", "world.fleet=2,3", "--sweep", "world.fleet=4,5"],

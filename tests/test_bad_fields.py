@@ -237,9 +237,9 @@ _case("world-fleet-zero", _world(fleet="0"), SUP,
 _case("world-fleet-negative", _world(fleet="-3"), SUP,
       'world.fleet: Input should be greater than or equal to 1, got -3')
 _case("world-fleet-float", _world(fleet="2.5"), SUP,
-      'world.fleet: Input should be a valid integer, got a number with a fractional part, got 2.5')
+      'world.fleet: Input should be a valid integer, got 2.5')
 _case("world-fleet-text", _world(fleet="many"), SUP,
-      "world.fleet: Input should be a valid integer, unable to parse string as an integer, got 'm")
+      "world.fleet: Input should be a valid integer, got 'many'")
 _case("world-policy-unknown", _world(policy="chaos"), SUP,
       "world.policy: Input should be 'rounds' or 'dependency', got 'chaos'")
 _case("world-dispatch-unknown", _world(dispatch="random-ish"), SUP,
@@ -247,7 +247,7 @@ _case("world-dispatch-unknown", _world(dispatch="random-ish"), SUP,
 _case("world-popularity-unknown", _world(popularity="famous"), SUP,
       "world.popularity: Input should be 'uniform', 'zipf' or 'abc', got 'famous'")
 _case("world-horizon-text", _world(horizon="long"), SUP,
-      "world.horizon: Input should be a valid number, unable to parse string as a number, got 'lo")
+      "world.horizon: Input should be a valid number, got 'long'")
 _case("world-arrival-negative", _world(arrival_rate="-1"), SUP,
       'world.arrival_rate: Input should be greater than or equal to 0, got -1')
 _case("world-box-rate-negative", _world(box_rate="-1"), SUP,

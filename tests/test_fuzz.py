@@ -4,23 +4,29 @@ line on standard error.
 
 Each example edits one value of a shipped scenario (or removes it) and runs ``fleet
 supervise`` on it, or ``fleet montecarlo`` on a short world with a mutated ``--set``; a
-hypothesis deadline bounds the time of each. ``FLEET_FUZZ_EXAMPLES=5000 pytest
+hypothesis deadline bounds the time of each, and the process's peak resident memory stays under
+:data:`MEMORY_MB` (read after each example; tracemalloc made the suite ten times slower). ``FLEET_FUZZ_EXAMPLES=5000 pytest
 tests/test_fuzz.py`` fuzzes longer.
 """
 
 from __future__ import annotations
 
 import os
+import resource
+import sys
 from pathlib import Path
 
 import yaml
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from cli import main
 from fleet.config.io import SCENARIO_DIR
 
 CODES = {0, 1, 2, 3}
+MEMORY_MB = 2048
+"""The test process's peak resident memory allowed (it holds a few hundred MB; an alias bomb or
+a huge size expanded would take gigabytes)."""
 EXAMPLES = int(os.environ.get("FLEET_FUZZ_EXAMPLES", "60"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=20_000, derandomize=False,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -62,6 +68,15 @@ def _mutate(data: dict, path: tuple, value: object, delete: bool) -> dict:
     return data
 
 
+def _run(argv: list[str]) -> int:
+    """``fleet ARGV``, the process's peak memory bounded afterwards."""
+    code = main(argv)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB (bytes on macOS)
+    peak_mb = peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+    assert peak_mb < MEMORY_MB, f"{peak_mb:.0f} MB at the peak after {argv}"
+    return code
+
+
 def _outcome(capsys, code: int) -> None:
     err = capsys.readouterr().err
     assert code in CODES, (code, err[-400:])
@@ -83,7 +98,7 @@ def test_supervise_on_a_mutated_case_study(tmp_path_factory, capsys, path, value
     folder = Path(tmp_path_factory.mktemp("fz"))
     scenario = folder / "s.yaml"
     scenario.write_text(yaml.safe_dump(_mutate(CASE, path, value, delete)))
-    _outcome(capsys, main(["supervise", str(scenario), "--time-limit", "5"]))
+    _outcome(capsys, _run(["supervise", str(scenario), "--time-limit", "5"]))
 
 
 DAY = str(SCENARIO_DIR / "baseline_day.yaml")
@@ -98,8 +113,12 @@ SMALL = st.one_of(VALUES, st.integers(0, 12), st.floats(0, 50))
 @given(st.sampled_from(WORLD_KEYS), SMALL.map(lambda v: yaml.safe_dump(v).strip()
                                                .removesuffix("...").strip()))
 def test_montecarlo_with_a_mutated_override(tmp_path_factory, capsys, key, text):
+    value = yaml.safe_load(text)
+    # A valid long horizon is a long run, not a hang (the world's size limits bound it).
+    assume(not (key == "world.horizon" and isinstance(value, int | float)
+                and not isinstance(value, bool) and 600 < value <= 1e9))
     out = Path(tmp_path_factory.mktemp("mc")) / "out"
-    code = main(["montecarlo", DAY, "--runs", "1", "--out", str(out), "--set",
+    code = _run(["montecarlo", DAY, "--runs", "1", "--out", str(out), "--set",
                  "world.horizon=60", "--set", "world.fleet=4", "--set", f"{key}={text}"])
     _outcome(capsys, code)
     if code == 2:
@@ -122,4 +141,4 @@ def test_supervise_with_mutated_arguments(tmp_path_factory, capsys, monkeypatch,
     argv = ["supervise", str(SCENARIO_DIR / "case_study.yaml"), "--time-limit", "5"]
     for opt, value in options:
         argv += [opt, value]
-    _outcome(capsys, main([*argv, *flags]))
+    _outcome(capsys, _run([*argv, *flags]))

@@ -386,7 +386,7 @@ def _manhattan(lay: Layout, a: Cell, b: Cell) -> int:
 
 
 def _ticks(env: Any, horizon: float, progress: Callable[[float], None]) -> Any:
-    while True:
+    for _ in range(19):  # (a count, not a condition on the clock: a tiny horizon/20 is 0)
         yield env.timeout(horizon / 20)
         progress(env.now)
 
@@ -450,27 +450,31 @@ def world_schema() -> Any:
     from dataclasses import fields
     from typing import Annotated, Literal
 
-    from pydantic import ConfigDict, Field, create_model
+    from pydantic import ConfigDict, Field, Strict, WithJsonSchema, create_model
 
-    Time = Annotated[float, Field(ge=0, le=MAX_TIME)]
-    Rate = Annotated[float, Field(ge=0, le=MAX_RATE)]
-    Share = Annotated[float, Field(ge=0, le=1)]
+    # Numbers must be numbers (strict: text such as '5' is refused, as the JSON Schema says);
+    # lists of them may be YAML lists.
+    Time = Annotated[float, Strict(), Field(ge=0, le=MAX_TIME)]
+    Rate = Annotated[float, Strict(), Field(ge=0, le=MAX_RATE)]
+    Share = Annotated[float, Strict(), Field(ge=0, le=1)]
     types: dict[str, Any] = {
-        "fleet": Annotated[int, Field(ge=1, le=MAX_FLEET)],
-        "horizon": Annotated[float, Field(gt=0, le=MAX_TIME)],
+        "fleet": Annotated[int, Strict(), Field(ge=1, le=MAX_FLEET)],
+        "horizon": Annotated[float, Strict(), Field(gt=0, le=MAX_TIME)],
         "arrival_rate": Rate,
         "rate_table": tuple[Rate, ...],
         "schedule": tuple[Time, ...],
         "popularity": Literal["uniform", "zipf", "abc"],
-        "zipf_s": Annotated[float, Field(ge=0, le=10)],  # (k + 1) ** s overflows beyond
+        "zipf_s": Annotated[float, Strict(), Field(ge=0, le=10)],  # (k + 1) ** s overflows beyond
         "abc": tuple[Share, Share, Share],
         "box_rate": Rate,
         "clear_mean": Time | None,
         "failure_rate": Rate,
         "return_mean": Time,
         "batching_window": Time,
-        "dispatch": str,
-        "time_unit_seconds": Annotated[float, Field(ge=1e-6, le=86_400)],
+        # (checked below, naming the choices; the JSON Schema lists them)
+        "dispatch": Annotated[str, WithJsonSchema({"type": "string",
+                                                   "enum": list(DISPATCH_POLICIES)})],
+        "time_unit_seconds": Annotated[float, Strict(), Field(ge=1e-6, le=86_400)],
         "policy": Literal["rounds", "dependency"],
         "mode": Literal["default", "faithful"],
     }
