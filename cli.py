@@ -77,11 +77,11 @@ MAX_JOBS = 1024
 """Worker processes of ``fleet montecarlo`` (no more are started than there are runs to do)."""
 
 
-def _planned_scenario(path: Path) -> Any:
-    """The scenario at ``path`` for a command that plans its batches (supervise, run,
-    baseline); a world-only scenario (no batches) is refused in one line, naming the command
-    that runs it."""
-    sc = load_scenario(path)
+def _planned_scenario(path: Path, sc: Any = None) -> Any:
+    """The scenario at ``path`` (``sc``, if loaded already) for a command that plans its
+    batches (supervise, run, baseline); a world-only scenario (no batches) is refused in one
+    line, naming the commands that run it."""
+    sc = sc if sc is not None else load_scenario(path)
     if not sc.batches and sc.world is None:
         raise FleetError(f"{path}: no batches of tasks and no world section: nothing to run")
     if not sc.batches:
@@ -239,7 +239,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sc = load_scenario(path)
     if not sc.batches and sc.world is not None:
         return _run_world(args, path, sc)
-    sc = _planned_scenario(path)
+    sc = _planned_scenario(path, sc)
     if args.speed_min is not None or args.speed_max is not None:
         lo = args.speed_min if args.speed_min is not None else 1.0
         hi = args.speed_max if args.speed_max is not None else 1.0
@@ -481,7 +481,8 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     rows = []
     for path in sorted(SCENARIO_DIR.glob("*.yaml")):
         sc = load_scenario(path)
-        commands = (["supervise", "run", "baseline"] if sc.batches else []) + (
+        commands = (["supervise", "run", "baseline"] if sc.batches else
+                    ["run"] if sc.world is not None else []) + (
             ["montecarlo"] if sc.world is not None else [])
         fleet_size = sc.world.get("fleet") if sc.world is not None else None
         rows.append([path.stem, sum(len(b.tasks) for b in sc.batches),

@@ -263,7 +263,7 @@ def test_scenarios_lists_every_shipped_scenario_with_the_commands_it_suits(capsy
     shipped = {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
     assert set(rows) - {"scenario"} == shipped
     assert rows["case_study"] == "supervise, run, baseline"
-    assert rows["baseline_day"] == "montecarlo"
+    assert rows["baseline_day"] == "run, montecarlo"
 
 
 def test_a_shipped_scenario_is_named_by_its_name_alone(tmp_path, capsys, monkeypatch):

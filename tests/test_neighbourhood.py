@@ -12,8 +12,8 @@ from fleet.models.automaton import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.clearance import Budget
 from fleet.supervision.compact import compact_plan
-from fleet.supervision.neighbourhood import improve, neighbourhood
-from fleet.supervision.spacetime import prioritized_plan, timed_events
+from fleet.supervision.neighbourhood import SHARE, improve, neighbourhood
+from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, prioritized_plan, timed_events
 from fleet.supervision.supervisor import Supervisor
 from fleet.supervision.verify import verify_supervisor
 from tests.strategies import instances, models_or_reject
@@ -62,9 +62,13 @@ def test_case_study_layout_random_fleets(n, seed):
     tail = [i for i in again if last[models[i].robot] >= len(rounds) - max(1, len(rounds) // 10)]
     assert again[: len(tail)] == tail and tail  # the latest robots lead
     assert len(set(again)) == len(again) <= 10
-    better, brounds = improve(models, start, plan, rounds, budget, budget.used)
+    first, before = budget.used, budget.used
+    better, brounds = improve(models, start, plan, rounds, budget, first)
     _verified(lay, models, start, better, brounds)
     assert len(brounds) <= len(rounds)
+    # All candidates within the allowance, but for the one robot's search under way at the end.
+    one_search = EXPANSIONS_PER_EVENT * (max(m.trip_length() for m in models) + 2 * len(rounds) + 1)
+    assert budget.used - before <= int(SHARE * first) + one_search
 
 
 def test_it_shortens_a_plan_whose_order_hurt_its_latest_robots():
@@ -75,7 +79,8 @@ def test_it_shortens_a_plan_whose_order_hurt_its_latest_robots():
         models = build_models(lay, random_tasks(lay, 40, seed))
         start = [m.initial for m in models]
         plan, rounds, budget = _first_plan(models, start)
-        better, brounds = improve(models, start, plan, rounds, budget, budget.used)
+        # (an allowance of the first plan's states: small fleets' candidates cost as much)
+        better, brounds = improve(models, start, plan, rounds, budget, 3 * budget.used)
         _verified(lay, models, start, better, brounds)
         found += len(brounds) < len(rounds)
     assert found >= 1

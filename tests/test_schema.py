@@ -14,6 +14,7 @@ from cli import main
 from fleet.config.io import load_scenario_data
 from fleet.config.schema import json_schema, validate_document
 from fleet.errors import ScenarioError
+from fleet.operations.world import world_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -24,6 +25,10 @@ DOC = {
     "batches": [{"at": 1.5, "tasks": [{"robot": 1, "start": 2, "item": 5, "goal": 8}]}],
     "events": [{"at": 3.0, "box": 4, "detect": "robot"}],
     "dynamics": {"gain": [1.0, 2.0], "stop_distance": 0.1},
+    # (no orders, boxes or failures: the world's limit on expected events, which no JSON
+    # Schema can state, stays out of the way)
+    "world": {"fleet": 3, "horizon": 100.0, "arrival_rate": 0, "box_rate": 0,
+              "failure_rate": 0, "dispatch": "fifo", "schedule": []},
 }
 FIELDS = [
     ("name",), ("description",), ("layout", "access"), ("layout", "shelves"),
@@ -31,14 +36,18 @@ FIELDS = [
     *[("batches", 0, "tasks", 0, k) for k in ("robot", "start", "goal", "item", "position",
                                               "carrying")],
     ("events", 0, "at"), ("events", 0, "box"), ("events", 0, "detect"),
-    ("dynamics", "gain"), ("dynamics", "stop_distance"),
+    ("dynamics", "gain"), ("dynamics", "stop_distance"), ("tasks",), ("batches",),
+    ("layout", "map"), ("layout", "movingai"), ("batches", 0, "movingai_scen"),
+    ("world",), *[("world", k) for k in ("fleet", "horizon", "dispatch", "schedule", "abc",
+                                         "clear_mean", "policy", "colour")],
 ]
 # JSON has no NaN or infinity, and JSON Schema counts 3.0 as an integer: values the two need
 # not agree on are left out.
 VALUES = st.one_of(
     st.none(), st.booleans(), st.integers(-3, 2 * 10**9),
     st.floats(allow_nan=False, allow_infinity=False).filter(lambda x: not x.is_integer()),
-    st.sampled_from(["", "x", "robot", "immediate", "adjacent", "left", "top", "a" * 101]),
+    st.sampled_from(["", "x", "robot", "immediate", "adjacent", "left", "top", "a" * 101,
+                     "fifo", "shortest", "uniform", "5"]),
     st.lists(st.integers(-1, 9), max_size=3), st.lists(st.floats(0.001, 200), max_size=3),
     st.dictionaries(st.sampled_from(["a", "at"]), st.integers(0, 3), max_size=2),
 )
@@ -73,7 +82,9 @@ def test_the_validator_and_the_json_schema_agree(field, value):
     node[field[-1]] = value
     by_schema = _validator().is_valid(doc)
     try:
-        validate_document(doc, "s.yaml")
+        checked = validate_document(doc, "s.yaml")
+        if checked.world is not None:  # (the world section is checked when it is used)
+            world_from_dict(dict(checked.world), "s.yaml")
         ours = True
     except ScenarioError as exc:
         ours = False

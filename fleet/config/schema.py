@@ -18,7 +18,7 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Annotated, Any, Literal
 
-from annotated_types import Ge, Gt, Le, Lt
+from annotated_types import Ge, Gt, Le, Lt, MaxLen
 from pydantic import (
     BaseModel,
     BeforeValidator,
@@ -128,13 +128,23 @@ def _string(what: str, longest: int, value: Any) -> Any:
 def _ends(value: Any) -> Any:
     if isinstance(value, str) and value in SIDES or isinstance(value, list):
         return value
-    raise PydanticCustomError("fleet", "{got} is not a list of cells or one of " + ", ".join(SIDES),
-                              {"got": shorten(value)})
+    if isinstance(value, str):
+        raise PydanticCustomError("fleet", "{got} is not a list of cells or one of "
+                                  + ", ".join(SIDES), {"got": shorten(value)})
+    raise PydanticCustomError("fleet", "expected a list of cells or one of " + ", ".join(SIDES)
+                              + ", got {kind} {got}",
+                              {"kind": type(value).__name__, "got": shorten(value)})
 
 
 def _present(value: Any) -> Any:
     if value is None:
         raise _fail("expected an integer", value)
+    return value
+
+
+def _not_null(value: Any) -> Any:
+    if value is None:
+        raise _fail("expected a mapping", value)
     return value
 
 
@@ -156,7 +166,7 @@ Kind = Annotated[Positive | None, BeforeValidator(_present),
                  WithJsonSchema({"type": "integer", "minimum": 1, "maximum": MAX_INT})]
 """An event's cell or robot: absent, or a positive integer (never null)."""
 Flag = Annotated[bool, BeforeValidator(_flag)]
-Path_ = Annotated[str, _check(_string, "a file path", 4096)]
+Path_ = Annotated[str, MaxLen(4096), _check(_string, "a file path", 4096)]
 Side = Literal["left", "right", "top", "bottom"]
 Ends = Annotated[
     Annotated[list[Positive], Tag("cells")] | Annotated[Side, Tag("side")],
@@ -191,9 +201,9 @@ class LayoutDoc(_Doc):
     """The warehouse: an ASCII ``map`` or a MovingAI ``.map`` file, and where robots enter
     and leave."""
 
-    map: Annotated[str, _check(_string, "a multi-line string", 10**7)] | None = Field(
+    map: Annotated[str | None, MaxLen(10**7), _check(_string, "a multi-line string", 10**7)] = Field(
         None, description="ASCII map: '.' aisle, '#' shelf, '@', 'T' or 'X' wall; one row a line")
-    movingai: Path_ | None = Field(
+    movingai: Annotated[str | None, MaxLen(4096), _check(_string, "a file path", 4096)] = Field(
         None, description="a MovingAI .map file, relative to the scenario's folder")
     shelves: Flag = Field(False, description="MovingAI: inner obstacles next to an aisle are shelves")
     start_cells: Ends | None = Field(
@@ -228,7 +238,7 @@ class BatchDoc(_Doc):
 
     at: Time = 0.0
     tasks: Annotated[list[TaskDoc], BeforeValidator(_items)] = Field(default_factory=list)
-    movingai_scen: ScenRef | None = None
+    movingai_scen: Annotated[ScenRef | None, BeforeValidator(_not_null)] = None
 
 
 class EventDoc(_Doc):
@@ -286,6 +296,9 @@ def _world_json() -> dict[str, Any]:
 def _mapping_or_none(value: Any) -> Any:
     if value is not None and not isinstance(value, Mapping):
         raise _fail("expected a mapping", value)
+    for key in value or ():
+        if not isinstance(key, str):
+            raise _fail("keys are names", key)
     return value
 
 
@@ -293,8 +306,8 @@ class ScenarioDoc(_Doc):
     """A fleet scenario: a layout, the robots' tasks (one batch, or timed batches), timed
     events, the robots' dynamics and the stochastic world of ``fleet montecarlo``."""
 
-    name: Annotated[str, _check(_text, MAX_NAME),
-                    WithJsonSchema({"type": ["string", "number"], "maxLength": MAX_NAME})] | None = None
+    name: Annotated[str | None, _check(_text, MAX_NAME),
+                    WithJsonSchema({"type": ["string", "number"], "maxLength": MAX_NAME})] = None
     description: Annotated[str, _check(_text, MAX_DESCRIPTION), WithJsonSchema(
         {"type": ["string", "number"], "maxLength": MAX_DESCRIPTION})] = ""
     layout: LayoutDoc
@@ -321,7 +334,8 @@ def _where(loc: tuple[int | str, ...]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         elif not part.startswith(("function-", "union", "nullable", "list[", "tuple[")) and \
-                part not in ("str", "int", "float", "bool") and not part.startswith("literal["):
+                part not in ("str", "int", "float", "bool", "cells", "side") and \
+                not part.startswith("literal["):
             out += f".{part}" if out else part
     return out or "top level"
 
@@ -387,6 +401,15 @@ def json_schema() -> dict[str, Any]:
     defs = schema.setdefault("$defs", {})
     defs.update(world.pop("$defs", {}))
     defs["WorldSchema"] = world
+    props = schema["properties"]
+    # Keys whose null the validator refuses (leave the key out instead): no null here either.
+    for where, key in ((props, "tasks"), (props, "batches"),
+                       (defs["LayoutDoc"]["properties"], "map"),
+                       (defs["LayoutDoc"]["properties"], "movingai"),
+                       (defs["BatchDoc"]["properties"], "movingai_scen")):
+        where[key] = {**where[key], "anyOf": [x for x in where[key]["anyOf"]
+                                              if x.get("type") != "null"]}
+    schema["not"] = {"required": ["tasks", "batches"]}
     schema["properties"]["world"] = {"anyOf": [{"$ref": "#/$defs/WorldSchema"}, {"type": "null"}],
                                      "description": schema["properties"]["world"].get("description")}
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"

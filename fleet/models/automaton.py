@@ -356,6 +356,7 @@ def build_model(
 
 
 _CARRY, _ABOVE_BELOW, _ADJACENT = 0, 1, 2
+_MAX_BATCH_ROBOT = 2**59  # (10 x id + 7 within int64)
 
 
 @dataclass(frozen=True)
@@ -514,20 +515,22 @@ def build_models(
     # The common shapes are built together (:func:`_build_many`); a rescue and a robot standing
     # in its item cell one by one (:func:`build_model`: the same models, as the tests check).
     planned: list[tuple[Task, _Plan]] = []
-    for t in tasks:
-        if t.rescue or (t.position is not None and t.position == t.item and not t.carrying):
+    alone: dict[RobotId, RobotModel] = {}
+    # (events are 10 x the robot id in int64 arrays: larger ids are built one by one)
+    together = all(t.robot < _MAX_BATCH_ROBOT for t in tasks)
+    for t in tasks:  # in order, so that the first task that does not fit raises
+        if not together or t.rescue or (
+                t.position is not None and t.position == t.item and not t.carrying):
+            alone[t.robot] = build_model(layout, t, blocked=paths.blocked,
+                                         paths=None if t.rescue else paths)
             continue
         validate_task(layout, t, paths.blocked)
         entry = t.position if t.position is not None else t.start
         if entry in paths.blocked:
             raise UnreachableError(f"robot {t.robot}: start cell {entry} is blocked")
         planned.append((t, _plan(layout, t, paths, entry)))
-    built = {m.robot: m for m in _build_many(layout, paths, planned)}
-    return [
-        built.get(t.robot) or build_model(
-            layout, t, blocked=paths.blocked, paths=None if t.rescue else paths)
-        for t in tasks
-    ]
+    built = {m.robot: m for m in _build_many(layout, paths, planned)} | alone
+    return [built[t.robot] for t in tasks]
 
 
 def _build_many(

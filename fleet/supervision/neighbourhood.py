@@ -16,13 +16,16 @@ gets a plan), so the result is again a collision-free plan along every robot's o
 and its prefix closure a nonblocking supervisor; the caller verifies it like any other. A
 candidate that cannot be planned (a robot on the grid cut off by kept moves) is dropped.
 
-The work is bounded by states, never by the clock, so that the same inputs give the same plan
-on any machine: at most :data:`SHARE` of the states the first plan took, and only while the
-budget has that much left.
+The work is bounded by states, so that the same inputs give the same plan on any machine: the
+candidates together spend :data:`SHARE` of the states the first plan took (and at most one
+robot's search more: the one under way when the share is spent finishes), and start only if
+the budget has that much left (a caller's time limit still stops them: where it binds,
+the plan kept depends on the machine's speed).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 from fleet.errors import BudgetExceededError
@@ -45,7 +48,8 @@ NEIGHBOURHOODS = ((0.1, 80), (0.1, 40), (0.2, 80))
 shorter (back to the first after one that is): the robots still moving in the last ``tail``
 of the rounds and those in their way, at most ``size`` robots."""
 SHARE = 0.4
-"""States all candidates may spend, as a share of the states the first plan took."""
+"""States all candidates may spend, as a share of the states the first plan took (see the module
+docstring)."""
 
 
 def neighbourhood(
@@ -105,14 +109,18 @@ def improve(
         again = neighbourhood(models, start, timed, len(rounds), tail, size)
         chosen = set(again)
         keep = {index[r]: t for r, t in timed.items() if index[r] not in chosen}
-        before = budget.used
+        # Each candidate gets the states left of the allowance (and the caller's time left),
+        # so that all of them together never spend more.
+        left = None if budget.deadline is None else max(0.0, budget.deadline - time.perf_counter())
+        own = Budget(allowance - spent, left)
         try:
-            p2, r2 = prioritized_plan(models, start, keep=keep, first=again, budget=budget)
-            p2, r2 = compact_plan(models, start, p2, budget=budget, rounds=r2)
+            p2, r2 = prioritized_plan(models, start, keep=keep, first=again, budget=own)
+            p2, r2 = compact_plan(models, start, p2, budget=own, rounds=r2)
         except (BudgetExceededError, StuckError):
             break
         finally:
-            spent += budget.used - before
+            spent += own.used
+            budget.spend(own.used)
         if len(r2) < len(rounds):
             plan, rounds, k = p2, r2, 0
         else:
