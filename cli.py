@@ -335,8 +335,8 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
             f"  t = {t:,.0f} of {cfg.horizon:,.0f} ({time.perf_counter() - t0:.0f} s)", flush=True))
     t = wr.totals()
 
-    def num(x: float | None, unit: str = "") -> str:
-        return "-" if x is None else f"{x:.1f}{unit}"
+    def num(x: float | None) -> str:
+        return "-" if x is None else f"{x:.1f}"
 
     print("\ntotals")
     print(_table([
@@ -359,7 +359,12 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
     # (a day of a large fleet: samples every 0.1 time units would not fit in memory)
     _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000))
     unsafe = t["collisions"] + t["cell_order_violations"] + t["rejected_plans"]
-    return 1 if unsafe or t["deadlocks"] or not wr.accounted() else 0
+    if unsafe or not wr.accounted():
+        return 1
+    if t["deadlocks"] and t["gave_up"]:
+        print(f"  {t['deadlocks']} robots hold with no plan: a search gave up (no verdict)")
+        return 3
+    return 1 if t["deadlocks"] else 0
 
 
 def _cmd_baseline(args: argparse.Namespace) -> int:
