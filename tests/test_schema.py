@@ -48,7 +48,8 @@ VALUES = st.one_of(
     st.floats(allow_nan=False, allow_infinity=False).filter(lambda x: not x.is_integer()),
     st.sampled_from(["", "x", "robot", "immediate", "adjacent", "left", "top", "a" * 101,
                      "fifo", "shortest", "uniform", "5"]),
-    st.lists(st.integers(-1, 9), max_size=3), st.lists(st.floats(0.001, 200), max_size=3),
+    st.lists(st.integers(-1, 9), max_size=3),
+    st.lists(st.floats(0.001, 200).filter(lambda x: not x.is_integer()), max_size=3),
     st.dictionaries(st.sampled_from(["a", "at"]), st.integers(0, 3), max_size=2),
 )
 

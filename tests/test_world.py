@@ -101,3 +101,25 @@ def test_failures_are_per_robot_hour_on_the_grid():
         count[fleet] = sum(simulate(sc, cfg, seed=s).totals()["failures"] for s in range(6))
     assert count[10] > 0
     assert count[30] <= 1.5 * count[10], count
+
+
+def test_orders_whose_shelf_a_box_cuts_off_wait_for_the_clear():
+    """On a one-column aisle every box falls on one of the item's two access cells: an order
+    dispatched then used to be impossible at once; it now waits in the queue until the box is
+    cleared, and every order is delivered or unfinished with a reason."""
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.records import OrderStatus
+    from fleet.operations.world import simulate, world_from_dict
+
+    sc = scenario_from_dict({"layout": {"map": ".\n#\n.", "start_cells": [1], "goal_cells": [3]},
+                             "world": {}})
+    cfg = world_from_dict({"fleet": 1, "horizon": 3000, "arrival_rate": 30, "box_rate": 20,
+                           "clear_mean": 60, "failure_rate": 0})
+    for seed in range(5):
+        wr = simulate(sc, cfg, seed=seed)
+        assert wr.accounted()
+        impossible = [o for o in wr.run.orders.values() if o.status is OrderStatus.IMPOSSIBLE]
+        assert not impossible, impossible[0].note
+        t = wr.totals()
+        assert len(wr.run.boxes) > 10  # (boxes did fall, each on an access cell)
+        assert t["delivered"] > 0 and t["collisions"] == 0 and t["deadlocks"] == 0

@@ -20,7 +20,9 @@ Processes:
 - the *dispatcher* assigns queued orders first in, first out to idle robots (start: the start
   cell nearest to the item, by grid distance; goal: the goal cell nearest to it; on a map without
   shelves a random start and goal), optionally gathering changes for a batching window, and has
-  the controller recompute.
+  the controller recompute. An order whose shelf a box cuts off (on the item's cell, or on
+  every cell it is picked from) stays queued until a clear (at the horizon: unfinished,
+  "waiting for a box ... to be cleared"), rather than being dispatched and found impossible.
 
 Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
 time a robot delivers is read off the current plan's schedule (the one the controller executes),
@@ -261,8 +263,14 @@ class _World:
         tasks: list[Task] = []
         arrivals: list[float] = []
         choose = DISPATCH_POLICIES[self.cfg.dispatch]
+        held: list[tuple[int, Cell | None, float]] = []
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
+            if item is not None and self._boxed(item):
+                # Its shelf cannot be reached past a box now; boxes are cleared, so the order
+                # waits in the queue for the clear rather than being declared impossible.
+                held.append((number, item, arrival))
+                continue
             r = self.idle.pop(0)
             if item is None:  # no shelves (MovingAI maps): a random trip between free cells
                 blocked = self.ctrl.blocked()
@@ -275,6 +283,8 @@ class _World:
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
             arrivals.append(arrival)
+        if held:  # back in arrival order (order numbers grow with arrival)
+            self.queue = sorted(self.queue + held)
         if tasks:
             self.ctrl.advance(self.env.now)
             oids = self.ctrl.dispatch(tasks, self.env.now, f"dispatch of {len(tasks)} orders")
@@ -282,6 +292,17 @@ class _World:
                 if oid is not None:
                     self.arrivals[oid] = arrival
             self._watch_returns()
+
+    def _boxed(self, item: Cell) -> bool:
+        """Whether a box stands on the item's cell or on every cell it is picked from."""
+        lay: Layout = self.sc.layout
+        boxes = self.ctrl.boxes
+        if item in boxes:
+            return True
+        if lay.access == "above-below":
+            return lay.above(item) in boxes or lay.below(item) in boxes
+        cells = lay.access_cells(item)
+        return bool(cells) and all(c in boxes for c in cells)
 
     def _watch_returns(self) -> None:
         """Schedule each busy robot's return from the time it will deliver.
@@ -362,6 +383,7 @@ class _World:
         self.ctrl.advance(self.env.now)
         self.ctrl.apply(TimedEvent(self.env.now, "clear", cell), self.env.now)
         self._watch_returns()
+        self._kick()  # (orders held for this box go out now)
 
     def _fail(self) -> bool:
         """A candidate failure, drawn at ``failure_rate`` times the fleet size: it strikes with
@@ -416,8 +438,10 @@ def simulate(
     w.ctrl.advance(cfg.horizon)
     run = w.ctrl.result(sc.name, check=check)
     unfinished: list[dict[str, Any]] = [
-        {"order": None, "arrival": a, "reason": "waiting for a robot at the horizon"}
-        for _, _, a in w.queue
+        {"order": None, "arrival": a,
+         "reason": "waiting for a box on its shelf's way to be cleared" if item is not None
+         and w._boxed(item) else "waiting for a robot at the horizon"}
+        for _, item, a in w.queue
     ]
     for o in run.orders.values():
         if o.status in (OrderStatus.OPEN, OrderStatus.CARRIED):
