@@ -248,9 +248,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         speed: tuple[float, float] | None = (lo, hi)
     else:
         speed = None
-    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
-        f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
-    check_new_folder(out)
+    out = _run_folder(args, sc)
     print(f"fleet run: {sc.name} ({path}), policy {args.policy or 'rounds'}, mode "
           f"{args.mode or 'default'}, seed {args.seed}")
     t0 = time.perf_counter()
@@ -291,6 +289,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if res.deadlocks else 0
 
 
+def _run_folder(args: argparse.Namespace, sc: Any) -> Path:
+    """``--out``, or a new folder named after the scenario; checked before any work."""
+    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
+        f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
+    check_new_folder(out)
+    return out
+
+
 def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
                    dt: float = 0.1) -> None:
     from analysis.run_outputs import ANIMATION_MAX_CELLS, write_run_outputs
@@ -324,9 +330,7 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
                          f"tasks; {path} is a stochastic world only")
     cfg = world_from_dict(dict(sc.world), str(path))
     cfg = dataclasses.replace(cfg, policy=args.policy or cfg.policy, mode=args.mode or cfg.mode)
-    out = Path(args.out) if _out_arg(args.out, "--out") else Path(
-        f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
-    check_new_folder(out)
+    out = _run_folder(args, sc)
     print(f"fleet run: {sc.name} ({path}), one run of its world: {cfg.fleet} robots, "
           f"{cfg.horizon:g} time units, policy {cfg.policy}, mode {cfg.mode}, seed {args.seed}")
     t0 = time.perf_counter()

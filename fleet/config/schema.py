@@ -62,6 +62,12 @@ def _fail(message: str, value: Any) -> PydanticCustomError:
     return PydanticCustomError("fleet", message + ", got {got}", {"got": shorten(value)})
 
 
+def _typed(message: str, value: Any) -> PydanticCustomError:
+    """``message, got <type> <value>``: for a value of the wrong kind."""
+    return PydanticCustomError("fleet", message + ", got {kind} {got}",
+                               {"kind": type(value).__name__, "got": shorten(value)})
+
+
 def _integer(low: int | None, value: Any) -> Any:
     if isinstance(value, bool) or not isinstance(value, int):
         raise _fail("expected an integer", value)
@@ -97,8 +103,7 @@ def _text(longest: int, value: Any) -> Any:
     # Numbers are fine as names (``name: 2024``); anything else is never str()-ed, since a list
     # can be huge once its aliases are written out.
     if isinstance(value, bool) or not isinstance(value, str | int | float):
-        raise PydanticCustomError("fleet", "expected text, got {kind} {got}",
-                                  {"kind": type(value).__name__, "got": shorten(value)})
+        raise _typed("expected text", value)
     text = str(value)
     if len(text) > longest:
         raise PydanticCustomError("fleet", f"at most {longest} characters, got {len(text)}: "
@@ -108,8 +113,7 @@ def _text(longest: int, value: Any) -> Any:
 
 def _items(value: Any) -> Any:
     if not isinstance(value, list):
-        raise PydanticCustomError("fleet", "expected a list, got {kind} {got}",
-                                  {"kind": type(value).__name__, "got": shorten(value)})
+        raise _typed("expected a list", value)
     return value
 
 
@@ -131,20 +135,13 @@ def _ends(value: Any) -> Any:
     if isinstance(value, str):
         raise PydanticCustomError("fleet", "{got} is not a list of cells or one of "
                                   + ", ".join(SIDES), {"got": shorten(value)})
-    raise PydanticCustomError("fleet", "expected a list of cells or one of " + ", ".join(SIDES)
-                              + ", got {kind} {got}",
-                              {"kind": type(value).__name__, "got": shorten(value)})
+    raise _typed("expected a list of cells or one of " + ", ".join(SIDES), value)
 
 
-def _present(value: Any) -> Any:
+def _not_null(what: str, value: Any) -> Any:
+    """An explicit null refused where the key may only be left out."""
     if value is None:
-        raise _fail("expected an integer", value)
-    return value
-
-
-def _not_null(value: Any) -> Any:
-    if value is None:
-        raise _fail("expected a mapping", value)
+        raise _fail(f"expected {what}", value)
     return value
 
 
@@ -162,7 +159,7 @@ Positive = Annotated[int, Ge(1), Le(MAX_INT), _check(_integer, 1)]
 Time = Annotated[float, Ge(0), Le(MAX_TIME), _check(_number, 0.0, MAX_TIME)]
 Gain = Annotated[float, Ge(GAIN_RANGE[0]), Le(GAIN_RANGE[1]), _check(_number, *GAIN_RANGE)]
 StopDistance = Annotated[float, Gt(0), Lt(0.5), _check(_open_number, 0.0, 0.5)]
-Kind = Annotated[Positive | None, BeforeValidator(_present),
+Kind = Annotated[Positive | None, _check(_not_null, "an integer"),
                  WithJsonSchema({"type": "integer", "minimum": 1, "maximum": MAX_INT})]
 """An event's cell or robot: absent, or a positive integer (never null)."""
 Flag = Annotated[bool, BeforeValidator(_flag)]
@@ -186,8 +183,7 @@ class _Doc(BaseModel):
     @classmethod
     def _mapping(cls, data: Any) -> Any:
         if not isinstance(data, Mapping):
-            raise PydanticCustomError("fleet", "expected a mapping, got {kind} {got}",
-                                      {"kind": type(data).__name__, "got": shorten(data)})
+            raise _typed("expected a mapping", data)
         allowed = sorted(cls.model_fields)
         for key in data:
             if str(key) not in cls.model_fields:
@@ -238,7 +234,7 @@ class BatchDoc(_Doc):
 
     at: Time = 0.0
     tasks: Annotated[list[TaskDoc], BeforeValidator(_items)] = Field(default_factory=list)
-    movingai_scen: Annotated[ScenRef | None, BeforeValidator(_not_null)] = None
+    movingai_scen: Annotated[ScenRef | None, _check(_not_null, "a mapping")] = None
 
 
 class EventDoc(_Doc):
@@ -271,9 +267,8 @@ class EventDoc(_Doc):
 
 
 def _gain(value: Any) -> Any:
-    if not isinstance(value, list | tuple):
-        raise PydanticCustomError("fleet", "expected a list, got {kind} {got}",
-                                  {"kind": type(value).__name__, "got": shorten(value)})
+    if not isinstance(value, tuple):
+        _items(value)
     if len(value) != 2:
         raise _fail("expected two diagonal entries", value)
     return value
@@ -366,31 +361,12 @@ def validate_document(data: Any, source: str) -> ScenarioDoc:
     try:
         return ScenarioDoc.model_validate(data)
     except ValidationError as exc:
-        errors = exc.errors(include_url=False)
-        # a missing key is named by the mapping that lacks it
-        err = errors[0]
+        # (the first problem; a missing key is named by the mapping that lacks it)
+        err = exc.errors(include_url=False)[0]
         loc = tuple(err["loc"])
         if err["type"] == "missing":
             loc = loc[:-1]
-        elif len(errors) > 1 and any(_union(e) for e in errors):
-            err = _best(errors)
-            loc = tuple(err["loc"])
         raise ScenarioError(f"{source}: {_where(loc)}: {_message(err)}") from None
-
-
-def _union(err: Any) -> bool:
-    return any(isinstance(p, str) and (p.startswith(("literal[", "list[")) or p in ("str", "int"))
-               for p in err["loc"])
-
-
-def _best(errors: list[Any]) -> Any:
-    """Of the errors of a value that fits none of a union's types, the one of the type the
-    value looks like (a list of cells before a side's name)."""
-    for e in errors:
-        if isinstance(e.get("input"), list) == any(
-                isinstance(p, str) and p.startswith("list[") for p in e["loc"]):
-            return e
-    return errors[0]
 
 
 @functools.cache

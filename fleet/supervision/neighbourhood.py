@@ -103,9 +103,9 @@ def improve(
         return plan, rounds
     index = {m.robot: i for i, m in enumerate(models)}
     spent, k = 0, 0
+    timed = timed_events(models, start, rounds, plan)  # (again only when the plan changes)
     while k < len(NEIGHBOURHOODS) and spent < allowance:
         tail, size = NEIGHBOURHOODS[k]
-        timed = timed_events(models, start, rounds, plan)
         again = neighbourhood(models, start, timed, len(rounds), tail, size)
         chosen = set(again)
         keep = {index[r]: t for r, t in timed.items() if index[r] not in chosen}
@@ -123,6 +123,7 @@ def improve(
             budget.spend(own.used)
         if len(r2) < len(rounds):
             plan, rounds, k = p2, r2, 0
+            timed = timed_events(models, start, rounds, plan)
         else:
             k += 1
     return plan, rounds
