@@ -26,7 +26,7 @@ from fleet.config.outputs import check_new_file, check_new_folder, safe_name
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
 from fleet.models.automaton import GridPaths, build_models
 from fleet.supervision.clearance import MAX_STATES
-from fleet.supervision.isupcon import MODES, SEARCHES, isupcon, lower_bound
+from fleet.supervision.isupcon import MODES, RETIME_WORK, SEARCHES, isupcon, lower_bound
 from fleet.supervision.yielding import grid_sidings
 
 __all__ = ["main"]
@@ -170,6 +170,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             time_limit=args.time_limit,
             d_scope=args.d_scope,
             search=args.search,
+            retime=args.retime,
             # Robots on the grid may back off to let others pass, as in fleet run.
             # (--monolithic compares with the supervisor of the paper's automata: none back off)
             sidings=None if args.no_back_off or args.monolithic else grid_sidings(
@@ -197,6 +198,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
             ("lower bound", lower_bound(models)),
             ("states expanded", sup.stats.expanded),
         ]
+        if sup.stats.retimed_from:
+            rows.append(("re-timed by CP-SAT", f"from {sup.stats.retimed_from} rounds"))
     rows.append(("outcome", outcome))
     if sup is not None and args.verify:
         from fleet.supervision.verify import verify_supervisor
@@ -376,10 +379,10 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     from fleet.physical.executor import execute
     from fleet.supervision.baselines import (
         optimal_makespan,
-        plan_paths,
         prioritized_plan,
         schedule_paths,
     )
+    from fleet.supervision.retime import plan_paths
     from fleet.supervision.verify import verify_supervisor
 
     path = _scenario_path(args)
@@ -758,6 +761,9 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="default mode: space-time planning, the clearance search, PIBT, or auto "
                         "(space-time, PIBT first when most robots start on the grid; with <= 100 "
                         "robots the better of space-time and clearance)")
+    s.add_argument("--retime", type=_within(0.0, 3600.0), default=RETIME_WORK, metavar="WORK",
+                   help="default mode, <= 25 robots: CP-SAT's deterministic time for re-timing "
+                        f"the plan's paths (0: off; default {RETIME_WORK})")
     s.add_argument("--no-back-off", action="store_true",
                    help="robots keep to their automata (never back off to let others pass): "
                         "'no supervisor' is then a proof for these automata")

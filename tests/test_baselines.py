@@ -18,11 +18,11 @@ from fleet.models.tasks import pickable_items, random_tasks
 from fleet.supervision.baselines import (
     lower_bound,
     optimal_makespan,
-    plan_paths,
     prioritized_plan,
     schedule_paths,
 )
 from fleet.supervision.isupcon import isupcon
+from fleet.supervision.retime import plan_paths
 from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
 

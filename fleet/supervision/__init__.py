@@ -12,13 +12,7 @@ into a running plan.
 in :mod:`fleet`; the baseline of that name is :func:`fleet.supervision.baselines.prioritized_plan`.
 """
 
-from fleet.supervision.baselines import (
-    BaselineResult,
-    optimal_makespan,
-    order_steps,
-    plan_paths,
-    schedule_paths,
-)
+from fleet.supervision.baselines import BaselineResult, optimal_makespan, schedule_paths
 from fleet.supervision.clearance import (
     ENTRY_RULES,
     Budget,
@@ -56,6 +50,7 @@ from fleet.supervision.replan import (
 from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_ends, rescue_plan
 from fleet.supervision.reservations import Reservations, plan_robot
+from fleet.supervision.retime import order_steps, plan_paths, retime_plan
 from fleet.supervision.spacetime import StuckError, order_round, prioritized_plan, timed_events
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.verify import VerificationReport, verify_supervisor
@@ -101,6 +96,7 @@ __all__ = [
     "postorder",
     "prioritized_plan",
     "reachable_cells",
+    "retime_plan",
     "replay",
     "rescue_ends",
     "rescue_plan",

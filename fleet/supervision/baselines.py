@@ -25,9 +25,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet.errors import FleetError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.isupcon import lower_bound
+from fleet.supervision.retime import order_steps, schedule
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Event
 
@@ -39,8 +39,6 @@ __all__ = [
     "optimal_makespan",
     "schedule_paths",
     "prioritized_plan",
-    "order_steps",
-    "plan_paths",
 ]
 
 
@@ -70,41 +68,6 @@ class BaselineResult:
         return Supervisor.from_plan(
             models, [m.initial for m in models], plan, [len(s) for s in self.steps if s]
         )
-
-
-class _Cycle(FleetError):
-    def __init__(self, moves: list[tuple[int, Event, int, int]]) -> None:
-        super().__init__("the moves of a step form a cycle")
-        self.moves = moves
-
-
-def order_steps(models: Sequence[RobotModel], steps: Sequence[Sequence[tuple[int, Event]]]) -> list[list[Event]]:
-    """Order each step's moves so that a robot entering a vacated cell follows its leader.
-
-    ``steps[t]`` holds ``(robot index, event)`` pairs. Raises an internal error on a cycle.
-    """
-    pos = [m.initial for m in models]
-    out: list[list[Event]] = []
-    for step in steps:
-        info = []
-        for i, e in step:
-            nxt = dict(models[i].succ[pos[i]])[e]
-            info.append((i, e, models[i].cells[pos[i]], models[i].cells[nxt]))
-        src = {a: k for k, (_, _, a, _) in enumerate(info) if 0 < a < models[0].delivery}
-        # Kahn's algorithm on "leader before follower" (a follower enters its leader's cell).
-        leader = {k: src[info[k][3]] for k in range(len(info)) if src.get(info[k][3], k) != k}
-        followers: dict[int, list[int]] = {}
-        for k, ld in leader.items():
-            followers.setdefault(ld, []).append(k)
-        placed = [k for k in range(len(info)) if k not in leader]
-        for k in placed:
-            placed.extend(followers.get(k, []))
-        if len(placed) != len(info):
-            raise _Cycle([info[k] for k in range(len(info)) if k not in set(placed)])
-        out.append([info[k][1] for k in placed])
-        for i, e, _, _ in info:
-            pos[i] = dict(models[i].succ[pos[i]])[e]
-    return out
 
 
 MAX_CPSAT_PAIRS = 300_000
@@ -296,16 +259,6 @@ def _hint(m: Any, models: Sequence[RobotModel], at: list, mv: list,
                 m.AddHint(at[r][(s, t)], 1)
 
 
-def plan_paths(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[list[int]]:
-    """Each robot's sequence of local states along ``plan`` (initial state first)."""
-    index = {g.robot: r for r, g in enumerate(models)}
-    paths = [[g.initial] for g in models]
-    for e in plan:
-        r = index[e // 10]
-        paths[r].append(dict(models[r].succ[paths[r][-1]])[e])
-    return paths
-
-
 def schedule_paths(
     models: Sequence[RobotModel],
     paths: Sequence[Sequence[int]],
@@ -315,87 +268,12 @@ def schedule_paths(
     hint_steps: Sequence[Sequence[Event]] | None = None,
     seed: int = 0,
 ) -> BaselineResult:
-    """The shortest schedule of fixed paths: cells as unary resources (CP-SAT NoOverlap)."""
-    from ortools.sat.python import cp_model
-
-    t0 = time.perf_counter()
-    D = models[0].delivery if models else 0
-    H = sum(len(p) - 1 for p in paths) + 1
-    m: Any = cp_model.CpModel()
-    arr: list[list[cp_model.IntVar]] = []
-    by_cell: dict[int, list[object]] = {}
-    for r, (g, p) in enumerate(zip(models, paths, strict=True)):
-        a = [m.NewIntVar(0, H, f"a{r}_{k}") for k in range(len(p))]
-        m.Add(a[0] == 0)
-        for k in range(len(p) - 1):
-            m.Add(a[k + 1] >= a[k] + 1)
-        for k in range(len(p) - 1):
-            c = g.cells[p[k]]
-            if 0 < c < D:
-                size = m.NewIntVar(1, H, f"d{r}_{k}")
-                iv = m.NewIntervalVar(a[k], size, a[k + 1], f"h{r}_{k}")
-                by_cell.setdefault(c, []).append(iv)
-        arr.append(a)
-    for ivs in by_cell.values():
-        if len(ivs) > 1:
-            m.AddNoOverlap(ivs)
-    # No swaps: two robots crossing one edge in opposite directions never do it in one step.
-    edges: dict[tuple[int, int], list[tuple[int, int]]] = {}
-    for r, (g, p) in enumerate(zip(models, paths, strict=True)):
-        for k in range(len(p) - 1):
-            a_, b_ = g.cells[p[k]], g.cells[p[k + 1]]
-            if 0 < a_ < D and 0 < b_ < D:
-                edges.setdefault((a_, b_), []).append((r, k + 1))
-    for (a_, b_), users in edges.items():
-        for r, k in users:
-            for q, j in edges.get((b_, a_), []):
-                if r < q:
-                    m.Add(arr[r][k] != arr[q][j])
-    span = m.NewIntVar(0, H, "makespan")
-    for a in arr:
-        m.Add(span >= a[-1])
-    m.Minimize(span)
-    if hint_steps:
-        index = {g.robot: r for r, g in enumerate(models)}
-        k_of = [0] * len(models)
-        for t, step in enumerate(hint_steps, start=1):
-            for e in step:
-                r = index[e // 10]
-                k_of[r] += 1
-                m.AddHint(arr[r][k_of[r]], t)
-    solver: Any = cp_model.CpSolver()
-    solver.parameters.max_time_in_seconds = time_limit
-    solver.parameters.num_workers = workers
-    solver.parameters.random_seed = seed
-    for _ in range(20):  # rotations (cycles of >= 3 robots) are cut lazily
-        st = solver.Solve(m)
-        if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            return BaselineResult("path schedule", "unknown", None, None,
-                                  time.perf_counter() - t0)
-        moves_at: dict[int, list[tuple[int, Event]]] = {}
-        for r, (g, p) in enumerate(zip(models, paths, strict=True)):
-            for k in range(len(p) - 1):
-                e = next(ev for ev, x in g.succ[p[k]] if x == p[k + 1])
-                moves_at.setdefault(solver.Value(arr[r][k + 1]), []).append((r, e))
-        try:
-            steps = order_steps(models, [moves_at[t] for t in sorted(moves_at)])
-        except _Cycle as cyc:
-            ts = []
-            for r, _, _, _ in cyc.moves:
-                k = next(k for k in range(1, len(paths[r])) if solver.Value(arr[r][k]) in moves_at
-                         and any(rr == r for rr, _ in moves_at[solver.Value(arr[r][k])]))
-                ts.append(arr[r][k])
-            b = [m.NewBoolVar("") for _ in ts[1:]]
-            for x, bb in zip(ts[1:], b, strict=True):
-                m.Add(x != ts[0]).OnlyEnforceIf(bb)
-            m.AddBoolOr(b)
-            continue
-        span_v = int(solver.Value(span))
-        status = "optimal" if st == cp_model.OPTIMAL else "feasible"
-        bound = int(solver.BestObjectiveBound()) if status == "feasible" else span_v
-        return BaselineResult("path schedule", status, span_v, bound, time.perf_counter() - t0,
-                              steps)
-    return BaselineResult("path schedule", "unknown", None, None, time.perf_counter() - t0)
+    """The shortest schedule of fixed paths: cells as unary resources (CP-SAT NoOverlap, see
+    :func:`fleet.supervision.retime.schedule`)."""
+    got = schedule(models, paths, seconds=time_limit, workers=workers, hint_steps=hint_steps,
+                   seed=seed)
+    return BaselineResult("path schedule", got.status, got.makespan, got.bound, got.seconds,
+                          got.steps)
 
 
 def prioritized_plan(

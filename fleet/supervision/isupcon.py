@@ -42,6 +42,7 @@ from fleet.supervision.clearance import ENTRY_RULES, MAX_STATES, Budget, certifi
 from fleet.supervision.compact import compact_plan
 from fleet.supervision.neighbourhood import improve
 from fleet.supervision.pibt import pibt_plan
+from fleet.supervision.retime import retime_plan
 from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.yielding import Sidings
@@ -64,6 +65,12 @@ PIBT_FIRST = 0.5
 stands on the grid."""
 PORTFOLIO_ROBOTS = 100
 """Up to this many robots the default mode tries every entry rule and keeps the best plan."""
+RETIME_ROBOTS = 25
+"""Up to this many robots the default mode's plan is re-timed by CP-SAT
+(:mod:`fleet.supervision.retime`); beyond, a second of its work rarely shortens it."""
+RETIME_WORK = 1.0
+"""CP-SAT's deterministic time for the re-timing (about 0.05-1.5 s at 10-20 robots and up to
+6 s at 25 on a 2-core EPYC): the default of ``isupcon(retime=...)``."""
 
 
 def lower_bound(models: Sequence[RobotModel], initial: Sequence[int] | None = None) -> int:
@@ -100,6 +107,7 @@ def isupcon(
     search: str = "auto",
     sidings: Sidings | None = None,
     pibt: bool = True,
+    retime: float = RETIME_WORK,
 ) -> Supervisor:
     """Compute a collision-free, nonblocking supervisor for ``models``.
 
@@ -132,6 +140,11 @@ def isupcon(
         :data:`PIBT_FIRST` of the robots stand on the grid.
     pibt
         With ``sidings``: whether to try PIBT (``False``: the caller already did).
+    retime
+        Default mode only, at most :data:`RETIME_ROBOTS` robots: CP-SAT's deterministic time for
+        re-timing the plan's paths (:func:`~fleet.supervision.retime.retime_plan`: the same
+        paths, each cell's order of robots chosen anew; kept only if shorter and accepted by the
+        verifier; the same plan on every machine); ``0`` skips it. Not for PIBT's plans.
     d_scope
         Faithful mode only. ``"global"``: D is one variable, as printed (lines 7, 16, 23).
         ``"local"``: each activation of ``isupcon`` keeps its own D, so that after a deeper call
@@ -231,7 +244,7 @@ def isupcon(
                                     seconds=time.perf_counter() - t0, certified_from=0)
                 best = (plan, rounds, stats)
                 if search == "spacetime" or len(models) > PORTFOLIO_ROBOTS:
-                    return Supervisor.from_plan(models, start, plan, rounds, stats)
+                    return _retimed(models, start, best, retime, end)
         if entry == "auto":
             rules = list(ENTRY_RULES) if len(models) <= PORTFOLIO_ROBOTS else ["longest"]
         elif entry in ENTRY_RULES:
@@ -262,10 +275,27 @@ def isupcon(
                 break  # the entry order matters only for robots still waiting, without a core
         if best is None:  # pragma: no cover - rules is never empty
             raise ScenarioError("no entry rule to try")
-        return Supervisor.from_plan(models, start, best[0], best[1], best[2])
+        return _retimed(models, start, best, retime, end)
     if d_scope not in ("global", "local"):
         raise ScenarioError(f"d_scope {d_scope!r} is not 'global' or 'local'")
     return _faithful(models, start, seed, budget, d_scope == "local")
+
+
+def _retimed(
+    models: Sequence[RobotModel], start: list[int],
+    best: tuple[list[Event], list[int], SearchStats], work: float, end: float | None,
+) -> Supervisor:
+    """The supervisor of the plan ``best``, re-timed by CP-SAT (``work``, see
+    :func:`isupcon`'s ``retime``) with at most :data:`RETIME_ROBOTS` robots if that is shorter."""
+    plan, rounds, stats = best
+    if 0 < len(models) <= RETIME_ROBOTS and work > 0 and len(rounds) > lower_bound(models, start):
+        t0 = time.perf_counter()
+        got = retime_plan(models, start, plan, rounds, work=work, deadline=end)
+        stats.seconds += time.perf_counter() - t0
+        if got is not None:
+            stats.retimed_from = len(rounds)
+            plan, rounds = got
+    return Supervisor.from_plan(models, start, plan, rounds, stats)
 
 
 def yielding_supervisor(

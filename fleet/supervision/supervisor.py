@@ -72,6 +72,8 @@ class SearchStats:
     """Plan index from which the sequential-clearance certificate held (-1: never needed)."""
     core: tuple[RobotId, ...] = ()
     """Robots of the uncertified core that needed the exhaustive search."""
+    retimed_from: int = 0
+    """Rounds of the plan before CP-SAT re-timed it (0: not re-timed; ``isupcon(retime=...)``)."""
 
 
 @dataclass(eq=False)

@@ -254,7 +254,8 @@ def _recompute(
                           # last, longer one below)
                           sidings=sidings(state, grid) if mode == "default" and scale == 1
                           else None,
-                          pibt=False)  # (PIBT is this ladder's own rung, above)
+                          pibt=False,  # (PIBT is this ladder's own rung, above)
+                          retime=0)  # (online, a recomputation's latency comes first)
         except (NoSupervisorError, BudgetExceededError) as exc:
             if isinstance(exc, NoSupervisorError):
                 # Faithful Algorithm 1 "giving up" proves nothing (exc.proven is False).
