@@ -301,7 +301,7 @@ def _run_folder(args: argparse.Namespace, sc: Any) -> Path:
 
 
 def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
-                   dt: float = 0.1) -> None:
+                   dt: float = 0.1, series: Any = ()) -> None:
     from analysis.run_outputs import ANIMATION_MAX_CELLS, write_run_outputs
     from fleet.physical.dynamics import PointMass
 
@@ -314,7 +314,7 @@ def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path:
     try:  # written into a temporary folder, renamed at the end: nothing half-written is left
         files = write_run_outputs(
             res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
-            animation=animation, scenario_path=path, dt=dt,
+            animation=animation, scenario_path=path, dt=dt, series=series,
         )
     except OSError as exc:
         raise OutputError(f"--out {out}: cannot write the outputs ({exc.strerror})") from exc
@@ -364,7 +364,10 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
         ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
     ]))
     # (a day of a large fleet: samples every 0.1 time units would not fit in memory)
-    _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000))
+    from fleet.operations.timeseries import day_series
+
+    _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000),
+                   series=day_series(wr))
     unsafe = t["collisions"] + t["cell_order_violations"] + t["rejected_plans"]
     if unsafe or not wr.accounted():
         return 1
@@ -468,20 +471,139 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
         return 0
-    _out_arg(args.out, "--out")
+    print(f"fleet schema: {_write_file(args.out, text, '--out')}")
+    return 0
+
+
+def _cmd_capacity(args: argparse.Namespace) -> int:
+    import csv
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from analysis.capacity import capacity_points, knee, smallest_meeting
+    from analysis.tables import markdown_table
+
+    if not args.sweep and not args.resume:
+        raise FleetError("fleet capacity needs --sweep KEY=V1,V2,... (e.g. world.fleet=5,10,15,20)")
+    if args.out is None and args.scenario is not None:
+        args.out = f"fleet-capacity-{safe_name(Path(args.scenario).stem)}-" \
+                   f"{time.strftime('%Y%m%d-%H%M%S')}"
+    code = _cmd_montecarlo(args)
     out = Path(args.out)
-    check_new_file(out, "--out")
-    # written beside the target and renamed over it: never half a file
+    pct = f"latency_{args.percentile}"
+    key, points = capacity_points(out, pct)
+    if not points:
+        raise FleetError(f"{out}: no run delivered anything to plan capacity from")
+    k = knee(points)
+    best = smallest_meeting(points, args.throughput, args.latency)
+    header = [key, "runs", "throughput (/h)", "95% lower (/h)", "95% upper (/h)",
+              f"latency {args.percentile} (time units)", "95% upper (time units)", "meets"]
+
+    def meets(p: Any) -> bool:
+        return smallest_meeting([p], args.throughput, args.latency) is not None
+
+    rows = [[p.value, p.runs, round(p.throughput, 3), round(p.throughput_low, 3),
+             round(p.throughput_high, 3), round(p.latency, 3), round(p.latency_high, 3),
+             meets(p)] for p in points]
+    print(f"\nfleet capacity: {key} against throughput"
+          + (f" (target {args.throughput:g}/h)" if args.throughput else "")
+          + (f" and latency {args.percentile} (target {args.latency:g})" if args.latency else ""))
+    print(markdown_table(header, [[f"{r[0]:g}", *r[1:7], "yes" if r[7] else "no"] for r in rows]))
+    if k is not None:
+        print(f"knee of the throughput curve: {key} = {k.value:g} ({k.throughput:.1f}/h, "
+              f"{k.throughput / points[-1].throughput:.0%} of the throughput at "
+              f"{points[-1].value:g})")
+    else:
+        print("knee of the throughput curve: none (fewer than three values, or no rise)")
+    if args.throughput is not None or args.latency is not None:
+        if best is None:
+            print(f"no value tried meets the targets with 95% confidence (tried {key} = "
+                  f"{', '.join(f'{p.value:g}' for p in points)})")
+        else:
+            print(f"smallest {key} meeting the targets with 95% confidence: {best.value:g}")
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header + ["knee"])
+    w.writerows(r + [k is not None and r[0] == k.value] for r in rows)
+    _write_file(str(out / "capacity.csv"), buf.getvalue(), "--out")
+    fig, ax = plt.subplots(figsize=(5, 3))
+    xs = [p.value for p in points]
+    ax.plot(xs, [p.throughput for p in points], "o-", label="mean")
+    ax.fill_between(xs, [p.throughput_low for p in points], [p.throughput_high for p in points],
+                    alpha=0.25, label="95% bounds")
+    if k is not None:
+        ax.axvline(k.value, color="grey", linestyle="--", label=f"knee {k.value:g}")
+    if args.throughput is not None:
+        ax.axhline(args.throughput, color="red", linewidth=0.8, label="target")
+    ax.set_xlabel(key)
+    ax.set_ylabel("orders per hour")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    try:
+        fig.savefig(out / "capacity.png", dpi=120)
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot write capacity.png ({exc.strerror})") from exc
+    finally:
+        plt.close(fig)
+    print(f"fleet capacity: {out / 'capacity.csv'}, {out / 'capacity.png'}")
+    return code
+
+
+def _write_file(name: str, text: str, what: str) -> Path:
+    """Write ``text`` to the file ``name`` (option ``what``), replaced whole: written beside it
+    and renamed over it, never half a file."""
+    _out_arg(name, what)
+    out = Path(name)
+    check_new_file(out, what)
     try:
         with tempfile.NamedTemporaryFile("w", dir=out.parent, prefix=f".{out.name}.",
-                                         delete=False, encoding="utf-8") as f:
+                                         delete=False, encoding="utf-8", newline="") as f:
             f.write(text)
         Path(f.name).replace(out)
     except OSError as exc:
         with contextlib.suppress(OSError, UnboundLocalError):
             Path(f.name).unlink()
-        raise OutputError(f"--out {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
-    print(f"fleet schema: {out}")
+        raise OutputError(f"{what} {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
+    return out
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import csv
+    import io
+
+    from analysis.compare import COMPARE_METRICS, compare_batches
+    from analysis.tables import markdown_table
+
+    folders = [Path(f) for f in args.batches]
+    key, rows = compare_batches(folders)
+    label = dict(COMPARE_METRICS)
+
+    def num(x: float, digits: int = 2) -> str:
+        return "-" if math.isnan(x) else f"{x:.{digits}f}"
+
+    print(f"fleet compare: against {folders[0]} (pairs: same {key} and seed)")
+    for other in dict.fromkeys(c.other for c in rows):
+        print(f"\n{other}\n")
+        print(markdown_table(
+            [key, "metric", "pairs", "first", "this", "difference", "± 95%", "p", "significant"],
+            [[c.sweep, label[c.metric], c.pairs, num(c.base_mean), num(c.other_mean),
+              num(c.difference), num(c.ci95), num(c.p_value, 3),
+              "yes" if c.significant else "no"] for c in rows if c.other == other]))
+    if args.csv:
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["batch", key, "metric", "pairs", "first mean", "this mean",
+                    "difference (this - first)", "difference 95% CI half-width", "p value",
+                    "significant"])
+        w.writerows([c.other, c.sweep, c.metric, c.pairs, *(
+            "" if math.isnan(x) else round(x, 6) for x in (
+                c.base_mean, c.other_mean, c.difference, c.ci95, c.p_value)), c.significant]
+            for c in rows)
+        print(f"\nfleet compare: {_write_file(args.csv, buf.getvalue(), '--csv')}")
     return 0
 
 
@@ -685,6 +807,11 @@ def _montecarlo(
                      "slowest recompute (ms)", "collisions", "deadlocks"])
         w.writerows(numeric)
     tmp.replace(out / "summary.csv")
+    from analysis.parquet import export_batch
+
+    tables = export_batch(out)
+    print(f"tables: {len(tables)} Parquet files in {out / 'tables'} "
+          "(pandas.read_parquet; README, Outputs)")
     return 1 if bad else 0
 
 
@@ -744,6 +871,26 @@ def _bad(rec: dict) -> int:
     t = rec["totals"]
     return int(bool(t["collisions"] or t["cell_order_violations"] or t["deadlocks"]
                     or t.get("rejected_plans") or not rec["accounted"]))
+
+
+def _batch_arguments(mc: argparse.ArgumentParser) -> None:
+    """The arguments of a Monte Carlo batch (``fleet montecarlo``, ``fleet capacity``)."""
+    mc.add_argument("scenario", nargs="?",
+                    help="scenario YAML with a 'world' section (with --resume: optional, the "
+                         "batch's own by default)")
+    mc.add_argument("--runs", type=int, default=None,
+                    help="runs per sweep value (default: 10, or the resumed batch's)")
+    mc.add_argument("--seed", type=int, default=None,
+                    help="seed of the first run (default: 0, or the resumed batch's)")
+    mc.add_argument("--jobs", type=int, default=1, help="worker processes")
+    mc.add_argument("--out", help="output folder (new, or existing with --resume)")
+    mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")
+    mc.add_argument("--dask", metavar="ADDRESS",
+                    help="run on a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)")
+    mc.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario value, e.g. world.horizon=600")
+    mc.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
+                    help="one row per value (one key per batch)")
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -806,25 +953,26 @@ def _build_parser() -> argparse.ArgumentParser:
                     help="seconds per time unit")
     rp.set_defaults(func=_cmd_report)
     mc = sub.add_parser("montecarlo", help="seeded runs of a stochastic world, in parallel")
-    mc.add_argument("scenario", nargs="?",
-                    help="scenario YAML with a 'world' section (with --resume: optional, the "
-                         "batch's own by default)")
-    mc.add_argument("--runs", type=int, default=None,
-                    help="runs per sweep value (default: 10, or the resumed batch's)")
-    mc.add_argument("--seed", type=int, default=None,
-                    help="seed of the first run (default: 0, or the resumed batch's)")
-    mc.add_argument("--jobs", type=int, default=1, help="worker processes")
-    mc.add_argument("--out", help="output folder (new, or existing with --resume)")
-    mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")
-    mc.add_argument("--dask", metavar="ADDRESS",
-                    help="run on a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)")
-    mc.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a scenario value, e.g. world.horizon=600")
-    mc.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...",
-                    help="one row per value (one key per batch)")
+    _batch_arguments(mc)
     mc.set_defaults(func=_cmd_montecarlo)
+    cap = sub.add_parser("capacity", help="sweep a parameter (e.g. world.fleet): the smallest "
+                         "value meeting throughput and latency targets, and the knee")
+    _batch_arguments(cap)
+    cap.add_argument("--throughput", type=_within(1e-9, 1e9), metavar="PER_HOUR",
+                     help="target orders per hour (met: the 95%% lower bound reaches it)")
+    cap.add_argument("--latency", type=_within(1e-9, 1e12), metavar="TIME_UNITS",
+                     help="target latency percentile (met: the 95%% upper bound stays within)")
+    cap.add_argument("--percentile", choices=("p50", "p95"), default="p95",
+                     help="latency percentile of --latency (default p95)")
+    cap.set_defaults(func=_cmd_capacity)
     sc_ = sub.add_parser("scenarios", help="list the shipped scenarios and the commands they suit")
     sc_.set_defaults(func=_cmd_scenarios)
+    cmp_ = sub.add_parser("compare", help="batches side by side: paired differences with 95% "
+                          "CIs (pairs: same seed and sweep value)")
+    cmp_.add_argument("batches", nargs="+", metavar="DIR",
+                      help="fleet montecarlo folders; each after the first is compared with it")
+    cmp_.add_argument("--csv", metavar="FILE", help="also write the table (numbers only)")
+    cmp_.set_defaults(func=_cmd_compare)
     sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)")
     sch.add_argument("--out", metavar="FILE", help="write it to FILE instead (replaced if present)")
     sch.set_defaults(func=_cmd_schema)

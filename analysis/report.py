@@ -5,9 +5,8 @@ faults (boxes, failures, impossible orders), a heat map of where the robots spen
 the layout, and the safety record; tables also as CSV, plots as PNG, the report as Markdown and/or
 HTML with the plots embedded. One simulated time unit is ``time_unit_seconds`` seconds.
 
-A ``fleet montecarlo`` folder (``runs.sqlite``) gets the batch report instead: throughput and
-latency per sweep value with 95 % confidence intervals, utilisation, faults, throughput against the
-swept parameter, the latency distribution over all runs and recomputation time against robots.
+A ``fleet montecarlo`` folder (``runs.sqlite``) gets the batch report instead
+(:mod:`analysis.batch_report`).
 """
 
 from __future__ import annotations
@@ -32,8 +31,6 @@ FORMATS = ("md", "html")
 RUN_KEYS = ("makespan", "orders", "deliveries", "impossible", "recomputations", "collisions",
             "deadlocks", "min_separation")
 """Numbers a run's summary.json must hold for its report."""
-BATCH_KEYS = ("throughput_per_hour", "latency_mean", "latency_p95", "collisions", "deadlocks")
-"""Numbers each run's totals in a Monte Carlo store must hold for the batch report."""
 
 
 class RunData:
@@ -223,7 +220,9 @@ def write_report(
     if not time_unit_seconds > 0:
         raise FleetError(f"--time-unit {time_unit_seconds} must be positive")
     if (Path(folder) / "runs.sqlite").is_file():
-        return _batch_report(Path(folder), formats, time_unit_seconds)
+        from analysis.batch_report import batch_report
+
+        return batch_report(Path(folder), formats, time_unit_seconds)
     run = load_run(folder)
     out = run.folder / "report"
     out.mkdir(exist_ok=True)
@@ -283,122 +282,6 @@ def write_report(
         p = out / "report.html"
         p.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
                      f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n")
-        written.append(p)
-    return written
-
-
-def _batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Path]:
-    """The report of a ``fleet montecarlo`` folder (``runs.sqlite``)."""
-    import sqlite3
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from fleet.operations.montecarlo import mean_ci
-
-    db = sqlite3.connect(folder / "runs.sqlite")
-    try:
-        cfg = json.loads(db.execute("SELECT value FROM meta WHERE key='config'").fetchone()[0])
-        runs = db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed").fetchall()
-        lat_rows = db.execute(
-            "SELECT sweep, delivered - COALESCE(arrival, dispatched) FROM orders "
-            "WHERE status = 'delivered'").fetchall()
-        recs = db.execute("SELECT robots, seconds, cause FROM recomputations").fetchall()
-        util_rows = db.execute("SELECT sweep, utilisation FROM robots").fetchall()
-        faults = db.execute("SELECT sweep, kind, COUNT(*) FROM faults GROUP BY sweep, kind").fetchall()
-    except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
-        raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
-    finally:
-        db.close()
-    if not isinstance(cfg, dict):
-        raise FleetError(f"{folder}: runs.sqlite: its configuration is damaged (not a mapping)")
-    if not runs:
-        raise FleetError(f"{folder}: the batch has no finished runs yet")
-    key = cfg.get("sweep") or "scenario"
-    by: dict[str, list[dict[str, Any]]] = {}
-    for sw, seed, tot in runs:
-        try:
-            t = json.loads(tot)
-        except (TypeError, ValueError) as exc:
-            raise FleetError(f"{folder}: runs.sqlite: the totals of run {sw}/{seed} are damaged "
-                             f"({exc})") from exc
-        if not isinstance(t, dict) or any(
-                not isinstance(t.get(k, ""), (int, float, type(None))) for k in BATCH_KEYS):
-            raise FleetError(f"{folder}: runs.sqlite: the totals of run {sw}/{seed} are damaged "
-                             "(numbers missing)")
-        by.setdefault(sw, []).append(t)
-    fault_count = {(sw, k): n for sw, k, n in faults}
-    out = folder / "report"
-    out.mkdir(exist_ok=True)
-    header = [key, "runs", "throughput/h", "± 95%", "latency mean", "± 95%", "latency p95",
-              "utilisation", "unfinished", "boxes", "failures", "collisions", "deadlocks"]
-    rows = []
-    for sw, tots in by.items():
-        thr, thr_h = mean_ci([t["throughput_per_hour"] for t in tots])
-        lat, lat_h = mean_ci([t["latency_mean"] for t in tots if t["latency_mean"] is not None])
-        p95 = float(np.mean([t["latency_p95"] for t in tots if t["latency_p95"] is not None]))
-        util = float(np.mean([u for s2, u in util_rows if s2 == sw])) if util_rows else math.nan
-        rows.append([sw, len(tots), f"{thr:.1f}", f"{thr_h:.1f}", f"{lat:.1f}", f"{lat_h:.1f}",
-                     f"{p95:.1f}", f"{util:.1%}", f"{np.mean([t['unfinished'] for t in tots]):.1f}",
-                     fault_count.get((sw, "box"), 0), fault_count.get((sw, "failure"), 0),
-                     sum(t["collisions"] or 0 for t in tots), sum(t["deadlocks"] for t in tots)])
-    written: list[Path] = []
-    with open(out / "batch.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(rows)
-    written.append(out / "batch.csv")
-    plots: dict[str, Path] = {}
-    try:
-        xs = [float(r[0]) for r in rows]
-    except ValueError:
-        xs = list(range(len(rows)))
-    fig, ax = plt.subplots(figsize=(5, 3))
-    ax.errorbar(xs, [float(r[2]) for r in rows], yerr=[float(r[3]) for r in rows], fmt="o-",
-                capsize=3)
-    ax.set_xlabel(key)
-    ax.set_ylabel("orders per hour (95% CI)")
-    plots["throughput"] = _save(fig, out / "throughput.png")
-    fig, ax = plt.subplots(figsize=(5, 3))
-    edges = _bin_edges([float(x) for _, x in lat_rows], 30)
-    for sw in by:
-        ax.hist([x for s2, x in lat_rows if s2 == sw], bins=edges, alpha=0.6, label=str(sw))
-    ax.set_xlabel("order latency (time units)")
-    ax.set_ylabel("orders")
-    if len(by) > 1:
-        ax.legend(title=key, fontsize=7)
-    plots["latency"] = _save(fig, out / "latency.png")
-    fig, ax = plt.subplots(figsize=(5, 3))
-    ax.scatter([r for r, _, _ in recs], [s * 1000 for _, s, _ in recs], s=6, alpha=0.5)
-    ax.set_xlabel("robots in the recomputation")
-    ax.set_ylabel("compute time (ms)")
-    plots["recompute"] = _save(fig, out / "recomputation.png")
-    written += plots.values()
-    title = f"Monte Carlo report: {cfg.get('scenario')} ({len(runs)} runs)"
-    if "md" in formats:
-        md = [f"# {title}", "", f"One time unit = {unit:g} s. Source: `{folder}`.", "",
-              "## Throughput and latency", "", markdown_table(header, rows), "",
-              f"![throughput]({plots['throughput'].name})", "",
-              f"![latency]({plots['latency'].name})", "", "## Recomputations", "",
-              f"{len(recs)} recomputations; p50 {percentile([s for _, s, _ in recs], 50) * 1000:.2f}"
-              f" ms, p95 {percentile([s for _, s, _ in recs], 95) * 1000:.2f} ms.", "",
-              f"![recomputation]({plots['recompute'].name})", ""]
-        p = out / "report.md"
-        p.write_text("\n".join(md) + "\n")
-        written.append(p)
-    if "html" in formats:
-        imgs = "".join(
-            f'<img alt="{k}" src="data:image/png;base64,'
-            f'{base64.b64encode(v.read_bytes()).decode()}">' for k, v in plots.items())
-        th = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
-        trs = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>"
-                      for r in rows)
-        p = out / "report.html"
-        p.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-                     f"</title></head><body><h1>{html.escape(title)}</h1><table><tr>{th}</tr>"
-                     f"{trs}</table>{imgs}</body></html>\n")
         written.append(p)
     return written
 

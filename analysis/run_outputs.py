@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -92,8 +93,10 @@ def write_run_outputs(
     dt: float = 0.1,
     max_frames: int = 300,
     scenario_path: Path | None = None,
+    series: Sequence[Mapping[str, Any]] = (),
 ) -> list[Path]:
-    """Write the run's files into the new folder ``out`` (which must not exist)."""
+    """Write the run's files into the new folder ``out`` (which must not exist); ``series``
+    (a world's run: :func:`~fleet.operations.timeseries.day_series`) goes to ``series.csv``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,6 +126,12 @@ def write_run_outputs(
             w.writerow(fields)
             for o in result.orders.values():
                 w.writerow([getattr(o, k) for k in fields])
+        if series:
+            with open(tmp / "series.csv", "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(list(series[0]))
+                w.writerows(["" if v is None else round(v, 6) if isinstance(v, float) else v
+                             for v in row.values()] for row in series)
         first_src: dict[int, Move] = {}
         for mv in sorted(result.moves, key=lambda m: m.start):
             first_src.setdefault(mv.robot, mv)

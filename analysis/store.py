@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from fleet.errors import FleetError
+from fleet.operations.timeseries import SERIES_COLUMNS
 
 try:
     import fcntl
@@ -24,6 +25,13 @@ except ImportError:  # pragma: no cover - not POSIX: no lock
 __all__ = ["RunStore", "TABLES"]
 
 TABLES = ("meta", "runs", "orders", "unfinished", "recomputations", "faults", "robots")
+"""The tables every store has (``series`` too, from 2026-12-20 on: older stores get it empty)."""
+_INTEGER = {"interval", "arrivals", "deliveries", "queue", "in_progress"}
+
+# The time series of each run (fleet/operations/timeseries.py); created in older stores too.
+_SERIES = ("CREATE TABLE IF NOT EXISTS series (sweep TEXT, seed INTEGER, "
+           + ", ".join(f"{c} {'INTEGER' if c in _INTEGER else 'REAL'}" for c in SERIES_COLUMNS)
+           + ", PRIMARY KEY (sweep, seed, interval));")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
@@ -40,7 +48,8 @@ CREATE TABLE IF NOT EXISTS recomputations (sweep TEXT, seed INTEGER, time REAL, 
 CREATE TABLE IF NOT EXISTS faults (sweep TEXT, seed INTEGER, kind TEXT, record TEXT);
 CREATE TABLE IF NOT EXISTS robots (sweep TEXT, seed INTEGER, robot INTEGER, utilisation REAL,
     delivered INTEGER, PRIMARY KEY (sweep, seed, robot));
-"""
+""" + _SERIES
+
 
 
 class RunStore:
@@ -57,6 +66,8 @@ class RunStore:
                 ok = self.db.execute("PRAGMA quick_check").fetchone()[0]
                 names = {r[0] for r in self.db.execute(
                     "SELECT name FROM sqlite_master WHERE type = 'table'")}
+                if ok == "ok":
+                    self.db.executescript(_SERIES)
             else:
                 self.db.executescript(_SCHEMA)
         except sqlite3.DatabaseError as exc:
@@ -112,6 +123,9 @@ class RunStore:
                 "INSERT INTO robots VALUES (?, ?, ?, ?, ?)",
                 [(sw, seed, x["robot"], x["utilisation"], x["delivered"])
                  for x in rec.get("robots", [])])
+            self.db.executemany(
+                f"INSERT INTO series VALUES (?, ?{', ?' * len(SERIES_COLUMNS)})",
+                [(sw, seed, *(x[c] for c in SERIES_COLUMNS)) for x in rec.get("series", [])])
             self.db.executemany(
                 "INSERT INTO faults VALUES (?, ?, ?, ?)",
                 [(sw, seed, "box", json.dumps(b)) for b in rec["boxes"]]

@@ -89,9 +89,9 @@ def test_report_from_a_small_monte_carlo_batch(tmp_path, capsys):
         tots = [json.loads(t) for (t,) in db.execute(
             "SELECT totals FROM runs WHERE sweep = ?", (row["world.arrival_rate"],))]
         mean = sum(t["throughput_per_hour"] for t in tots) / len(tots)
-        assert int(row["runs"]) == 3 and abs(float(row["throughput/h"]) - mean) < 0.06
+        assert int(row["runs"]) == 3 and abs(float(row["throughput (/h)"]) - mean) < 1e-5
     db.close()
-    assert float(rows[1]["throughput/h"]) > float(rows[0]["throughput/h"])
+    assert float(rows[1]["throughput (/h)"]) > float(rows[0]["throughput (/h)"])
 
 
 def test_report_of_damaged_files_is_one_line(tmp_path, capsys):

@@ -85,7 +85,7 @@ def shorten(value: object, limit: int = _SHORT) -> str:
     --------
     >>> shorten("x")
     "'x'"
-    >>> shorten(["ab"] * 10**9, limit=20)
+    >>> shorten(["ab"] * 10**6, limit=20)
     "['ab', 'ab', 'ab', '..."
     >>> shorten(10**1000)
     '<an integer of 1001 digits>'

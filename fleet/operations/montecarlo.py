@@ -19,6 +19,7 @@ from fleet.config.scenario import scenario_from_dict
 from fleet.errors import ScenarioError
 from fleet.operations.records import OrderStatus
 from fleet.operations.stats import mean_ci
+from fleet.operations.timeseries import day_series
 
 __all__ = ["apply_override", "parse_assignment", "run_job", "summarise", "mean_ci"]
 
@@ -83,6 +84,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         ],
         "boxes": res.run.boxes,
         "failures": res.run.failures,
+        "series": day_series(res),
         "accounted": res.accounted(),
     }
 

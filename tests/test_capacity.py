@@ -1,0 +1,86 @@
+"""fleet capacity: the smallest value meeting targets with 95 % confidence, and the knee."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import statistics
+
+import pandas as pd
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.stats import t as student_t
+
+from analysis.capacity import CapacityPoint, knee, smallest_meeting
+from cli import main
+
+
+def _pt(x, y, lo=None, lat=0.0, lat_hi=0.0):
+    return CapacityPoint(x, 3, y, y if lo is None else lo, y, lat, lat_hi)
+
+
+@given(st.floats(0.1, 100), st.floats(-50, 50))
+def test_a_straight_line_has_no_knee(slope, icpt):
+    assert knee([_pt(x, icpt + slope * x) for x in (1, 2, 3, 4, 5)]) is None
+
+
+def test_the_knee_is_where_a_saturating_curve_bends():
+    # y = min(x, 20) * 100: rises to 20, then flat: the knee is at 20.
+    pts = [_pt(x, min(x, 20) * 100.0) for x in range(5, 51, 5)]
+    assert knee(pts).value == 20
+    assert knee(pts[:2]) is None
+
+
+def test_smallest_meeting_uses_the_confidence_bounds():
+    pts = [_pt(5, 900, lo=850, lat=140, lat_hi=150), _pt(10, 1100, lo=990, lat=100, lat_hi=130),
+           _pt(15, 1200, lo=1150, lat=90, lat_hi=110)]
+    assert smallest_meeting(pts, 1000, None).value == 15  # 10's mean passes, its bound not
+    assert smallest_meeting(pts, 800, 120).value == 15  # 5's latency bound is 150
+    assert smallest_meeting(pts, 800, 130).value == 10
+    assert smallest_meeting(pts, 800, None).value == 5
+    assert smallest_meeting(pts, 5000, None) is None
+
+
+def test_fleet_capacity_end_to_end(tmp_path, capsys):
+    out = tmp_path / "cap"
+    args = ["capacity", "baseline_day", "--runs", "3", "--sweep", "world.fleet=2,4,8",
+            "--set", "world.horizon=600", "--set", "world.arrival_rate=2000",
+            "--set", "world.box_rate=0", "--set", "world.failure_rate=0",
+            "--throughput", "300", "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    table = pd.read_csv(out / "capacity.csv")
+    assert list(table["world.fleet"]) == [2, 4, 8]
+    for col in table.columns:
+        assert pd.api.types.is_numeric_dtype(table[col]) or pd.api.types.is_bool_dtype(
+            table[col]), col
+    # The lower bounds recomputed from the stored runs.
+    db = sqlite3.connect(out / "runs.sqlite")
+    by: dict[int, list[float]] = {}
+    for sw, tot in db.execute("SELECT sweep, totals FROM runs"):
+        by.setdefault(int(sw), []).append(json.loads(tot)["throughput_per_hour"])
+    db.close()
+    want = None
+    for v in sorted(by):
+        xs = by[v]
+        low = statistics.fmean(xs) - student_t.ppf(0.95, len(xs) - 1) * statistics.stdev(
+            xs) / math.sqrt(len(xs))
+        row = table[table["world.fleet"] == v].iloc[0]
+        assert math.isclose(row["95% lower (/h)"], low, abs_tol=1e-3)
+        if want is None and low >= 300:
+            want = v
+    if want is None:
+        assert "no value tried meets the targets" in text
+    else:
+        assert f"smallest world.fleet meeting the targets with 95% confidence: {want}" in text
+    assert (out / "capacity.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fleet_capacity_needs_a_sweep(tmp_path, capsys):
+    assert main(["capacity", "baseline_day", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--sweep" in err
+    assert not (tmp_path / "x").exists()
+    assert main(["capacity", "baseline_day", "--sweep", "world.fleet=2", "--throughput",
+                 "-5"]) == 2
