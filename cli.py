@@ -1,7 +1,10 @@
-"""The ``fleet`` command line.
+"""fleet: supervisory control and simulation of warehouse robot fleets.
 
-Exit codes: 0 success; 1 no supervisor exists (search exhausted) or verification failed;
-2 bad input (one-line message, no traceback); 3 search budget exhausted before a verdict.
+Exit codes: 0 success; 1 a safety or completeness failure (no supervisor exists, verification
+failed, a run with a collision, deadlock or order not accounted for); 2 bad input (one-line
+message, no traceback); 3 no verdict (a search budget ran out, a search gave up); 130 / 143
+interrupted (Ctrl-C / SIGTERM). Each command's help lists its options and defaults; the README
+gives each command's exit codes.
 """
 
 from __future__ import annotations
@@ -38,7 +41,23 @@ def _one_line(text: str) -> str:
     return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
 
 
+class _Defaults(argparse.HelpFormatter):
+    """Help that states each option's default (where it has one worth stating)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (any(k in text for k in ("%(default)", "(default", "; default"))
+                or action.default in (None, False, argparse.SUPPRESS)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Defaults)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # one line, exit 2
         self.exit(2, f"fleet: error: {_one_line(message)} (see 'fleet --help')\n")
 
@@ -901,7 +920,8 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     s = sub.add_parser("supervise", help="compute (and verify) a supervisor for a scenario")
     s.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
-    s.add_argument("--mode", choices=MODES, default="default")
+    s.add_argument("--mode", choices=MODES, default="default",
+                   help="iSupCon mode: the default mode or faithful Algorithm 1")
     s.add_argument("--d-scope", choices=("global", "local"), default="global",
                    help="faithful mode: D as one variable (as printed) or per activation")
     s.add_argument("--search", choices=SEARCHES, default="auto",
@@ -967,7 +987,7 @@ def _build_parser() -> argparse.ArgumentParser:
     cap.set_defaults(func=_cmd_capacity)
     sc_ = sub.add_parser("scenarios", help="list the shipped scenarios and the commands they suit")
     sc_.set_defaults(func=_cmd_scenarios)
-    cmp_ = sub.add_parser("compare", help="batches side by side: paired differences with 95% "
+    cmp_ = sub.add_parser("compare", help="batches side by side: paired differences with 95%% "
                           "CIs (pairs: same seed and sweep value)")
     cmp_.add_argument("batches", nargs="+", metavar="DIR",
                       help="fleet montecarlo folders; each after the first is compared with it")

@@ -28,7 +28,9 @@ __all__ = [
     "SCENARIO_DIR",
 ]
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent.parent / "scenarios"
+SCENARIO_DIR = (Path(__file__).resolve().parent.parent / "scenarios").resolve()
+"""The shipped scenarios: ``fleet/scenarios`` (in a checkout a link to ``scenarios/``, in a
+wheel the files themselves)."""
 MAX_DEPTH = 64
 """The deepest nesting of lists and mappings a YAML document may have."""
 
