@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -18,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.viewer import viewer_html
 from fleet.errors import FleetError
 from fleet.models.layout import Layout
 from fleet.operations.run import RunResult
@@ -143,6 +145,11 @@ def write_run_outputs(
         np.savez_compressed(
             tmp / "trajectories.npz", times=times, positions=pos, robots=np.array(result.robots)
         )
+        (tmp / "viewer.html").write_text(viewer_html(
+            layout, times, pos, result.robots, boxes=result.boxes, failures=result.failures,
+            recomputations=[r.time for r in result.recomputations],
+            title=f"{result.scenario}: {len(result.robots)} robots ({result.policy})"),
+            encoding="utf-8")
         boxes = sorted({int(str(b["cell"])) for b in result.boxes if "detected" in b})
         fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
         _plot_layout(ax, layout, boxes)
@@ -159,21 +166,64 @@ def write_run_outputs(
         if animation:
             step = max(1, int(np.ceil(len(times) / max_frames)))
             frames = list(range(0, len(times), step))
+            from matplotlib.colors import hsv_to_rgb
+            from matplotlib.patches import Rectangle
+
             fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
-            _plot_layout(ax, layout, boxes)
-            dots = ax.scatter([], [], s=60, c=[], cmap="tab20", vmin=0, vmax=19, zorder=3)
+            _plot_layout(ax, layout, [])
+            # Each box from the moment it falls (until cleared), as in viewer.html.
+            shown_boxes = []
+            for rec in result.boxes:
+                if "cell" not in rec:
+                    continue
+                x, y = layout.centre(int(str(rec["cell"])))
+                patch = Rectangle((x - 0.4, y - 0.4), 0.8, 0.8, facecolor="#d62728", alpha=0.8,
+                                  visible=False)
+                ax.add_patch(patch)
+                cleared = rec.get("cleared")
+                shown_boxes.append((patch, float(str(rec.get("fell", 0.0))),
+                                    math.inf if cleared is None else float(str(cleared))))
+            # Hues a golden angle apart: no two robots numbered close look alike at any size;
+            # failed robots grey, rescue robots ringed black.
+            colours = hsv_to_rgb(np.column_stack([
+                (np.arange(len(result.robots)) * 0.381966) % 1.0,
+                np.full(len(result.robots), 0.75), np.full(len(result.robots), 0.8)]))
+            failed_at = {int(str(f["robot"])): float(str(f.get("time", 0.0)))
+                         for f in result.failures if "robot" in f}
+            rescuers = {int(str(f["rescuer"])) for f in result.failures
+                        if f.get("rescuer") is not None}
+            ring = np.array(["black" if r in rescuers else "none" for r in result.robots])
+            dots = ax.scatter([], [], s=60, zorder=3, linewidths=1.5)
+            names = [ax.text(0, 0, str(r), fontsize=6, ha="center", va="center", zorder=4,
+                             visible=False) for r in result.robots] \
+                if len(result.robots) <= 60 else []
             label = ax.text(0.0, -1.0, "", fontsize=8)
 
             def draw(i: int) -> tuple[Any, ...]:
-                xy = pos[i]
+                t, xy = times[i], pos[i]
                 ok = ~np.isnan(xy[:, 0])
                 dots.set_offsets(xy[ok] if ok.any() else np.empty((0, 2)))
-                dots.set_array(np.flatnonzero(ok) % 20)
-                label.set_text(f"t = {times[i]:.1f}")
+                face = colours.copy()
+                for k, r in enumerate(result.robots):
+                    if failed_at.get(r, math.inf) <= t:
+                        face[k] = (0.6, 0.6, 0.6)
+                dots.set_facecolor(face[ok])
+                dots.set_edgecolor(ring[ok])
+                for k, txt in enumerate(names):
+                    txt.set_visible(bool(ok[k]))
+                    if ok[k]:
+                        txt.set_position(xy[k])
+                for patch, fell, gone in shown_boxes:
+                    patch.set_visible(fell <= t < gone)
+                label.set_text(f"t = {t:.1f}")
                 return dots, label
 
+            from tqdm import tqdm
+
             anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-            anim.save(tmp / "animation.gif", writer=PillowWriter(fps=15))
+            with tqdm(total=len(frames), unit="frame", desc="animation.gif", leave=False) as bar:
+                anim.save(tmp / "animation.gif", writer=PillowWriter(fps=15),
+                          progress_callback=lambda i, n: bar.update())
             plt.close(fig)
         os.chmod(tmp, 0o755)  # mkdtemp makes it private
         os.replace(tmp, out)
