@@ -572,6 +572,31 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     return code
 
 
+def _cmd_show(args: argparse.Namespace) -> int:
+    from analysis.show import numbered_map, write_map_png
+
+    path = _scenario_path(args)
+    sc = load_scenario(path)
+    tasks = [t for b in sc.batches for t in b.tasks]
+    print(numbered_map(sc.layout, tasks, sc.name))
+    if args.no_png:
+        return 0
+    png = args.png or f"fleet-show-{safe_name(path.stem)}.png"
+    _out_arg(png, "--png")
+    out = Path(png)
+    check_new_file(out, "--png")
+    tmp = out.with_name(f".{out.name}.part.png")
+    try:
+        write_map_png(sc.layout, tmp, tasks, sc.name)
+        tmp.replace(out)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise OutputError(f"--png {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
+    print(f"fleet show: {out}")
+    return 0
+
+
 def _write_file(name: str, text: str, what: str) -> Path:
     """Write ``text`` to the file ``name`` (option ``what``), replaced whole: written beside it
     and renamed over it, never half a file."""
@@ -985,6 +1010,13 @@ def _build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--percentile", choices=("p50", "p95"), default="p95",
                      help="latency percentile of --latency (default p95)")
     cap.set_defaults(func=_cmd_capacity)
+    sh = sub.add_parser("show", help="print a scenario's numbered map (cells, shelves, starts, "
+                        "goals, items) and write it as a PNG")
+    sh.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in case study)")
+    sh.add_argument("--png", metavar="FILE",
+                    help="the PNG to write (default fleet-show-NAME.png here; replaced if present)")
+    sh.add_argument("--no-png", action="store_true", help="print the map only")
+    sh.set_defaults(func=_cmd_show)
     sc_ = sub.add_parser("scenarios", help="list the shipped scenarios and the commands they suit")
     sc_.set_defaults(func=_cmd_scenarios)
     cmp_ = sub.add_parser("compare", help="batches side by side: paired differences with 95%% "

@@ -77,3 +77,4 @@ def test_the_page_embeds_bounded_safe_data(monkeypatch):
     assert len(data["frames"]) * 3 * 2 <= 600 and data["times"][0] == 0 and data["times"][-1] == 999
     assert data["frames"][0][2] is None  # robot 2 off the grid
     assert data["boxes"] == [{"cell": 2, "fell": 5.0, "cleared": None}]
+
