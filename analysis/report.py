@@ -69,7 +69,17 @@ def _num(x: str) -> float | None:
     return None if x in ("", "None") else float(x)
 
 
+def _r(x: Any, digits: int = 3) -> Any:
+    """A number rounded for a table (``""`` for none or nan)."""
+    if x is None or x == "":
+        return ""
+    v = float(x)
+    return "" if math.isnan(v) else round(v, digits)
+
+
 def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[Any]]]]:
+    """The report's tables: numbers in numeric columns (units in the headers), text only in the
+    text columns (kinds, causes, outcomes, statuses, notes), empty where there is no value."""
     s = run.summary
     delivered = [o for o in run.orders if o["status"] == "delivered"]
     lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
@@ -79,14 +89,14 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
         ["orders", s["orders"]],
         ["delivered", s["deliveries"]],
         ["impossible", s["impossible"]],
-        ["makespan (time units)", f"{span:.1f}"],
-        ["throughput (orders per hour)", f"{len(delivered) / hours:.1f}" if hours > 0 else "-"],
-        ["order latency mean / p50 / p95", " / ".join(
-            f"{v:.1f}" for v in (float(np.mean(lat)) if lat else math.nan,
-                                 percentile(lat, 50), percentile(lat, 95)))],
+        ["makespan (time units)", _r(span, 1)],
+        ["throughput (orders per hour)", _r(len(delivered) / hours, 1) if hours > 0 else ""],
+        ["order latency mean (time units)", _r(np.mean(lat), 1) if lat else ""],
+        ["order latency p50 (time units)", _r(percentile(lat, 50), 1)],
+        ["order latency p95 (time units)", _r(percentile(lat, 95), 1)],
         ["recomputations", s["recomputations"]],
-        ["slowest recomputation", f"{float(s['max_recompute_seconds']) * 1000:.1f} ms"],
-        ["smallest separation (cells)", s["min_separation"]],
+        ["slowest recomputation (ms)", _r(float(s["max_recompute_seconds"]) * 1000, 1)],
+        ["smallest separation (cells)", _r(s["min_separation"], 4)],
         ["collisions", s["collisions"]],
         ["deadlocks", s["deadlocks"]],
     ]
@@ -99,28 +109,32 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
             start[key] = t
         elif key in start:
             busy[key[0]] = busy.get(key[0], 0.0) + t - start.pop(key)
-    util = [[r, f"{busy.get(r, 0.0):.1f}", f"{busy.get(r, 0.0) / span:.1%}"] for r in run.robots]
-    recs = [[f"{r['time']:.2f}", r["cause"], r["robots"], len(r.get("affected") or ()),
+    util = [[r, _r(busy.get(r, 0.0), 1), _r(busy.get(r, 0.0) / span, 4)] for r in run.robots]
+    recs = [[_r(r["time"]), r["cause"], r["robots"], len(r.get("affected") or ()),
              " ".join(map(str, r.get("affected") or ())), r["states"], r["rounds"],
-             f"{r['seconds'] * 1000:.2f}", r["outcome"][:60]]
+             _r(r["seconds"] * 1000), r["outcome"][:60]]
             for r in s.get("recomputation_log", [])]
-    faults = [["box", b.get("cell"), b.get("fell"), b.get("detected", "-"), b.get("by", "-")]
+    faults = [["box", b.get("cell"), _r(b.get("fell")), _r(b.get("detected")),
+               b.get("by") if b.get("by") is not None else "", "", "", ""]
               for b in s.get("boxes", [])]
-    faults += [["failure", f.get("cell"), f.get("time"), f"rescue {f.get('rescuer', '-')}",
-                f.get("replacement", "-")] for f in s.get("failures", [])]
-    faults += [["impossible order", o["goal"], o["dispatched"], o["note"][:60], o["robot"]]
-               for o in run.orders if o["status"] == "impossible"]
-    orders = [[o["robot"], o["item"], o["goal"], o["dispatched"], o["picked"], o["delivered"],
-               o["status"]] for o in run.orders]
+    faults += [["failure", f.get("cell"), _r(f.get("time")), "", "", f.get("rescuer", ""),
+                f.get("replacement", ""), ""] for f in s.get("failures", [])]
+    faults += [["impossible order", o["goal"], _r(o["dispatched"]), "", "", "", "",
+                o["note"][:60]] for o in run.orders if o["status"] == "impossible"]
+    orders = [[o["robot"], o["item"], o["goal"], _r(o["dispatched"]), _r(o["picked"]),
+               _r(o["delivered"]), o["status"]] for o in run.orders]
     return {
         "headline": (["measure", "value"], headline),
-        "utilisation": (["robot", "moving (time units)", "share of makespan"], util),
-        "recomputations": (["time", "cause", "robots", "affected", "affected robots", "states",
-                            "rounds", "ms", "outcome"], recs),
-        "faults": (["kind", "cell", "time", "detected / rescue", "by / replacement"], faults),
-        "orders": (["robot", "item", "goal", "dispatched", "picked", "delivered", "status"], orders),
+        "utilisation": (["robot", "moving (time units)", "share of makespan (fraction)"], util),
+        "recomputations": (["time (time units)", "cause", "robots", "affected",
+                            "affected robots", "states", "rounds", "compute (ms)", "outcome"],
+                           recs),
+        "faults": (["kind", "cell", "time (time units)", "detected (time units)", "found by",
+                    "rescuer", "replacement", "note"], faults),
+        "orders": (["robot", "item", "goal", "dispatched (time units)", "picked (time units)",
+                    "delivered (time units)", "status"], orders),
         "latency": (["robot", "latency (time units)"],
-                    [[o["robot"], f"{float(o['delivered']) - float(o['dispatched']):.2f}"]
+                    [[o["robot"], _r(float(o["delivered"]) - float(o["dispatched"]))]
                      for o in delivered]),
     }
 
@@ -128,7 +142,7 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
 def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[list[Any]]]:
     """Makespan against baselines, for a run of one batch of tasks with no timed events: each
     baseline plan executed under the same dynamics and the run's policy, in time units."""
-    header = ["method", "status", "steps", "makespan (time units)", "vs this run"]
+    header = ["method", "status", "steps", "makespan (time units)", "vs this run (ratio)"]
     path = run.summary.get("scenario_path")
     if not path or not Path(path).is_file():
         return header, []
@@ -144,15 +158,15 @@ def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[
     models = build_models(sc.layout, sc.tasks())
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     span = float(run.summary["makespan"])
-    rows: list[list[Any]] = [["this run", run.summary["policy"], "-", f"{span:.1f}", "1.00"]]
+    rows: list[list[Any]] = [["this run", run.summary["policy"], "", _r(span, 1), 1.0]]
     for b in (optimal_makespan(models, time_limit=time_limit), prioritized_plan(models)):
         if not b.steps:
-            rows.append([b.name, b.status, "-", "-", "-"])
+            rows.append([b.name, b.status, "", "", ""])
             continue
         ex = execute(b.supervisor(models), sc.layout, pm, policy=run.summary["policy"])
-        rows.append([b.name, b.status, b.makespan, f"{ex.end_time:.1f}",
-                     f"{ex.end_time / span:.2f}" if span else "-"])
-    rows.append(["lower bound (longest trip)", "bound", lower_bound(models), "-", "-"])
+        rows.append([b.name, b.status, b.makespan, _r(ex.end_time, 1),
+                     _r(ex.end_time / span) if span else ""])
+    rows.append(["lower bound (longest trip)", "bound", lower_bound(models), "", ""])
     return header, rows
 
 
@@ -200,6 +214,9 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
         ax.set_yticks([])
         ax.set_title("where the robots spent their time")
         files["heatmap"] = _save(fig, out / "occupancy.png")
+    gantt = _gantt(run, plt)
+    if gantt is not None:
+        files["timeline"] = _save(gantt, out / "timeline.png")
     recs = run.summary.get("recomputation_log", [])
     if recs:
         fig, ax = plt.subplots(figsize=(5, 3))
@@ -208,6 +225,47 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
         ax.set_ylabel("compute time (ms)")
         files["recompute"] = _save(fig, out / "recomputation.png")
     return files
+
+
+GANTT_MAX_ROBOTS = 200
+"""The per-robot timeline is drawn for at most this many robots (the first ones by number)."""
+
+
+def _gantt(run: RunData, plt: Any) -> Any:
+    """Per robot, a bar for each order (dispatch to delivery, light) and each move (command to
+    report, dark); failures marked. ``None`` without moves."""
+    start: dict[int, float] = {}
+    moves: dict[int, list[tuple[float, float]]] = {}
+    for row in run.log:
+        r, t = int(row["robot"]), float(row["time"])
+        if row["kind"] == "command":
+            start[r] = t
+        elif row["kind"] == "report" and r in start:
+            moves.setdefault(r, []).append((start[r], t - start.pop(r)))
+    robots = sorted(moves)[:GANTT_MAX_ROBOTS]
+    if not robots:
+        return None
+    y = {r: k for k, r in enumerate(robots)}
+    fig, ax = plt.subplots(figsize=(7, max(2.0, min(12.0, 0.18 * len(robots) + 1))))
+    for o in run.orders:
+        r = int(o["robot"])
+        d, e = _num(o["dispatched"]), _num(o["delivered"])
+        if r in y and d is not None:
+            end = e if e is not None else float(run.summary.get("makespan") or d)
+            ax.broken_barh([(d, max(end - d, 0.0))], (y[r] - 0.4, 0.8), color="#c6dbef")
+    for r in robots:
+        ax.broken_barh(moves[r], (y[r] - 0.25, 0.5), color="#08519c")
+    for f in run.summary.get("failures", []):
+        r = int(f.get("robot", -1))
+        if r in y:
+            ax.plot([float(f.get("time", 0.0))], [y[r]], "x", color="#d62728", ms=7, mew=2)
+    ax.set_yticks(range(len(robots)), [str(r) for r in robots],
+                  fontsize=6 if len(robots) > 30 else 8)
+    ax.set_xlabel("time (time units)")
+    ax.set_ylabel("robot")
+    ax.set_title("per robot: orders (light), moves (dark), failures (x)", fontsize=9)
+    ax.invert_yaxis()
+    return fig
 
 
 def write_report(
@@ -254,6 +312,8 @@ def write_report(
                     md += [f"![occupancy]({plots['heatmap'].name})", ""]
             if key == "recomputations" and "recompute" in plots:
                 md += [f"![recomputation]({plots['recompute'].name})", ""]
+            if key == "utilisation" and "timeline" in plots:
+                md += [f"![timeline]({plots['timeline'].name})", ""]
         p = out / "report.md"
         p.write_text("\n".join(md) + "\n")
         written.append(p)
@@ -278,6 +338,8 @@ def write_report(
                 body += [img(plots["latency"])] + ([img(plots["heatmap"])] if "heatmap" in plots else [])
             if key == "recomputations" and "recompute" in plots:
                 body.append(img(plots["recompute"]))
+            if key == "utilisation" and "timeline" in plots:
+                body.append(img(plots["timeline"]))
         style = "body{font-family:sans-serif;max-width:60em}td,th{border:1px solid #ccc;padding:2px 6px}"
         p = out / "report.html"
         p.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"

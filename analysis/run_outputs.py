@@ -127,7 +127,8 @@ def write_run_outputs(
                       "status", "note"]
             w.writerow(fields)
             for o in result.orders.values():
-                w.writerow([getattr(o, k) for k in fields])
+                w.writerow(["" if v is None else round(v, 6) if isinstance(v, float) else v
+                            for v in (getattr(o, k) for k in fields)])
         if series:
             with open(tmp / "series.csv", "w", newline="") as f:
                 w = csv.writer(f)

@@ -28,7 +28,7 @@ def test_report_from_a_run(tmp_path, capsys):
     with open(out / "orders.csv") as f:
         orders = list(csv.DictReader(f))
     lat = sorted(float(o["delivered"]) - float(o["dispatched"]) for o in orders)
-    mean = float(head["order latency mean / p50 / p95"].split(" / ")[0])
+    mean = float(head["order latency mean (time units)"])
     assert abs(mean - sum(lat) / len(lat)) < 0.05
     with open(rep / "recomputations.csv") as f:
         recs = list(csv.DictReader(f))
@@ -39,6 +39,16 @@ def test_report_from_a_run(tmp_path, capsys):
     assert int(box["affected"]) == len(logged["affected"]) > 0
     assert box["affected robots"].split() == [str(r) for r in logged["affected"]]
     assert "<img" in (rep / "report.html").read_text()
+    assert (rep / "timeline.png").is_file()
+    import pandas as pd
+
+    for table in rep.glob("*.csv"):  # numbers in numeric columns, text only where it is text
+        df = pd.read_csv(table)
+        for col in df.columns if len(df) else ():  # (baselines.csv: none for three batches)
+            if col in ("measure", "cause", "affected robots", "outcome", "kind", "note",
+                       "status", "method"):
+                continue
+            assert pd.api.types.is_numeric_dtype(df[col]), (table.name, col, df[col].dtype)
 
 
 def test_report_compares_a_single_batch_with_baselines(tmp_path, capsys):
@@ -57,6 +67,10 @@ def test_report_compares_a_single_batch_with_baselines(tmp_path, capsys):
     lb = int(rows["lower bound (longest trip)"]["steps"])
     assert lb <= int(rows["cp-sat optimum"]["steps"]) <= int(rows["prioritized planning"]["steps"])
     assert "Makespan against baselines" in (out / "report" / "report.md").read_text()
+    import pandas as pd
+
+    df = pd.read_csv(out / "report" / "baselines.csv")
+    assert all(pd.api.types.is_numeric_dtype(df[c]) for c in df.columns[2:])
 
 
 def test_report_bad_input(tmp_path, capsys):
