@@ -47,7 +47,8 @@ class _Defaults(argparse.HelpFormatter):
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         if (any(k in text for k in ("%(default)", "(default", "; default"))
-                or action.default in (None, False, argparse.SUPPRESS)
+                or action.default is None or action.default is False
+                or action.default == argparse.SUPPRESS
                 or not action.option_strings):
             return text
         return f"{text} (default: %(default)s)"
@@ -170,7 +171,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         ("robots", len(models)),
         ("mode", f"default ({args.search})" if args.mode == "default"
          else f"faithful (D {args.d_scope})"),
-        ("seed", args.seed),
+        ("seed", "none (deterministic in robot order)" if args.seed is None else args.seed),
         ("model building", f"{t_build * 1000:.1f} ms"),
     ]
     if blocked:
@@ -219,6 +220,8 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
         ]
         if sup.stats.retimed_from:
             rows.append(("re-timed by CP-SAT", f"from {sup.stats.retimed_from} rounds"))
+        elif args.mode == "default":
+            rows.append(("re-timing", _no_retime(args, sup, len(models))))
     rows.append(("outcome", outcome))
     if sup is not None and args.verify:
         from fleet.supervision.verify import verify_supervisor
@@ -474,7 +477,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     formats = tuple(f.strip() for f in args.format.split(",") if f.strip())
     files = write_report(args.results, formats, args.time_unit)
-    print(f"fleet report: {len(files)} files in {Path(args.results) / 'report'}")
+    print(f"fleet report: {len(files)} files in {Path(args.results) / 'report'}"
+          + (f" and {Path(args.results) / 'tables'}" if any(
+              f.parent.name == "tables" for f in files) else ""))
     for f in files:
         if f.suffix in (".md", ".html"):
             print(f"  {f}")
@@ -503,11 +508,23 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from analysis.capacity import capacity_points, knee, smallest_meeting
+    from analysis.capacity import capacity_points, knee, no_knee_reason, smallest_meeting
     from analysis.tables import markdown_table
 
     if not args.sweep and not args.resume:
         raise FleetError("fleet capacity needs --sweep KEY=V1,V2,... (e.g. world.fleet=5,10,15,20)")
+    for text in args.sweep or []:  # (numbers only: checked before any run)
+        key_, _, vals = text.partition("=")
+        for v in vals.split(","):
+            try:
+                ok = math.isfinite(float(v))
+            except ValueError:
+                ok = False
+            if not ok:
+                raise FleetError(f"--sweep {shorten(text, 60)}: capacity needs numbers, got "
+                                 f"{shorten(v, 40)}")
+    if (args.runs or 10) < 2:
+        print("fleet capacity: one run per value gives no confidence bound; no target can be met")
     if args.out is None and args.scenario is not None:
         args.out = f"fleet-capacity-{safe_name(Path(args.scenario).stem)}-" \
                    f"{time.strftime('%Y%m%d-%H%M%S')}"
@@ -537,7 +554,7 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
               f"{k.throughput / points[-1].throughput:.0%} of the throughput at "
               f"{points[-1].value:g})")
     else:
-        print("knee of the throughput curve: none (fewer than three values, or no rise)")
+        print(f"knee of the throughput curve: none ({no_knee_reason(points)})")
     if args.throughput is not None or args.latency is not None:
         if best is None:
             print(f"no value tried meets the targets with 95% confidence (tried {key} = "
@@ -578,13 +595,16 @@ def _cmd_show(args: argparse.Namespace) -> int:
     path = _scenario_path(args)
     sc = load_scenario(path)
     tasks = [t for b in sc.batches for t in b.tasks]
+    out = None
+    if not args.no_png:  # (the PNG's path checked before anything is printed)
+        png = args.png if args.png is not None else f"fleet-show-{safe_name(path.stem)}.png"
+        if not _out_arg(png, "--png"):
+            raise FleetError("--png needs a file name")
+        out = Path(png)
+        check_new_file(out, "--png")
     print(numbered_map(sc.layout, tasks, sc.name))
-    if args.no_png:
+    if out is None:
         return 0
-    png = args.png or f"fleet-show-{safe_name(path.stem)}.png"
-    _out_arg(png, "--png")
-    out = Path(png)
-    check_new_file(out, "--png")
     tmp = out.with_name(f".{out.name}.part.png")
     try:
         write_map_png(sc.layout, tmp, tasks, sc.name)
@@ -615,6 +635,21 @@ def _write_file(name: str, text: str, what: str) -> Path:
     return out
 
 
+def _no_retime(args: argparse.Namespace, sup: Any, robots: int) -> str:
+    """Why ``fleet supervise`` did not re-time the plan (``--retime``)."""
+    from fleet.supervision.isupcon import RETIME_ROBOTS
+
+    if args.retime == 0:
+        return "off (--retime 0)"
+    if robots > RETIME_ROBOTS:
+        return f"not tried ({robots} robots, more than {RETIME_ROBOTS})"
+    if sup.stats.method in ("pibt", "spacetime-yielding"):
+        return f"not tried (a plan of {sup.stats.method}, robots backing off)"
+    if sup.makespan_rounds <= lower_bound(sup.models, sup.initial):
+        return "not needed (the plan meets the lower bound)"
+    return "no shorter timing of the paths found (or the time limit came first)"
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     import csv
     import io
@@ -622,8 +657,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from analysis.compare import COMPARE_METRICS, compare_batches
     from analysis.tables import markdown_table
 
+    if args.csv is not None:  # (checked before the work)
+        if not _out_arg(args.csv, "--csv"):
+            raise FleetError("--csv needs a file name")
+        check_new_file(Path(args.csv), "--csv")
     folders = [Path(f) for f in args.batches]
-    key, rows = compare_batches(folders)
+    unpaired: dict[str, int] = {}
+    key, rows = compare_batches(folders, unpaired)
     label = dict(COMPARE_METRICS)
 
     def num(x: float, digits: int = 2) -> str:
@@ -631,12 +671,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     print(f"fleet compare: against {folders[0]} (pairs: same {key} and seed)")
     for other in dict.fromkeys(c.other for c in rows):
-        print(f"\n{other}\n")
+        left = unpaired.get(other, 0)
+        print(f"\n{other}" + (f" ({left} run(s) of the two batches without a partner, left "
+                               "out)" if left else "") + "\n")
         print(markdown_table(
             [key, "metric", "pairs", "first", "this", "difference", "± 95%", "p", "significant"],
             [[c.sweep, label[c.metric], c.pairs, num(c.base_mean), num(c.other_mean),
               num(c.difference), num(c.ci95), num(c.p_value, 3),
-              "yes" if c.significant else "no"] for c in rows if c.other == other]))
+              "-" if math.isnan(c.p_value) else "yes" if c.significant else "no"]
+             for c in rows if c.other == other]))
     if args.csv:
         buf = io.StringIO()
         w = csv.writer(buf)
@@ -645,8 +688,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                     "significant"])
         w.writerows([c.other, c.sweep, c.metric, c.pairs, *(
             "" if math.isnan(x) else round(x, 6) for x in (
-                c.base_mean, c.other_mean, c.difference, c.ci95, c.p_value)), c.significant]
-            for c in rows)
+                c.base_mean, c.other_mean, c.difference, c.ci95, c.p_value)),
+            "" if math.isnan(c.p_value) else c.significant] for c in rows)
         print(f"\nfleet compare: {_write_file(args.csv, buf.getvalue(), '--csv')}")
     return 0
 
@@ -686,6 +729,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
                 raise FleetError(f"--resume: {out} holds no batch to resume (runs.sqlite missing)")
             store = RunStore(out, existing=True)
             stack.callback(store.close)
+            store.totals()  # (damaged totals refused before any run)
             stored = store.meta("config")
             if not (isinstance(stored, dict)
                     and {"scenario", "data", "seed", "sweep"} <= stored.keys()
@@ -855,7 +899,7 @@ def _montecarlo(
 
     tables = export_batch(out)
     print(f"tables: {len(tables)} Parquet files in {out / 'tables'} "
-          "(pandas.read_parquet; README, Outputs)")
+          "(pandas.read_parquet; the README's fleet montecarlo section)")
     return 1 if bad else 0
 
 
@@ -927,7 +971,8 @@ def _batch_arguments(mc: argparse.ArgumentParser) -> None:
     mc.add_argument("--seed", type=int, default=None,
                     help="seed of the first run (default: 0, or the resumed batch's)")
     mc.add_argument("--jobs", type=int, default=1, help="worker processes")
-    mc.add_argument("--out", help="output folder (new, or existing with --resume)")
+    mc.add_argument("--out", help="output folder (new, or existing with --resume; default: a new "
+                    "folder named after the command, the scenario and the time)")
     mc.add_argument("--resume", action="store_true", help="complete an interrupted batch")
     mc.add_argument("--dask", metavar="ADDRESS",
                     help="run on a Dask distributed scheduler (e.g. tcp://127.0.0.1:8786)")
@@ -994,8 +1039,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="the planner's report of a `fleet run` output folder")
     rp.add_argument("results", help="output folder of fleet run")
     rp.add_argument("--format", default="md", help="md, html or md,html")
-    rp.add_argument("--time-unit", type=_within(1e-6, 86_400.0), default=1.0,
-                    help="seconds per time unit")
+    rp.add_argument("--time-unit", type=_within(1e-6, 86_400.0), default=None,
+                    help="seconds per time unit (default: a batch's own world.time_unit_seconds, "
+                         "else 1)")
     rp.set_defaults(func=_cmd_report)
     mc = sub.add_parser("montecarlo", help="seeded runs of a stochastic world, in parallel")
     _batch_arguments(mc)
@@ -1023,7 +1069,8 @@ def _build_parser() -> argparse.ArgumentParser:
                           "CIs (pairs: same seed and sweep value)")
     cmp_.add_argument("batches", nargs="+", metavar="DIR",
                       help="fleet montecarlo folders; each after the first is compared with it")
-    cmp_.add_argument("--csv", metavar="FILE", help="also write the table (numbers only)")
+    cmp_.add_argument("--csv", metavar="FILE",
+                      help="also write the table (numbers only; replaced if present)")
     cmp_.set_defaults(func=_cmd_compare)
     sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)")
     sch.add_argument("--out", metavar="FILE", help="write it to FILE instead (replaced if present)")

@@ -26,16 +26,19 @@ from analysis.parquet import _sweep_values, export_batch
 from analysis.tables import markdown_table, percentile
 from fleet.errors import FleetError
 
-__all__ = ["BATCH_COLUMNS", "BATCH_KEYS", "batch_report"]
+__all__ = ["BATCH_COLUMNS", "BATCH_KEYS", "NO_SERIES", "batch_report"]
 
 BATCH_KEYS = ("throughput_per_hour", "latency_mean", "latency_p95", "collisions", "deadlocks")
 """Numbers each run's totals in a Monte Carlo store must hold for the batch report."""
 BATCH_COLUMNS = (
     "runs", "throughput (/h)", "throughput 95% CI half-width (/h)", "latency mean (s)",
     "latency mean 95% CI half-width (s)", "latency p95 (s)", "utilisation (fraction)",
-    "unfinished (mean per run)", "boxes", "failures", "collisions", "deadlocks",
+    "unfinished (mean per run)", "boxes (all runs)", "failures (all runs)", "collisions",
+    "deadlocks",
 )
 """The columns of ``batch.csv`` after the sweep's key (latencies in seconds)."""
+NO_SERIES = ("No time series: the runs were stored by a fleet older than 2026-12-20 (before "
+             "series were recorded), or their horizons differ.")
 _STYLE = ("body{font-family:sans-serif;max-width:64em;margin:1em auto}"
           "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px}"
           "td{text-align:right}img{max-width:100%}")
@@ -54,8 +57,20 @@ def _mean_band(values: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
     return mean, half
 
 
-def batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Path]:
-    """Write the batch report into ``folder/report`` (see the module docstring)."""
+def _time_unit(cfg: dict[str, Any]) -> float:
+    """The batch's seconds per time unit (its scenario's ``world.time_unit_seconds``, after
+    overrides; 1 if the values of the sweep disagree or it is missing)."""
+    units = set()
+    for doc in (cfg.get("data") or {}).values():
+        world = doc.get("world") if isinstance(doc, dict) else None
+        u = world.get("time_unit_seconds", 1.0) if isinstance(world, dict) else 1.0
+        units.add(float(u) if isinstance(u, (int, float)) and u > 0 else 1.0)
+    return units.pop() if len(units) == 1 else 1.0
+
+
+def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> list[Path]:
+    """Write the batch report into ``folder/report`` (see the module docstring); ``unit`` is
+    seconds per time unit (``None``: the batch's own)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -67,7 +82,10 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Pa
 
     db = sqlite3.connect(folder / "runs.sqlite")
     try:
-        cfg = json.loads(db.execute("SELECT value FROM meta WHERE key='config'").fetchone()[0])
+        row = db.execute("SELECT value FROM meta WHERE key='config'").fetchone()
+        if row is None:
+            raise ValueError("it holds no batch configuration (meta 'config')")
+        cfg = json.loads(row[0])
         runs = db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed").fetchall()
         lat_rows = db.execute(
             "SELECT sweep, delivered - COALESCE(arrival, dispatched) FROM orders "
@@ -89,6 +107,8 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Pa
         raise FleetError(f"{folder}: runs.sqlite: its configuration is damaged (not a mapping)")
     if not runs:
         raise FleetError(f"{folder}: the batch has no finished runs yet")
+    if unit is None:
+        unit = _time_unit(cfg)
     key = cfg.get("sweep") or "scenario"
     by: dict[str, list[dict[str, Any]]] = {}
     for sw, seed, tot in runs:
@@ -207,8 +227,8 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Pa
               "## Throughput and latency", "", markdown_table(header, rows), "",
               f"![throughput]({plots['throughput'].name})", "",
               f"![latency]({plots['latency'].name})", ""]
-        if "series" in plots:
-            md += ["## The day", "", f"![series]({plots['series'].name})", ""]
+        md += ["## The day", "", f"![series]({plots['series'].name})" if "series" in plots
+               else NO_SERIES, ""]
         md += ["## Recomputations", "", rec_line, "",
                f"![recomputation]({plots['recompute'].name})", ""]
         p = out / "report.md"
@@ -225,8 +245,8 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float) -> list[Pa
         body = [f"<h1>{html.escape(title)}</h1><p>{html.escape(unit_line)}</p>",
                 f"<h2>Throughput and latency</h2><table><tr>{th}</tr>{trs}</table>",
                 img("throughput"), img("latency")]
-        if "series" in plots:
-            body += ["<h2>The day</h2>", img("series")]
+        body += ["<h2>The day</h2>", img("series") if "series" in plots
+                 else f"<p>{html.escape(NO_SERIES)}</p>"]
         body += [f"<h2>Recomputations</h2><p>{html.escape(rec_line)}</p>", img("recompute")]
         p = out / "report.html"
         p.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"

@@ -4,7 +4,10 @@
 reads it here. A value *meets* the targets when, with 95 % confidence, its mean throughput is at
 least the target (the one-sided lower confidence bound, Student t over the runs) and its mean
 latency percentile at most the target (the upper bound); the answer is the smallest such value
-among those tried, or none (which says nothing about values not tried).
+among those tried, or none (which says nothing about values not tried). A run's latency
+percentile is taken over all the orders that arrived, an order not delivered by the horizon
+counting as later than any delivered one (so a fleet that leaves a queue cannot meet a latency
+target by the orders it served); one run per value gives no bound, and meets no target.
 
 The *knee* of the throughput curve is where adding more stops paying: on the curve scaled to the
 unit square (values and mean throughputs, min to max), the point farthest above the straight
@@ -24,7 +27,8 @@ from pathlib import Path
 
 from fleet.errors import FleetError
 
-__all__ = ["KNEE_MIN_GAP", "CapacityPoint", "capacity_points", "knee", "smallest_meeting"]
+__all__ = ["KNEE_MIN_GAP", "CapacityPoint", "capacity_points", "knee", "no_knee_reason",
+           "smallest_meeting"]
 
 KNEE_MIN_GAP = 0.05
 """A knee must lie this far above the chord on the unit-scaled curve (5 % of its range): a
@@ -40,22 +44,27 @@ class CapacityPoint:
     throughput: float
     """Mean orders per hour over the runs."""
     throughput_low: float
-    """One-sided 95 % lower confidence bound of the mean (the mean itself with one run)."""
+    """One-sided 95 % lower confidence bound of the mean (``-inf`` with one run: none exists)."""
     throughput_high: float
     """One-sided 95 % upper confidence bound."""
     latency: float
-    """Mean over the runs of each run's latency percentile (time units)."""
+    """Mean over the runs of each run's latency percentile (time units) over all its orders,
+    those not delivered by the horizon counted as later than any delivered (``inf`` if the
+    percentile falls among them)."""
     latency_high: float
     """One-sided 95 % upper confidence bound of that mean."""
 
 
 def _bounds(xs: list[float]) -> tuple[float, float, float]:
-    """Mean and one-sided 95 % lower and upper confidence bounds (Student t)."""
+    """Mean and one-sided 95 % lower and upper confidence bounds (Student t); with one run no
+    bound exists (-inf, inf), so no target can be met with confidence."""
     from scipy.stats import t
 
     mean = statistics.fmean(xs)
-    if len(xs) < 2:
+    if math.isinf(mean):
         return mean, mean, mean
+    if len(xs) < 2:
+        return mean, -math.inf, math.inf
     half = float(t.ppf(0.95, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
     return mean, mean - half, mean + half
 
@@ -69,7 +78,15 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
     try:
         row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
         cfg = json.loads(row[0]) if row else {}
-        runs = db.execute("SELECT sweep, totals FROM runs").fetchall()
+        runs = db.execute("SELECT sweep, seed, totals FROM runs").fetchall()
+        # Every order's latency; one not delivered by the horizon counts as later than any.
+        waits: dict[tuple[str, int], list[float]] = {}
+        for sw, seed, lat in db.execute(
+                "SELECT sweep, seed, CASE WHEN status = 'delivered' THEN "
+                "delivered - COALESCE(arrival, dispatched) END FROM orders"):
+            waits.setdefault((sw, seed), []).append(math.inf if lat is None else float(lat))
+        for sw, seed in db.execute("SELECT sweep, seed FROM unfinished WHERE ord IS NULL"):
+            waits.setdefault((sw, seed), []).append(math.inf)
     except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
         raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
     finally:
@@ -77,8 +94,9 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
     key = cfg.get("sweep") if isinstance(cfg, dict) else None
     if not key:
         raise FleetError(f"{folder}: the batch has no --sweep to plan capacity over")
-    by: dict[float, list[dict[str, object]]] = {}
-    for sw, tot in runs:
+    q = {"latency_p50": 50.0, "latency_p95": 95.0}[percentile]
+    by: dict[float, list[tuple[float, float]]] = {}
+    for sw, seed, tot in runs:
         try:
             v = float(sw)
             t = json.loads(tot)
@@ -86,19 +104,29 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
             raise FleetError(f"{folder}: sweep value {str(sw)[:40]!r} is not a number") from exc
         if not math.isfinite(v) or not isinstance(t, dict):
             raise FleetError(f"{folder}: sweep value {str(sw)[:40]!r} is not a finite number")
-        by.setdefault(v, []).append(t)
+        thr = t.get("throughput_per_hour")
+        if isinstance(thr, (int, float)):
+            by.setdefault(v, []).append((float(thr), _percentile(waits.get((sw, seed), []), q)))
     points = []
     for v in sorted(by):
-        thr = [float(t["throughput_per_hour"]) for t in by[v]  # type: ignore[arg-type]
-               if isinstance(t.get("throughput_per_hour"), (int, float))]
-        lat = [float(t[percentile]) for t in by[v]  # type: ignore[arg-type]
-               if isinstance(t.get(percentile), (int, float))]
-        if not thr:
-            continue
-        m, lo, hi = _bounds(thr)
-        lm, _, lhi = _bounds(lat) if lat else (math.inf, math.inf, math.inf)
-        points.append(CapacityPoint(v, len(by[v]), m, lo, hi, lm, lhi))
+        m, lo, hi = _bounds([x for x, _ in by[v]])
+        lm, _, lhi = _bounds([y for _, y in by[v]])
+        points.append(CapacityPoint(int(v) if v.is_integer() else v, len(by[v]), m, lo, hi, lm,
+                                    lhi))
     return str(key), points
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """The ``q``-th percentile (linear interpolation) of values that may be ``inf`` (orders not
+    delivered): ``inf`` where it falls on or next to one; ``inf`` for no orders at all."""
+    if not values:
+        return math.inf
+    xs = sorted(values)
+    pos = (len(xs) - 1) * q / 100.0
+    lo, hi = math.floor(pos), math.ceil(pos)
+    if math.isinf(xs[hi]):
+        return math.inf
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
 def smallest_meeting(points: list[CapacityPoint], throughput: float | None,
@@ -132,3 +160,12 @@ def knee(points: list[CapacityPoint]) -> CapacityPoint | None:
     gap = [((p.throughput - y0) / (y1 - y0)) - ((p.value - x0) / (x1 - x0)) for p in points]
     k = max(range(len(points)), key=lambda i: (gap[i], -i))
     return points[k] if gap[k] >= KNEE_MIN_GAP else None
+
+
+def no_knee_reason(points: list[CapacityPoint]) -> str:
+    """Why :func:`knee` found none."""
+    if len(points) < 3:
+        return f"{len(points)} value(s): a knee needs three"
+    if not (points[-1].value > points[0].value and points[-1].throughput > points[0].throughput):
+        return "the throughput does not rise over the values"
+    return f"the curve bends less than {KNEE_MIN_GAP:.0%} of its range (nearly straight)"

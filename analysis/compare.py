@@ -88,8 +88,10 @@ def _load(folder: Path) -> tuple[str | None, dict[tuple[str, int], dict[str, Any
     db = sqlite3.connect(folder / "runs.sqlite")
     try:
         row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        cfg = json.loads(row[0]) if row else {}
-        runs = {(str(sw), int(seed)): json.loads(tot)
+        if row is None:
+            raise ValueError("it holds no batch configuration (meta 'config')")
+        cfg = json.loads(row[0])
+        runs = {(_same(str(sw)), int(seed)): json.loads(tot)
                 for sw, seed, tot in db.execute("SELECT sweep, seed, totals FROM runs")}
     except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
         raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
@@ -102,6 +104,15 @@ def _load(folder: Path) -> tuple[str | None, dict[tuple[str, int], dict[str, Any
     return cfg.get("sweep"), runs
 
 
+def _same(value: str) -> str:
+    """A sweep value as pairing sees it: numbers by value (``200`` and ``200.0`` pair)."""
+    try:
+        x = float(value)
+    except ValueError:
+        return value
+    return f"{x:g}" if math.isfinite(x) else value
+
+
 def _order(values: list[str]) -> list[str]:
     try:
         return sorted(values, key=float)
@@ -109,9 +120,12 @@ def _order(values: list[str]) -> list[str]:
         return sorted(values)
 
 
-def compare_batches(folders: list[Path]) -> tuple[str, list[Comparison]]:
+def compare_batches(
+    folders: list[Path], unpaired: dict[str, int] | None = None,
+) -> tuple[str, list[Comparison]]:
     """Every batch after the first against the first, per sweep value and metric; returns the
-    sweep key (``scenario`` without a sweep) and the comparisons. Raises
+    sweep key (``scenario`` without a sweep) and the comparisons; ``unpaired`` (if given) gets,
+    per batch, how many of its runs and the first's had no partner. Raises
     :class:`~fleet.errors.FleetError` for a folder that is no batch, batches swept over
     different keys, or a batch with no run paired with the first's."""
     if len(folders) < 2:
@@ -124,6 +138,8 @@ def compare_batches(folders: list[Path]) -> tuple[str, list[Comparison]]:
             raise FleetError(f"{folder}: swept over {k or 'nothing'}, the first batch over "
                              f"{key or 'nothing'}: runs cannot be paired")
         common = sorted(set(base) & set(runs))
+        if unpaired is not None:
+            unpaired[str(folder)] = len(set(base) ^ set(runs))
         if not common:
             raise FleetError(f"{folder}: no run with the same sweep value and seed as a run of "
                              f"{folders[0]}")

@@ -26,9 +26,14 @@ from typing import Any
 
 from fleet.errors import FleetError, OutputError
 
-__all__ = ["PARQUET_TABLES", "export_batch"]
+__all__ = ["FAULT_COLUMNS", "PARQUET_TABLES", "export_batch"]
 
 PARQUET_TABLES = ("runs", "orders", "unfinished", "recomputations", "robots", "faults", "series")
+FAULT_COLUMNS = ("cell", "fell", "detected", "by", "at_cell", "cleared", "robot", "time",
+                 "rescuer", "replacement")
+"""The columns of ``faults`` after sweep, seed and kind, present whatever the batch held (boxes:
+cell, fell, detected, by, at_cell, cleared; failures: robot, time, cell, rescuer, replacement),
+so that tables of different batches concatenate; empty where a record has no such field."""
 
 
 def _number(text: str) -> int | float | None:
@@ -78,7 +83,9 @@ def export_batch(folder: str | Path) -> list[Path]:
     tables: dict[str, dict[str, list[Any]]] = {}
     try:
         row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        cfg = json.loads(row[0]) if row else {}
+        if row is None:
+            raise ValueError("it holds no batch configuration (meta 'config')")
+        cfg = json.loads(row[0])
         key = str(cfg.get("sweep") or "scenario") if isinstance(cfg, dict) else "scenario"
         names = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         sweeps = sorted({r[0] for r in db.execute("SELECT DISTINCT sweep FROM runs")})
@@ -91,17 +98,21 @@ def export_batch(folder: str | Path) -> list[Path]:
                 raise ValueError(f"the totals of run {sw}/{seed} are not a mapping")
             runs.append({"sweep": as_value[sw], "seed": seed, "accounted": bool(acc),
                          **{k: v for k, v in t.items() if k != "seed"}})
+        runs.sort(key=lambda r: (r["sweep"], r["seed"]))  # (numbers by value: 5, 10, 15)
         tables["runs"] = _columns(runs, ["sweep", "seed", "accounted"])
         faults = []
-        for sw, seed, kind, rec in db.execute("SELECT sweep, seed, kind, record FROM faults"):
+        for sw, seed, kind, rec in db.execute(
+                "SELECT sweep, seed, kind, record FROM faults ORDER BY sweep, seed"):
             r = json.loads(rec)
             faults.append({"sweep": as_value.get(sw, sw), "seed": seed, "kind": kind,
                            **(r if isinstance(r, dict) else {})})
-        tables["faults"] = _columns(faults, ["sweep", "seed", "kind"])
+        faults.sort(key=lambda r: (r["sweep"], r["seed"]))
+        tables["faults"] = _columns(faults, ["sweep", "seed", "kind", *FAULT_COLUMNS])
         for name in ("orders", "unfinished", "recomputations", "robots", "series"):
             if name not in names:
                 continue
             cols, rows = _read(db, name)
+            rows.sort(key=lambda r: (as_value.get(r[0], r[0]), r[1]))  # (sweep, seed first)
             data = {c: [r[i] for r in rows] for i, c in enumerate(cols)}
             data["sweep"] = [as_value.get(s, s) for s in data["sweep"]]
             tables[name] = data
@@ -110,22 +121,31 @@ def export_batch(folder: str | Path) -> list[Path]:
                          f"({exc})") from exc
     finally:
         db.close()
+    # Every table converted first, then all written beside their files and renamed: a store
+    # that cannot be converted leaves the tables as they were.
+    converted = {}
+    for name, data in tables.items():
+        try:
+            # (a column of nulls only, like the finder of boxes all found at once, as numbers)
+            arrays = {}
+            for k, v in data.items():
+                a = pa.array(v)
+                arrays[k] = a.cast(pa.float64()) if pa.types.is_null(a.type) else a
+        except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+            raise FleetError(f"{folder}: runs.sqlite: column {k!r} of table {name!r} mixes "
+                             "text and numbers (a damaged store)") from exc
+        converted[name] = pa.table(arrays).replace_schema_metadata({"fleet.sweep": key})
     out = folder / "tables"
     written = []
     try:
         out.mkdir(exist_ok=True)
-        for name, data in tables.items():
-            # (a column of nulls only, like the finder of boxes all found at once, as numbers)
-            arrays = {k: pa.array(v) for k, v in data.items()}
-            t = pa.table({k: a.cast(pa.float64()) if pa.types.is_null(a.type) else a
-                          for k, a in arrays.items()})
-            t = t.replace_schema_metadata({"fleet.sweep": key})
-            tmp = out / f".{name}.parquet.part"
-            pq.write_table(t, tmp)
-            tmp.replace(out / f"{name}.parquet")
+        for name, t in converted.items():
+            pq.write_table(t, out / f".{name}.parquet.part")
+        for name in converted:
+            (out / f".{name}.parquet.part").replace(out / f"{name}.parquet")
             written.append(out / f"{name}.parquet")
     except OSError as exc:
+        for name in converted:
+            (out / f".{name}.parquet.part").unlink(missing_ok=True)
         raise OutputError(f"{out}: cannot write the Parquet tables ({exc.strerror})") from exc
-    except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:  # pragma: no cover - our own records
-        raise FleetError(f"{folder}: a table could not be converted ({exc})") from exc
     return written

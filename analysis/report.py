@@ -269,18 +269,20 @@ def _gantt(run: RunData, plt: Any) -> Any:
 
 
 def write_report(
-    folder: str | Path, formats: tuple[str, ...] = ("md",), time_unit_seconds: float = 1.0
+    folder: str | Path, formats: tuple[str, ...] = ("md",),
+    time_unit_seconds: float | None = None,
 ) -> list[Path]:
     """Write ``report.md`` / ``report.html``, the plots and the CSV tables into the run folder."""
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
         raise FleetError(f"--format {','.join(formats)}: choose from {', '.join(FORMATS)}")
-    if not time_unit_seconds > 0:
+    if time_unit_seconds is not None and not time_unit_seconds > 0:
         raise FleetError(f"--time-unit {time_unit_seconds} must be positive")
     if (Path(folder) / "runs.sqlite").is_file():
         from analysis.batch_report import batch_report
 
         return batch_report(Path(folder), formats, time_unit_seconds)
+    time_unit_seconds = 1.0 if time_unit_seconds is None else time_unit_seconds
     run = load_run(folder)
     out = run.folder / "report"
     out.mkdir(exist_ok=True)

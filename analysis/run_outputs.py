@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.viewer import viewer_html
+from analysis.viewer import KIND_RGB, viewer_html
 from fleet.errors import FleetError
 from fleet.models.layout import Layout
 from fleet.operations.run import RunResult
@@ -46,7 +46,7 @@ MAX_FIGURE_INCHES = (16.0, 10.0)
 """Largest plot of a layout (width, height): half an inch per cell up to that, so a 1000 x 1000
 map is drawn in a few megapixels, not billions."""
 
-_KIND_RGB = np.array([[0xF4, 0xF4, 0xF4], [0x33, 0x33, 0x33], [0x9A, 0x6B, 0x3F]]) / 255.0
+_KIND_RGB = KIND_RGB
 
 
 def figure_size(rows: int, cols: int, per_cell: float = 0.5) -> tuple[float, float]:
@@ -149,7 +149,7 @@ def write_run_outputs(
         (tmp / "viewer.html").write_text(viewer_html(
             layout, times, pos, result.robots, boxes=result.boxes, failures=result.failures,
             recomputations=[r.time for r in result.recomputations],
-            title=f"{result.scenario}: {len(result.robots)} robots ({result.policy})"),
+            title=f"{result.scenario}: {len(result.robots)} robots with tasks ({result.policy})"),
             encoding="utf-8")
         boxes = sorted({int(str(b["cell"])) for b in result.boxes if "detected" in b})
         fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))

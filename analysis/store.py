@@ -133,8 +133,15 @@ class RunStore:
 
     def totals(self) -> dict[str, list[dict[str, Any]]]:
         out: dict[str, list[dict[str, Any]]] = {}
-        for sw, _, tot in self.db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed"):
-            out.setdefault(sw, []).append(json.loads(tot))
+        try:
+            for sw, seed, tot in self.db.execute(
+                    "SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed"):
+                t = json.loads(tot)
+                if not isinstance(t, dict):
+                    raise ValueError(f"the totals of run {sw}/{seed} are not a mapping")
+                out.setdefault(sw, []).append(t)
+        except (sqlite3.DatabaseError, ValueError, TypeError) as exc:
+            raise FleetError(f"{self.path}: the table of runs is damaged ({exc})") from exc
         return out
 
 

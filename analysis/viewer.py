@@ -27,7 +27,10 @@ import numpy as np
 
 from fleet.models.layout import Layout
 
-__all__ = ["MAX_VALUES", "viewer_html"]
+__all__ = ["KIND_RGB", "MAX_VALUES", "viewer_html"]
+
+KIND_RGB = np.array([[0xF4, 0xF4, 0xF4], [0x33, 0x33, 0x33], [0x9A, 0x6B, 0x3F]]) / 255.0
+"""Colours of aisle, shelf and wall cells (RGB, 0-1), shared by every picture of a map."""
 
 MAX_VALUES = 1_000_000
 """The most position numbers (frames x robots x 2) the page embeds."""
@@ -64,6 +67,7 @@ def _data(layout: Layout, times: np.ndarray, positions: np.ndarray, robots: Sequ
                      for f in failures if "robot" in f],
         "rescuers": sorted({int(f["rescuer"]) for f in failures if f.get("rescuer") is not None}),
         "recomputations": [t for t in (num(x) for x in recomputations) if t is not None],
+        "colours": ["#" + "".join(f"{round(255 * v):02x}" for v in rgb) for rgb in KIND_RGB],
     }
 
 
@@ -92,8 +96,8 @@ body{font-family:sans-serif;margin:1em}#bar{display:flex;gap:.6em;align-items:ce
 <div id="bar"><button id="play">play</button><input id="slider" type="range" min="0" value="0">
 <span id="time"></span></div>
 <canvas id="timeline" height="18"></canvas>
-<p id="legend">The band above the map: robots entering from the waiting area; below: leaving
-to delivery. Robots: number and own colour; grey with a red cross: failed; black ring: rescue
+<p id="legend">Light cells: aisles; dark: shelves; brown: walls. The band above the map: robots
+entering from the waiting area; below: leaving to delivery. Robots: number and own colour; grey with a red cross: failed; black ring: rescue
 robot. Red square: a fallen box. Timeline: recomputations (blue), boxes falling (red), failures
 (black).</p>
 <pre id="probe" hidden></pre>
@@ -107,7 +111,7 @@ const map = document.getElementById("map"), ctx = map.getContext("2d");
 const band = cell;
 map.width = D.cols * cell; map.height = (D.rows + 2) * cell;
 document.getElementById("bar").style.width = map.width + "px";
-const KIND = ["#f4f4f4", "#a0522d", "#333333"];  // aisle, shelf, wall
+const KIND = D.colours;  // aisle, shelf, wall: as in layout.png and fleet show
 const base = document.createElement("canvas"); base.width = map.width; base.height = map.height;
 const b = base.getContext("2d");
 b.fillStyle = "#e8eef8"; b.fillRect(0, 0, map.width, band);

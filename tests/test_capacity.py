@@ -84,3 +84,22 @@ def test_fleet_capacity_needs_a_sweep(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
     assert main(["capacity", "baseline_day", "--sweep", "world.fleet=2", "--throughput",
                  "-5"]) == 2
+
+
+def test_one_run_gives_no_bound_and_undelivered_orders_count_as_late():
+    from analysis.capacity import _bounds, _percentile
+
+    assert _bounds([500.0]) == (500.0, -math.inf, math.inf)
+    assert smallest_meeting([CapacityPoint(5, 1, 500.0, -math.inf, math.inf, 10.0, math.inf)],
+                            100, None) is None
+    # 3 delivered of 5: the median is the third fastest, the p95 is among the undelivered.
+    lat = [10.0, 20.0, 30.0, math.inf, math.inf]
+    assert _percentile(lat, 50) == 30.0 and _percentile(lat, 95) == math.inf
+    assert _percentile([], 50) == math.inf
+
+
+def test_capacity_refuses_a_text_sweep_before_running(tmp_path, capsys):
+    out = tmp_path / "cap"
+    assert main(["capacity", "baseline_day", "--sweep", "world.policy=rounds,dependency",
+                 "--out", str(out)]) == 2
+    assert "capacity needs numbers" in capsys.readouterr().err and not out.exists()

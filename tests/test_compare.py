@@ -78,3 +78,9 @@ def test_paired_small_cases():
     d, h, p = paired([1.0], [3.0])
     assert d == 2.0 and math.isnan(h) and math.isnan(p)
     assert paired([1.0, 2.0], [2.0, 3.0]) == (1.0, 0.0, 0.0)  # every pair differs by 1
+
+
+def test_sweep_values_pair_by_value():
+    from analysis.compare import _same
+
+    assert _same("200") == _same("200.0") == _same("2e2") and _same("rounds") == "rounds"

@@ -131,6 +131,7 @@ def test_summary_is_numbers_and_says_nothing_was_delivered_without_nan(tmp_path,
 
 
 def _damaged_then_resumed(tmp_path, capsys, damage):
+    tmp_path.mkdir(exist_ok=True)
     out = tmp_path / "batch"
     assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out), *SHORT]) == 0
     damage(out / "runs.sqlite")
@@ -277,3 +278,35 @@ def _summary(folder):
     for r in rows:
         r.pop("slowest recompute (ms)")
     return rows
+
+
+def test_resume_refuses_damaged_totals_or_text_in_a_number_column(tmp_path, capsys):
+    """Found by review: bad JSON in a run's totals gave a traceback on resume; text in a number
+    column left tables/ half rewritten."""
+    import sqlite3
+
+    def bad_json(p):
+        db = sqlite3.connect(p)
+        db.execute("UPDATE runs SET totals = '{bad' WHERE seed = 1")
+        db.commit()
+        db.close()
+
+    err = _damaged_then_resumed(tmp_path / "a", capsys, bad_json)
+    assert "the table of runs is damaged" in err
+
+    def text_arrival(p):
+        db = sqlite3.connect(p)
+        db.execute("UPDATE orders SET arrival = 'abc' WHERE ord = 1")
+        db.commit()
+        db.close()
+
+    out = tmp_path / "b"
+    assert main(["montecarlo", DAY, "--runs", "2", "--out", str(out), *SHORT]) == 0
+    before = {p.name: p.read_bytes() for p in (out / "tables").iterdir()}
+    text_arrival(out / "runs.sqlite")
+    capsys.readouterr()
+    assert main(["montecarlo", DAY, "--runs", "3", "--out", str(out), "--resume", *SHORT]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("fleet: error:") and "mixes text and numbers" in err
+    # The third run is stored; the tables are those of before, none half rewritten.
+    assert {p.name: p.read_bytes() for p in (out / "tables").iterdir()} == before

@@ -43,8 +43,12 @@ def test_every_parquet_and_csv_table_of_a_batch_is_numeric(batch):
         _numeric(df, name)
         assert df["sweep"].dtype.kind == "i" and set(df["sweep"]) <= {5, 10, 15}
     runs = pd.read_parquet(batch / "tables" / "runs.parquet")
-    assert sorted(zip(runs["sweep"], runs["seed"], strict=True)) == [
-        (v, s) for v in (5, 10, 15) for s in (0, 1)]
+    assert list(zip(runs["sweep"], runs["seed"], strict=True)) == [
+        (v, s) for v in (5, 10, 15) for s in (0, 1)]  # (in numeric order, as every table)
+    from analysis.parquet import FAULT_COLUMNS
+
+    faults = pd.read_parquet(batch / "tables" / "faults.parquet")
+    assert list(faults.columns) == ["sweep", "seed", "kind", *FAULT_COLUMNS]
     assert runs["accounted"].all() and (runs["collisions"] == 0).all()
     _numeric(pd.read_csv(batch / "summary.csv"), "summary.csv")
     assert main(["report", str(batch)]) == 0
@@ -123,3 +127,15 @@ def test_a_world_run_folder_has_its_series(tmp_path, capsys):
     _numeric(df, "series.csv")
     for name in ("orders.csv", "log.csv"):
         _numeric(pd.read_csv(out / name), name)
+
+
+def test_the_batch_report_reads_latencies_in_the_batch_s_time_unit(tmp_path, capsys):
+    out = tmp_path / "tu2"
+    assert main(["montecarlo", "failure_heavy_day", "--runs", "2", "--out", str(out),
+                 "--set", "world.time_unit_seconds=2", *SHORT]) == 0
+    assert main(["report", str(out)]) == 0
+    table = pd.read_csv(out / "report" / "batch.csv")
+    runs = pd.read_parquet(out / "tables" / "runs.parquet")
+    assert math.isclose(table["latency mean (s)"][0], 2 * runs["latency_mean"].mean(),
+                        rel_tol=1e-5)
+    assert "One simulated time unit = 2 s" in (out / "report" / "report.md").read_text()

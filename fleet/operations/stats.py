@@ -24,7 +24,8 @@ def percentile(values: Sequence[float], q: float) -> float:
 
 
 def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95 % confidence interval (Student t; 0 for one value).
+    """Mean and the half-width of its 95 % confidence interval (Student t; ``nan`` for one
+    value: one run gives no interval).
 
     >>> mean_ci([1.0, 2.0, 3.0])[0]
     2.0
@@ -33,7 +34,7 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float]:
     if not xs:
         return math.nan, math.nan
     if len(xs) == 1:
-        return xs[0], 0.0
+        return xs[0], math.nan
     from scipy.stats import t
 
     half = float(t.ppf(0.975, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
