@@ -514,7 +514,7 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     if not args.sweep and not args.resume:
         raise FleetError("fleet capacity needs --sweep KEY=V1,V2,... (e.g. world.fleet=5,10,15,20)")
     for text in args.sweep or []:  # (numbers only: checked before any run)
-        key_, _, vals = text.partition("=")
+        _, _, vals = text.partition("=")
         for v in vals.split(","):
             try:
                 ok = math.isfinite(float(v))
@@ -579,8 +579,10 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     ax.set_ylabel("orders per hour")
     ax.legend(fontsize=7)
     fig.tight_layout()
+    tmp = out / ".capacity.part.png"  # (renamed whole: never half a file)
     try:
-        fig.savefig(out / "capacity.png", dpi=120)
+        fig.savefig(tmp, dpi=120)
+        tmp.replace(out / "capacity.png")
     except OSError as exc:
         raise OutputError(f"--out {out}: cannot write capacity.png ({exc.strerror})") from exc
     finally:
