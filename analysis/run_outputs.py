@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.viewer import KIND_RGB, viewer_html
+from analysis.viewer import KIND_RGB, MAX_VALUES, viewer_html
 from fleet.errors import FleetError
 from fleet.models.layout import Layout
 from fleet.operations.run import RunResult
@@ -146,8 +146,14 @@ def write_run_outputs(
         np.savez_compressed(
             tmp / "trajectories.npz", times=times, positions=pos, robots=np.array(result.robots)
         )
+        # The viewer samples as finely as its bound on numbers allows (a world's hour is stored
+        # every horizon/4000 above, where robots jump cells between samples).
+        v_dt = max(0.1, result.makespan * 2 * max(1, len(result.robots)) / MAX_VALUES)
+        v_times, v_pos = (times, pos) if v_dt >= dt else sample_positions(
+            result.moves, pm, result.robots, t_end=result.makespan, dt=v_dt, initial=initial,
+            delivery=layout.delivery, removed=result.removed)
         (tmp / "viewer.html").write_text(viewer_html(
-            layout, times, pos, result.robots, boxes=result.boxes, failures=result.failures,
+            layout, v_times, v_pos, result.robots, boxes=result.boxes, failures=result.failures,
             recomputations=[r.time for r in result.recomputations],
             title=f"{result.scenario}: {len(result.robots)} robots with tasks ({result.policy})"),
             encoding="utf-8")

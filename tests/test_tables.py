@@ -127,6 +127,17 @@ def test_a_world_run_folder_has_its_series(tmp_path, capsys):
     _numeric(df, "series.csv")
     for name in ("orders.csv", "log.csv"):
         _numeric(pd.read_csv(out / name), name)
+    # The viewer samples finer than the stored trajectories (every horizon/4000 time units).
+    import json
+    import re
+
+    import numpy as np
+
+    page = (out / "viewer.html").read_text()
+    data = json.loads(re.search(r'id="data">(.*?)</script>', page, re.S).group(1))
+    stored = np.load(out / "trajectories.npz")["times"]
+    assert np.diff(data["times"]).max() < np.diff(stored).min()
+    assert len(data["frames"]) * len(data["robots"]) * 2 <= 1_000_000
 
 
 def test_the_batch_report_reads_latencies_in_the_batch_s_time_unit(tmp_path, capsys):
