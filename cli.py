@@ -866,7 +866,11 @@ def _montecarlo(
     totals = store.totals()
     rows: list[list[object]] = []
     numeric: list[list[object]] = []
-    for v in values:
+    try:  # (a numeric sweep by value, as in the report and the tables: 5, 10, 15)
+        shown = sorted(values, key=float)
+    except ValueError:
+        shown = list(values)
+    for v in shown:
         sm = summarise(totals.get(v, []))
         rows.append([v, sm["runs"], _pm(sm["throughput_per_hour"], sm["throughput_ci95"]),
                      _pm(sm["latency_mean"], sm["latency_ci95"]), _num(sm["latency_p95"]),

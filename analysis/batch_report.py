@@ -68,6 +68,24 @@ def _time_unit(cfg: dict[str, Any]) -> float:
     return units.pop() if len(units) == 1 else 1.0
 
 
+def _being_written(folder: Path) -> bool:
+    """Whether a ``fleet montecarlo`` holds the batch's lock now (it is still running)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return False
+    try:
+        with open(folder / ".lock") as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                return True
+            fcntl.flock(f, fcntl.LOCK_UN)
+    except OSError:
+        return False
+    return False
+
+
 def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> list[Path]:
     """Write the batch report into ``folder/report`` (see the module docstring); ``unit`` is
     seconds per time unit (``None``: the batch's own)."""
@@ -217,6 +235,8 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> 
     written += plots.values()
     written += export_batch(folder)
     title = f"Monte Carlo report: {cfg.get('scenario')} ({len(runs)} runs)"
+    if _being_written(folder):
+        title += ", a batch still being written: the runs finished so far"
     rec_line = (f"{len(recs)} recomputations; p50 "
                 f"{percentile([s for _, s, _ in recs], 50) * 1000:.2f} ms, p95 "
                 f"{percentile([s for _, s, _ in recs], 95) * 1000:.2f} ms.")

@@ -150,3 +150,16 @@ def test_the_batch_report_reads_latencies_in_the_batch_s_time_unit(tmp_path, cap
     assert math.isclose(table["latency mean (s)"][0], 2 * runs["latency_mean"].mean(),
                         rel_tol=1e-5)
     assert "One simulated time unit = 2 s" in (out / "report" / "report.md").read_text()
+
+
+def test_a_report_of_a_batch_still_being_written_says_so(batch):
+    from analysis.store import RunStore
+
+    store = RunStore(batch, existing=True)  # (holds the batch's lock, as a running batch does)
+    try:
+        assert main(["report", str(batch)]) == 0
+    finally:
+        store.close()
+    assert "still being written" in (batch / "report" / "report.md").read_text()
+    assert main(["report", str(batch)]) == 0
+    assert "still being written" not in (batch / "report" / "report.md").read_text()
