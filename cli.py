@@ -531,7 +531,7 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     code = _cmd_montecarlo(args)
     out = Path(args.out)
     pct = f"latency_{args.percentile}"
-    key, points = capacity_points(out, pct)
+    key, points = capacity_points(out, pct, args.latency)
     if not points:
         raise FleetError(f"{out}: no run delivered anything to plan capacity from")
     k = knee(points)

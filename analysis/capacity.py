@@ -4,10 +4,13 @@
 reads it here. A value *meets* the targets when, with 95 % confidence, its mean throughput is at
 least the target (the one-sided lower confidence bound, Student t over the runs) and its mean
 latency percentile at most the target (the upper bound); the answer is the smallest such value
-among those tried, or none (which says nothing about values not tried). A run's latency
-percentile is taken over all the orders that arrived, an order not delivered by the horizon
-counting as later than any delivered one (so a fleet that leaves a queue cannot meet a latency
-target by the orders it served); one run per value gives no bound, and meets no target.
+among those tried, or none (which says nothing about values not tried). With a latency
+target T, a run's percentile is taken over the orders that arrived at least T before the
+horizon, an order of those not delivered counting as later than any (it waited longer than T
+for sure), so that whether the run meets T is known exactly and a fleet that leaves a queue
+cannot meet the target by the orders it served; without one, over all orders, one not delivered
+counted at its wait so far (a lower bound). One run per value gives no bound, and meets no
+target.
 
 The *knee* of the throughput curve is where adding more stops paying: on the curve scaled to the
 unit square (values and mean throughputs, min to max), the point farthest above the straight
@@ -48,11 +51,11 @@ class CapacityPoint:
     throughput_high: float
     """One-sided 95 % upper confidence bound."""
     latency: float
-    """Mean over the runs of each run's latency percentile (time units) over all its orders,
-    those not delivered by the horizon counted as later than any delivered (``inf`` if the
-    percentile falls among them)."""
+    """Mean over the runs of each run's latency percentile (time units; see
+    :func:`capacity_points`)."""
     latency_high: float
-    """One-sided 95 % upper confidence bound of that mean."""
+    """One-sided 95 % upper confidence bound of that mean (``inf`` where a run's percentile
+    falls among orders not delivered: then no latency target is met)."""
 
 
 def _bounds(xs: list[float]) -> tuple[float, float, float]:
@@ -69,7 +72,23 @@ def _bounds(xs: list[float]) -> tuple[float, float, float]:
     return mean, mean - half, mean + half
 
 
-def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str, list[CapacityPoint]]:
+def _run_latency(orders: list[tuple[float, float | None]], horizon: float, q: float,
+                 target: float | None) -> float:
+    """A run's ``q``-th latency percentile. With a ``target`` T: over the orders that arrived at
+    least T before the horizon, so that one not delivered has waited longer than T for sure
+    (counted as ``inf``): whether the percentile is within T is then known exactly. Without:
+    over all orders, one not delivered counted at its wait so far (a lower bound)."""
+    if target is not None:
+        lats = [math.inf if lat is None else lat for arr, lat in orders
+                if arr <= horizon - target]
+    else:
+        lats = [max(0.0, horizon - arr) if lat is None else lat for arr, lat in orders]
+    return _percentile(lats, q)
+
+
+def capacity_points(
+    folder: Path, percentile: str = "latency_p95", latency_target: float | None = None,
+) -> tuple[str, list[CapacityPoint]]:
     """The swept key and one point per swept value (in numeric order) of the batch in
     ``folder``; ``percentile`` is the runs' latency total to use (``latency_p50`` or
     ``latency_p95``). Raises :class:`~fleet.errors.FleetError` if the batch has no numeric
@@ -79,14 +98,18 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
         row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
         cfg = json.loads(row[0]) if row else {}
         runs = db.execute("SELECT sweep, seed, totals FROM runs").fetchall()
-        # Every order's latency; one not delivered by the horizon counts as later than any.
-        waits: dict[tuple[str, int], list[float]] = {}
-        for sw, seed, lat in db.execute(
+        horizon = _horizons(cfg)
+        # Each order's latency (arrival, latency or None if not delivered by the horizon).
+        orders: dict[tuple[str, int], list[tuple[float, float | None]]] = {}
+        for sw, seed, lat, arr in db.execute(
                 "SELECT sweep, seed, CASE WHEN status = 'delivered' THEN "
-                "delivered - COALESCE(arrival, dispatched) END FROM orders"):
-            waits.setdefault((sw, seed), []).append(math.inf if lat is None else float(lat))
-        for sw, seed in db.execute("SELECT sweep, seed FROM unfinished WHERE ord IS NULL"):
-            waits.setdefault((sw, seed), []).append(math.inf)
+                "delivered - COALESCE(arrival, dispatched) END, COALESCE(arrival, dispatched) "
+                "FROM orders"):
+            orders.setdefault((sw, seed), []).append(
+                (float(arr), None if lat is None else float(lat)))
+        for sw, seed, arr in db.execute(
+                "SELECT sweep, seed, arrival FROM unfinished WHERE ord IS NULL"):
+            orders.setdefault((sw, seed), []).append((float(arr or 0.0), None))
     except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
         raise FleetError(f"{folder}: runs.sqlite is not a fleet montecarlo store ({exc})") from exc
     finally:
@@ -106,7 +129,9 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
             raise FleetError(f"{folder}: sweep value {str(sw)[:40]!r} is not a finite number")
         thr = t.get("throughput_per_hour")
         if isinstance(thr, (int, float)):
-            by.setdefault(v, []).append((float(thr), _percentile(waits.get((sw, seed), []), q)))
+            lat = _run_latency(orders.get((sw, seed), []), horizon.get(sw, math.inf), q,
+                               latency_target)
+            by.setdefault(v, []).append((float(thr), lat))
     points = []
     for v in sorted(by):
         m, lo, hi = _bounds([x for x, _ in by[v]])
@@ -114,6 +139,18 @@ def capacity_points(folder: Path, percentile: str = "latency_p95") -> tuple[str,
         points.append(CapacityPoint(int(v) if v.is_integer() else v, len(by[v]), m, lo, hi, lm,
                                     lhi))
     return str(key), points
+
+
+def _horizons(cfg: object) -> dict[str, float]:
+    """Each sweep value's world horizon, from the batch's stored configuration."""
+    out: dict[str, float] = {}
+    data = cfg.get("data") if isinstance(cfg, dict) else None
+    for sw, doc in (data or {}).items():
+        world = doc.get("world") if isinstance(doc, dict) else None
+        h = world.get("horizon") if isinstance(world, dict) else None
+        if isinstance(h, (int, float)) and math.isfinite(h):
+            out[str(sw)] = float(h)
+    return out
 
 
 def _percentile(values: list[float], q: float) -> float:

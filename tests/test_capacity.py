@@ -103,3 +103,15 @@ def test_capacity_refuses_a_text_sweep_before_running(tmp_path, capsys):
     assert main(["capacity", "baseline_day", "--sweep", "world.policy=rounds,dependency",
                  "--out", str(out)]) == 2
     assert "capacity needs numbers" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_run_s_latency_with_a_target_counts_late_orders_exactly():
+    from analysis.capacity import _run_latency
+
+    # Horizon 100, target 30: orders arriving after 70 are left out (their outcome unknown);
+    # of the others one was not delivered (it waited over 30 for sure).
+    orders = [(0.0, 10.0), (10.0, 20.0), (20.0, 25.0), (60.0, None), (80.0, None), (90.0, 5.0)]
+    assert _run_latency(orders, 100.0, 50, 30.0) == 22.5  # of 10, 20, 25, inf
+    assert _run_latency(orders, 100.0, 95, 30.0) == math.inf
+    # No target: the undelivered at their wait so far (40 and 20).
+    assert _run_latency(orders, 100.0, 50, None) == 20.0
