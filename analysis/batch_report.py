@@ -235,8 +235,12 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> 
     written += plots.values()
     written += export_batch(folder)
     title = f"Monte Carlo report: {cfg.get('scenario')} ({len(runs)} runs)"
+    expected = (cfg.get("runs") or 0) * len(cfg.get("data") or {})
     if _being_written(folder):
         title += ", a batch still being written: the runs finished so far"
+    elif isinstance(expected, int) and 0 < len(runs) < expected:
+        title += (f", an interrupted batch: {len(runs)} of {expected} runs "
+                  "(fleet montecarlo --resume completes it)")
     rec_line = (f"{len(recs)} recomputations; p50 "
                 f"{percentile([s for _, s, _ in recs], 50) * 1000:.2f} ms, p95 "
                 f"{percentile([s for _, s, _ in recs], 95) * 1000:.2f} ms.")

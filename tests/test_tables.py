@@ -162,4 +162,19 @@ def test_a_report_of_a_batch_still_being_written_says_so(batch):
         store.close()
     assert "still being written" in (batch / "report" / "report.md").read_text()
     assert main(["report", str(batch)]) == 0
-    assert "still being written" not in (batch / "report" / "report.md").read_text()
+    text = (batch / "report" / "report.md").read_text()
+    assert "still being written" not in text and "interrupted" not in text
+
+
+def test_a_report_of_an_interrupted_batch_says_so(batch, tmp_path):
+    import shutil
+    import sqlite3
+
+    cut = tmp_path / "cut"
+    shutil.copytree(batch, cut)
+    db = sqlite3.connect(cut / "runs.sqlite")
+    db.execute("DELETE FROM runs WHERE seed = 1 AND sweep = '15'")
+    db.commit()
+    db.close()
+    assert main(["report", str(cut)]) == 0
+    assert "an interrupted batch: 5 of 6 runs" in (cut / "report" / "report.md").read_text()
