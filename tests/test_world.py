@@ -123,3 +123,27 @@ def test_orders_whose_shelf_a_box_cuts_off_wait_for_the_clear():
         t = wr.totals()
         assert len(wr.run.boxes) > 10  # (boxes did fall, each on an access cell)
         assert t["delivered"] > 0 and t["collisions"] == 0 and t["deadlocks"] == 0
+
+
+def test_orders_whose_way_a_box_cuts_elsewhere_wait_for_the_clear():
+    """One column: start 1, aisle 2 and 3, the item 4 (a shelf picked from 3 above and 5
+    below), goal 6. A box on 2 cuts the way from the start, though it is no access cell: such
+    an order was dispatched and found impossible at once; it now waits for the clear."""
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.records import OrderStatus
+    from fleet.operations.world import simulate, world_from_dict
+
+    sc = scenario_from_dict({"layout": {"map": ".\n.\n.\n#\n.\n.", "start_cells": [1],
+                                        "goal_cells": [6]}, "world": {}})
+    cfg = world_from_dict({"fleet": 1, "horizon": 3000, "arrival_rate": 30, "box_rate": 20,
+                           "clear_mean": 60, "failure_rate": 0})
+    on_two = 0
+    for seed in range(5):
+        wr = simulate(sc, cfg, seed=seed)
+        assert wr.accounted()
+        impossible = [o for o in wr.run.orders.values() if o.status is OrderStatus.IMPOSSIBLE]
+        assert not impossible, impossible[0].note
+        on_two += sum(1 for b in wr.run.boxes if b.get("cell") == 2)
+        t = wr.totals()
+        assert t["delivered"] > 0 and t["collisions"] == 0 and t["deadlocks"] == 0
+    assert on_two > 5  # (boxes did fall on the corridor cell)

@@ -43,6 +43,7 @@ from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import ScenarioError
 from fleet.models.layout import Layout
+from fleet.models.paths import INF, GridPaths
 from fleet.models.tasks import pickable_items
 from fleet.operations.control import Controller, RobotStatus
 from fleet.operations.records import OrderStatus, RunResult
@@ -186,6 +187,7 @@ class _World:
         # every aisle cell is one (MovingAI), they fall anywhere, and the dispatcher then draws
         # starts and goals among the cells free of boxes.
         self.box_cells = [c for c in lay.aisle_cells() if c not in ends] or lay.aisle_cells()
+        self._box_paths: GridPaths | None = None  # (distances around the known boxes)
 
     # -- draws ------------------------------------------------------------------------------
     def _popularity(self) -> list[float]:
@@ -259,16 +261,15 @@ class _World:
             self._dispatch()
 
     def _dispatch(self) -> None:
-        lay: Layout = self.sc.layout
         tasks: list[Task] = []
         arrivals: list[float] = []
         choose = DISPATCH_POLICIES[self.cfg.dispatch]
         held: list[tuple[int, Cell | None, float]] = []
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
-            if item is not None and self._boxed(item):
-                # Its shelf cannot be reached past a box now; boxes are cleared, so the order
-                # waits in the queue for the clear rather than being declared impossible.
+            if item is not None and self._held_by_boxes(item):
+                # Its shelf cannot be reached past the boxes now; boxes are cleared, so the
+                # order waits in the queue for a clear rather than being declared impossible.
                 held.append((number, item, arrival))
                 continue
             r = self.idle.pop(0)
@@ -277,9 +278,8 @@ class _World:
                 rng = self.rng["dispatch"]
                 start = rng.choice([c for c in self.starts if c not in blocked])
                 goal = rng.choice([c for c in self.goals if c not in blocked])
-            else:  # the workstations nearest the item (grid distance; ties: lowest cell)
-                start = min(self.starts, key=lambda s: (_manhattan(lay, s, item), s))
-                goal = min(self.goals, key=lambda g: (_manhattan(lay, g, item), g))
+            else:
+                start, goal = self._stations(item)
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
             arrivals.append(arrival)
@@ -292,6 +292,33 @@ class _World:
                 if oid is not None:
                     self.arrivals[oid] = arrival
             self._watch_returns()
+
+    def _stations(self, item: Cell) -> tuple[Cell, Cell]:
+        """The start and goal nearest the item (grid distance; ties: lowest cell)."""
+        lay: Layout = self.sc.layout
+        return (min(self.starts, key=lambda s: (_manhattan(lay, s, item), s)),
+                min(self.goals, key=lambda g: (_manhattan(lay, g, item), g)))
+
+    def _held_by_boxes(self, item: Cell) -> bool:
+        """Whether the known boxes cut the order's way: on the item's cell or every cell it is
+        picked from (:meth:`_boxed`), or every way from its start to those cells or from them
+        to its goal (the robots aside: they move on)."""
+        if self._boxed(item):
+            return True
+        boxes = self.ctrl.boxes
+        if not boxes:
+            return False
+        lay: Layout = self.sc.layout
+        if self._box_paths is None or self._box_paths.blocked != boxes:
+            self._box_paths = GridPaths(lay, boxes)
+        paths = self._box_paths
+        start, goal = self._stations(item)
+        from_start, to_goal = paths.dist(start), paths.dist(goal)
+        if lay.access == "above-below":  # in from above, out below
+            ways = [(lay.above(item), lay.below(item))]
+        else:
+            ways = [(c, c) for c in lay.access_cells(item) if c not in boxes]
+        return not any(from_start[a] < INF and to_goal[b] < INF for a, b in ways)
 
     def _boxed(self, item: Cell) -> bool:
         """Whether a box stands on the item's cell or on every cell it is picked from."""
@@ -439,8 +466,8 @@ def simulate(
     run = w.ctrl.result(sc.name, check=check)
     unfinished: list[dict[str, Any]] = [
         {"order": None, "arrival": a,
-         "reason": "waiting for a box on its shelf's way to be cleared" if item is not None
-         and w._boxed(item) else "waiting for a robot at the horizon"}
+         "reason": "waiting for a box on its way to be cleared" if item is not None
+         and w._held_by_boxes(item) else "waiting for a robot at the horizon"}
         for _, item, a in w.queue
     ]
     for o in run.orders.values():
