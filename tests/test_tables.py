@@ -6,6 +6,8 @@ import math
 
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from cli import main
 from fleet.config.io import SCENARIO_DIR, load_scenario
@@ -178,3 +180,17 @@ def test_a_report_of_an_interrupted_batch_says_so(batch, tmp_path):
     db.close()
     assert main(["report", str(cut)]) == 0
     assert "an interrupted batch: 5 of 6 runs" in (cut / "report" / "report.md").read_text()
+
+
+@given(st.lists(st.tuples(st.floats(-10, 110), st.floats(0, 30)), max_size=40),
+       st.integers(1, 12))
+def test_time_covered_per_interval_against_a_direct_sum(raw, points):
+    import numpy as np
+
+    from fleet.operations.timeseries import _covered
+
+    spans = [(a, a + b) for a, b in raw]
+    edges = np.linspace(0.0, 100.0, points + 1)
+    direct = [sum(max(0.0, min(e, hi) - max(s, lo)) for s, e in spans)
+              for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    assert np.allclose(_covered(edges, spans), direct, atol=1e-9)

@@ -43,10 +43,19 @@ def _covered(edges: np.ndarray, spans: Sequence[tuple[float, float]]) -> np.ndar
     if not spans:
         return np.zeros(len(edges) - 1)
     a = np.array(spans, dtype=float)
-    s, e = a[:, 0], np.maximum(a[:, 1], a[:, 0])
-    # Time covered up to each edge: a piecewise linear function of the edge.
-    up_to = np.clip(edges[:, None] - s[None, :], 0.0, (e - s)[None, :]).sum(axis=1)
-    return np.diff(up_to)
+    s, e = np.sort(a[:, 0]), np.sort(np.maximum(a[:, 1], a[:, 0]))
+    # Time covered up to x: the sum over spans begun before x of (x - start), less that over
+    # spans ended before x of (x - end); by prefix sums over the sorted starts and ends (memory
+    # linear in the spans: a 1,000-robot hour has half a million moves).
+    def up_to(xs: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(xs))
+        for v, sign in ((s, 1.0), (e, -1.0)):
+            k = np.searchsorted(v, xs, side="left")
+            prefix = np.concatenate([[0.0], np.cumsum(v)])
+            out += sign * (k * xs - prefix[k])
+        return out
+
+    return np.diff(up_to(edges))
 
 
 def _intersect(a: list[tuple[float, float]], b: list[tuple[float, float]]
