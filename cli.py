@@ -294,12 +294,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         ("deliveries", f"{s['deliveries']} of {s['orders']} orders"),
         ("impossible tasks", s["impossible"]),
         ("smallest separation", f"{s['min_separation']:.3f} cells"),
-        ("collisions", s["collisions"]),
-        ("cell-order violations", s["cell_order_violations"]),
-        ("deadlocks", s["deadlocks"]),
-        ("rejected plans", s["rejected_plans"]),
-        ("searches that gave up", s["gave_up"]),
-        ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
+        *_safety_rows(s, t0),
     ]))
     _write_outputs(args, res, sc, out, path)
     tr = res.trajectory
@@ -320,6 +315,17 @@ def _run_folder(args: argparse.Namespace, sc: Any) -> Path:
         f"fleet-run-{safe_name(sc.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     check_new_folder(out)
     return out
+
+
+def _safety_rows(s: dict[str, Any], t0: float) -> list[tuple[str, Any]]:
+    """The safety record of a run's totals (``fleet run`` of batches and of a world), and the
+    time since ``t0``."""
+    return [("collisions", s["collisions"]),
+            ("cell-order violations", s["cell_order_violations"]),
+            ("deadlocks", s["deadlocks"]),
+            ("rejected plans", s["rejected_plans"]),
+            ("searches that gave up", s["gave_up"]),
+            ("simulated in", f"{time.perf_counter() - t0:.2f} s")]
 
 
 def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
@@ -378,12 +384,7 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
         ("boxes, failures", f"{t['boxes']}, {t['failures']}"),
         ("recomputations", f"{t['recomputations']} (slowest "
                            f"{t['max_recompute_seconds'] * 1000:.1f} ms)"),
-        ("collisions", t["collisions"]),
-        ("cell-order violations", t["cell_order_violations"]),
-        ("deadlocks", t["deadlocks"]),
-        ("rejected plans", t["rejected_plans"]),
-        ("searches that gave up", t["gave_up"]),
-        ("simulated in", f"{time.perf_counter() - t0:.2f} s"),
+        *_safety_rows(t, t0),
     ]))
     # (a day of a large fleet: samples every 0.1 time units would not fit in memory)
     from fleet.operations.timeseries import day_series
@@ -510,11 +511,12 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
 
     from analysis.capacity import capacity_points, knee, no_knee_reason, smallest_meeting
     from analysis.tables import markdown_table
+    from fleet.operations.montecarlo import parse_assignment
 
     if not args.sweep and not args.resume:
         raise FleetError("fleet capacity needs --sweep KEY=V1,V2,... (e.g. world.fleet=5,10,15,20)")
     for text in args.sweep or []:  # (numbers only: checked before any run)
-        _, _, vals = text.partition("=")
+        _, vals = parse_assignment(text, "--sweep")
         for v in vals.split(","):
             try:
                 ok = math.isfinite(float(v))
@@ -579,12 +581,8 @@ def _cmd_capacity(args: argparse.Namespace) -> int:
     ax.set_ylabel("orders per hour")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    tmp = out / ".capacity.part.png"  # (renamed whole: never half a file)
     try:
-        fig.savefig(tmp, dpi=120)
-        tmp.replace(out / "capacity.png")
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot write capacity.png ({exc.strerror})") from exc
+        _write_whole(out / "capacity.png", lambda p: fig.savefig(p, dpi=120), "--out")
     finally:
         plt.close(fig)
     print(f"fleet capacity: {out / 'capacity.csv'}, {out / 'capacity.png'}")
@@ -607,32 +605,29 @@ def _cmd_show(args: argparse.Namespace) -> int:
     print(numbered_map(sc.layout, tasks, sc.name))
     if out is None:
         return 0
-    tmp = out.with_name(f".{out.name}.part.png")
-    try:
-        write_map_png(sc.layout, tmp, tasks, sc.name)
-        tmp.replace(out)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise OutputError(f"--png {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
+    _write_whole(out, lambda p: write_map_png(sc.layout, p, tasks, sc.name), "--png")
     print(f"fleet show: {out}")
     return 0
 
 
 def _write_file(name: str, text: str, what: str) -> Path:
-    """Write ``text`` to the file ``name`` (option ``what``), replaced whole: written beside it
-    and renamed over it, never half a file."""
+    """Write ``text`` to the file ``name`` (option ``what``), replaced whole."""
     _out_arg(name, what)
     out = Path(name)
     check_new_file(out, what)
+    return _write_whole(out, lambda p: p.write_text(text, encoding="utf-8", newline=""), what)
+
+
+def _write_whole(out: Path, write: Callable[[Path], object], what: str) -> Path:
+    """``write(path)`` to a name beside ``out`` (same suffix), renamed over ``out``: never half
+    a file; an error is one line naming ``what``."""
+    tmp = out.with_name(f".{out.name}.part{out.suffix}")
     try:
-        with tempfile.NamedTemporaryFile("w", dir=out.parent, prefix=f".{out.name}.",
-                                         delete=False, encoding="utf-8", newline="") as f:
-            f.write(text)
-        Path(f.name).replace(out)
+        write(tmp)
+        tmp.replace(out)
     except OSError as exc:
-        with contextlib.suppress(OSError, UnboundLocalError):
-            Path(f.name).unlink()
+        with contextlib.suppress(OSError):
+            tmp.unlink()
         raise OutputError(f"{what} {shorten(str(out), 100)}: cannot write ({exc.strerror})") from exc
     return out
 
@@ -750,7 +745,7 @@ def _montecarlo(
 
     from tqdm import tqdm
 
-    from analysis.store import RunStore
+    from analysis.store import RunStore, sweep_order
     from analysis.tables import markdown_table
     from fleet.operations.montecarlo import run_job, summarise
 
@@ -866,11 +861,7 @@ def _montecarlo(
     totals = store.totals()
     rows: list[list[object]] = []
     numeric: list[list[object]] = []
-    try:  # (a numeric sweep by value, as in the report and the tables: 5, 10, 15)
-        shown = sorted(values, key=float)
-    except ValueError:
-        shown = list(values)
-    for v in shown:
+    for v in sweep_order(values):  # (a numeric sweep by value, as in the report and tables)
         sm = summarise(totals.get(v, []))
         rows.append([v, sm["runs"], _pm(sm["throughput_per_hour"], sm["throughput_ci95"]),
                      _pm(sm["latency_mean"], sm["latency_ci95"]), _num(sm["latency_p95"]),

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from analysis.parquet import _sweep_values, export_batch
+from analysis.parquet import export_batch
+from analysis.store import read_config, sweep_order, sweep_values, world_values
 from analysis.tables import markdown_table, percentile
 from fleet.errors import FleetError
 
@@ -60,11 +61,9 @@ def _mean_band(values: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
 def _time_unit(cfg: dict[str, Any]) -> float:
     """The batch's seconds per time unit (its scenario's ``world.time_unit_seconds``, after
     overrides; 1 if the values of the sweep disagree or it is missing)."""
-    units = set()
-    for doc in (cfg.get("data") or {}).values():
-        world = doc.get("world") if isinstance(doc, dict) else None
-        u = world.get("time_unit_seconds", 1.0) if isinstance(world, dict) else 1.0
-        units.add(float(u) if isinstance(u, (int, float)) and u > 0 else 1.0)
+    given = world_values(cfg, "time_unit_seconds")
+    units = {float(u) if isinstance(u, (int, float)) and u > 0 else 1.0
+             for u in (given.get(str(sw), 1.0) for sw in cfg.get("data") or {})}
     return units.pop() if len(units) == 1 else 1.0
 
 
@@ -100,10 +99,7 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> 
 
     db = sqlite3.connect(folder / "runs.sqlite")
     try:
-        row = db.execute("SELECT value FROM meta WHERE key='config'").fetchone()
-        if row is None:
-            raise ValueError("it holds no batch configuration (meta 'config')")
-        cfg = json.loads(row[0])
+        cfg = read_config(db)
         runs = db.execute("SELECT sweep, seed, totals FROM runs ORDER BY sweep, seed").fetchall()
         lat_rows = db.execute(
             "SELECT sweep, delivered - COALESCE(arrival, dispatched) FROM orders "
@@ -141,12 +137,10 @@ def batch_report(folder: Path, formats: tuple[str, ...], unit: float | None) -> 
                              "(numbers missing)")
         by.setdefault(sw, []).append(t)
     # The sweep in its own order: numbers by value (5, 10, 15), else as text.
-    names = list(by)
-    values = _sweep_values(names)
+    sweeps = sweep_order(sorted(by))
+    values = sweep_values(sweeps)
     numeric = all(isinstance(v, (int, float)) for v in values)
-    order = sorted(range(len(names)), key=lambda i: values[i] if numeric else names[i])
-    sweeps = [names[i] for i in order]
-    xs = [values[i] for i in order] if numeric else list(range(len(sweeps)))
+    xs = values if numeric else list(range(len(sweeps)))
     fault_count = {(sw, k): n for sw, k, n in faults}
     out = folder / "report"
     out.mkdir(exist_ok=True)

@@ -28,6 +28,7 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
+from analysis.store import read_config, world_values
 from fleet.errors import FleetError
 
 __all__ = ["KNEE_MIN_GAP", "CapacityPoint", "capacity_points", "knee", "no_knee_reason",
@@ -95,10 +96,10 @@ def capacity_points(
     sweep."""
     db = sqlite3.connect(folder / "runs.sqlite")
     try:
-        row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        cfg = json.loads(row[0]) if row else {}
+        cfg = read_config(db)
         runs = db.execute("SELECT sweep, seed, totals FROM runs").fetchall()
-        horizon = _horizons(cfg)
+        horizon = {sw: float(h) for sw, h in world_values(cfg, "horizon").items()
+                   if isinstance(h, (int, float)) and math.isfinite(h)}
         # Each order's latency (arrival, latency or None if not delivered by the horizon).
         orders: dict[tuple[str, int], list[tuple[float, float | None]]] = {}
         for sw, seed, lat, arr in db.execute(
@@ -139,18 +140,6 @@ def capacity_points(
         points.append(CapacityPoint(int(v) if v.is_integer() else v, len(by[v]), m, lo, hi, lm,
                                     lhi))
     return str(key), points
-
-
-def _horizons(cfg: object) -> dict[str, float]:
-    """Each sweep value's world horizon, from the batch's stored configuration."""
-    out: dict[str, float] = {}
-    data = cfg.get("data") if isinstance(cfg, dict) else None
-    for sw, doc in (data or {}).items():
-        world = doc.get("world") if isinstance(doc, dict) else None
-        h = world.get("horizon") if isinstance(world, dict) else None
-        if isinstance(h, (int, float)) and math.isfinite(h):
-            out[str(sw)] = float(h)
-    return out
 
 
 def _percentile(values: list[float], q: float) -> float:

@@ -18,7 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from analysis.store import read_config, sweep_number, sweep_order
 from fleet.errors import FleetError
+from fleet.operations.stats import mean_ci
 
 __all__ = ["COMPARE_METRICS", "Comparison", "compare_batches", "paired"]
 
@@ -71,15 +73,12 @@ def paired(base: list[float], other: list[float]) -> tuple[float, float, float]:
     from scipy import stats
 
     diffs = [b - a for a, b in zip(base, other, strict=True)]
+    mean, half = mean_ci(diffs)  # (the interval of the mean difference; nan from one pair)
     if len(diffs) < 2:
-        return (diffs[0] if diffs else math.nan), math.nan, math.nan
-    mean = statistics.fmean(diffs)
-    sd = statistics.stdev(diffs)
-    if sd == 0:
+        return mean, math.nan, math.nan
+    if half == 0:  # every pair differs by the same amount: no spread to test against
         return mean, 0.0, 1.0 if mean == 0 else 0.0
-    half = float(stats.t.ppf(0.975, len(diffs) - 1)) * sd / math.sqrt(len(diffs))
-    p = float(stats.ttest_rel(other, base).pvalue)
-    return mean, half, p
+    return mean, half, float(stats.ttest_rel(other, base).pvalue)
 
 
 def _load(folder: Path) -> tuple[str | None, dict[tuple[str, int], dict[str, Any]]]:
@@ -87,10 +86,7 @@ def _load(folder: Path) -> tuple[str | None, dict[tuple[str, int], dict[str, Any
         raise FleetError(f"{folder}: not a fleet montecarlo folder (no runs.sqlite)")
     db = sqlite3.connect(folder / "runs.sqlite")
     try:
-        row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        if row is None:
-            raise ValueError("it holds no batch configuration (meta 'config')")
-        cfg = json.loads(row[0])
+        cfg = read_config(db)
         runs = {(_same(str(sw)), int(seed)): json.loads(tot)
                 for sw, seed, tot in db.execute("SELECT sweep, seed, totals FROM runs")}
     except (sqlite3.DatabaseError, TypeError, ValueError) as exc:
@@ -106,18 +102,8 @@ def _load(folder: Path) -> tuple[str | None, dict[tuple[str, int], dict[str, Any
 
 def _same(value: str) -> str:
     """A sweep value as pairing sees it: numbers by value (``200`` and ``200.0`` pair)."""
-    try:
-        x = float(value)
-    except ValueError:
-        return value
-    return f"{x:g}" if math.isfinite(x) else value
-
-
-def _order(values: list[str]) -> list[str]:
-    try:
-        return sorted(values, key=float)
-    except ValueError:
-        return sorted(values)
+    n = sweep_number(value)
+    return value if n is None else f"{n:g}"
 
 
 def compare_batches(
@@ -143,7 +129,7 @@ def compare_batches(
         if not common:
             raise FleetError(f"{folder}: no run with the same sweep value and seed as a run of "
                              f"{folders[0]}")
-        for sw in _order(sorted({s for s, _ in common})):
+        for sw in sweep_order(sorted({s for s, _ in common})):
             keys = [c for c in common if c[0] == sw]
             for metric, _ in COMPARE_METRICS:
                 both = [(base[c].get(metric), runs[c].get(metric)) for c in keys]

@@ -19,11 +19,11 @@ holds the sweep's key (``fleet.sweep``; ``scenario`` without a sweep).
 from __future__ import annotations
 
 import json
-import math
 import sqlite3
 from pathlib import Path
 from typing import Any
 
+from analysis.store import read_config, sweep_values
 from fleet.errors import FleetError, OutputError
 
 __all__ = ["FAULT_COLUMNS", "PARQUET_TABLES", "export_batch"]
@@ -34,26 +34,6 @@ FAULT_COLUMNS = ("cell", "fell", "detected", "by", "at_cell", "cleared", "robot"
 """The columns of ``faults`` after sweep, seed and kind, present whatever the batch held (boxes:
 cell, fell, detected, by, at_cell, cleared; failures: robot, time, cell, rescuer, replacement),
 so that tables of different batches concatenate; empty where a record has no such field."""
-
-
-def _number(text: str) -> int | float | None:
-    try:
-        x = float(text)
-    except ValueError:
-        return None
-    if not math.isfinite(x):
-        return None
-    return int(x) if x.is_integer() and "." not in text and "e" not in text.lower() else x
-
-
-def _sweep_values(values: list[str]) -> list[Any]:
-    """The sweep values as numbers if every one is (ints if all are), else as given."""
-    nums = [_number(v) for v in values]
-    if values and all(n is not None for n in nums):
-        if all(isinstance(n, int) for n in nums):
-            return nums
-        return [float(n) for n in nums if n is not None]
-    return list(values)
 
 
 def _columns(rows: list[dict[str, Any]], first: list[str]) -> dict[str, list[Any]]:
@@ -82,14 +62,11 @@ def export_batch(folder: str | Path) -> list[Path]:
     db = sqlite3.connect(folder / "runs.sqlite")
     tables: dict[str, dict[str, list[Any]]] = {}
     try:
-        row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        if row is None:
-            raise ValueError("it holds no batch configuration (meta 'config')")
-        cfg = json.loads(row[0])
+        cfg = read_config(db)
         key = str(cfg.get("sweep") or "scenario") if isinstance(cfg, dict) else "scenario"
         names = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         sweeps = sorted({r[0] for r in db.execute("SELECT DISTINCT sweep FROM runs")})
-        as_value = dict(zip(sweeps, _sweep_values(sweeps), strict=True))
+        as_value = dict(zip(sweeps, sweep_values(sweeps), strict=True))
         runs = []
         for sw, seed, tot, acc in db.execute(
                 "SELECT sweep, seed, totals, accounted FROM runs ORDER BY sweep, seed"):

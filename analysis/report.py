@@ -69,6 +69,21 @@ def _num(x: str) -> float | None:
     return None if x in ("", "None") else float(x)
 
 
+def _move_spans(run: RunData) -> dict[int, list[tuple[float, float]]]:
+    """Per robot, its moves as ``(command time, duration to the report)``, from the log."""
+    start: dict[tuple[int, str], float] = {}
+    spans: dict[int, list[tuple[float, float]]] = {}
+    for row in run.log:
+        key = (int(row["robot"]), row["event"])
+        t = float(row["time"])
+        if row["kind"] == "command":
+            start[key] = t
+        elif key in start:
+            t0 = start.pop(key)
+            spans.setdefault(key[0], []).append((t0, t - t0))
+    return spans
+
+
 def _r(x: Any, digits: int = 3) -> Any:
     """A number rounded for a table (``""`` for none or nan)."""
     if x is None or x == "":
@@ -100,15 +115,7 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
         ["collisions", s["collisions"]],
         ["deadlocks", s["deadlocks"]],
     ]
-    busy: dict[int, float] = {}
-    start: dict[tuple[int, str], float] = {}
-    for row in run.log:
-        key = (int(row["robot"]), row["event"])
-        t = float(row["time"])
-        if row["kind"] == "command":
-            start[key] = t
-        elif key in start:
-            busy[key[0]] = busy.get(key[0], 0.0) + t - start.pop(key)
+    busy = {r: sum(d for _, d in spans) for r, spans in _move_spans(run).items()}
     util = [[r, _r(busy.get(r, 0.0), 1), _r(busy.get(r, 0.0) / span, 4)] for r in run.robots]
     recs = [[_r(r["time"]), r["cause"], r["robots"], len(r.get("affected") or ()),
              " ".join(map(str, r.get("affected") or ())), r["states"], r["rounds"],
@@ -234,14 +241,7 @@ GANTT_MAX_ROBOTS = 200
 def _gantt(run: RunData, plt: Any) -> Any:
     """Per robot, a bar for each order (dispatch to delivery, light) and each move (command to
     report, dark); failures marked. ``None`` without moves."""
-    start: dict[int, float] = {}
-    moves: dict[int, list[tuple[float, float]]] = {}
-    for row in run.log:
-        r, t = int(row["robot"]), float(row["time"])
-        if row["kind"] == "command":
-            start[r] = t
-        elif row["kind"] == "report" and r in start:
-            moves.setdefault(r, []).append((start[r], t - start.pop(r)))
+    moves = _move_spans(run)
     robots = sorted(moves)[:GANTT_MAX_ROBOTS]
     if not robots:
         return None

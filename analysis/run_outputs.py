@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.viewer import KIND_RGB, MAX_VALUES, viewer_html
+from analysis.viewer import KIND_RGB, MAX_VALUES, fault_marks, viewer_html
 from fleet.errors import FleetError
 from fleet.models.layout import Layout
 from fleet.operations.run import RunResult
@@ -179,26 +179,20 @@ def write_run_outputs(
             fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
             _plot_layout(ax, layout, [])
             # Each box from the moment it falls (until cleared), as in viewer.html.
+            marks = fault_marks(result.boxes, result.failures)
             shown_boxes = []
-            for rec in result.boxes:
-                if "cell" not in rec:
-                    continue
-                x, y = layout.centre(int(str(rec["cell"])))
+            for cell, fell, cleared in marks.boxes:
+                x, y = layout.centre(cell)
                 patch = Rectangle((x - 0.4, y - 0.4), 0.8, 0.8, facecolor="#d62728", alpha=0.8,
                                   visible=False)
                 ax.add_patch(patch)
-                cleared = rec.get("cleared")
-                shown_boxes.append((patch, float(str(rec.get("fell", 0.0))),
-                                    math.inf if cleared is None else float(str(cleared))))
+                shown_boxes.append((patch, fell, math.inf if cleared is None else cleared))
             # Hues a golden angle apart: no two robots numbered close look alike at any size;
             # failed robots grey, rescue robots ringed black.
             colours = hsv_to_rgb(np.column_stack([
                 (np.arange(len(result.robots)) * 0.381966) % 1.0,
                 np.full(len(result.robots), 0.75), np.full(len(result.robots), 0.8)]))
-            failed_at = {int(str(f["robot"])): float(str(f.get("time", 0.0)))
-                         for f in result.failures if "robot" in f}
-            rescuers = {int(str(f["rescuer"])) for f in result.failures
-                        if f.get("rescuer") is not None}
+            failed_at, rescuers = marks.failed_at, marks.rescuers
             ring = np.array(["black" if r in rescuers else "none" for r in result.robots])
             dots = ax.scatter([], [], s=60, zorder=3, linewidths=1.5)
             names = [ax.text(0, 0, str(r), fontsize=6, ha="center", va="center", zorder=4,

@@ -13,8 +13,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from fleet.models.layout import SHELF, WALL, Layout
 from fleet.models.tasks import pickable_items
 from fleet.types import Task
@@ -77,13 +75,11 @@ def write_map_png(layout: Layout, path: Path, tasks: Sequence[Task] = (),
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from analysis.run_outputs import _KIND_RGB, figure_size
+    from analysis.run_outputs import _plot_layout, figure_size
 
-    kinds = np.asarray(layout.kinds).reshape(layout.rows, layout.cols)
     fig, ax = plt.subplots(figsize=figure_size(layout.rows, layout.cols))
     try:
-        ax.imshow(_KIND_RGB[kinds], extent=(-0.5, layout.cols - 0.5, layout.rows - 0.5, -0.5),
-                  interpolation="nearest")
+        _plot_layout(ax, layout, [])
         numbers = layout.size <= SHOW_NUMBERS_MAX_CELLS
         items = {t.item for t in tasks if t.item is not None}
         for c in range(1, layout.size + 1):
@@ -97,8 +93,6 @@ def write_map_png(layout: Layout, path: Path, tasks: Sequence[Task] = (),
             if numbers:
                 ax.text(x, y, str(c), ha="center", va="center", fontsize=6,
                         color="white" if layout.kind(c) != 0 else "black")
-        ax.set_xticks([])
-        ax.set_yticks([])
         ax.set_title(f"{title or layout.name}: cells 1-{layout.size} row by row (green: start, blue: "
                      "goal)", fontsize=8)
         fig.tight_layout()

@@ -10,7 +10,9 @@ recreated.
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -22,7 +24,8 @@ try:
 except ImportError:  # pragma: no cover - not POSIX: no lock
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["RunStore", "TABLES"]
+__all__ = ["RunStore", "TABLES", "read_config", "sweep_number", "sweep_order", "sweep_values",
+           "world_values"]
 
 TABLES = ("meta", "runs", "orders", "unfinished", "recomputations", "faults", "robots")
 """The tables every store has (``series`` too, from 2026-12-20 on: older stores get it empty)."""
@@ -143,6 +146,57 @@ class RunStore:
         except (sqlite3.DatabaseError, ValueError, TypeError) as exc:
             raise FleetError(f"{self.path}: the table of runs is damaged ({exc})") from exc
         return out
+
+
+def read_config(db: sqlite3.Connection) -> Any:
+    """The batch configuration stored in ``meta`` (as ``fleet montecarlo`` wrote it), read
+    without taking the batch's lock (reports read a batch while it runs); ``ValueError`` if it
+    is missing or not JSON."""
+    row = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
+    if row is None:
+        raise ValueError("it holds no batch configuration (meta 'config')")
+    return json.loads(row[0])
+
+
+def world_values(cfg: Any, key: str) -> dict[str, Any]:
+    """Per sweep value, the batch's ``world.<key>`` as run (after its overrides), where set."""
+    data = cfg.get("data") if isinstance(cfg, dict) else None
+    out: dict[str, Any] = {}
+    for sw, doc in (data if isinstance(data, dict) else {}).items():
+        world = doc.get("world") if isinstance(doc, dict) else None
+        if isinstance(world, dict) and key in world:
+            out[str(sw)] = world[key]
+    return out
+
+
+def sweep_number(text: str) -> int | float | None:
+    """A sweep value as a finite number (an int if written as one), or ``None``."""
+    try:
+        x = float(text)
+    except ValueError:
+        return None
+    if not math.isfinite(x):
+        return None
+    return int(x) if x.is_integer() and "." not in text and "e" not in text.lower() else x
+
+
+def sweep_values(values: Sequence[str]) -> list[Any]:
+    """The sweep values as numbers if every one is (ints if all are), else as given."""
+    nums = [sweep_number(v) for v in values]
+    if values and all(n is not None for n in nums):
+        if all(isinstance(n, int) for n in nums):
+            return nums
+        return [float(n) for n in nums if n is not None]
+    return list(values)
+
+
+def sweep_order(values: Sequence[str]) -> list[str]:
+    """The sweep values by number if every one is a number (5, 10, 15), else in the order
+    given."""
+    nums = sweep_values(values)
+    if all(isinstance(n, (int, float)) for n in nums):
+        return [v for _, v in sorted(zip(nums, values, strict=True), key=lambda p: p[0])]
+    return list(values)
 
 
 def _lock(folder: Path) -> IO[str]:

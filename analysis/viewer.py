@@ -21,19 +21,46 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from fleet.models.layout import Layout
 
-__all__ = ["KIND_RGB", "MAX_VALUES", "viewer_html"]
+__all__ = ["KIND_RGB", "MAX_VALUES", "FaultMarks", "fault_marks", "viewer_html"]
 
 KIND_RGB = np.array([[0xF4, 0xF4, 0xF4], [0x33, 0x33, 0x33], [0x9A, 0x6B, 0x3F]]) / 255.0
 """Colours of aisle, shelf and wall cells (RGB, 0-1), shared by every picture of a map."""
 
 MAX_VALUES = 1_000_000
 """The most position numbers (frames x robots x 2) the page embeds."""
+
+
+def _num(x: Any) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+class FaultMarks(NamedTuple):
+    """What the pictures of a run mark, read once from its records."""
+
+    boxes: list[tuple[int, float, float | None]]
+    """``(cell, fell, cleared or None)`` per fallen box."""
+    failed_at: dict[int, float]
+    """Robot -> the time it failed."""
+    rescuers: set[int]
+
+
+def fault_marks(boxes: Sequence[dict[str, Any]], failures: Sequence[dict[str, Any]]) -> FaultMarks:
+    """The boxes, failures and rescue robots of a run's records (viewer and GIF alike)."""
+    return FaultMarks(
+        [(int(b["cell"]), _num(b.get("fell")) or 0.0, _num(b.get("cleared")))
+         for b in boxes if "cell" in b],
+        {int(f["robot"]): _num(f.get("time")) or 0.0 for f in failures if "robot" in f},
+        {int(f["rescuer"]) for f in failures if f.get("rescuer") is not None})
 
 
 def _data(layout: Layout, times: np.ndarray, positions: np.ndarray, robots: Sequence[int],
@@ -46,13 +73,7 @@ def _data(layout: Layout, times: np.ndarray, positions: np.ndarray, robots: Sequ
         [], dtype=int)
     pos = np.round(positions[idx], 3) if n else np.empty((0, len(robots), 2))
 
-    def num(x: Any) -> float | None:
-        try:
-            v = float(x)
-        except (TypeError, ValueError):
-            return None
-        return v if math.isfinite(v) else None
-
+    marks = fault_marks(boxes, failures)
     frames = [[None if math.isnan(x) else x for x in row.reshape(-1).tolist()] for row in pos]
     return {
         "title": title,
@@ -61,12 +82,11 @@ def _data(layout: Layout, times: np.ndarray, positions: np.ndarray, robots: Sequ
         "robots": [int(r) for r in robots],
         "times": [round(float(t), 3) for t in np.asarray(times)[idx]],
         "frames": frames,
-        "boxes": [{"cell": int(b["cell"]), "fell": num(b.get("fell")) or 0.0,
-                   "cleared": num(b.get("cleared"))} for b in boxes if "cell" in b],
-        "failures": [{"robot": int(f["robot"]), "time": num(f.get("time")) or 0.0}
-                     for f in failures if "robot" in f],
-        "rescuers": sorted({int(f["rescuer"]) for f in failures if f.get("rescuer") is not None}),
-        "recomputations": [t for t in (num(x) for x in recomputations) if t is not None],
+        "boxes": [{"cell": c, "fell": fell, "cleared": cleared}
+                  for c, fell, cleared in marks.boxes],
+        "failures": [{"robot": r, "time": t} for r, t in marks.failed_at.items()],
+        "rescuers": sorted(marks.rescuers),
+        "recomputations": [t for t in (_num(x) for x in recomputations) if t is not None],
         "colours": ["#" + "".join(f"{round(255 * v):02x}" for v in rgb) for rgb in KIND_RGB],
     }
 

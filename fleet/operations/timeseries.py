@@ -130,8 +130,11 @@ def day_series(result: WorldResult, points: int = SERIES_POINTS) -> list[dict[st
     deliv = np.array([d for d, _ in delivered], dtype=float)
     lat = np.array([x for _, x in delivered], dtype=float)
     bins = np.clip(np.searchsorted(edges, deliv, side="right") - 1, 0, points - 1)
-    in_progress = [sum(1 for spans in busy.values() for s, e in spans if s <= t < e)
-                   for t in ends]
+    # Orders in progress at each interval's end: begun at or before it, not ended by then.
+    begun = np.sort([s for s, _ in all_busy])
+    ended = np.sort([e for _, e in all_busy])
+    in_progress = (np.searchsorted(begun, ends, side="right")
+                   - np.searchsorted(ended, ends, side="right")).tolist()
     rows = []
     for k in range(points):
         lo, hi = edges[k], edges[k + 1]

@@ -43,9 +43,10 @@ from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import ScenarioError
 from fleet.models.layout import Layout
-from fleet.models.paths import INF, GridPaths
+from fleet.models.paths import INF
 from fleet.models.tasks import pickable_items
 from fleet.operations.control import Controller, RobotStatus
+from fleet.operations.control.remodel import PathCache
 from fleet.operations.records import OrderStatus, RunResult
 from fleet.operations.stats import percentile
 from fleet.physical.dynamics import PointMass
@@ -187,7 +188,8 @@ class _World:
         # every aisle cell is one (MovingAI), they fall anywhere, and the dispatcher then draws
         # starts and goals among the cells free of boxes.
         self.box_cells = [c for c in lay.aisle_cells() if c not in ends] or lay.aisle_cells()
-        self._box_paths: GridPaths | None = None  # (distances around the known boxes)
+        self._box_paths = PathCache(lay)  # (distances around the known boxes)
+        self._station_of: dict[Cell, tuple[Cell, Cell]] = {}
 
     # -- draws ------------------------------------------------------------------------------
     def _popularity(self) -> list[float]:
@@ -294,10 +296,15 @@ class _World:
             self._watch_returns()
 
     def _stations(self, item: Cell) -> tuple[Cell, Cell]:
-        """The start and goal nearest the item (grid distance; ties: lowest cell)."""
-        lay: Layout = self.sc.layout
-        return (min(self.starts, key=lambda s: (_manhattan(lay, s, item), s)),
-                min(self.goals, key=lambda g: (_manhattan(lay, g, item), g)))
+        """The start and goal nearest the item (grid distance; ties: lowest cell), found once
+        per item (the dispatcher asks for every order it looks at)."""
+        got = self._station_of.get(item)
+        if got is None:
+            lay: Layout = self.sc.layout
+            got = (min(self.starts, key=lambda s: (_manhattan(lay, s, item), s)),
+                   min(self.goals, key=lambda g: (_manhattan(lay, g, item), g)))
+            self._station_of[item] = got
+        return got
 
     def _held_by_boxes(self, item: Cell) -> bool:
         """Whether the known boxes cut the order's way: on the item's cell or every cell it is
@@ -309,9 +316,7 @@ class _World:
         if not boxes:
             return False
         lay: Layout = self.sc.layout
-        if self._box_paths is None or self._box_paths.blocked != boxes:
-            self._box_paths = GridPaths(lay, boxes)
-        paths = self._box_paths
+        paths = self._box_paths(boxes)
         start, goal = self._stations(item)
         from_start, to_goal = paths.dist(start), paths.dist(goal)
         if lay.access == "above-below":  # in from above, out below
