@@ -54,7 +54,8 @@ class GridPaths:
             src.append(cells[ok])
             dst.append(v[ok])
         s, t = np.concatenate(src), np.concatenate(dst)
-        self._graph = csr_matrix((np.ones(len(s), dtype=np.int8), (s, t)), shape=(n + 2, n + 2))
+        # (float64 weights: scipy's searches take that type, and would copy any other per call)
+        self._graph = csr_matrix((np.ones(len(s)), (s, t)), shape=(n + 2, n + 2))
         self._rows: dict[Cell, np.ndarray] = {}
 
     def prefetch(self, sources: Iterable[Cell]) -> None:
