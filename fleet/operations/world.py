@@ -42,12 +42,10 @@ from typing import Any
 from fleet.config.inputs import MAX_ROBOTS, MAX_TIME, shorten
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import ScenarioError
-from fleet.models.layout import Layout
-from fleet.models.paths import INF
 from fleet.models.tasks import pickable_items
 from fleet.operations.control import Controller, RobotStatus
-from fleet.operations.control.remodel import PathCache
 from fleet.operations.records import OrderStatus, RunResult
+from fleet.operations.stations import Stations
 from fleet.operations.stats import percentile
 from fleet.physical.dynamics import PointMass
 from fleet.types import Cell, RobotId, Task
@@ -188,8 +186,7 @@ class _World:
         # every aisle cell is one (MovingAI), they fall anywhere, and the dispatcher then draws
         # starts and goals among the cells free of boxes.
         self.box_cells = [c for c in lay.aisle_cells() if c not in ends] or lay.aisle_cells()
-        self._box_paths = PathCache(lay)  # (distances around the known boxes)
-        self._station_of: dict[Cell, tuple[Cell, Cell]] = {}
+        self.stations = Stations(lay)
 
     # -- draws ------------------------------------------------------------------------------
     def _popularity(self) -> list[float]:
@@ -269,7 +266,7 @@ class _World:
         held: list[tuple[int, Cell | None, float]] = []
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
-            if item is not None and self._held_by_boxes(item):
+            if item is not None and self.stations.held_by_boxes(item, self.ctrl.boxes):
                 # Its shelf cannot be reached past the boxes now; boxes are cleared, so the
                 # order waits in the queue for a clear rather than being declared impossible.
                 held.append((number, item, arrival))
@@ -281,7 +278,7 @@ class _World:
                 start = rng.choice([c for c in self.starts if c not in blocked])
                 goal = rng.choice([c for c in self.goals if c not in blocked])
             else:
-                start, goal = self._stations(item)
+                start, goal = self.stations.ends(item)
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
             arrivals.append(arrival)
@@ -294,47 +291,6 @@ class _World:
                 if oid is not None:
                     self.arrivals[oid] = arrival
             self._watch_returns()
-
-    def _stations(self, item: Cell) -> tuple[Cell, Cell]:
-        """The start and goal nearest the item (grid distance; ties: lowest cell), found once
-        per item (the dispatcher asks for every order it looks at)."""
-        got = self._station_of.get(item)
-        if got is None:
-            lay: Layout = self.sc.layout
-            got = (min(self.starts, key=lambda s: (_manhattan(lay, s, item), s)),
-                   min(self.goals, key=lambda g: (_manhattan(lay, g, item), g)))
-            self._station_of[item] = got
-        return got
-
-    def _held_by_boxes(self, item: Cell) -> bool:
-        """Whether the known boxes cut the order's way: on the item's cell or every cell it is
-        picked from (:meth:`_boxed`), or every way from its start to those cells or from them
-        to its goal (the robots aside: they move on)."""
-        if self._boxed(item):
-            return True
-        boxes = self.ctrl.boxes
-        if not boxes:
-            return False
-        lay: Layout = self.sc.layout
-        paths = self._box_paths(boxes)
-        start, goal = self._stations(item)
-        from_start, to_goal = paths.dist(start), paths.dist(goal)
-        if lay.access == "above-below":  # in from above, out below
-            ways = [(lay.above(item), lay.below(item))]
-        else:
-            ways = [(c, c) for c in lay.access_cells(item) if c not in boxes]
-        return not any(from_start[a] < INF and to_goal[b] < INF for a, b in ways)
-
-    def _boxed(self, item: Cell) -> bool:
-        """Whether a box stands on the item's cell or on every cell it is picked from."""
-        lay: Layout = self.sc.layout
-        boxes = self.ctrl.boxes
-        if item in boxes:
-            return True
-        if lay.access == "above-below":
-            return lay.above(item) in boxes or lay.below(item) in boxes
-        cells = lay.access_cells(item)
-        return bool(cells) and all(c in boxes for c in cells)
 
     def _watch_returns(self) -> None:
         """Schedule each busy robot's return from the time it will deliver.
@@ -434,11 +390,6 @@ class _World:
         return True
 
 
-def _manhattan(lay: Layout, a: Cell, b: Cell) -> int:
-    (ra, ca), (rb, cb) = divmod(a - 1, lay.cols), divmod(b - 1, lay.cols)
-    return abs(ra - rb) + abs(ca - cb)
-
-
 def _ticks(env: Any, horizon: float, progress: Callable[[float], None]) -> Any:
     for _ in range(19):  # (a count, not a condition on the clock: a tiny horizon/20 is 0)
         yield env.timeout(horizon / 20)
@@ -472,7 +423,7 @@ def simulate(
     unfinished: list[dict[str, Any]] = [
         {"order": None, "arrival": a,
          "reason": "waiting for a box on its way to be cleared" if item is not None
-         and w._held_by_boxes(item) else "waiting for a robot at the horizon"}
+         and w.stations.held_by_boxes(item, w.ctrl.boxes) else "waiting for a robot at the horizon"}
         for _, item, a in w.queue
     ]
     for o in run.orders.values():
