@@ -15,6 +15,7 @@ __all__ = [
     "NoSupervisorError",
     "BudgetExceededError",
     "VerificationError",
+    "RequestError",
 ]
 
 
@@ -57,3 +58,12 @@ class BudgetExceededError(FleetError):
 
 class VerificationError(FleetError):
     """An independent check found a supervisor or trajectory that breaks a guarantee."""
+
+
+class RequestError(FleetError):
+    """A request to the scheduling service cannot be taken: ``status`` is the HTTP status it
+    answers with (404 unknown, 409 not now, 422 does not fit the layout)."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status

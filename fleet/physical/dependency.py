@@ -30,7 +30,7 @@ from fleet.physical.moves import Move, Point, Timing, Waypoints, can_follow, way
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId
 
-__all__ = ["COLUMNS", "Reusable", "Schedule", "dependency_schedule"]
+__all__ = ["COLUMNS", "Reusable", "Schedule", "cell_leads", "dependency_schedule"]
 
 COLUMNS = ("event", "src", "dst", "command", "start", "report", "lead_robot", "lead_report",
            "speed", "follows", "after")
@@ -91,7 +91,7 @@ class Reusable(Mapping[RobotId, list[Move]]):
                         {r: v for r, v in self.at.items() if r in robots}, self.schedule)
 
 
-def _leads(src: np.ndarray, dst: np.ndarray, delivery: int) -> np.ndarray:
+def cell_leads(src: np.ndarray, dst: np.ndarray, delivery: int) -> np.ndarray:
     """For each plan position, the last earlier position whose move leaves its target cell
     (-1: none, or the target is off the grid)."""
     n = len(src)
@@ -217,7 +217,7 @@ def dependency_schedule(
         else:
             col = _columns(kept_moves)
         src[at], dst[at] = col["src"], col["dst"]
-    lead = _leads(src, dst, delivery)
+    lead = cell_leads(src, dst, delivery)
     # Followers of each exit (the entries whose lead it is), as slices of one sorted array.
     entries = np.flatnonzero(lead >= 0)
     entries = entries[np.argsort(lead[entries], kind="stable")]

@@ -94,6 +94,19 @@ class PlanRun:
             state[index[mv.robot]] = mv.after
         return out, cut, trigger
 
+    def commit(self, p: int) -> Move:
+        """Command the move at plan position ``p`` now, out of the schedule's time order (the
+        scheduling service commands a move when its robots' reports allow it,
+        :mod:`fleet.service.engine`); its robot's earlier moves must be commanded already,
+        which keeps the moves commanded closed under the plan's dependencies."""
+        if self.done[p]:
+            raise ValueError(f"the move at plan position {p} is commanded already")
+        mv = self.moves[p]
+        self.done[p] = 1
+        self.taken += 1
+        self.state[self._index[mv.robot]] = mv.after
+        return mv
+
     def in_flight(self, now: float) -> list[Move]:
         """Commanded moves that report after ``now``."""
         return [self.moves[p] for p in self.order[: self.taken] if self.moves[p].report > now]

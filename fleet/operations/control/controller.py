@@ -38,17 +38,15 @@ after the largest in use.
 from __future__ import annotations
 
 import math
-import os
 import random
 from collections.abc import Callable, Mapping
 
 import numpy as np
 
 from fleet.config.scenario import Scenario, TimedEvent
-from fleet.errors import VerificationError
 from fleet.operations.control.changes import apply_event
 from fleet.operations.control.incremental import Rest
-from fleet.operations.control.reconfigure import Change, check_plan, recompute
+from fleet.operations.control.reconfigure import Change, recompute, safe_to_run
 from fleet.operations.control.recorder import Recorder
 from fleet.operations.control.remodel import PathCache
 from fleet.operations.control.state import FleetState, RobotStatus
@@ -363,28 +361,8 @@ class Controller:
         return self._planned[1]
 
     def plan_is_safe(self, sup: Supervisor) -> bool:
-        """The check before any plan is executed: a linear replay by the independent verifier.
-
-        Every event must be a legal move of its robot onto a cell it may enter (no box, no failed
-        robot but the one it rescues), no two robots may share a cell, and the plan must end with
-        every robot delivered. A plan that fails is not executed: it is recorded in the
-        records' ``rejected_plans`` and the robots hold (robots waiting for ever are then counted
-        as deadlocks). With the environment variable ``FLEET_STRICT`` set (the test suite sets
-        it) a :class:`~fleet.errors.VerificationError` is raised instead.
-        """
-        rep = check_plan(self.state, sup)
-        if rep.ok:
-            return True
-        self.records.rejected(
-            {"time": self._now, "robots": len(sup.models), "problem": rep.problems[0]},
-            f"t={self._now:.1f}: plan rejected by the pre-execution check "
-            f"({rep.problems[0]}); the robots hold")
-        if os.environ.get("FLEET_STRICT"):
-            raise VerificationError(
-                f"t={self._now:g}: a plan for {len(sup.models)} robots failed the pre-execution "
-                f"check: {'; '.join(rep.problems[:3])}"
-            )
-        return False
+        """The check before any plan is executed (:func:`~.reconfigure.safe_to_run`)."""
+        return safe_to_run(self.state, sup, self.records, self._now)
 
     # -- results ----------------------------------------------------------------------------
     def result(self, name: str, *, check: bool = True) -> RunResult:

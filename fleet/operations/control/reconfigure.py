@@ -24,13 +24,19 @@ nonblocking, and the controller replays it through the independent verifier befo
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fleet.errors import BudgetExceededError, NoSupervisorError, UnreachableError
+from fleet.errors import (
+    BudgetExceededError,
+    NoSupervisorError,
+    UnreachableError,
+    VerificationError,
+)
 from fleet.models.automaton import AT_ITEM, TO_GOAL, GridPaths, RobotModel
 from fleet.operations.control.incremental import MAX_SLACK, Rest, extend
 from fleet.operations.control.recorder import Recorder
@@ -49,7 +55,7 @@ from fleet.types import Cell, RobotId, Task
 __all__ = [
     "CUT_OFF_DETOURS", "DETOUR_CORE", "EXTENDED_BUDGET", "PIBT_SECONDS", "PORTFOLIO_EVENTS",
     "RECOMPUTE_SECONDS", "RECOMPUTE_STATES", "SLACK_STEP", "YIELD_SECONDS",
-    "Change", "Reconfiguration", "abandon", "check_plan", "recompute",
+    "Change", "Reconfiguration", "abandon", "check_plan", "recompute", "safe_to_run",
 ]
 
 SLACK_STEP = 4
@@ -133,6 +139,31 @@ def check_plan(state: FleetState, sup: Supervisor) -> VerificationReport:
     waiting = state.awaiting_rescue()
     return verify_supervisor(sup, layout=state.layout, blocked=state.blocked() - waiting.keys(),
                              until_docked=waiting)
+
+
+def safe_to_run(state: FleetState, sup: Supervisor, recorder: Recorder, now: float) -> bool:
+    """The check before any plan is executed: a linear replay by the independent verifier.
+
+    Every event must be a legal move of its robot onto a cell it may enter (no box, no failed
+    robot but the one it rescues), no two robots may share a cell, and the plan must end with
+    every robot delivered. A plan that fails is not executed: it is recorded in the
+    recorder's ``rejected_plans`` and the robots hold (robots waiting for ever are then counted
+    as deadlocks). With the environment variable ``FLEET_STRICT`` set (the test suite sets
+    it) a :class:`~fleet.errors.VerificationError` is raised instead.
+    """
+    rep = check_plan(state, sup)
+    if rep.ok:
+        return True
+    recorder.rejected(
+        {"time": now, "robots": len(sup.models), "problem": rep.problems[0]},
+        f"t={now:.1f}: plan rejected by the pre-execution check "
+        f"({rep.problems[0]}); the robots hold")
+    if os.environ.get("FLEET_STRICT"):
+        raise VerificationError(
+            f"t={now:g}: a plan for {len(sup.models)} robots failed the pre-execution "
+            f"check: {'; '.join(rep.problems[:3])}"
+        )
+    return False
 
 
 def recompute(

@@ -1,0 +1,476 @@
+"""The controller's plans executed by the robots' reports: the paper's command/report loop (3.2).
+
+:class:`LiveFleet` is the scheduling service's core, with no network in it: orders, boxes, clears,
+failures and the robots' reports go in (:meth:`LiveFleet.step`), commands come out. It keeps
+the controller's fleet state (:class:`~fleet.operations.control.state.FleetState`) and
+reconfigures exactly as a simulated run does: every change is applied by the controller's
+functions (:func:`~fleet.operations.control.changes.apply_event`) and followed by
+:func:`~fleet.operations.control.reconfigure.recompute` from the current state, with the rest
+of the plan in force; every plan is checked by the independent verifier before a robot is
+commanded (:func:`~fleet.operations.control.reconfigure.check_plan`).
+
+When a robot may move (the dependency policy, driven by reports instead of predicted times): a
+robot is commanded the next event of the plan once its previous command has been reported and
+the plan's previous occupant of the target cell has reported leaving it (its *lead*,
+:func:`~fleet.physical.dependency.cell_leads`). Moves commanded under an earlier plan that have
+not reported yet are *in flight*: the new plan is computed from the cells they reach (as the
+controller's cut does), and its first move into the cell such a move leaves waits for that
+report. So the commands issued at any time are closed under the plan's order, whatever the
+robots' speeds and delays: the cells they hold are those of a prefix of a verified
+collision-free plan.
+
+Decisions where the issue is silent: orders are dispatched first in, first out to the idle
+robots of the fleet (lowest number first), entering at the start cell nearest to the item and
+leaving at the goal cell nearest to it (:class:`~fleet.operations.stations.Stations`), unless
+the order names them; an order whose way the known boxes cut waits for a clear; a box is known
+once reported (``detect: immediate``) and falls on a cell a robot holds only once the robot has
+left it; a robot fails in the cell it stands in, so the failure of a moving robot takes effect
+at its report (a robot may also report its own failure with the report of its last move). Rescue and
+replacement robots are numbered above the fleet (:attr:`LiveFleet.wanted` lists the robots the
+service commands, for the clients that drive them).
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from fleet.config.scenario import Scenario, TimedEvent
+from fleet.errors import RequestError
+from fleet.models.tasks import pickable_items
+from fleet.operations.control.changes import apply_event
+from fleet.operations.control.incremental import Rest
+from fleet.operations.control.reconfigure import Change, recompute, safe_to_run
+from fleet.operations.control.recorder import Recorder
+from fleet.operations.control.remodel import PathCache
+from fleet.operations.control.state import OFF, FleetState, RobotStatus
+from fleet.operations.stations import Stations
+from fleet.physical.dependency import cell_leads
+from fleet.physical.moves import Move, Point, waypoint
+from fleet.physical.plan_run import PlanRun
+from fleet.supervision.supervisor import Supervisor
+from fleet.types import Cell, Event, RobotId, Task
+
+__all__ = ["Command", "Report", "OrderRequest", "EventRequest", "QueueState", "Cycle",
+           "LiveFleet"]
+
+
+@dataclass(frozen=True)
+class Command:
+    """The next waypoint the supervisor enables for one robot (paper: the command signal)."""
+
+    robot: RobotId
+    seq: int
+    """The robot's command number, 1, 2, ... over the whole service life."""
+    event: Event
+    src: Cell
+    dst: Cell
+    """Target cell (0 waiting area, ``delivery``: leave the grid)."""
+    x: float
+    y: float
+    """The target's waypoint (cell centre, or the robot's own lift or exit point)."""
+    issued: float
+    """Service time at which the command was issued."""
+
+
+@dataclass(frozen=True)
+class Report:
+    """A robot's report signal: it reached the waypoint of command ``seq``."""
+
+    robot: RobotId
+    seq: int
+    x: float
+    y: float
+    started: float = 0.0
+    """Seconds (service time) between receiving the command and setting off (its delay)."""
+    failed: bool = False
+    """The robot broke down on reaching the waypoint: it stays there, an obstacle to rescue."""
+
+
+@dataclass(frozen=True)
+class OrderRequest:
+    """An order accepted by the service: an item (shelf cell), optionally its start and goal."""
+
+    order: int
+    item: Cell | None
+    start: Cell | None = None
+    goal: Cell | None = None
+    arrival: float = 0.0
+
+
+@dataclass(frozen=True)
+class EventRequest:
+    """A box on a cell, a clear of one, or a robot failure (``target``: cell or robot)."""
+
+    kind: str
+    target: int
+
+
+class QueueState(Enum):
+    """Where an accepted order stands before it has a robot."""
+
+    QUEUED = "queued"
+    HELD = "held"
+    """Known boxes cut its way: it waits for a clear."""
+
+
+@dataclass
+class Cycle:
+    """What one :meth:`LiveFleet.step` produced."""
+
+    commands: list[Command] = field(default_factory=list)
+    recomputations: int = 0
+    seconds: list[float] = field(default_factory=list)
+    """Wall-clock seconds of each recomputation."""
+
+
+@dataclass
+class _Plan:
+    """A plan under execution by reports, with its dependencies."""
+
+    run: PlanRun
+    src: list[Cell]
+    dst: list[Cell]
+    lead: list[int]
+    of_robot: dict[RobotId, list[int]]
+    next: dict[RobotId, int] = field(default_factory=dict)
+    """Robot -> index into ``of_robot[r]`` of its next move to command."""
+    reported: set[int] = field(default_factory=set)
+
+
+class LiveFleet:
+    """A fleet commanded by its robots' reports.
+
+    Parameters
+    ----------
+    sc
+        The layout (its dynamics give the waypoints' meaning; the robots run them).
+    fleet
+        Robots 1..``fleet`` take orders; rescue and replacement robots are numbered above.
+    mode
+        iSupCon's mode (as ``fleet run --mode``).
+    seed
+        Seeds the searches and the start/goal draws on maps without shelves.
+    speed
+        Each robot's speed factor, as its client runs it (1 if not given).
+    say
+        Progress messages.
+    """
+
+    def __init__(self, sc: Scenario, fleet: int, *, mode: str = "default", seed: int = 0,
+                 speed: Callable[[RobotId], float] = lambda r: 1.0,
+                 say: Callable[[str], None] | None = None) -> None:
+        self.sc, self.fleet, self.mode, self.seed = sc, fleet, mode, seed
+        self.speed = speed
+        self.state = FleetState(sc.layout, lambda: 1.0, id_floor=fleet)
+        self.records = Recorder(say or (lambda msg: None))
+        self.stations = Stations(sc.layout)
+        self.items = frozenset(pickable_items(sc.layout)) if sc.layout.shelf_cells() else frozenset()
+        self.queue: list[OrderRequest] = []
+        self.held: set[int] = set()
+        self.fleet_order: dict[int, int] = {}
+        """Service order id -> the controller's order id (once dispatched)."""
+        self.in_flight: dict[RobotId, tuple[Command, Move, _Plan]] = {}
+        """Commands issued and not reported yet, with their moves and plans."""
+        self.issued: dict[RobotId, int] = {}
+        """The last command number issued to each robot."""
+        self.last_seq: dict[RobotId, int] = {}
+        """The last command number each robot reported."""
+        self.moves: list[Move] = []
+        """Reported moves with their service times (for the trajectory checker)."""
+        self._paths = PathCache(sc.layout)
+        self._aisles = frozenset(sc.layout.aisle_cells())
+        self._rng = random.Random(f"{seed}:dispatch")
+        self._plan: _Plan | None = None
+        self._vacate: dict[Cell, RobotId] = {}
+        """Cells left by moves in flight from an earlier plan -> the robot leaving."""
+        self._replan_on: set[tuple[RobotId, int]] = set()
+        self._fix: dict[tuple[RobotId, int], tuple[int, str]] = {}
+        self._fail_on_report: set[RobotId] = set()
+        self._boxes_due: list[Cell] = []
+
+    # -- reading ----------------------------------------------------------------------------
+    @property
+    def sup(self) -> Supervisor | None:
+        """The plan in force (``None``: none; the robots hold or have finished)."""
+        return self._plan.run.sup if self._plan is not None else None
+
+    def idle(self) -> list[RobotId]:
+        """Robots of the fleet in the waiting area with no order, in number order."""
+        st = self.state
+        return [r for r in range(1, self.fleet + 1)
+                if r not in st.robots or st.robots[r].status in OFF]
+
+    def wanted(self) -> list[RobotId]:
+        """Robots beyond the fleet (rescue, replacement) that the service has put in play."""
+        return sorted(r for r, rb in self.state.robots.items()
+                      if r > self.fleet and rb.status is RobotStatus.ACTIVE)
+
+    def position(self, r: RobotId) -> Point | None:
+        """Where robot ``r`` last reported being (``None``: waiting area or never moved)."""
+        return self.state.xy.get(r)
+
+    def order_status(self, oid: int) -> dict[str, object]:
+        """The status of service order ``oid`` (raises :class:`RequestError` 404 if unknown)."""
+        fo = self.fleet_order.get(oid)
+        if fo is None:
+            for q in self.queue:
+                if q.order == oid:
+                    return {"order": oid, "status": (QueueState.HELD if oid in self.held
+                                                     else QueueState.QUEUED).value,
+                            "item": q.item, "arrival": q.arrival}
+            raise RequestError(404, f"no order {oid}")
+        o = self.state.orders[fo]
+        return {"order": oid, "status": o.status.value, "robot": o.robot, "item": o.item,
+                "start": o.start, "goal": o.goal, "dispatched": o.dispatched,
+                "picked": o.picked, "delivered": o.delivered, "note": o.note}
+
+    # -- validation (before an input is journaled) ------------------------------------------
+    def check_order(self, item: Cell | None, start: Cell | None, goal: Cell | None) -> None:
+        """Raise :class:`RequestError` (422) if the order does not fit the layout."""
+        if item is None and self.items:
+            raise RequestError(422, "an order needs an item (a shelf cell) on this layout")
+        if item is not None and item not in self.items:
+            raise RequestError(422, f"item {item} is not a pickable shelf cell")
+        if start is not None and start not in self.stations.starts:
+            raise RequestError(422, f"start {start} is not an allowed start cell")
+        if goal is not None and goal not in self.stations.goals:
+            raise RequestError(422, f"goal {goal} is not an allowed goal cell")
+
+    def check_event(self, kind: str, target: int) -> None:
+        """Raise :class:`RequestError` if the box, clear or failure does not fit: a box or clear
+        off the aisles (422), a failure of a robot not in play (409)."""
+        if kind in ("box", "clear"):
+            if target not in self._aisles:
+                raise RequestError(422, f"cell {target} is not an aisle cell")
+            return
+        rb = self.state.robots.get(target)
+        if rb is None or rb.status is not RobotStatus.ACTIVE:
+            raise RequestError(409, f"robot {target} is not active")
+
+    def check_report(self, rep: Report) -> bool:
+        """Whether ``rep`` is new (``False``: a repeat of a report already taken); raises
+        :class:`RequestError` 409 for a command the robot was not given."""
+        got = self.in_flight.get(rep.robot)
+        if got is not None and got[0].seq == rep.seq:
+            return True
+        if rep.seq <= self.last_seq.get(rep.robot, 0) and (got is None or rep.seq < got[0].seq):
+            return False
+        raise RequestError(409, f"robot {rep.robot} has no command {rep.seq} in flight")
+
+    # -- the loop ---------------------------------------------------------------------------
+    def step(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float) -> Cycle:
+        """Apply ``inputs`` in order at service time ``now``, recompute where a change asks for
+        it, and issue every command the reports allow.
+
+        A failure of a moving robot takes effect at its report (it fails in the cell it
+        reaches); a box on a cell a robot holds falls once the robot has left it."""
+        out = Cycle()
+        replan = False
+        for inp in inputs:
+            if isinstance(inp, Report):
+                replan |= self._reported(inp, now)
+                if inp.failed:
+                    self._fail_on_report.add(inp.robot)
+                if inp.robot in self._fail_on_report and inp.robot not in self.in_flight:
+                    self._fail_on_report.discard(inp.robot)
+                    replan = False
+                    self._change(EventRequest("failure", inp.robot), now, out)
+            elif isinstance(inp, OrderRequest):
+                self.queue.append(inp)
+            elif inp.kind == "failure" and inp.target in self.in_flight:
+                self._fail_on_report.add(inp.target)
+            elif inp.kind == "box" and self._held(inp.target):
+                self._boxes_due.append(inp.target)
+            else:
+                if self._change(inp, now, out):
+                    replan = False
+        for cell in [c for c in self._boxes_due if not self._held(c)]:
+            self._boxes_due.remove(cell)
+            if self._change(EventRequest("box", cell), now, out):
+                replan = False
+        tasks = self._dispatch(now)
+        if tasks:
+            self._recompute(Change(now, f"dispatch of {tasks} orders"), out)
+        elif replan:
+            self._recompute(Change(now, "replacement robot after a rescue"), out)
+        out.commands = self._release(now)
+        return out
+
+    def _held(self, cell: Cell) -> bool:
+        """Whether a robot stands in ``cell`` or moves into or out of it."""
+        return bool(self.state.robots_in(cell)) or any(
+            cell in (c.src, c.dst) for c, _, _ in self.in_flight.values())
+
+    def _change(self, ev: EventRequest, now: float, out: Cycle) -> bool:
+        """Apply a box, clear or failure now; whether it was recomputed for."""
+        if ev.kind == "failure":
+            rb = self.state.robots.get(ev.target)
+            if rb is None or rb.status is not RobotStatus.ACTIVE:
+                return False  # (delivered or failed meanwhile: nothing to do)
+        change = apply_event(self.state, TimedEvent(now, ev.kind, ev.target, "immediate"),
+                             now, self.records)
+        if change is None:
+            return False
+        self._recompute(change, out)
+        return True
+
+    def _dispatch(self, now: float) -> int:
+        idle = self.idle()
+        tasks = 0
+        keep: list[OrderRequest] = []
+        boxes = self.state.boxes
+        for q in self.queue:
+            if not idle:
+                keep.append(q)
+                continue
+            if q.item is not None and self.stations.held_by_boxes(q.item, boxes):
+                self.held.add(q.order)
+                keep.append(q)
+                continue
+            self.held.discard(q.order)
+            r = idle.pop(0)
+            start, goal = self._ends(q)
+            fo = self.state.add_robot(Task(r, start, goal, item=q.item), now)
+            self.state.robots[r].speed = self.speed(r)
+            if fo is not None:
+                self.fleet_order[q.order] = fo
+            tasks += 1
+        self.queue = keep
+        return tasks
+
+    def _ends(self, q: OrderRequest) -> tuple[Cell, Cell]:
+        if q.item is not None:
+            s, g = self.stations.ends(q.item)
+            return q.start or s, q.goal or g
+        blocked = self.state.blocked() | {rb.cell for rb in self.state.robots.values()
+                                          if rb.status not in OFF}
+        start = q.start or self._rng.choice(
+            [c for c in self.stations.starts if c not in blocked] or self.stations.starts)
+        goal = q.goal or self._rng.choice(
+            [c for c in self.stations.goals if c not in blocked] or self.stations.goals)
+        return start, goal
+
+    def _recompute(self, change: Change, out: Cycle) -> None:
+        """Recompute from the state now, with the rest of the plan in force (as the controller
+        does at a cut: the moves in flight count as made)."""
+        prev: Supervisor | None = None
+        rest: Rest | None = None
+        if self._plan is not None:
+            sup, timed, untaken = self._plan.run.rest()
+            prev, rest = sup, Rest(sup, timed, untaken)
+        t0 = time.perf_counter()
+        res = recompute(self.state, change, prev, rest, paths=self._paths,
+                        recorder=self.records, mode=self.mode, seed=self.seed)
+        out.seconds.append(time.perf_counter() - t0)
+        out.recomputations += 1
+        self._install(res.sup, change.time)
+
+    def _install(self, sup: Supervisor | None, now: float) -> None:
+        self._plan = None
+        if sup is None or not safe_to_run(self.state, sup, self.records, now):
+            return  # the robots hold where they are until the next change
+        local = list(sup.initial)
+        index = {m.robot: i for i, m in enumerate(sup.models)}
+        moves: list[Move] = []
+        src: list[Cell] = []
+        dst: list[Cell] = []
+        of_robot: dict[RobotId, list[int]] = {}
+        for p, e in enumerate(sup.plan):
+            r = e // 10
+            i = index[r]
+            m = sup.models[i]
+            after = next(t for ev, t in m.succ[local[i]] if ev == e)
+            a, b = m.cells[local[i]], m.cells[after]
+            local[i] = after
+            src.append(a)
+            dst.append(b)
+            of_robot.setdefault(r, []).append(p)
+            moves.append(Move(p, r, e, a, b, 0.0, 0.0, 0.0, (0.0, 0.0), (0.0, 0.0), 1.0,
+                              after=after))
+        lead = cell_leads(np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64),
+                          self.sc.layout.delivery).tolist()
+        self._plan = _Plan(PlanRun(sup, moves), src, dst, lead, of_robot,
+                           next=dict.fromkeys(of_robot, 0))
+        delivery = self.sc.layout.delivery
+        self._vacate = {c.src: r for r, (c, _, _) in self.in_flight.items()
+                        if 0 < c.src < delivery}
+
+    def _release(self, now: float) -> list[Command]:
+        """Command every robot whose next move the reports allow."""
+        plan = self._plan
+        if plan is None:
+            return []
+        out = []
+        for r, ps in plan.of_robot.items():
+            k = plan.next[r]
+            if k == len(ps) or r in self.in_flight:
+                continue
+            p = ps[k]
+            q = plan.lead[p]
+            if (q >= 0 and q not in plan.reported) or (q < 0 and plan.dst[p] in self._vacate):
+                continue
+            out.append(self._issue(plan, r, p, now))
+        return out
+
+    def _issue(self, plan: _Plan, r: RobotId, p: int, now: float) -> Command:
+        lay, st = self.sc.layout, self.state
+        mv = plan.run.commit(p)
+        plan.next[r] += 1
+        m = plan.run.model_of(r)
+        rb = st.robots[r]
+        x1 = waypoint(lay, m, mv.dst)
+        x0 = st.xy.get(r) or waypoint(lay, m, mv.src)
+        real = mv._replace(command=now, start=now, report=now, x0=x0, x1=x1, speed=rb.speed)
+        order = st.order_of(r)
+        before = (order.picked, order.delivered) if order is not None else (None, None)
+        st.absorb([real], plan.run.model_of)
+        seq = self.issued.get(r, 0) + 1
+        self.issued[r] = seq
+        if order is not None:
+            if before[0] is None and order.picked is not None:
+                self._fix[(r, seq)] = (order.order, "picked")
+            if before[1] is None and order.delivered is not None:
+                self._fix[(r, seq)] = (order.order, "delivered")
+        if st.replan:
+            self._replan_on.add((r, seq))
+        cmd = Command(r, seq, mv.event, mv.src, mv.dst, x1[0], x1[1], now)
+        self.in_flight[r] = (cmd, real, plan)
+        return cmd
+
+    def _reported(self, rep: Report, now: float) -> bool:
+        """Take a report; whether it asks for a replan (a rescuer docked)."""
+        got = self.in_flight.get(rep.robot)
+        if got is None or got[0].seq != rep.seq:
+            return False  # a repeat (checked by check_report)
+        cmd, mv, plan = got
+        del self.in_flight[rep.robot]
+        r, st = rep.robot, self.state
+        self.last_seq[r] = cmd.seq
+        start = min(cmd.issued + max(0.0, rep.started), now)
+        stop = (rep.x, rep.y)
+        real = mv._replace(start=start, report=now, stop=None if stop == mv.x1 else stop)
+        self.moves.append(real)
+        self.records.commanded([real])
+        if st.robots[r].free <= now:
+            st.robots[r].free = now
+        if cmd.dst == self.sc.layout.delivery:
+            st.xy.pop(r, None)  # off the plane; a new order enters from the waiting area
+        else:
+            st.xy[r] = stop
+        fix = self._fix.pop((r, cmd.seq), None)
+        if fix is not None:
+            setattr(st.orders[fix[0]], fix[1], now)
+        if plan is self._plan:
+            plan.reported.add(mv.position)
+        if self._vacate.get(cmd.src) == r:
+            del self._vacate[cmd.src]
+        if (r, cmd.seq) in self._replan_on:
+            self._replan_on.discard((r, cmd.seq))
+            return True
+        return False

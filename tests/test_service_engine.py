@@ -1,0 +1,95 @@
+"""The service's engine: plans executed by reports, checked by the trajectory checker and
+against the controller's own run of the same scenario."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fleet.config.io import load_scenario
+from fleet.errors import RequestError
+from fleet.operations.records import OrderStatus
+from fleet.operations.run import run_scenario
+from fleet.service.engine import EventRequest, LiveFleet, OrderRequest, Report
+from tests.conftest import ROOT
+from tests.service_sim import case_inputs, drive
+
+CASE = ROOT / "scenarios" / "case_study.yaml"
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_scenario(CASE)
+
+
+def _trips(orders):
+    return Counter((o.item, o.start, o.goal) for o in orders if o.status is OrderStatus.DELIVERED)
+
+
+def test_case_study_by_reports_matches_the_controller(case) -> None:
+    d = drive(case, 30, case_inputs(case), seed=3, speed=(0.7, 1.3), delay=0.3)
+    orders = d.engine.state.orders.values()
+    assert Counter(o.status for o in orders) == {OrderStatus.DELIVERED: 30}
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+    assert d.trajectory.min_separation >= 0.5
+    ref = run_scenario(case, policy="dependency")
+    assert _trips(orders) == _trips(ref.orders.values())
+    assert not d.engine.records.rejected_plans
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), delay=st.sampled_from([0.0, 0.5, 3.0]),
+       lo=st.floats(0.3, 1.0))
+def test_any_speeds_and_delays_keep_the_robots_apart(case, seed, delay, lo) -> None:
+    """Whatever order the reports come in, the commands follow a verified plan: the checker
+    finds no two robots closer than the safety distance and every order is delivered."""
+    d = drive(case, 30, case_inputs(case), seed=seed, speed=(lo, 1.5), delay=delay)
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+    assert all(o.status is OrderStatus.DELIVERED for o in d.engine.state.orders.values())
+
+
+def test_a_robot_failure_is_rescued_and_its_order_delivered(case) -> None:
+    inputs = [x for x in case_inputs(case) if isinstance(x[1], OrderRequest)][:10]
+    inputs.append((6.0, EventRequest("failure", 4)))
+    d = drive(case, 10, inputs, seed=1)
+    eng = d.engine
+    assert not d.refused, d.refused
+    assert eng.state.removed and 4 in eng.state.removed  # picked up by its rescuer
+    assert eng.wanted() == []  # the rescue and replacement robots have finished
+    assert all(o.status is OrderStatus.DELIVERED for o in eng.state.orders.values())
+    assert len(eng.state.orders) == 10
+    assert d.trajectory.collisions == 0
+
+
+def test_orders_wait_for_a_box_to_be_cleared(case) -> None:
+    lay = case.layout
+    eng = LiveFleet(case, 5)
+    item = 12  # a shelf cell: picked from 2 above and 22 below
+    assert lay.above(item) == 2 and lay.below(item) == 22
+    inputs = [(0.0, EventRequest("box", 2)), (0.0, OrderRequest(1, item, arrival=0.0)),
+              (50.0, EventRequest("clear", 2))]
+    d = drive(case, 5, inputs, engine=eng)
+    o = eng.state.orders[eng.fleet_order[1]]
+    assert o.status is OrderStatus.DELIVERED and o.dispatched == 50.0
+    assert d.trajectory.collisions == 0
+
+
+def test_bad_requests_are_refused_with_their_status(case) -> None:
+    eng = LiveFleet(case, 3)
+    with pytest.raises(RequestError) as e:
+        eng.check_order(11, None, None)  # an aisle cell
+    assert e.value.status == 422 and "item 11 is not a pickable shelf cell" in str(e.value)
+    with pytest.raises(RequestError, match="start 21 is not an allowed start cell"):
+        eng.check_order(12, 21, None)
+    with pytest.raises(RequestError, match="cell 12 is not an aisle cell"):
+        eng.check_event("box", 12)
+    with pytest.raises(RequestError, match="robot 2 is not active"):
+        eng.check_event("failure", 2)
+    with pytest.raises(RequestError, match="no command 1"):
+        eng.check_report(Report(1, 1, 0.0, 0.0))
+    with pytest.raises(RequestError) as e:
+        eng.order_status(7)
+    assert e.value.status == 404
