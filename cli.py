@@ -1072,6 +1072,9 @@ def _build_parser() -> argparse.ArgumentParser:
     sch = sub.add_parser("schema", help="print the JSON Schema of scenario files (for editors)")
     sch.add_argument("--out", metavar="FILE", help="write it to FILE instead (replaced if present)")
     sch.set_defaults(func=_cmd_schema)
+    from cli_service import add_commands
+
+    add_commands(sub, _within)
     return p
 
 

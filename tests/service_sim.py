@@ -15,7 +15,8 @@ from fleet.errors import RequestError
 from fleet.physical.dynamics import PointMass
 from fleet.physical.moves import Timing
 from fleet.physical.trajectory import TrajectoryReport, check_trajectories
-from fleet.service.engine import EventRequest, LiveFleet, OrderRequest, Report
+from fleet.service.engine import LiveFleet
+from fleet.service.messages import EventRequest, OrderRequest, Report
 
 
 @dataclass

@@ -13,7 +13,8 @@ from fleet.config.io import load_scenario
 from fleet.errors import RequestError
 from fleet.operations.records import OrderStatus
 from fleet.operations.run import run_scenario
-from fleet.service.engine import EventRequest, LiveFleet, OrderRequest, Report
+from fleet.service.engine import LiveFleet
+from fleet.service.messages import EventRequest, OrderRequest, Report
 from tests.conftest import ROOT
 from tests.service_sim import case_inputs, drive
 

@@ -51,7 +51,7 @@ from fleet.physical.dynamics import PointMass
 from fleet.types import Cell, RobotId, Task
 
 __all__ = ["DISPATCH_POLICIES", "MAX_EVENTS", "MAX_FLEET", "MAX_RATE", "WorldConfig", "WorldResult",
-           "simulate", "world_from_dict", "world_schema"]
+           "item_weights", "simulate", "world_from_dict", "world_schema"]
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,7 @@ class _World:
         self.expect: dict[RobotId, float] = {}
         self.generation: dict[RobotId, int] = {}
         self.wake = env.event()
-        self.weights = self._popularity()
+        self.weights = item_weights(cfg, len(self.items))
         ends = set(self.starts) | set(self.goals)
         # Boxes spare the start and goal cells, which would close the warehouse; on a map where
         # every aisle cell is one (MovingAI), they fall anywhere, and the dispatcher then draws
@@ -189,26 +189,6 @@ class _World:
         self.stations = Stations(lay)
 
     # -- draws ------------------------------------------------------------------------------
-    def _popularity(self) -> list[float]:
-        n = len(self.items)
-        c = self.cfg
-        if n == 0:
-            return []
-        if c.popularity == "uniform":
-            return [1.0] * n
-        if c.popularity == "zipf":
-            return [1.0 / (k + 1) ** c.zipf_s for k in range(n)]
-        if c.popularity == "abc":
-            na, nb = max(1, round(0.2 * n)), max(1, round(0.3 * n))
-            out = []
-            for k in range(n):
-                cls, size = (0, na) if k < na else ((1, nb) if k < na + nb else (2, n - na - nb))
-                out.append(c.abc[cls] / max(size, 1))
-            if not any(out):  # few items: the classes that hold any all have share 0
-                raise ScenarioError(f"world.abc: {list(c.abc)} gives the {n} items no weight")
-            return out
-        raise ScenarioError(f"popularity {c.popularity!r} is not uniform, zipf or abc")
-
     def _rate(self, t: float) -> float:
         c = self.cfg
         if c.rate_table:
@@ -388,6 +368,29 @@ class _World:
         self.ctrl.apply(TimedEvent(self.env.now, "failure", r), self.env.now)
         self.busy.discard(r)
         return True
+
+
+def item_weights(cfg: WorldConfig, n: int) -> list[float]:
+    """Weights of ``n`` items (in :func:`~fleet.models.tasks.pickable_items` order) under the
+    world's popularity: uniform, Zipf with exponent ``zipf_s``, or ABC classes (the first 20 %
+    of the items class A, the next 30 % B, the rest C, sharing ``abc``)."""
+    c = cfg
+    if n == 0:
+        return []
+    if c.popularity == "uniform":
+        return [1.0] * n
+    if c.popularity == "zipf":
+        return [1.0 / (k + 1) ** c.zipf_s for k in range(n)]
+    if c.popularity == "abc":
+        na, nb = max(1, round(0.2 * n)), max(1, round(0.3 * n))
+        out = []
+        for k in range(n):
+            cls, size = (0, na) if k < na else ((1, nb) if k < na + nb else (2, n - na - nb))
+            out.append(c.abc[cls] / max(size, 1))
+        if not any(out):  # few items: the classes that hold any all have share 0
+            raise ScenarioError(f"world.abc: {list(c.abc)} gives the {n} items no weight")
+        return out
+    raise ScenarioError(f"popularity {c.popularity!r} is not uniform, zipf or abc")
 
 
 def _ticks(env: Any, horizon: float, progress: Callable[[float], None]) -> Any:

@@ -3,11 +3,11 @@
 :mod:`.engine` executes the controller's plans by the robots' reports (no network in it).
 """
 
-from fleet.service.engine import (
+from fleet.service.engine import LiveFleet
+from fleet.service.messages import (
     Command,
     Cycle,
     EventRequest,
-    LiveFleet,
     OrderRequest,
     QueueState,
     Report,

@@ -34,9 +34,9 @@ from __future__ import annotations
 
 import random
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from enum import Enum
+from typing import Any
 
 import numpy as np
 
@@ -53,80 +53,11 @@ from fleet.operations.stations import Stations
 from fleet.physical.dependency import cell_leads
 from fleet.physical.moves import Move, Point, waypoint
 from fleet.physical.plan_run import PlanRun
+from fleet.service.messages import Command, Cycle, EventRequest, OrderRequest, QueueState, Report
 from fleet.supervision.supervisor import Supervisor
-from fleet.types import Cell, Event, RobotId, Task
+from fleet.types import Cell, RobotId, Task
 
-__all__ = ["Command", "Report", "OrderRequest", "EventRequest", "QueueState", "Cycle",
-           "LiveFleet"]
-
-
-@dataclass(frozen=True)
-class Command:
-    """The next waypoint the supervisor enables for one robot (paper: the command signal)."""
-
-    robot: RobotId
-    seq: int
-    """The robot's command number, 1, 2, ... over the whole service life."""
-    event: Event
-    src: Cell
-    dst: Cell
-    """Target cell (0 waiting area, ``delivery``: leave the grid)."""
-    x: float
-    y: float
-    """The target's waypoint (cell centre, or the robot's own lift or exit point)."""
-    issued: float
-    """Service time at which the command was issued."""
-
-
-@dataclass(frozen=True)
-class Report:
-    """A robot's report signal: it reached the waypoint of command ``seq``."""
-
-    robot: RobotId
-    seq: int
-    x: float
-    y: float
-    started: float = 0.0
-    """Seconds (service time) between receiving the command and setting off (its delay)."""
-    failed: bool = False
-    """The robot broke down on reaching the waypoint: it stays there, an obstacle to rescue."""
-
-
-@dataclass(frozen=True)
-class OrderRequest:
-    """An order accepted by the service: an item (shelf cell), optionally its start and goal."""
-
-    order: int
-    item: Cell | None
-    start: Cell | None = None
-    goal: Cell | None = None
-    arrival: float = 0.0
-
-
-@dataclass(frozen=True)
-class EventRequest:
-    """A box on a cell, a clear of one, or a robot failure (``target``: cell or robot)."""
-
-    kind: str
-    target: int
-
-
-class QueueState(Enum):
-    """Where an accepted order stands before it has a robot."""
-
-    QUEUED = "queued"
-    HELD = "held"
-    """Known boxes cut its way: it waits for a clear."""
-
-
-@dataclass
-class Cycle:
-    """What one :meth:`LiveFleet.step` produced."""
-
-    commands: list[Command] = field(default_factory=list)
-    recomputations: int = 0
-    seconds: list[float] = field(default_factory=list)
-    """Wall-clock seconds of each recomputation."""
+__all__ = ["LiveFleet"]
 
 
 @dataclass
@@ -175,7 +106,7 @@ class LiveFleet:
         self.held: set[int] = set()
         self.fleet_order: dict[int, int] = {}
         """Service order id -> the controller's order id (once dispatched)."""
-        self.in_flight: dict[RobotId, tuple[Command, Move, _Plan]] = {}
+        self.in_flight: dict[RobotId, tuple[Command, Move, _Plan | None]] = {}
         """Commands issued and not reported yet, with their moves and plans."""
         self.issued: dict[RobotId, int] = {}
         """The last command number issued to each robot."""
@@ -230,6 +161,39 @@ class LiveFleet:
                 "start": o.start, "goal": o.goal, "dispatched": o.dispatched,
                 "picked": o.picked, "delivered": o.delivered, "note": o.note}
 
+    # -- saved and restored state (:mod:`fleet.service.snapshot`) ---------------------------
+    def boxes_due(self) -> list[Cell]:
+        """Boxes reported on held cells, to fall once the cells are free."""
+        return list(self._boxes_due)
+
+    def failing(self) -> list[RobotId]:
+        """Moving robots whose failure takes effect at their report."""
+        return sorted(self._fail_on_report)
+
+    def pending_on(self, r: RobotId) -> dict[str, Any] | None:
+        """What robot ``r``'s report of its command in flight will do besides (order times
+        to set, a replan after a rescuer's docking)."""
+        got = self.in_flight.get(r)
+        if got is None:
+            return None
+        key = (r, got[0].seq)
+        fix = self._fix.get(key)
+        return {"fix": list(fix) if fix else None, "replan": key in self._replan_on}
+
+    def resume_flight(self, cmd: Command, mv: Move, pending: Mapping[str, Any] | None) -> None:
+        """Restore a command in flight (no plan: its report releases the cell it leaves)."""
+        self.in_flight[cmd.robot] = (cmd, mv, None)
+        key = (cmd.robot, cmd.seq)
+        if pending and pending.get("fix"):
+            oid, what = pending["fix"]
+            self._fix[key] = (int(oid), str(what))
+        if pending and pending.get("replan"):
+            self._replan_on.add(key)
+
+    def resume_pending(self, boxes_due: Sequence[Cell], failing: Sequence[RobotId]) -> None:
+        self._boxes_due = list(boxes_due)
+        self._fail_on_report = set(failing)
+
     # -- validation (before an input is journaled) ------------------------------------------
     def check_order(self, item: Cell | None, start: Cell | None, goal: Cell | None) -> None:
         """Raise :class:`RequestError` (422) if the order does not fit the layout."""
@@ -264,9 +228,11 @@ class LiveFleet:
         raise RequestError(409, f"robot {rep.robot} has no command {rep.seq} in flight")
 
     # -- the loop ---------------------------------------------------------------------------
-    def step(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float) -> Cycle:
+    def step(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float,
+             cause: str | None = None) -> Cycle:
         """Apply ``inputs`` in order at service time ``now``, recompute where a change asks for
-        it, and issue every command the reports allow.
+        it (and in any case with ``cause``, such as a restart), and issue every command the
+        reports allow.
 
         A failure of a moving robot takes effect at its report (it fails in the cell it
         reaches); a box on a cell a robot holds falls once the robot has left it."""
@@ -297,8 +263,8 @@ class LiveFleet:
         tasks = self._dispatch(now)
         if tasks:
             self._recompute(Change(now, f"dispatch of {tasks} orders"), out)
-        elif replan:
-            self._recompute(Change(now, "replacement robot after a rescue"), out)
+        elif replan or (cause is not None and not out.recomputations):
+            self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
         out.commands = self._release(now)
         return out
 
@@ -439,7 +405,7 @@ class LiveFleet:
                 self._fix[(r, seq)] = (order.order, "delivered")
         if st.replan:
             self._replan_on.add((r, seq))
-        cmd = Command(r, seq, mv.event, mv.src, mv.dst, x1[0], x1[1], now)
+        cmd = Command(r, seq, mv.event, mv.src, mv.dst, x1[0], x1[1], now, x0[0], x0[1])
         self.in_flight[r] = (cmd, real, plan)
         return cmd
 
@@ -466,7 +432,7 @@ class LiveFleet:
         fix = self._fix.pop((r, cmd.seq), None)
         if fix is not None:
             setattr(st.orders[fix[0]], fix[1], now)
-        if plan is self._plan:
+        if plan is not None and plan is self._plan:
             plan.reported.add(mv.position)
         if self._vacate.get(cmd.src) == r:
             del self._vacate[cmd.src]

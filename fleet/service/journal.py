@@ -1,0 +1,158 @@
+"""The service's journal: every accepted input and each cycle's outcome, in SQLite (WAL).
+
+An input (an order, a box, a clear, a failure, a robot's registration or report) is written
+and committed before the service acknowledges it; after each cycle of the engine the parts of
+its state that changed (:mod:`fleet.service.snapshot`) and the moves reported are committed
+before any command of that cycle is handed to a robot. So after a crash (``kill -9``) the
+journal holds every acknowledged input, and every command a robot may be carrying out.
+Restarting with it (:meth:`Journal.load`) gives the last state committed and the inputs
+accepted after it, which the restarted engine applies again.
+
+Commits use ``synchronous=FULL``: in WAL mode a commit is on disk when it returns, so the
+acknowledgement survives a power cut too, not only a crash of the process.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fleet.errors import FleetError
+
+__all__ = ["JournalError", "Journal", "Loaded", "INPUT_KINDS"]
+
+INPUT_KINDS = ("order", "event", "report", "register")
+"""What the journal records as inputs."""
+
+_SCHEMA = """
+create table if not exists meta (key text primary key, value text not null);
+create table if not exists inputs (
+    seq integer primary key, wall real not null, t real not null, kind text not null,
+    body text not null);
+create table if not exists cycles (
+    seq integer primary key, applied integer not null, t real not null, wall real not null,
+    parts text not null, moves text not null);
+"""
+
+
+class JournalError(FleetError):
+    """The journal cannot be opened or belongs to another service (names the file)."""
+
+
+@dataclass
+class Loaded:
+    """What a journal holds: the state at its last cycle and the inputs after it."""
+
+    header: dict[str, Any]
+    parts: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Each part's last value (robots, orders, maps)."""
+    moves: list[list[Any]] = field(default_factory=list)
+    """Every reported move, as rows."""
+    orders: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
+    """Every accepted order (input seq, body), in acceptance order."""
+    registered: dict[int, float] = field(default_factory=dict)
+    """Robot -> speed factor, from the registrations."""
+    applied: int = 0
+    """The last input seq the last cycle had applied."""
+    pending: list[tuple[int, str, dict[str, Any]]] = field(default_factory=list)
+    """Inputs accepted after that cycle (seq, kind, body), to apply again."""
+    time: float = 0.0
+    """Service time of the last entry."""
+    wall: float | None = None
+    """Wall-clock time of the last entry (``None``: a new journal)."""
+
+
+class Journal:
+    """An open journal; a new file is created with ``header``, an existing one must match it
+    (the same scenario and fleet)."""
+
+    def __init__(self, path: str | Path, header: Mapping[str, Any]) -> None:
+        self.path = Path(path)
+        try:
+            self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+            self._db.execute("pragma journal_mode=wal")
+            self._db.execute("pragma synchronous=full")
+            self._db.executescript(_SCHEMA)
+            row = self._db.execute("select value from meta where key='header'").fetchone()
+        except sqlite3.Error as e:
+            raise JournalError(f"journal {self.path}: cannot be opened ({e})") from None
+        if row is None:
+            self._db.execute("insert into meta values ('header', ?)", (json.dumps(dict(header)),))
+            self.header = dict(header)
+        else:
+            self.header = json.loads(row[0])
+            for key in ("scenario", "fleet"):
+                if self.header.get(key) != header.get(key):
+                    raise JournalError(
+                        f"journal {self.path}: written for {key} {self.header.get(key)!r}, "
+                        f"not {header.get(key)!r}")
+        self._last: dict[str, str] = {}
+
+    def close(self) -> None:
+        self._db.close()
+
+    def add_inputs(self, rows: Iterable[tuple[str, float, Mapping[str, Any]]]) -> list[int]:
+        """Commit inputs ``(kind, service time, body)``; their sequence numbers."""
+        wall = time.time()
+        out = []
+        db = self._db
+        db.execute("begin immediate")
+        try:
+            for kind, t, body in rows:
+                cur = db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
+                                 (wall, t, kind, json.dumps(dict(body))))
+                out.append(int(cur.lastrowid or 0))
+            db.execute("commit")
+        except BaseException:
+            db.execute("rollback")
+            raise
+        return out
+
+    def add_cycle(self, applied: int, t: float, parts: Mapping[str, str],
+                  moves: list[list[Any]]) -> None:
+        """Commit a cycle: the parts that differ from the last written, the moves reported."""
+        changed = {k: v for k, v in parts.items() if self._last.get(k) != v}
+        if not changed and not moves:
+            return
+        body = "{" + ",".join(f"{json.dumps(k)}:{v}" for k, v in changed.items()) + "}"
+        db = self._db
+        db.execute("begin immediate")
+        try:
+            db.execute("insert into cycles(applied, t, wall, parts, moves) values (?, ?, ?, ?, ?)",
+                       (applied, t, time.time(), body, json.dumps(moves)))
+            db.execute("commit")
+        except BaseException:
+            db.execute("rollback")
+            raise
+        self._last.update(changed)
+
+    def load(self) -> Loaded:
+        """The journal's content (see :class:`Loaded`)."""
+        out = Loaded(dict(self.header))
+        db = self._db
+        for applied, t, wall, parts, moves in db.execute(
+                "select applied, t, wall, parts, moves from cycles order by seq"):
+            for k, v in json.loads(parts).items():
+                out.parts[k] = v
+                self._last[k] = json.dumps(v)
+            out.moves += json.loads(moves)
+            out.applied, out.time, out.wall = applied, t, wall
+        for seq, wall, t, kind, body in db.execute(
+                "select seq, wall, t, kind, body from inputs order by seq"):
+            d = json.loads(body)
+            if kind == "order":
+                out.orders.append((seq, d))
+            elif kind == "register":
+                out.registered[int(d["robot"])] = float(d["speed"])
+            if seq > out.applied:
+                out.pending.append((seq, kind, d))
+            if out.wall is None or wall >= out.wall:
+                out.time, out.wall = max(out.time, t), wall
+        # (the parts were re-serialised above with json.dumps of the parsed value: the same
+        # text the writer produces for them, so unchanged parts are not written again)
+        return out

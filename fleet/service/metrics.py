@@ -1,0 +1,70 @@
+"""The service's metrics in the Prometheus text format (``GET /metrics``), by prometheus_client.
+
+Counters and gauges of orders, deliveries, the queue and the robots; histograms of the
+recomputation times, of an engine cycle, and of the command latency (from a robot's report
+arriving to the next command it is given, when that report enables one at once).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from prometheus_client import CollectorRegistry, Gauge, Histogram, generate_latest
+
+__all__ = ["KEEP", "Metrics"]
+
+KEEP = 200_000
+"""Command latencies kept for the percentiles of ``/api/state``."""
+
+_SECONDS = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+
+
+class Metrics:
+    """One registry per service (so that tests may run several)."""
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        r = self.registry
+        self.orders = Gauge("fleet_orders", "Orders by status", ["status"], registry=r)
+        self.robots = Gauge("fleet_robots", "Robots by state", ["state"], registry=r)
+        self.queue = Gauge("fleet_queue_length", "Orders waiting for a robot", registry=r)
+        self.recompute = Histogram("fleet_recompute_seconds", "Wall-clock time of each "
+                                   "recomputation of the supervisor", buckets=_SECONDS,
+                                   registry=r)
+        self.cycle_time = Histogram("fleet_cycle_seconds", "Wall-clock time of an engine "
+                                    "cycle", buckets=_SECONDS, registry=r)
+        self.command_latency = Histogram(
+            "fleet_command_latency_seconds", "From a robot's report to its next command",
+            buckets=_SECONDS, registry=r)
+        self.latencies: deque[float] = deque(maxlen=KEEP)
+
+    def latency(self, seconds: float) -> None:
+        """A command issued ``seconds`` after the report that enabled it arrived."""
+        self.command_latency.observe(seconds)
+        self.latencies.append(seconds)
+
+    def latency_ms(self) -> dict[str, float | int | None]:
+        """Median and 99th percentile of the last :data:`KEEP` command latencies (ms)."""
+        if not self.latencies:
+            return {"p50": None, "p99": None, "n": 0}
+        a = np.fromiter(self.latencies, dtype=float) * 1000
+        return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+                "n": len(a)}
+
+    def cycle(self, seconds: float, recomputations: Sequence[float]) -> None:
+        self.cycle_time.observe(seconds)
+        for s in recomputations:
+            self.recompute.observe(s)
+
+    def publish(self, view: dict[str, Any]) -> None:
+        for status, n in view["orders"].items():
+            self.orders.labels(status).set(n)
+        self.queue.set(view["orders"].get("queued", 0) + view["orders"].get("held", 0))
+        self.robots.labels("moving").set(view["moving"])
+        self.robots.labels("idle").set(view["idle"])
+
+    def text(self) -> bytes:
+        return generate_latest(self.registry)

@@ -1,0 +1,274 @@
+"""The running service: one engine, its journal, and the loop that feeds it (asyncio).
+
+Requests never touch the engine. A request is checked, put in the inbox and answered once the
+loop has committed it to the journal. The loop (:meth:`Service.pump`) takes everything in the
+inbox at once: it commits those inputs (one transaction), acknowledges them, runs one engine
+cycle in a worker thread (a recomputation at a few hundred robots takes tens of milliseconds;
+the server keeps answering meanwhile), commits the cycle's outcome, and only then publishes the
+new commands and the fleet's state (:attr:`Service.view`) that the requests read.
+
+Service time runs at ``time_scale`` times the wall clock from the journal's last entry, so the
+robot clients may run faster than real time with the same dynamics.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hashlib
+import hmac
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from fleet.config.scenario import Scenario
+from fleet.errors import RequestError
+from fleet.operations.control.state import RobotStatus
+from fleet.operations.records import OrderStatus
+from fleet.service.engine import LiveFleet
+from fleet.service.journal import Journal
+from fleet.service.messages import EventRequest, OrderRequest, Report
+from fleet.service.metrics import Metrics
+from fleet.service.snapshot import move_row, open_orders, parts, restore
+
+__all__ = ["Service", "MAX_INBOX"]
+
+MAX_INBOX = 100_000
+"""Inputs waiting for the loop beyond which requests are refused (503) rather than queued."""
+
+
+class Service:
+    """The scheduling service for one scenario.
+
+    Parameters
+    ----------
+    sc
+        The scenario (its layout; its world section's fleet size is the default ``fleet``).
+    fleet
+        Robots 1..``fleet`` take orders.
+    journal
+        The SQLite journal (created if missing; restarting with it restores the state).
+    token
+        The operator's token: orders, events and robot registration need it; each robot's own
+        token is derived from it (:meth:`robot_token`).
+    time_scale
+        Service seconds per wall-clock second.
+    mode, seed
+        As ``fleet run``.
+    say
+        Progress messages.
+    """
+
+    def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str,
+                 time_scale: float = 1.0, mode: str = "default", seed: int = 0,
+                 say: Callable[[str], None] | None = None) -> None:
+        self.sc, self.fleet, self.token, self.time_scale = sc, fleet, token, time_scale
+        self.say = say or (lambda msg: None)
+        self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
+                                         "seed": seed})
+        got = self.journal.load()
+        self.registered: dict[int, float] = dict(got.registered)
+        speed = self._speed
+        self.restarted = got.wall is not None
+        """Whether the state was restored from the journal."""
+        if got.wall is None:
+            self.engine = LiveFleet(sc, fleet, mode=mode, seed=seed, speed=speed,
+                                    say=self.say)
+            base = 0.0
+            self._restart: str | None = None
+        else:
+            dispatched = {d["service"] for d in (v for k, v in got.parts.items()
+                                                 if k.startswith("order:")) if d["service"]}
+            queue = [_order(d) for seq, d in got.orders
+                     if seq <= got.applied and d["order"] not in dispatched]
+            from fleet.service.snapshot import move_from_row
+
+            self.engine = restore(sc, fleet, got.parts, [move_from_row(r) for r in got.moves],
+                                  queue, mode=mode, seed=seed, speed=speed, say=self.say)
+            base = got.time + max(0.0, time.time() - got.wall) * time_scale
+            self._restart = "service restarted from its journal"
+        self._pending = [(seq, kind, body) for seq, kind, body in got.pending]
+        self._applied = got.applied
+        self.next_order = max((d["order"] for _, d in got.orders), default=0) + 1
+        self._base, self._t0 = base, time.monotonic()
+        self._inbox: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]] = []
+        self._wake = asyncio.Event()
+        self._published = asyncio.Event()
+        self.lock = asyncio.Lock()
+        """Held by the loop while the engine changes; requests that read it take it too."""
+        self._written = {o for o in self.engine.state.orders}
+        self._open = open_orders(self.engine)
+        self._moves_written = len(self.engine.moves)
+        self._reported_at: dict[int, float] = {}
+        self.metrics = Metrics()
+        self.version = 0
+        """Bumped at each publication (the stream and the long-polls wait for it)."""
+        self.view: dict[str, Any] = {}
+        self.commands: dict[int, dict[str, Any]] = {}
+        """Robot -> its command in flight, as published."""
+        self.reported: dict[int, int] = dict(self.engine.last_seq)
+        self.stopping = False
+        self._publish([])
+
+    # -- time and identity ------------------------------------------------------------------
+    def now(self) -> float:
+        """Service time."""
+        return self._base + (time.monotonic() - self._t0) * self.time_scale
+
+    def robot_token(self, r: int) -> str:
+        """Robot ``r``'s own token (an HMAC of its number under the operator's token)."""
+        return hmac.new(self.token.encode(), f"robot:{r}".encode(), hashlib.sha256).hexdigest()
+
+    def _speed(self, r: int) -> float:
+        return self.registered.get(r, 1.0)
+
+    def may_register(self, r: int) -> bool:
+        """Robots of the fleet, and the rescue and replacement robots the service commands."""
+        return 1 <= r <= self.fleet or r in self.view.get("wanted", ())
+
+    # -- inputs -----------------------------------------------------------------------------
+    async def submit(self, kind: str, body: dict[str, Any]) -> Any:
+        """Queue an input; returns once it is journaled (an order: its id)."""
+        if len(self._inbox) >= MAX_INBOX:
+            raise RequestError(503, "the service is overloaded: try again shortly")
+        fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+        if kind == "order":
+            body = {**body, "order": self.next_order, "arrival": self.now()}
+            self.next_order += 1
+        elif kind == "report":
+            self._reported_at.setdefault(int(body["robot"]), time.perf_counter())
+        self._inbox.append((kind, body, fut))
+        self._wake.set()
+        return await fut
+
+    def check_report(self, r: int, seq: int) -> bool:
+        """Whether a report is new (``False``: a repeat); 409 if robot ``r`` has no command
+        ``seq``."""
+        cmd = self.commands.get(r)
+        if cmd is not None and cmd["seq"] == seq:
+            return True
+        if seq <= self.reported.get(r, 0):
+            return False
+        raise RequestError(409, f"robot {r} has no command {seq} in flight")
+
+    # -- the loop ---------------------------------------------------------------------------
+    async def pump(self) -> None:
+        """Feed the engine until :attr:`stopping`."""
+        if self._restart is not None or self._pending:
+            self._wake.set()
+        while not self.stopping:
+            await self._wake.wait()
+            self._wake.clear()
+            batch, self._inbox = self._inbox, []
+            now = self.now()
+            rows = [(kind, now, body) for kind, body, _ in batch]
+            seqs = self.journal.add_inputs(rows) if rows else []
+            for (kind, body, fut), _seq in zip(batch, seqs, strict=True):
+                if kind == "register":
+                    self.registered[int(body["robot"])] = float(body["speed"])
+                if fut is not None and not fut.done():
+                    fut.set_result(body.get("order"))
+            inputs = [_input(kind, body) for _, kind, body in self._pending]
+            inputs += [_input(kind, body) for kind, body, _ in batch]
+            last = seqs[-1] if seqs else (self._pending[-1][0] if self._pending else
+                                          self._applied)
+            self._pending = []
+            cause, self._restart = self._restart, None
+            async with self.lock:
+                t0 = time.perf_counter()
+                cycle = await asyncio.to_thread(self.engine.step,
+                                                [x for x in inputs if x is not None], now, cause)
+                self.metrics.cycle(time.perf_counter() - t0, cycle.seconds)
+                self._journal_cycle(last, now)
+                self._applied = last
+                self._publish(cycle.commands, {int(b["robot"]) for k, b, _ in batch
+                                               if k == "report"})
+
+    def _journal_cycle(self, applied: int, now: float) -> None:
+        eng = self.engine
+        open_now = open_orders(eng)
+        new = {o for o in eng.state.orders if o not in self._written}
+        orders = open_now | self._open | new
+        self._written |= new
+        self._open = open_now
+        moves = [move_row(mv) for mv in eng.moves[self._moves_written:]]
+        self._moves_written = len(eng.moves)
+        self.journal.add_cycle(applied, now, parts(eng, sorted(orders)), moves)
+
+    def _publish(self, commands: list[Any], reported: set[int] | None = None) -> None:
+        """Publish the cycle's commands and the fleet's state; ``reported``: robots whose
+        reports the cycle took (a command for one of them counts in the command latency)."""
+        eng = self.engine
+        st = eng.state
+        t = time.perf_counter()
+        got = {c.robot for c in commands}
+        for r in reported or ():
+            at = self._reported_at.pop(r, None)
+            if at is not None and r in got:
+                self.metrics.latency(t - at)
+        self.commands = {r: asdict(c) for r, (c, _, _) in eng.in_flight.items()}
+        self.reported = dict(eng.last_seq)
+        robots = {}
+        for r, rb in st.robots.items():
+            xy = st.xy.get(r)
+            flight = self.commands.get(r)
+            robots[r] = {"robot": r, "status": rb.status.value, "cell": rb.cell,
+                         "x": xy[0] if xy else None, "y": xy[1] if xy else None,
+                         "to": [flight["x"], flight["y"]] if flight else None,
+                         "order": rb.order}
+        counts = {s.value: 0 for s in OrderStatus}
+        for o in st.orders.values():
+            counts[o.status.value] += 1
+        counts["queued"] = len(eng.queue) - len(eng.held)
+        counts["held"] = len(eng.held)
+        recs = eng.records.recomputations
+        self.view = {
+            "time": self.now(), "robots": robots, "boxes": sorted(st.boxes),
+            "orders": counts, "wanted": eng.wanted(),
+            "idle": len(eng.idle()), "moving": len(eng.in_flight),
+            "recomputations": len(recs),
+            "last_recompute_ms": recs[-1].seconds * 1000 if recs else None,
+            "rejected_plans": len(eng.records.rejected_plans),
+        }
+        self.metrics.publish(self.view)
+        self.version += 1
+        done, self._published = self._published, asyncio.Event()
+        done.set()
+
+    def robot_status(self, r: int) -> str:
+        """``moving``, ``idle`` (no command now), ``failed`` or ``done`` (off the fleet)."""
+        rb = self.view["robots"].get(r)
+        if r in self.commands:
+            return "moving"
+        if rb is None:
+            return "idle"
+        if rb["status"] == RobotStatus.FAILED.value:
+            return "failed"
+        if r > self.fleet and rb["status"] != RobotStatus.ACTIVE.value:
+            return "done"
+        return "idle"
+
+    async def wait_change(self, version: int, timeout: float) -> None:
+        """Return once :attr:`version` is past ``version`` or after ``timeout`` seconds."""
+        if self.version > version or self.stopping:
+            return
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._published.wait(), max(0.0, min(timeout, 60.0)))
+
+
+def _order(d: dict[str, Any]) -> OrderRequest:
+    return OrderRequest(int(d["order"]), d.get("item"), d.get("start"), d.get("goal"),
+                        float(d.get("arrival", 0.0)))
+
+
+def _input(kind: str, body: dict[str, Any]) -> OrderRequest | EventRequest | Report | None:
+    if kind == "order":
+        return _order(body)
+    if kind == "event":
+        return EventRequest(str(body["kind"]), int(body["target"]))
+    if kind == "report":
+        return Report(int(body["robot"]), int(body["seq"]), float(body["x"]), float(body["y"]),
+                      float(body.get("started", 0.0)), bool(body.get("failed", False)))
+    return None  # a registration: the speed is read by the engine when the robot is dispatched

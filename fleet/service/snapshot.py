@@ -1,0 +1,137 @@
+"""The service's state as JSON parts, and an engine restored from them after a crash.
+
+A *part* is one robot (its task, cell, phase, status, the command it has in flight), one order,
+or the fleet-wide maps (boxes, failed robots, rescues). The journal writes, after each cycle, the
+parts that changed (:func:`parts`); a restart folds them to the last value of each and builds the
+engine from there (:func:`restore`). The robots' automata and the plan are not kept: the
+restored engine rebuilds every robot's automaton from its cell and the part of its task it has
+not done, and recomputes the supervisor from that state, as the controller does at any change.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import asdict
+from typing import Any
+
+from fleet.config.scenario import Scenario
+from fleet.operations.control.state import UNDER_WAY, RobotState, RobotStatus
+from fleet.operations.records import OrderRecord, OrderStatus
+from fleet.physical.moves import Move
+from fleet.service.engine import LiveFleet
+from fleet.service.messages import Command, OrderRequest
+from fleet.types import RobotId, Task
+
+__all__ = ["parts", "move_row", "move_from_row", "restore"]
+
+
+def move_row(mv: Move) -> list[Any]:
+    """A move as a JSON row (its fields in order)."""
+    return [list(v) if isinstance(v, tuple) else v for v in mv]
+
+
+def move_from_row(row: list[Any]) -> Move:
+    fields: list[Any] = [tuple(v) if isinstance(v, list) else v for v in row]
+    return Move(*fields)
+
+
+def _robot(eng: LiveFleet, r: RobotId, rb: RobotState) -> dict[str, Any]:
+    st = eng.state
+    flight = eng.in_flight.get(r)
+    return {
+        "task": asdict(rb.task), "cell": rb.cell, "phase": rb.phase, "status": rb.status.value,
+        "speed": rb.speed, "order": rb.order, "heading": rb.heading, "free": rb.free,
+        "xy": st.xy.get(r), "initial_xy": st.initial_xy.get(r),
+        "initial_cell": st.initial_cells.get(r), "commanded": st.commanded.get(r, 0),
+        "issued": eng.issued.get(r, 0), "reported": eng.last_seq.get(r, 0),
+        "flight": None if flight is None else [asdict(flight[0]), move_row(flight[1])],
+        "pending": eng.pending_on(r),
+    }
+
+
+def _order(o: OrderRecord, service_id: int | None) -> dict[str, Any]:
+    d = asdict(o)
+    d["status"] = o.status.value
+    d["service"] = service_id
+    return d
+
+
+def parts(eng: LiveFleet, orders: Iterable[int]) -> dict[str, str]:
+    """JSON of every robot, of the controller's orders ``orders`` and of the fleet-wide maps."""
+    st = eng.state
+    service_of = {fo: so for so, fo in eng.fleet_order.items()}
+    out = {f"robot:{r}": json.dumps(_robot(eng, r, rb)) for r, rb in st.robots.items()}
+    for oid in orders:
+        out[f"order:{oid}"] = json.dumps(_order(st.orders[oid], service_of.get(oid)))
+    out["maps"] = json.dumps({
+        "boxes": sorted(st.boxes), "failed": sorted(st.failed_cells.items()),
+        "parked": sorted(st.parked), "rescuer_of": sorted(st.rescuer_of.items()),
+        "rescue_order": sorted(st.rescue_order.items()),
+        "replacement_after": [[r, asdict(t), o] for r, (t, o) in
+                              sorted(st.replacement_after.items())],
+        "removed": sorted(st.removed.items()), "held": sorted(eng.held),
+        "boxes_due": eng.boxes_due(), "fail_on_report": eng.failing(),
+    })
+    return out
+
+
+def open_orders(eng: LiveFleet) -> set[int]:
+    """The controller's orders not finished yet."""
+    return {o.order for o in eng.state.orders.values() if o.status in UNDER_WAY}
+
+
+def restore(
+    sc: Scenario, fleet: int, state: Mapping[str, Mapping[str, Any]], moves: list[Move],
+    queue: list[OrderRequest], *, mode: str, seed: int, speed: Callable[[RobotId], float],
+    say: Callable[[str], None] | None = None,
+) -> LiveFleet:
+    """An engine in the state that the parts ``state`` describe (key -> its last value), with
+    the reported ``moves`` so far and the orders still ``queue``-d. It has no plan yet: the
+    first :meth:`~LiveFleet.step` recomputes (``cause``)."""
+    eng = LiveFleet(sc, fleet, mode=mode, seed=seed, speed=speed, say=say)
+    st = eng.state
+    for key, d in state.items():
+        kind, _, ident = key.partition(":")
+        if kind == "robot":
+            r = int(ident)
+            st.robots[r] = RobotState(
+                Task(**d["task"]), cell=d["cell"], phase=d["phase"],
+                status=RobotStatus(d["status"]), speed=d["speed"], order=d["order"],
+                heading=d["heading"], free=d["free"])
+            if d["xy"] is not None:
+                st.xy[r] = tuple(d["xy"])
+            if d["initial_xy"] is not None:
+                st.initial_xy[r] = tuple(d["initial_xy"])
+                st.initial_cells[r] = d["initial_cell"]
+            if d["commanded"]:
+                st.commanded[r] = d["commanded"]
+            if d["issued"]:
+                eng.issued[r] = d["issued"]
+            if d["reported"]:
+                eng.last_seq[r] = d["reported"]
+            if d["flight"] is not None:
+                cmd, row = d["flight"]
+                eng.resume_flight(Command(**cmd), move_from_row(row), d["pending"])
+        elif kind == "order":
+            o = dict(d)
+            service = o.pop("service")
+            o["status"] = OrderStatus(o["status"])
+            o["reassigned_from"] = tuple(o["reassigned_from"])
+            st.orders[int(ident)] = OrderRecord(**o)
+            if service is not None:
+                eng.fleet_order[service] = int(ident)
+    m = state.get("maps")
+    if m is not None:
+        st.boxes = set(m["boxes"])
+        st.failed_cells = {r: c for r, c in m["failed"]}
+        st.parked = set(m["parked"])
+        st.rescuer_of = {a: b for a, b in m["rescuer_of"]}
+        st.rescue_order = {a: b for a, b in m["rescue_order"]}
+        st.replacement_after = {r: (Task(**t), o) for r, t, o in m["replacement_after"]}
+        st.removed = {r: t for r, t in m["removed"]}
+        eng.held = set(m["held"])
+        eng.resume_pending(m["boxes_due"], m["fail_on_report"])
+    eng.moves = list(moves)
+    eng.queue = list(queue)
+    return eng
