@@ -64,8 +64,11 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         raise FleetError(f"--journal {journal}: not a file")
     if not journal.parent.is_dir():
         raise FleetError(f"--journal {journal}: folder {journal.parent} does not exist")
+    window = args.batching_window
+    if window is None:
+        window = float(sc.world.get("batching_window", 0.0)) if sc.world else 0.0
     svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
-                  mode=args.mode, seed=args.seed, say=lambda msg: None)
+                  mode=args.mode, seed=args.seed, window=window, say=lambda msg: None)
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)
@@ -160,6 +163,9 @@ def add_commands(sub: Any, within: Any) -> None:
                          "scenario's robots)")
     sv.add_argument("--time-scale", type=within(0.01, 1000.0), default=1.0,
                     help="service seconds per wall-clock second (robot clients follow it)")
+    sv.add_argument("--batching-window", type=within(0.0, 3600.0), default=None,
+                    help="dispatch queued orders this long (time units) after the first one "
+                         "could go (default: the world's batching_window, else 0)")
     sv.add_argument("--mode", choices=MODES, default="default", help="iSupCon mode")
     sv.add_argument("--seed", type=int, default=0, help="seed of the searches")
     sv.set_defaults(func=_cmd_serve)

@@ -87,6 +87,10 @@ class LiveFleet:
         iSupCon's mode (as ``fleet run --mode``).
     seed
         Seeds the searches and the start/goal draws on maps without shelves.
+    window
+        The dispatcher's batching window (service time units; the world's
+        ``batching_window``): queued orders are dispatched this long after the change that
+        woke the dispatcher, all at once, as one recomputation.
     speed
         Each robot's speed factor, as its client runs it (1 if not given).
     say
@@ -94,9 +98,13 @@ class LiveFleet:
     """
 
     def __init__(self, sc: Scenario, fleet: int, *, mode: str = "default", seed: int = 0,
-                 speed: Callable[[RobotId], float] = lambda r: 1.0,
+                 window: float = 0.0, speed: Callable[[RobotId], float] = lambda r: 1.0,
                  say: Callable[[str], None] | None = None) -> None:
         self.sc, self.fleet, self.mode, self.seed = sc, fleet, mode, seed
+        self.window = window
+        self.due: float | None = None
+        """When the queued orders are dispatched next (``window`` after the first change that
+        can dispatch one: an order, a robot back, a clear), ``None``: not due."""
         self.speed = speed
         self.state = FleetState(sc.layout, lambda: 1.0, id_floor=fleet)
         self.records = Recorder(say or (lambda msg: None))
@@ -136,6 +144,11 @@ class LiveFleet:
         st = self.state
         return [r for r in range(1, self.fleet + 1)
                 if r not in st.robots or st.robots[r].status in OFF]
+
+    def _any_idle(self) -> bool:
+        st = self.state
+        return any(r not in st.robots or st.robots[r].status in OFF
+                   for r in range(1, self.fleet + 1))
 
     def wanted(self) -> list[RobotId]:
         """Robots beyond the fleet (rescue, replacement) that the service has put in play."""
@@ -260,7 +273,12 @@ class LiveFleet:
             self._boxes_due.remove(cell)
             if self._change(EventRequest("box", cell), now, out):
                 replan = False
-        tasks = self._dispatch(now)
+        if self.due is None and self.queue and self._any_idle():
+            self.due = now + self.window
+        tasks = 0
+        if self.due is not None and now >= self.due:
+            self.due = None
+            tasks = self._dispatch(now)
         if tasks:
             self._recompute(Change(now, f"dispatch of {tasks} orders"), out)
         elif replan or (cause is not None and not out.recomputations):
@@ -314,8 +332,7 @@ class LiveFleet:
         if q.item is not None:
             s, g = self.stations.ends(q.item)
             return q.start or s, q.goal or g
-        blocked = self.state.blocked() | {rb.cell for rb in self.state.robots.values()
-                                          if rb.status not in OFF}
+        blocked = self.state.blocked()
         start = q.start or self._rng.choice(
             [c for c in self.stations.starts if c not in blocked] or self.stations.starts)
         goal = q.goal or self._rng.choice(

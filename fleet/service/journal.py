@@ -69,10 +69,13 @@ class Loaded:
 
 class Journal:
     """An open journal; a new file is created with ``header``, an existing one must match it
-    (the same scenario and fleet)."""
+    (the same scenario and fleet). Without ``header`` an existing journal is opened to read it
+    (:meth:`load`)."""
 
-    def __init__(self, path: str | Path, header: Mapping[str, Any]) -> None:
+    def __init__(self, path: str | Path, header: Mapping[str, Any] | None = None) -> None:
         self.path = Path(path)
+        if header is None and not self.path.is_file():
+            raise JournalError(f"journal {self.path}: no such file")
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("pragma journal_mode=wal")
@@ -82,15 +85,18 @@ class Journal:
         except sqlite3.Error as e:
             raise JournalError(f"journal {self.path}: cannot be opened ({e})") from None
         if row is None:
+            if header is None:
+                raise JournalError(f"journal {self.path}: not a journal of fleet serve")
             self._db.execute("insert into meta values ('header', ?)", (json.dumps(dict(header)),))
             self.header = dict(header)
         else:
             self.header = json.loads(row[0])
+            want = dict(header) if header is not None else self.header
             for key in ("scenario", "fleet"):
-                if self.header.get(key) != header.get(key):
+                if self.header.get(key) != want.get(key):
                     raise JournalError(
                         f"journal {self.path}: written for {key} {self.header.get(key)!r}, "
-                        f"not {header.get(key)!r}")
+                        f"not {want.get(key)!r}")
         self._last: dict[str, str] = {}
 
     def close(self) -> None:

@@ -57,13 +57,15 @@ class Service:
         Service seconds per wall-clock second.
     mode, seed
         As ``fleet run``.
+    window
+        The dispatcher's batching window (:class:`~fleet.service.engine.LiveFleet`).
     say
         Progress messages.
     """
 
     def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str,
                  time_scale: float = 1.0, mode: str = "default", seed: int = 0,
-                 say: Callable[[str], None] | None = None) -> None:
+                 window: float = 0.0, say: Callable[[str], None] | None = None) -> None:
         self.sc, self.fleet, self.token, self.time_scale = sc, fleet, token, time_scale
         self.say = say or (lambda msg: None)
         self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
@@ -74,8 +76,8 @@ class Service:
         self.restarted = got.wall is not None
         """Whether the state was restored from the journal."""
         if got.wall is None:
-            self.engine = LiveFleet(sc, fleet, mode=mode, seed=seed, speed=speed,
-                                    say=self.say)
+            self.engine = LiveFleet(sc, fleet, mode=mode, seed=seed, window=window,
+                                    speed=speed, say=self.say)
             base = 0.0
             self._restart: str | None = None
         else:
@@ -86,7 +88,8 @@ class Service:
             from fleet.service.snapshot import move_from_row
 
             self.engine = restore(sc, fleet, got.parts, [move_from_row(r) for r in got.moves],
-                                  queue, mode=mode, seed=seed, speed=speed, say=self.say)
+                                  queue, mode=mode, seed=seed, window=window, speed=speed,
+                                  say=self.say)
             base = got.time + max(0.0, time.time() - got.wall) * time_scale
             self._restart = "service restarted from its journal"
         self._pending = [(seq, kind, body) for seq, kind, body in got.pending]
@@ -159,7 +162,10 @@ class Service:
         if self._restart is not None or self._pending:
             self._wake.set()
         while not self.stopping:
-            await self._wake.wait()
+            due = self.engine.due
+            wait = None if due is None else max(0.0, (due - self.now()) / self.time_scale)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), wait)
             self._wake.clear()
             batch, self._inbox = self._inbox, []
             now = self.now()

@@ -83,13 +83,13 @@ def open_orders(eng: LiveFleet) -> set[int]:
 
 def restore(
     sc: Scenario, fleet: int, state: Mapping[str, Mapping[str, Any]], moves: list[Move],
-    queue: list[OrderRequest], *, mode: str, seed: int, speed: Callable[[RobotId], float],
-    say: Callable[[str], None] | None = None,
+    queue: list[OrderRequest], *, mode: str, seed: int, window: float = 0.0,
+    speed: Callable[[RobotId], float], say: Callable[[str], None] | None = None,
 ) -> LiveFleet:
     """An engine in the state that the parts ``state`` describe (key -> its last value), with
     the reported ``moves`` so far and the orders still ``queue``-d. It has no plan yet: the
     first :meth:`~LiveFleet.step` recomputes (``cause``)."""
-    eng = LiveFleet(sc, fleet, mode=mode, seed=seed, speed=speed, say=say)
+    eng = LiveFleet(sc, fleet, mode=mode, seed=seed, window=window, speed=speed, say=say)
     st = eng.state
     for key, d in state.items():
         kind, _, ident = key.partition(":")
