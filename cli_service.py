@@ -9,6 +9,7 @@ import argparse
 import ipaddress
 import os
 import secrets
+import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,18 @@ def _loopback(host: str) -> bool:
         return False
 
 
+def _check_port(host: str, port: int) -> None:
+    """Refuse, in one line, an address that cannot be bound (in use, not this machine's)."""
+    try:
+        info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(info[0], socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind(info[4])
+    except OSError as e:
+        raise FleetError(f"--host {host} --port {port}: cannot listen there "
+                         f"({e.strerror or e})") from None
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -67,8 +80,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     window = args.batching_window
     if window is None:
         window = float(sc.world.get("batching_window", 0.0)) if sc.world else 0.0
+    _check_port(args.host, args.port)
     svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
-                  mode=args.mode, seed=args.seed, window=window, say=lambda msg: None)
+                  mode=args.mode, seed=args.seed, window=window, sync=args.sync,
+                  say=lambda msg: None)
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)
@@ -146,6 +161,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 def add_commands(sub: Any, within: Any) -> None:
     """Add ``serve`` and ``robots`` to the subcommands ``sub`` (``within``: the numeric
     argument type of :mod:`cli`)."""
+    from fleet.service.journal import SYNC
     from fleet.supervision.isupcon import MODES
 
     sv = sub.add_parser("serve", help="the scheduling service: orders in, commands out, "
@@ -156,6 +172,9 @@ def add_commands(sub: Any, within: Any) -> None:
     sv.add_argument("--port", type=within(1, 65535, int), default=DEFAULT_PORT, help="TCP port")
     sv.add_argument("--journal", metavar="FILE", help="SQLite journal; restarting with it "
                     "restores the state (default: fleet-serve-NAME.journal here)")
+    sv.add_argument("--sync", choices=SYNC, default="full",
+                    help="journal durability: each commit on the disk (survives a power cut), "
+                         "or with the OS (survives a crash of the service; no disk wait)")
     sv.add_argument("--token", help="operator token for orders, events and registration "
                     "(default: FLEET_TOKEN, or a new random one, printed)")
     sv.add_argument("--fleet", type=within(1, 5000, int), default=None,

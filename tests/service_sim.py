@@ -16,7 +16,7 @@ from fleet.physical.dynamics import PointMass
 from fleet.physical.moves import Timing
 from fleet.physical.trajectory import TrajectoryReport, check_trajectories
 from fleet.service.engine import LiveFleet
-from fleet.service.messages import EventRequest, OrderRequest, Report
+from fleet.service.messages import Command, EventRequest, OrderRequest, Report
 
 
 @dataclass
@@ -42,8 +42,11 @@ def case_inputs(sc: Scenario) -> list[tuple[float, OrderRequest | EventRequest]]
 
 def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest | EventRequest]],
           *, seed: int = 0, speed: tuple[float, float] = (1.0, 1.0), delay: float = 0.0,
-          engine: LiveFleet | None = None) -> Drive:
-    """Run ``inputs`` through an engine with simulated robots until nothing is left to do."""
+          engine: LiveFleet | None = None, start: float = 0.0,
+          until: float = float("inf")) -> Drive:
+    """Run ``inputs`` through an engine with simulated robots until nothing is left to do
+    or until ``until`` (moves then in flight stay so); ``engine``, ``start``: carry on with an
+    engine at that time (its moves in flight are carried out first)."""
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     timing = Timing.of(pm)
     rng = random.Random(seed)
@@ -51,10 +54,22 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
     eng = engine or LiveFleet(sc, fleet, seed=seed, speed=speeds.__getitem__)
     todo = list(inputs)
     heap: list[tuple[float, int, int, float, tuple[float, float]]] = []
-    now, cycles, refused = 0.0, 0, []
+    now, cycles, refused = start, 0, []
     failed: set[int] = set()
+
+    def carry(c: Command) -> None:
+        mv = eng.in_flight[c.robot][1]
+        wait = rng.expovariate(1.0 / delay) if delay > 0 else 0.0
+        dur, stop = timing(mv.x0, mv.x1, mv.speed)
+        heapq.heappush(heap, (now + wait + dur, c.robot, c.seq, wait, stop))
+
+    for r in sorted(eng.in_flight):  # (in flight when the engine was handed over)
+        carry(eng.in_flight[r][0])
     while todo or heap:
         now = min(todo[0][0] if todo else float("inf"), heap[0][0] if heap else float("inf"))
+        if now > until:
+            now = until
+            break
         batch: list[OrderRequest | EventRequest | Report] = []
         while todo and todo[0][0] <= now:
             _, obj = todo.pop(0)
@@ -72,12 +87,8 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
             batch.append(Report(r, seq, stop[0], stop[1], started=wait))
         cycles += 1
         for c in eng.step(batch, now).commands:
-            if c.robot in failed:
-                continue
-            mv = eng.in_flight[c.robot][1]
-            wait = rng.expovariate(1.0 / delay) if delay > 0 else 0.0
-            dur, stop = timing(mv.x0, mv.x1, mv.speed)
-            heapq.heappush(heap, (now + wait + dur, c.robot, c.seq, wait, stop))
+            if c.robot not in failed:
+                carry(c)
         if cycles > 200_000:
             raise RuntimeError("the simulated robots did not finish")
     st = eng.state

@@ -94,3 +94,30 @@ def test_bad_requests_are_refused_with_their_status(case) -> None:
     with pytest.raises(RequestError) as e:
         eng.order_status(7)
     assert e.value.status == 404
+
+
+def test_a_restored_engine_has_the_same_state_and_finishes_the_run(case, tmp_path) -> None:
+    """Stop the drive half-way, write the state to a journal, restore an engine from it: the
+    same parts, and driving it on delivers every order without a collision."""
+    from fleet.service.journal import Journal
+    from fleet.service.snapshot import move_from_row, move_row, parts, restore
+
+    inputs = case_inputs(case)
+    half = drive(case, 30, inputs, seed=5, until=45.0)
+    eng = half.engine
+    assert eng.in_flight and eng.state.orders  # mid-run
+    j = Journal(tmp_path / "j", {"scenario": case.name, "fleet": 30})
+    everything = parts(eng, sorted(eng.state.orders))
+    j.add_cycle(0, half.end, everything, [move_row(m) for m in eng.moves])
+    got = j.load()
+    back = restore(case, 30, got.parts, [move_from_row(r) for r in got.moves], list(eng.queue),
+                   mode="default", seed=5, speed=lambda r: 1.0)
+    assert parts(back, sorted(back.state.orders)) == everything
+    assert back.moves == eng.moves
+    rest = [(t, x) for t, x in inputs if t > 45.0]
+    cyc = back.step([], half.end, "restored")
+    assert cyc.recomputations == 1 and not (set(c.robot for c in cyc.commands) & set(eng.in_flight))
+    d = drive(case, 30, rest, seed=5, engine=back, start=half.end)
+    assert all(o.status is OrderStatus.DELIVERED for o in back.state.orders.values())
+    assert len(back.state.orders) == 30
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0

@@ -135,11 +135,13 @@ def create_app(svc: Service) -> FastAPI:
         try:
             yield
         finally:
+            # Let the cycle under way finish (its commit included), then close the journal.
             svc.stopping = True
             svc._wake.set()
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
+            try:
+                await asyncio.wait_for(task, 30.0)
+            except (TimeoutError, asyncio.CancelledError):
+                task.cancel()
             svc.journal.close()
 
     app = FastAPI(title="fleet scheduling service", lifespan=lifespan,
@@ -158,17 +160,17 @@ def create_app(svc: Service) -> FastAPI:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         return _error(exc.status_code, str(exc.detail))
 
-    def bearer(authorization: Annotated[str | None, Header()] = None) -> str:
+    async def bearer(authorization: Annotated[str | None, Header()] = None) -> str:
         if not authorization or not authorization.startswith("Bearer "):
             raise RequestError(401, "missing token (Authorization: Bearer ...)")
         return authorization[7:]
 
-    def operator(token: Annotated[str, Depends(bearer)]) -> None:
+    async def operator(token: Annotated[str, Depends(bearer)]) -> None:
         if not hmac.compare_digest(token, svc.token):
             raise RequestError(403, "wrong operator token")
 
-    def robot(r: Annotated[int, Path(ge=1, le=10_000_000)],
-              token: Annotated[str, Depends(bearer)]) -> int:
+    async def robot(r: Annotated[int, Path(ge=1, le=10_000_000)],
+                    token: Annotated[str, Depends(bearer)]) -> int:
         if not hmac.compare_digest(token, svc.robot_token(r)):
             raise RequestError(403, f"not robot {r}'s token")
         return r
@@ -193,7 +195,10 @@ def create_app(svc: Service) -> FastAPI:
     @app.get("/api/state")
     async def state() -> dict[str, Any]:
         """The fleet now: robots, boxes, order counts, recomputations."""
-        return {**svc.view, "time": svc.now(), "command_latency_ms": svc.metrics.latency_ms()}
+        async with svc.lock:  # (the engine is not changing)
+            view = svc.view
+        return {**view, "time": svc.now(), "command_latency_ms": svc.metrics.latency_ms(),
+                "recompute_ms": svc.metrics.recompute_ms()}
 
     @app.get("/api/stream")
     async def stream(request: Request) -> StreamingResponse:
@@ -209,7 +214,9 @@ def create_app(svc: Service) -> FastAPI:
                     yield ": keep-alive\n\n"
                     continue
                 seen = svc.version
-                yield f"event: state\ndata: {json.dumps(svc.view)}\n\n"
+                async with svc.lock:
+                    view = svc.view
+                yield f"event: state\ndata: {json.dumps(view)}\n\n"
                 await asyncio.sleep(0.1)
 
         return StreamingResponse(events(), media_type="text/event-stream")
@@ -217,7 +224,14 @@ def create_app(svc: Service) -> FastAPI:
     @app.get("/metrics")
     async def metrics() -> Response:
         """Prometheus text format."""
+        async with svc.lock:
+            svc.view  # noqa: B018 - (brings the gauges up to date)
         return Response(svc.metrics.text(), media_type="text/plain; version=0.0.4")
+
+    @app.get("/api/operator")
+    async def check_operator(_: Operator) -> dict[str, Any]:
+        """Whether the token is the operator's (403 if not)."""
+        return {"operator": True}
 
     @app.post("/api/orders", status_code=202)
     async def submit_order(body: OrderBody, _: Operator) -> dict[str, Any]:
@@ -249,7 +263,9 @@ def create_app(svc: Service) -> FastAPI:
     async def register(r: Annotated[int, Path(ge=1, le=10_000_000)], body: RegisterBody,
                        _: Operator) -> dict[str, Any]:
         """A robot joins: its token for its command and report endpoints."""
-        if not svc.may_register(r):
+        async with svc.lock:
+            allowed = svc.may_register(r)
+        if not allowed:
             raise RequestError(404, f"robot {r} is neither in the fleet of {svc.fleet} nor "
                                     "wanted by the service")
         await svc.submit("register", {"robot": r, "speed": body.speed})

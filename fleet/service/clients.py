@@ -24,14 +24,21 @@ from typing import Any
 
 import httpx
 
+from fleet.errors import FleetError
 from fleet.physical.dynamics import PointMass
 from fleet.physical.moves import Timing
 from fleet.service.feed import FeedItem
 
-__all__ = ["ClientStats", "run_clients"]
+__all__ = ["CONNECT_SECONDS", "ClientStats", "ServiceUnreachable", "run_clients"]
 
 RETRY_SECONDS = 0.2
 """Pause between attempts while the service does not answer."""
+CONNECT_SECONDS = 30.0
+"""How long the first contact is retried before the clients give up."""
+
+
+class ServiceUnreachable(FleetError):
+    """No fleet service answers at the URL, or it refuses the token."""
 
 
 @dataclass
@@ -57,13 +64,18 @@ class _Client:
         self.http, self.token, self.stats, self.stop = http, token, stats, stop
 
     async def call(self, method: str, path: str, token: str | None = None,
-                   **kw: Any) -> dict[str, Any] | None:
-        """The JSON answer; ``None`` on a 4xx (counted); retried while unreachable."""
+                   give_up: float = math.inf, **kw: Any) -> dict[str, Any] | None:
+        """The JSON answer; ``None`` on a 4xx (counted); retried while unreachable (for at
+        most ``give_up`` seconds: then :class:`ServiceUnreachable`)."""
         headers = {"Authorization": f"Bearer {token or self.token}"}
+        deadline = time.monotonic() + give_up
         while not self.stop.is_set():
             try:
                 r = await self.http.request(method, path, headers=headers, **kw)
-            except (httpx.TransportError, httpx.TimeoutException):
+            except (httpx.TransportError, httpx.TimeoutException) as e:
+                if time.monotonic() > deadline:
+                    raise ServiceUnreachable(f"no service answers at {self.http.base_url} "
+                                             f"({type(e).__name__})") from None
                 await asyncio.sleep(RETRY_SECONDS)
                 continue
             if r.status_code >= 500:
@@ -139,9 +151,11 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
     async with httpx.AsyncClient(base_url=url, timeout=httpx.Timeout(30.0, connect=5.0),
                                  limits=limits, trust_env=False) as http:
         c = _Client(http, token, stats, stop)
-        info = await c.call("GET", "/api/info")
-        if info is None:
-            raise RuntimeError(f"{url} did not answer /api/info")
+        info = await c.call("GET", "/api/info", give_up=CONNECT_SECONDS)
+        if info is None or "time_scale" not in info:
+            raise ServiceUnreachable(f"{url} is not a fleet service (/api/info)")
+        if await c.call("GET", "/api/operator") is None:
+            raise ServiceUnreachable(f"{url} refused the operator token")
         scale = float(info["time_scale"])
         pm = PointMass(tuple(info["gain"]), float(info["stop_distance"]))
         delivery = int(info["delivery"])

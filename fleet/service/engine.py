@@ -26,8 +26,11 @@ the order names them; an order whose way the known boxes cut waits for a clear; 
 once reported (``detect: immediate``) and falls on a cell a robot holds only once the robot has
 left it; a robot fails in the cell it stands in, so the failure of a moving robot takes effect
 at its report (a robot may also report its own failure with the report of its last move). Rescue and
-replacement robots are numbered above the fleet (:attr:`LiveFleet.wanted` lists the robots the
-service commands, for the clients that drive them).
+replacement robots are numbered above the fleet (:meth:`LiveFleet.wanted` lists the robots the
+service commands, for the clients that drive them). A robot is idle again once it has reported
+leaving the grid at its goal (a world's return time is the robot's own affair), and a robot
+waits for its lead's report, not for its start: the report is the only signal a robot gives
+(the simulated dependency policy also lets a robot follow a leader moving the same way).
 """
 
 from __future__ import annotations
@@ -35,10 +38,7 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import RequestError
@@ -50,28 +50,13 @@ from fleet.operations.control.recorder import Recorder
 from fleet.operations.control.remodel import PathCache
 from fleet.operations.control.state import OFF, FleetState, RobotStatus
 from fleet.operations.stations import Stations
-from fleet.physical.dependency import cell_leads
 from fleet.physical.moves import Move, Point, waypoint
-from fleet.physical.plan_run import PlanRun
+from fleet.service.execution import ReportedPlan
 from fleet.service.messages import Command, Cycle, EventRequest, OrderRequest, QueueState, Report
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
 __all__ = ["LiveFleet"]
-
-
-@dataclass
-class _Plan:
-    """A plan under execution by reports, with its dependencies."""
-
-    run: PlanRun
-    src: list[Cell]
-    dst: list[Cell]
-    lead: list[int]
-    of_robot: dict[RobotId, list[int]]
-    next: dict[RobotId, int] = field(default_factory=dict)
-    """Robot -> index into ``of_robot[r]`` of its next move to command."""
-    reported: set[int] = field(default_factory=set)
 
 
 class LiveFleet:
@@ -114,7 +99,9 @@ class LiveFleet:
         self.held: set[int] = set()
         self.fleet_order: dict[int, int] = {}
         """Service order id -> the controller's order id (once dispatched)."""
-        self.in_flight: dict[RobotId, tuple[Command, Move, _Plan | None]] = {}
+        self.service_order: dict[int, int] = {}
+        """The other way round."""
+        self.in_flight: dict[RobotId, tuple[Command, Move, ReportedPlan | None]] = {}
         """Commands issued and not reported yet, with their moves and plans."""
         self.issued: dict[RobotId, int] = {}
         """The last command number issued to each robot."""
@@ -125,7 +112,7 @@ class LiveFleet:
         self._paths = PathCache(sc.layout)
         self._aisles = frozenset(sc.layout.aisle_cells())
         self._rng = random.Random(f"{seed}:dispatch")
-        self._plan: _Plan | None = None
+        self._plan: ReportedPlan | None = None
         self._vacate: dict[Cell, RobotId] = {}
         """Cells left by moves in flight from an earlier plan -> the robot leaving."""
         self._replan_on: set[tuple[RobotId, int]] = set()
@@ -284,6 +271,11 @@ class LiveFleet:
         elif replan or (cause is not None and not out.recomputations):
             self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
         out.commands = self._release(now)
+        if out.recomputations:
+            out.robots = None
+        elif out.robots is not None:
+            out.robots.update(x.robot for x in inputs if isinstance(x, Report))
+            out.robots.update(c.robot for c in out.commands)
         return out
 
     def _held(self, cell: Cell) -> bool:
@@ -324,6 +316,7 @@ class LiveFleet:
             self.state.robots[r].speed = self.speed(r)
             if fo is not None:
                 self.fleet_order[q.order] = fo
+                self.service_order[fo] = q.order
             tasks += 1
         self.queue = keep
         return tasks
@@ -358,28 +351,7 @@ class LiveFleet:
         self._plan = None
         if sup is None or not safe_to_run(self.state, sup, self.records, now):
             return  # the robots hold where they are until the next change
-        local = list(sup.initial)
-        index = {m.robot: i for i, m in enumerate(sup.models)}
-        moves: list[Move] = []
-        src: list[Cell] = []
-        dst: list[Cell] = []
-        of_robot: dict[RobotId, list[int]] = {}
-        for p, e in enumerate(sup.plan):
-            r = e // 10
-            i = index[r]
-            m = sup.models[i]
-            after = next(t for ev, t in m.succ[local[i]] if ev == e)
-            a, b = m.cells[local[i]], m.cells[after]
-            local[i] = after
-            src.append(a)
-            dst.append(b)
-            of_robot.setdefault(r, []).append(p)
-            moves.append(Move(p, r, e, a, b, 0.0, 0.0, 0.0, (0.0, 0.0), (0.0, 0.0), 1.0,
-                              after=after))
-        lead = cell_leads(np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64),
-                          self.sc.layout.delivery).tolist()
-        self._plan = _Plan(PlanRun(sup, moves), src, dst, lead, of_robot,
-                           next=dict.fromkeys(of_robot, 0))
+        self._plan = ReportedPlan.of(sup, self.sc.layout.delivery)
         delivery = self.sc.layout.delivery
         self._vacate = {c.src: r for r, (c, _, _) in self.in_flight.items()
                         if 0 < c.src < delivery}
@@ -389,19 +361,9 @@ class LiveFleet:
         plan = self._plan
         if plan is None:
             return []
-        out = []
-        for r, ps in plan.of_robot.items():
-            k = plan.next[r]
-            if k == len(ps) or r in self.in_flight:
-                continue
-            p = ps[k]
-            q = plan.lead[p]
-            if (q >= 0 and q not in plan.reported) or (q < 0 and plan.dst[p] in self._vacate):
-                continue
-            out.append(self._issue(plan, r, p, now))
-        return out
+        return [self._issue(plan, r, p, now) for r, p in plan.ready(self.in_flight, self._vacate)]
 
-    def _issue(self, plan: _Plan, r: RobotId, p: int, now: float) -> Command:
+    def _issue(self, plan: ReportedPlan, r: RobotId, p: int, now: float) -> Command:
         lay, st = self.sc.layout, self.state
         mv = plan.run.commit(p)
         plan.next[r] += 1

@@ -2,14 +2,18 @@
 
 An input (an order, a box, a clear, a failure, a robot's registration or report) is written
 and committed before the service acknowledges it; after each cycle of the engine the parts of
-its state that changed (:mod:`fleet.service.snapshot`) and the moves reported are committed
-before any command of that cycle is handed to a robot. So after a crash (``kill -9``) the
+its state that changed (:mod:`fleet.service.snapshot`) replace their old values, the moves
+reported are appended, and the last input applied is noted, in one transaction committed before
+any command of that cycle is handed to a robot. So the journal grows with the inputs and the
+moves only, not with the number of cycles. So after a crash (``kill -9``) the
 journal holds every acknowledged input, and every command a robot may be carrying out.
 Restarting with it (:meth:`Journal.load`) gives the last state committed and the inputs
 accepted after it, which the restarted engine applies again.
 
-Commits use ``synchronous=FULL``: in WAL mode a commit is on disk when it returns, so the
-acknowledgement survives a power cut too, not only a crash of the process.
+By default commits use ``synchronous=FULL``: in WAL mode a commit is on the disk when it
+returns, so an acknowledgement survives a power cut too. With ``sync="normal"`` a commit is in
+the operating system's hands when it returns: it survives a crash of the service (``kill -9``)
+but not of the machine, and costs no wait for the disk (BENCHMARKS.md measures both).
 """
 
 from __future__ import annotations
@@ -24,7 +28,10 @@ from typing import Any
 
 from fleet.errors import FleetError
 
-__all__ = ["JournalError", "Journal", "Loaded", "INPUT_KINDS"]
+__all__ = ["JournalError", "Journal", "Loaded", "INPUT_KINDS", "SYNC"]
+
+SYNC = ("full", "normal")
+"""Durability levels: on the disk at each commit, or with the operating system."""
 
 INPUT_KINDS = ("order", "event", "report", "register")
 """What the journal records as inputs."""
@@ -34,9 +41,8 @@ create table if not exists meta (key text primary key, value text not null);
 create table if not exists inputs (
     seq integer primary key, wall real not null, t real not null, kind text not null,
     body text not null);
-create table if not exists cycles (
-    seq integer primary key, applied integer not null, t real not null, wall real not null,
-    parts text not null, moves text not null);
+create table if not exists parts (key text primary key, value text not null);
+create table if not exists moves (seq integer primary key, row text not null);
 """
 
 
@@ -72,14 +78,17 @@ class Journal:
     (the same scenario and fleet). Without ``header`` an existing journal is opened to read it
     (:meth:`load`)."""
 
-    def __init__(self, path: str | Path, header: Mapping[str, Any] | None = None) -> None:
+    def __init__(self, path: str | Path, header: Mapping[str, Any] | None = None, *,
+                 sync: str = "full") -> None:
         self.path = Path(path)
+        if sync not in SYNC:
+            raise JournalError(f"journal sync {sync!r}: expected one of {', '.join(SYNC)}")
         if header is None and not self.path.is_file():
             raise JournalError(f"journal {self.path}: no such file")
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("pragma journal_mode=wal")
-            self._db.execute("pragma synchronous=full")
+            self._db.execute(f"pragma synchronous={sync}")
             self._db.executescript(_SCHEMA)
             row = self._db.execute("select value from meta where key='header'").fetchone()
         except sqlite3.Error as e:
@@ -121,16 +130,18 @@ class Journal:
 
     def add_cycle(self, applied: int, t: float, parts: Mapping[str, str],
                   moves: list[list[Any]]) -> None:
-        """Commit a cycle: the parts that differ from the last written, the moves reported."""
+        """Commit a cycle: the parts that differ from the last written, the moves reported,
+        and ``applied``, the last input it applied."""
         changed = {k: v for k, v in parts.items() if self._last.get(k) != v}
-        if not changed and not moves:
-            return
-        body = "{" + ",".join(f"{json.dumps(k)}:{v}" for k, v in changed.items()) + "}"
         db = self._db
         db.execute("begin immediate")
         try:
-            db.execute("insert into cycles(applied, t, wall, parts, moves) values (?, ?, ?, ?, ?)",
-                       (applied, t, time.time(), body, json.dumps(moves)))
+            db.executemany("insert or replace into parts values (?, ?)", changed.items())
+            db.executemany("insert into moves(row) values (?)",
+                           [(json.dumps(m),) for m in moves])
+            db.executemany("insert or replace into meta values (?, ?)",
+                           [("applied", str(applied)), ("time", repr(t)),
+                            ("wall", repr(time.time()))])
             db.execute("commit")
         except BaseException:
             db.execute("rollback")
@@ -141,13 +152,14 @@ class Journal:
         """The journal's content (see :class:`Loaded`)."""
         out = Loaded(dict(self.header))
         db = self._db
-        for applied, t, wall, parts, moves in db.execute(
-                "select applied, t, wall, parts, moves from cycles order by seq"):
-            for k, v in json.loads(parts).items():
-                out.parts[k] = v
-                self._last[k] = json.dumps(v)
-            out.moves += json.loads(moves)
-            out.applied, out.time, out.wall = applied, t, wall
+        meta = dict(db.execute("select key, value from meta where key != 'header'").fetchall())
+        if "applied" in meta:
+            out.applied, out.time = int(meta["applied"]), float(meta["time"])
+            out.wall = float(meta["wall"])
+        for k, v in db.execute("select key, value from parts"):
+            out.parts[k] = json.loads(v)
+            self._last[k] = v
+        out.moves = [json.loads(r) for (r,) in db.execute("select row from moves order by seq")]
         for seq, wall, t, kind, body in db.execute(
                 "select seq, wall, t, kind, body from inputs order by seq"):
             d = json.loads(body)
@@ -159,6 +171,4 @@ class Journal:
                 out.pending.append((seq, kind, d))
             if out.wall is None or wall >= out.wall:
                 out.time, out.wall = max(out.time, t), wall
-        # (the parts were re-serialised above with json.dumps of the parsed value: the same
-        # text the writer produces for them, so unchanged parts are not written again)
         return out

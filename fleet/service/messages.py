@@ -85,5 +85,7 @@ class Cycle:
     recomputations: int = 0
     seconds: list[float] = field(default_factory=list)
     """Wall-clock seconds of each recomputation."""
+    robots: set[RobotId] | None = field(default_factory=set)
+    """Robots whose state the cycle changed (``None``: it recomputed, any may have)."""
 
 

@@ -40,6 +40,7 @@ class Metrics:
             "fleet_command_latency_seconds", "From a robot's report to its next command",
             buckets=_SECONDS, registry=r)
         self.latencies: deque[float] = deque(maxlen=KEEP)
+        self.recomputes: deque[float] = deque(maxlen=KEEP)
 
     def latency(self, seconds: float) -> None:
         """A command issued ``seconds`` after the report that enabled it arrived."""
@@ -48,16 +49,19 @@ class Metrics:
 
     def latency_ms(self) -> dict[str, float | int | None]:
         """Median and 99th percentile of the last :data:`KEEP` command latencies (ms)."""
-        if not self.latencies:
-            return {"p50": None, "p99": None, "n": 0}
-        a = np.fromiter(self.latencies, dtype=float) * 1000
-        return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-                "n": len(a)}
+        return _quantiles_ms(self.latencies)
+
+    def recompute_ms(self) -> dict[str, float | int | None]:
+        """The same of the recomputation times, with the longest."""
+        out = _quantiles_ms(self.recomputes)
+        out["max"] = max(self.recomputes) * 1000 if self.recomputes else None
+        return out
 
     def cycle(self, seconds: float, recomputations: Sequence[float]) -> None:
         self.cycle_time.observe(seconds)
         for s in recomputations:
             self.recompute.observe(s)
+            self.recomputes.append(s)
 
     def publish(self, view: dict[str, Any]) -> None:
         for status, n in view["orders"].items():
@@ -68,3 +72,10 @@ class Metrics:
 
     def text(self) -> bytes:
         return generate_latest(self.registry)
+
+
+def _quantiles_ms(values: deque[float]) -> dict[str, float | int | None]:
+    if not values:
+        return {"p50": None, "p99": None, "n": 0}
+    a = np.fromiter(values, dtype=float) * 1000
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "n": len(a)}

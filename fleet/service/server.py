@@ -17,21 +17,22 @@ import asyncio
 import contextlib
 import hashlib
 import hmac
+import os
+import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from fleet.config.scenario import Scenario
 from fleet.errors import RequestError
-from fleet.operations.control.state import RobotStatus
+from fleet.operations.control.state import UNDER_WAY, RobotStatus
 from fleet.operations.records import OrderStatus
 from fleet.service.engine import LiveFleet
 from fleet.service.journal import Journal
-from fleet.service.messages import EventRequest, OrderRequest, Report
+from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report
 from fleet.service.metrics import Metrics
-from fleet.service.snapshot import move_row, open_orders, parts, restore
+from fleet.service.snapshot import command_dict, move_row, open_orders, parts, restore
 
 __all__ = ["Service", "MAX_INBOX"]
 
@@ -59,17 +60,20 @@ class Service:
         As ``fleet run``.
     window
         The dispatcher's batching window (:class:`~fleet.service.engine.LiveFleet`).
+    sync
+        The journal's durability (:class:`~fleet.service.journal.Journal`).
     say
         Progress messages.
     """
 
     def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str,
                  time_scale: float = 1.0, mode: str = "default", seed: int = 0,
-                 window: float = 0.0, say: Callable[[str], None] | None = None) -> None:
+                 window: float = 0.0, sync: str = "full",
+                 say: Callable[[str], None] | None = None) -> None:
         self.sc, self.fleet, self.token, self.time_scale = sc, fleet, token, time_scale
         self.say = say or (lambda msg: None)
         self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
-                                         "seed": seed})
+                                         "seed": seed}, sync=sync)
         got = self.journal.load()
         self.registered: dict[int, float] = dict(got.registered)
         speed = self._speed
@@ -101,19 +105,19 @@ class Service:
         self._published = asyncio.Event()
         self.lock = asyncio.Lock()
         """Held by the loop while the engine changes; requests that read it take it too."""
-        self._written = {o for o in self.engine.state.orders}
+        self._orders_written = len(self.engine.state.orders)
         self._open = open_orders(self.engine)
         self._moves_written = len(self.engine.moves)
         self._reported_at: dict[int, float] = {}
         self.metrics = Metrics()
         self.version = 0
         """Bumped at each publication (the stream and the long-polls wait for it)."""
-        self.view: dict[str, Any] = {}
-        self.commands: dict[int, dict[str, Any]] = {}
+        self._view: tuple[int, dict[str, Any]] = (-1, {})
+        self.commands: dict[int, dict[str, Any]] = {
+            r: command_dict(c) for r, (c, _, _) in self.engine.in_flight.items()}
         """Robot -> its command in flight, as published."""
         self.reported: dict[int, int] = dict(self.engine.last_seq)
         self.stopping = False
-        self._publish([])
 
     # -- time and identity ------------------------------------------------------------------
     def now(self) -> float:
@@ -129,7 +133,7 @@ class Service:
 
     def may_register(self, r: int) -> bool:
         """Robots of the fleet, and the rescue and replacement robots the service commands."""
-        return 1 <= r <= self.fleet or r in self.view.get("wanted", ())
+        return 1 <= r <= self.fleet or r in self.view["wanted"]
 
     # -- inputs -----------------------------------------------------------------------------
     async def submit(self, kind: str, body: dict[str, Any]) -> Any:
@@ -158,7 +162,18 @@ class Service:
 
     # -- the loop ---------------------------------------------------------------------------
     async def pump(self) -> None:
-        """Feed the engine until :attr:`stopping`."""
+        """Feed the engine until :attr:`stopping`. An error inside it ends the process (exit
+        1, one line): the journal holds everything acknowledged, so the service is restarted
+        from it rather than run on in a state no test has seen (crash-only)."""
+        try:
+            await self._pump()
+        except Exception as exc:  # pragma: no cover - a defect, not an input
+            print(f"fleet serve: error: the engine failed ({type(exc).__name__}: "
+                  f"{str(exc)[:200]}); restart with the same journal", file=sys.stderr,
+                  flush=True)
+            os._exit(1)
+
+    async def _pump(self) -> None:
         if self._restart is not None or self._pending:
             self._wake.set()
         while not self.stopping:
@@ -170,7 +185,9 @@ class Service:
             batch, self._inbox = self._inbox, []
             now = self.now()
             rows = [(kind, now, body) for kind, body, _ in batch]
-            seqs = self.journal.add_inputs(rows) if rows else []
+            # (commits wait for the disk: in a worker thread, so that the loop serves on and
+            # the inputs arriving meanwhile make the next batch, one commit for all)
+            seqs = await asyncio.to_thread(self.journal.add_inputs, rows) if rows else []
             for (kind, body, fut), _seq in zip(batch, seqs, strict=True):
                 if kind == "register":
                     self.registered[int(body["robot"])] = float(body["speed"])
@@ -183,41 +200,79 @@ class Service:
             self._pending = []
             cause, self._restart = self._restart, None
             async with self.lock:
-                t0 = time.perf_counter()
-                cycle = await asyncio.to_thread(self.engine.step,
-                                                [x for x in inputs if x is not None], now, cause)
-                self.metrics.cycle(time.perf_counter() - t0, cycle.seconds)
-                self._journal_cycle(last, now)
+                cycle = await asyncio.to_thread(
+                    self._cycle, [x for x in inputs if x is not None], now, cause, last)
                 self._applied = last
-                self._publish(cycle.commands, {int(b["robot"]) for k, b, _ in batch
-                                               if k == "report"})
+                # (the reports re-applied after a restart count too: their robots' last
+                # reported command moves on, so that the robots' retries are repeats)
+                self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)})
 
-    def _journal_cycle(self, applied: int, now: float) -> None:
-        eng = self.engine
-        open_now = open_orders(eng)
-        new = {o for o in eng.state.orders if o not in self._written}
-        orders = open_now | self._open | new
-        self._written |= new
-        self._open = open_now
-        moves = [move_row(mv) for mv in eng.moves[self._moves_written:]]
-        self._moves_written = len(eng.moves)
-        self.journal.add_cycle(applied, now, parts(eng, sorted(orders)), moves)
+    def _cycle(self, inputs: list[OrderRequest | EventRequest | Report], now: float,
+               cause: str | None, applied: int) -> Cycle:
+        """One engine cycle and its commit (in a worker thread, the lock held)."""
+        t0 = time.perf_counter()
+        cycle = self.engine.step(inputs, now, cause)
+        self.metrics.cycle(time.perf_counter() - t0, cycle.seconds)
+        self._journal_cycle(applied, now, cycle.robots)
+        return cycle
 
-    def _publish(self, commands: list[Any], reported: set[int] | None = None) -> None:
-        """Publish the cycle's commands and the fleet's state; ``reported``: robots whose
-        reports the cycle took (a command for one of them counts in the command latency)."""
+    def _journal_cycle(self, applied: int, now: float, robots: set[int] | None) -> None:
+        """Commit the cycle: the parts of the robots it changed (all after a recomputation),
+        of their orders, of new orders and of orders that closed, and the moves reported."""
         eng = self.engine
         st = eng.state
+        new = range(self._orders_written + 1, len(st.orders) + 1)
+        self._orders_written = len(st.orders)
+        if robots is None:
+            open_now = open_orders(eng)
+            orders = open_now | self._open | set(new)
+            self._open = open_now
+        else:
+            orders = set(new)
+            for r in robots:
+                rb = st.robots.get(r)
+                for oid in (rb.order if rb else None, st.rescue_order.get(r)):
+                    if oid is not None:
+                        orders.add(oid)
+            for oid in orders:
+                if st.orders[oid].status in UNDER_WAY:
+                    self._open.add(oid)
+                else:
+                    self._open.discard(oid)
+        moves = [move_row(mv) for mv in eng.moves[self._moves_written:]]
+        self._moves_written = len(eng.moves)
+        self.journal.add_cycle(applied, now, parts(eng, sorted(orders), robots), moves)
+
+    def _publish(self, commands: list[Any], reported: set[int]) -> None:
+        """Publish the cycle's commands (robots long-polling get them at once); ``reported``:
+        robots whose reports the cycle took (a command for one of them counts in the command
+        latency)."""
+        eng = self.engine
         t = time.perf_counter()
         got = {c.robot for c in commands}
-        for r in reported or ():
+        for r in reported:
             at = self._reported_at.pop(r, None)
             if at is not None and r in got:
                 self.metrics.latency(t - at)
-        self.commands = {r: asdict(c) for r, (c, _, _) in eng.in_flight.items()}
-        self.reported = dict(eng.last_seq)
+            if r not in eng.in_flight:
+                self.commands.pop(r, None)
+            self.reported[r] = eng.last_seq.get(r, 0)
+        for c in commands:
+            self.commands[c.robot] = command_dict(c)
+        self.version += 1
+        done, self._published = self._published, asyncio.Event()
+        done.set()
+
+    @property
+    def view(self) -> dict[str, Any]:
+        """The fleet's state (robots, boxes, order counts, recomputations), built when asked
+        (at most once per publication)."""
+        if self._view[0] == self.version:
+            return self._view[1]
+        eng = self.engine
+        st = eng.state
         robots = {}
-        for r, rb in st.robots.items():
+        for r, rb in list(st.robots.items()):
             xy = st.xy.get(r)
             flight = self.commands.get(r)
             robots[r] = {"robot": r, "status": rb.status.value, "cell": rb.cell,
@@ -225,34 +280,33 @@ class Service:
                          "to": [flight["x"], flight["y"]] if flight else None,
                          "order": rb.order}
         counts = {s.value: 0 for s in OrderStatus}
-        for o in st.orders.values():
+        for o in list(st.orders.values()):
             counts[o.status.value] += 1
-        counts["queued"] = len(eng.queue) - len(eng.held)
         counts["held"] = len(eng.held)
+        counts["queued"] = len(eng.queue) - counts["held"]
         recs = eng.records.recomputations
-        self.view = {
+        view = {
             "time": self.now(), "robots": robots, "boxes": sorted(st.boxes),
             "orders": counts, "wanted": eng.wanted(),
-            "idle": len(eng.idle()), "moving": len(eng.in_flight),
+            "idle": len(eng.idle()), "moving": len(self.commands),
             "recomputations": len(recs),
             "last_recompute_ms": recs[-1].seconds * 1000 if recs else None,
             "rejected_plans": len(eng.records.rejected_plans),
         }
-        self.metrics.publish(self.view)
-        self.version += 1
-        done, self._published = self._published, asyncio.Event()
-        done.set()
+        self.metrics.publish(view)
+        self._view = (self.version, view)
+        return view
 
     def robot_status(self, r: int) -> str:
         """``moving``, ``idle`` (no command now), ``failed`` or ``done`` (off the fleet)."""
-        rb = self.view["robots"].get(r)
         if r in self.commands:
             return "moving"
+        rb = self.engine.state.robots.get(r)
         if rb is None:
             return "idle"
-        if rb["status"] == RobotStatus.FAILED.value:
+        if rb.status is RobotStatus.FAILED:
             return "failed"
-        if r > self.fleet and rb["status"] != RobotStatus.ACTIVE.value:
+        if r > self.fleet and rb.status is not RobotStatus.ACTIVE:
             return "done"
         return "idle"
 

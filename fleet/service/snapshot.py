@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict
 from typing import Any
 
 from fleet.config.scenario import Scenario
@@ -23,7 +22,7 @@ from fleet.service.engine import LiveFleet
 from fleet.service.messages import Command, OrderRequest
 from fleet.types import RobotId, Task
 
-__all__ = ["parts", "move_row", "move_from_row", "restore"]
+__all__ = ["command_dict", "parts", "move_row", "move_from_row", "open_orders", "restore"]
 
 
 def move_row(mv: Move) -> list[Any]:
@@ -36,39 +35,53 @@ def move_from_row(row: list[Any]) -> Move:
     return Move(*fields)
 
 
+def _task(t: Task) -> dict[str, Any]:
+    return {"robot": t.robot, "start": t.start, "goal": t.goal, "item": t.item,
+            "position": t.position, "carrying": t.carrying, "rescue": t.rescue}
+
+
 def _robot(eng: LiveFleet, r: RobotId, rb: RobotState) -> dict[str, Any]:
     st = eng.state
     flight = eng.in_flight.get(r)
     return {
-        "task": asdict(rb.task), "cell": rb.cell, "phase": rb.phase, "status": rb.status.value,
+        "task": _task(rb.task), "cell": rb.cell, "phase": rb.phase, "status": rb.status.value,
         "speed": rb.speed, "order": rb.order, "heading": rb.heading, "free": rb.free,
         "xy": st.xy.get(r), "initial_xy": st.initial_xy.get(r),
         "initial_cell": st.initial_cells.get(r), "commanded": st.commanded.get(r, 0),
         "issued": eng.issued.get(r, 0), "reported": eng.last_seq.get(r, 0),
-        "flight": None if flight is None else [asdict(flight[0]), move_row(flight[1])],
+        "flight": None if flight is None else [command_dict(flight[0]), move_row(flight[1])],
         "pending": eng.pending_on(r),
     }
 
 
 def _order(o: OrderRecord, service_id: int | None) -> dict[str, Any]:
-    d = asdict(o)
-    d["status"] = o.status.value
-    d["service"] = service_id
-    return d
+    return {"order": o.order, "robot": o.robot, "start": o.start, "item": o.item,
+            "goal": o.goal, "dispatched": o.dispatched, "picked": o.picked,
+            "delivered": o.delivered, "status": o.status.value, "note": o.note,
+            "reassigned_from": list(o.reassigned_from), "service": service_id}
 
 
-def parts(eng: LiveFleet, orders: Iterable[int]) -> dict[str, str]:
-    """JSON of every robot, of the controller's orders ``orders`` and of the fleet-wide maps."""
+def command_dict(c: Command) -> dict[str, Any]:
+    """A command as JSON-ready data (its fields)."""
+    return {"robot": c.robot, "seq": c.seq, "event": c.event, "src": c.src, "dst": c.dst,
+            "x": c.x, "y": c.y, "issued": c.issued, "x0": c.x0, "y0": c.y0}
+
+
+def parts(eng: LiveFleet, orders: Iterable[int], robots: Iterable[RobotId] | None = None
+          ) -> dict[str, str]:
+    """JSON of the robots ``robots`` (all by default), of the controller's orders ``orders``
+    and of the fleet-wide maps."""
     st = eng.state
-    service_of = {fo: so for so, fo in eng.fleet_order.items()}
-    out = {f"robot:{r}": json.dumps(_robot(eng, r, rb)) for r, rb in st.robots.items()}
+    service_of = eng.service_order
+    chosen = st.robots if robots is None else [r for r in robots if r in st.robots]
+    out = {f"robot:{r}": json.dumps(_robot(eng, r, st.robots[r])) for r in chosen}
     for oid in orders:
         out[f"order:{oid}"] = json.dumps(_order(st.orders[oid], service_of.get(oid)))
     out["maps"] = json.dumps({
         "boxes": sorted(st.boxes), "failed": sorted(st.failed_cells.items()),
         "parked": sorted(st.parked), "rescuer_of": sorted(st.rescuer_of.items()),
         "rescue_order": sorted(st.rescue_order.items()),
-        "replacement_after": [[r, asdict(t), o] for r, (t, o) in
+        "replacement_after": [[r, _task(t), o] for r, (t, o) in
                               sorted(st.replacement_after.items())],
         "removed": sorted(st.removed.items()), "held": sorted(eng.held),
         "boxes_due": eng.boxes_due(), "fail_on_report": eng.failing(),
@@ -121,6 +134,7 @@ def restore(
             st.orders[int(ident)] = OrderRecord(**o)
             if service is not None:
                 eng.fleet_order[service] = int(ident)
+                eng.service_order[int(ident)] = service
     m = state.get("maps")
     if m is not None:
         st.boxes = set(m["boxes"])
