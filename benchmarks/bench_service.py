@@ -69,7 +69,8 @@ def main() -> None:
             sync, args.time_scale, round(wall, 1), round(state["time"], 0), st.orders_sent,
             len(kept) + o["queued"] + o["held"], o["delivered"], o["impossible"],
             st.orders_sent - accounted, st.moves, st.failures,
-            round(lat["p50"], 1), round(lat["p99"], 1),
+            round(lat["p50"], 1), round(lat["p99"], 1), round(lat["plain_p50"], 1),
+            round(lat["plain_p99"], 1),
             round(percentile(rt, 50), 1), round(percentile(rt, 99), 1),
             rec["n"], round(rec["p50"], 1), round(rec["p99"], 1), round(rec["max"], 1),
             traj.collisions, st.refusals,
@@ -80,6 +81,7 @@ def main() -> None:
         ["journal sync", "time scale", "wall (s)", "service time (s)", "orders sent",
          "orders journaled", "delivered", "impossible", "lost or unfinished", "moves",
          "breakdowns", "command latency p50 (ms)", "command latency p99 (ms)",
+         "same, reports that waited for no recomputation: p50 (ms)", "p99 (ms)",
          "report round trip p50 (ms)", "report round trip p99 (ms)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)",
          "collisions (reported moves)", "4xx answers"], rows))

@@ -205,7 +205,7 @@ def test_the_live_page_draws_robots_moving(case, tmp_path):
 
     with serving(tmp_path / "live.journal", scale=10.0) as srv:
         th = threading.Thread(target=run_clients, args=(srv.url, TOKEN, 30, scenario_feed(case)),
-                              kwargs={"max_seconds": 40})
+                              kwargs={"max_seconds": 12})
         th.start()
         try:
             time.sleep(2)

@@ -40,16 +40,25 @@ class Metrics:
             "fleet_command_latency_seconds", "From a robot's report to its next command",
             buckets=_SECONDS, registry=r)
         self.latencies: deque[float] = deque(maxlen=KEEP)
+        self.plain: deque[float] = deque(maxlen=KEEP)
         self.recomputes: deque[float] = deque(maxlen=KEEP)
 
-    def latency(self, seconds: float) -> None:
-        """A command issued ``seconds`` after the report that enabled it arrived."""
+    def latency(self, seconds: float, recomputed: bool) -> None:
+        """A command issued ``seconds`` after the report that enabled it arrived
+        (``recomputed``: the report waited for a recomputation of the supervisor)."""
         self.command_latency.observe(seconds)
         self.latencies.append(seconds)
+        if not recomputed:
+            self.plain.append(seconds)
 
     def latency_ms(self) -> dict[str, float | int | None]:
-        """Median and 99th percentile of the last :data:`KEEP` command latencies (ms)."""
-        return _quantiles_ms(self.latencies)
+        """Median and 99th percentile of the last :data:`KEEP` command latencies (ms), and of
+        those of reports that waited for no recomputation (``plain_p50``, ``plain_p99``): a
+        report taken while the supervisor is recomputed waits for the new plan."""
+        out = _quantiles_ms(self.latencies)
+        plain = _quantiles_ms(self.plain)
+        out.update({"plain_p50": plain["p50"], "plain_p99": plain["p99"], "plain_n": plain["n"]})
+        return out
 
     def recompute_ms(self) -> dict[str, float | int | None]:
         """The same of the recomputation times, with the longest."""

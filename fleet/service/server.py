@@ -17,6 +17,7 @@ import asyncio
 import contextlib
 import hashlib
 import hmac
+import math
 import os
 import sys
 import time
@@ -109,6 +110,7 @@ class Service:
         self._open = open_orders(self.engine)
         self._moves_written = len(self.engine.moves)
         self._reported_at: dict[int, float] = {}
+        self._recomputed_at = -math.inf
         self.metrics = Metrics()
         self.version = 0
         """Bumped at each publication (the stream and the long-polls wait for it)."""
@@ -205,7 +207,8 @@ class Service:
                 self._applied = last
                 # (the reports re-applied after a restart count too: their robots' last
                 # reported command moves on, so that the robots' retries are repeats)
-                self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)})
+                self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)},
+                              cycle.recomputations > 0)
 
     def _cycle(self, inputs: list[OrderRequest | EventRequest | Report], now: float,
                cause: str | None, applied: int) -> Cycle:
@@ -243,7 +246,7 @@ class Service:
         self._moves_written = len(eng.moves)
         self.journal.add_cycle(applied, now, parts(eng, sorted(orders), robots), moves)
 
-    def _publish(self, commands: list[Any], reported: set[int]) -> None:
+    def _publish(self, commands: list[Any], reported: set[int], recomputed: bool) -> None:
         """Publish the cycle's commands (robots long-polling get them at once); ``reported``:
         robots whose reports the cycle took (a command for one of them counts in the command
         latency)."""
@@ -253,12 +256,15 @@ class Service:
         for r in reported:
             at = self._reported_at.pop(r, None)
             if at is not None and r in got:
-                self.metrics.latency(t - at)
+                # (a report that arrived while a recomputation ran waited for it too)
+                self.metrics.latency(t - at, recomputed or at <= self._recomputed_at)
             if r not in eng.in_flight:
                 self.commands.pop(r, None)
             self.reported[r] = eng.last_seq.get(r, 0)
         for c in commands:
             self.commands[c.robot] = command_dict(c)
+        if recomputed:
+            self._recomputed_at = t
         self.version += 1
         done, self._published = self._published, asyncio.Event()
         done.set()
