@@ -539,9 +539,9 @@ def build_models(
 @contextmanager
 def _collector_paused() -> Iterator[None]:
     """Pause the cyclic garbage collector while the models' million tuples are created: they
-    hold no cycles, yet each allocation burst made the collector walk every live object again
-    (about a tenth of building 1,000 models under the CLI's thresholds, a third under Python's
-    defaults). The collector's previous state is restored."""
+    hold no cycles, yet each burst of allocations set off collections that walk the objects
+    alive (BENCHMARKS.md, the 1,000 automata's build). The collector's previous state is
+    restored."""
     was_enabled = gc.isenabled()
     gc.disable()
     try:

@@ -33,7 +33,14 @@ from fleet.service.engine import LiveFleet
 from fleet.service.journal import Journal
 from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report
 from fleet.service.metrics import Metrics
-from fleet.service.snapshot import command_dict, move_row, open_orders, parts, restore
+from fleet.service.snapshot import (
+    command_dict,
+    move_from_row,
+    move_row,
+    open_orders,
+    parts,
+    restore,
+)
 
 __all__ = ["Service", "MAX_INBOX"]
 
@@ -90,8 +97,6 @@ class Service:
                                                  if k.startswith("order:")) if d["service"]}
             queue = [_order(d) for seq, d in got.orders
                      if seq <= got.applied and d["order"] not in dispatched]
-            from fleet.service.snapshot import move_from_row
-
             self.engine = restore(sc, fleet, got.parts, [move_from_row(r) for r in got.moves],
                                   queue, mode=mode, seed=seed, window=window, speed=speed,
                                   say=self.say)
