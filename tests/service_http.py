@@ -92,4 +92,7 @@ def journal_trajectories(journal: Path, pm: PointMass, delivery: int, cols: int
     moves = [move_from_row(r) for r in got.moves]
     robots = sorted({m.robot for m in moves})
     end = max((m.report for m in moves), default=0.0)
-    return got, check_trajectories(moves, pm, robots, t_end=end, delivery=delivery, cols=cols)
+    # (a failed robot picked up by its rescuer is no body from the docking on)
+    removed = {r: t for r, t in got.parts.get("maps", {}).get("removed", [])}
+    return got, check_trajectories(moves, pm, robots, t_end=end, delivery=delivery, cols=cols,
+                                   removed=removed)

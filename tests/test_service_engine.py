@@ -63,6 +63,10 @@ def test_a_robot_failure_is_rescued_and_its_order_delivered(case) -> None:
     assert all(o.status is OrderStatus.DELIVERED for o in eng.state.orders.values())
     assert len(eng.state.orders) == 10
     assert d.trajectory.collisions == 0
+    rescuers = [r for r in eng.state.rescuer_of if r > 10]
+    assert rescuers
+    with pytest.raises(RequestError, match="only the fleet's robots 1..10 fail"):
+        eng.check_event("failure", rescuers[0])  # rescue robots do not break down in the model
 
 
 def test_orders_wait_for_a_box_to_be_cleared(case) -> None:

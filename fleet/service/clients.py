@@ -163,7 +163,9 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
         per_unit = failure_rate * time_unit_seconds / 3600.0
 
         def spawn(r: int, speed: float) -> asyncio.Task[None]:
-            return asyncio.create_task(_robot(c, r, speed, pm, scale, delay, per_unit, seed,
+            # (breakdowns strike the fleet's robots: rescue robots do not fail in the model)
+            rate = per_unit if r <= robots else 0.0
+            return asyncio.create_task(_robot(c, r, speed, pm, scale, delay, rate, seed,
                                               delivery))
 
         tasks = {r: spawn(r, rng.uniform(*speed_range)) for r in range(1, robots + 1)}

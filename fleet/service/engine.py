@@ -213,6 +213,9 @@ class LiveFleet:
             if target not in self._aisles:
                 raise RequestError(422, f"cell {target} is not an aisle cell")
             return
+        if target > self.fleet:
+            raise RequestError(409, f"robot {target} is not in the fleet: only the fleet's "
+                                    f"robots 1..{self.fleet} fail in the model")
         rb = self.state.robots.get(target)
         if rb is None or rb.status is not RobotStatus.ACTIVE:
             raise RequestError(409, f"robot {target} is not active")
@@ -241,7 +244,7 @@ class LiveFleet:
         for inp in inputs:
             if isinstance(inp, Report):
                 replan |= self._reported(inp, now)
-                if inp.failed:
+                if inp.failed and inp.robot <= self.fleet:  # (as check_event)
                     self._fail_on_report.add(inp.robot)
                 if inp.robot in self._fail_on_report and inp.robot not in self.in_flight:
                     self._fail_on_report.discard(inp.robot)
