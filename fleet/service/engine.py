@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import random
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from fleet.config.scenario import Scenario, TimedEvent
@@ -128,14 +128,12 @@ class LiveFleet:
 
     def idle(self) -> list[RobotId]:
         """Robots of the fleet in the waiting area with no order, in number order."""
-        st = self.state
-        return [r for r in range(1, self.fleet + 1)
-                if r not in st.robots or st.robots[r].status in OFF]
+        return list(self._idle())
 
-    def _any_idle(self) -> bool:
+    def _idle(self) -> Iterator[RobotId]:
         st = self.state
-        return any(r not in st.robots or st.robots[r].status in OFF
-                   for r in range(1, self.fleet + 1))
+        return (r for r in range(1, self.fleet + 1)
+                if r not in st.robots or st.robots[r].status in OFF)
 
     def wanted(self) -> list[RobotId]:
         """Robots beyond the fleet (rescue, replacement) that the service has put in play."""
@@ -244,7 +242,7 @@ class LiveFleet:
         for inp in inputs:
             if isinstance(inp, Report):
                 replan |= self._reported(inp, now)
-                if inp.failed and inp.robot <= self.fleet:  # (as check_event)
+                if inp.failed:
                     self._fail_on_report.add(inp.robot)
                 if inp.robot in self._fail_on_report and inp.robot not in self.in_flight:
                     self._fail_on_report.discard(inp.robot)
@@ -263,7 +261,7 @@ class LiveFleet:
             self._boxes_due.remove(cell)
             if self._change(EventRequest("box", cell), now, out):
                 replan = False
-        if self.due is None and self.queue and self._any_idle():
+        if self.due is None and self.queue and next(self._idle(), None) is not None:
             self.due = now + self.window
         tasks = 0
         if self.due is not None and now >= self.due:
@@ -290,8 +288,10 @@ class LiveFleet:
         """Apply a box, clear or failure now; whether it was recomputed for."""
         if ev.kind == "failure":
             rb = self.state.robots.get(ev.target)
-            if rb is None or rb.status is not RobotStatus.ACTIVE:
-                return False  # (delivered or failed meanwhile: nothing to do)
+            if ev.target > self.fleet or rb is None or rb.status is not RobotStatus.ACTIVE:
+                # (only the fleet's robots fail in the model, as check_event says; one
+                # delivered or failed meanwhile: nothing to do)
+                return False
         change = apply_event(self.state, TimedEvent(now, ev.kind, ev.target, "immediate"),
                              now, self.records)
         if change is None:
