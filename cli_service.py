@@ -95,6 +95,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     config = uvicorn.Config(create_app(svc), host=args.host, port=args.port, log_level="warning",
                             access_log=False, timeout_graceful_shutdown=2)
     server = uvicorn.Server(config)
+    # (the engine's cycles run in a worker thread beside the event loop: with Python's
+    # default 5 ms switch interval a thread waiting for the interpreter lock adds up to that
+    # to a command's latency each time it hands over)
+    sys.setswitchinterval(0.0005)
     server.run()
     return 0 if server.started else 2
 

@@ -112,7 +112,7 @@ def test_a_restored_engine_has_the_same_state_and_finishes_the_run(case, tmp_pat
     assert eng.in_flight and eng.state.orders  # mid-run
     j = Journal(tmp_path / "j", {"scenario": case.name, "fleet": 30})
     everything = parts(eng, sorted(eng.state.orders))
-    j.add_cycle(0, half.end, everything, [move_row(m) for m in eng.moves])
+    j.add_cycle([], half.end, everything, [move_row(m) for m in eng.moves])
     got = j.load()
     back = restore(case, 30, got.parts, [move_from_row(r) for r in got.moves], list(eng.queue),
                    mode="default", seed=5, speed=lambda r: 1.0)

@@ -1,14 +1,14 @@
 """The service's journal: every accepted input and each cycle's outcome, in SQLite (WAL).
 
-An input (an order, a box, a clear, a failure, a robot's registration or report) is written
-and committed before the service acknowledges it; after each cycle of the engine the parts of
-its state that changed (:mod:`fleet.service.snapshot`) replace their old values, the moves
-reported are appended, and the last input applied is noted, in one transaction committed before
-any command of that cycle is handed to a robot. So the journal grows with the inputs and the
-moves only, not with the number of cycles. So after a crash (``kill -9``) the
-journal holds every acknowledged input, and every command a robot may be carrying out.
-Restarting with it (:meth:`Journal.load`) gives the last state committed and the inputs
-accepted after it, which the restarted engine applies again.
+Each cycle of the engine is one transaction, committed before any of its inputs (an order, a
+box, a clear, a failure, a robot's registration or report) is acknowledged and before any of
+its commands is handed to a robot: the inputs it applied are appended, the parts of its state
+that changed (:mod:`fleet.service.snapshot`) replace their old values, the moves reported are
+appended, and the last input applied is noted. So the journal grows with the inputs and the
+moves only, not with the number of cycles, and after a crash (``kill -9``) it holds every
+acknowledged input and every command a robot may be carrying out. Restarting with it
+(:meth:`Journal.load`) gives the last state committed (and any inputs journaled after it, which
+the restarted engine applies again: none when every cycle commits its inputs itself).
 
 By default commits use ``synchronous=FULL``: in WAL mode a commit is on the disk when it
 returns, so an acknowledgement survives a power cut too. With ``sync="normal"`` a commit is in
@@ -107,46 +107,44 @@ class Journal:
                         f"journal {self.path}: written for {key} {self.header.get(key)!r}, "
                         f"not {want.get(key)!r}")
         self._last: dict[str, str] = {}
+        row = self._db.execute("select value from meta where key='applied'").fetchone()
+        self.applied = int(row[0]) if row else 0
+        """The last input seq a committed cycle applied."""
 
     def close(self) -> None:
         self._db.close()
 
-    def add_inputs(self, rows: Iterable[tuple[str, float, Mapping[str, Any]]]) -> list[int]:
-        """Commit inputs ``(kind, service time, body)``; their sequence numbers."""
-        wall = time.time()
-        out = []
-        db = self._db
-        db.execute("begin immediate")
-        try:
-            for kind, t, body in rows:
-                cur = db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
-                                 (wall, t, kind, json.dumps(dict(body))))
-                out.append(int(cur.lastrowid or 0))
-            db.execute("commit")
-        except BaseException:
-            db.execute("rollback")
-            raise
-        return out
-
-    def add_cycle(self, applied: int, t: float, parts: Mapping[str, str],
-                  moves: list[list[Any]]) -> None:
-        """Commit a cycle: the parts that differ from the last written, the moves reported,
-        and ``applied``, the last input it applied."""
+    def add_cycle(self, inputs: Iterable[tuple[str, float, Mapping[str, Any]]], t: float,
+                  parts: Mapping[str, str], moves: list[list[Any]], *, replayed: int = 0
+                  ) -> list[int]:
+        """Commit a cycle in one transaction: the new inputs it applied ``(kind, service time,
+        body)``, the parts that differ from the last written, the moves reported, and the last
+        input applied (``replayed``: the last of the inputs journaled earlier that it applied
+        again); returns the new inputs' sequence numbers."""
         changed = {k: v for k, v in parts.items() if self._last.get(k) != v}
+        wall = time.time()
+        seqs = []
         db = self._db
         db.execute("begin immediate")
         try:
+            for kind, ti, body in inputs:
+                cur = db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
+                                 (wall, ti, kind, json.dumps(dict(body))))
+                seqs.append(int(cur.lastrowid or 0))
+            applied = max(seqs[-1] if seqs else 0, replayed, self.applied)
             db.executemany("insert or replace into parts values (?, ?)", changed.items())
             db.executemany("insert into moves(row) values (?)",
                            [(json.dumps(m),) for m in moves])
             db.executemany("insert or replace into meta values (?, ?)",
                            [("applied", str(applied)), ("time", repr(t)),
-                            ("wall", repr(time.time()))])
+                            ("wall", repr(wall))])
             db.execute("commit")
         except BaseException:
             db.execute("rollback")
             raise
         self._last.update(changed)
+        self.applied = applied
+        return seqs
 
     def load(self) -> Loaded:
         """The journal's content (see :class:`Loaded`)."""

@@ -2,10 +2,11 @@
 
 Requests never touch the engine. A request is checked, put in the inbox and answered once the
 loop has committed it to the journal. The loop (:meth:`Service.pump`) takes everything in the
-inbox at once: it commits those inputs (one transaction), acknowledges them, runs one engine
-cycle in a worker thread (a recomputation at a few hundred robots takes tens of milliseconds;
-the server keeps answering meanwhile), commits the cycle's outcome, and only then publishes the
-new commands and the fleet's state (:attr:`Service.view`) that the requests read.
+inbox at once and, in a worker thread (a recomputation at a few hundred robots takes tens of
+milliseconds; the server keeps answering meanwhile), runs one engine cycle on those inputs and
+commits the inputs with the cycle's outcome in one transaction; only then does it acknowledge
+the inputs and publish the new commands and the fleet's state (:attr:`Service.view`) that the
+requests read.
 
 Service time runs at ``time_scale`` times the wall clock from the journal's last entry, so the
 robot clients may run faster than real time with the same dynamics.
@@ -103,7 +104,6 @@ class Service:
             base = got.time + max(0.0, time.time() - got.wall) * time_scale
             self._restart = "service restarted from its journal"
         self._pending = [(seq, kind, body) for seq, kind, body in got.pending]
-        self._applied = got.applied
         self.next_order = max((d["order"] for _, d in got.orders), default=0) + 1
         self._base, self._t0 = base, time.monotonic()
         self._inbox: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]] = []
@@ -191,40 +191,41 @@ class Service:
             self._wake.clear()
             batch, self._inbox = self._inbox, []
             now = self.now()
-            rows = [(kind, now, body) for kind, body, _ in batch]
-            # (commits wait for the disk: in a worker thread, so that the loop serves on and
-            # the inputs arriving meanwhile make the next batch, one commit for all)
-            seqs = await asyncio.to_thread(self.journal.add_inputs, rows) if rows else []
-            for (kind, body, fut), _seq in zip(batch, seqs, strict=True):
+            for kind, body, _ in batch:
                 if kind == "register":
                     self.registered[int(body["robot"])] = float(body["speed"])
-                if fut is not None and not fut.done():
-                    fut.set_result(body.get("order"))
             inputs = [_input(kind, body) for _, kind, body in self._pending]
             inputs += [_input(kind, body) for kind, body, _ in batch]
-            last = seqs[-1] if seqs else (self._pending[-1][0] if self._pending else
-                                          self._applied)
+            replayed = self._pending[-1][0] if self._pending else 0
             self._pending = []
             cause, self._restart = self._restart, None
             async with self.lock:
+                # (in a worker thread, so that the loop serves on and the inputs arriving
+                # meanwhile make the next batch; one hop and one commit per cycle)
                 cycle = await asyncio.to_thread(
-                    self._cycle, [x for x in inputs if x is not None], now, cause, last)
-                self._applied = last
+                    self._cycle, [x for x in inputs if x is not None],
+                    [(kind, now, body) for kind, body, _ in batch], now, cause, replayed)
+                for _, body, fut in batch:
+                    if fut is not None and not fut.done():
+                        fut.set_result(body.get("order"))
                 # (the reports re-applied after a restart count too: their robots' last
                 # reported command moves on, so that the robots' retries are repeats)
                 self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)},
                               cycle.recomputations > 0)
 
-    def _cycle(self, inputs: list[OrderRequest | EventRequest | Report], now: float,
-               cause: str | None, applied: int) -> Cycle:
-        """One engine cycle and its commit (in a worker thread, the lock held)."""
+    def _cycle(self, inputs: list[OrderRequest | EventRequest | Report],
+               rows: list[tuple[str, float, dict[str, Any]]], now: float, cause: str | None,
+               replayed: int) -> Cycle:
+        """One engine cycle and its commit with the new inputs ``rows`` (in a worker thread,
+        the lock held)."""
         t0 = time.perf_counter()
         cycle = self.engine.step(inputs, now, cause)
         self.metrics.cycle(time.perf_counter() - t0, cycle.seconds)
-        self._journal_cycle(applied, now, cycle.robots)
+        self._journal_cycle(rows, replayed, now, cycle.robots)
         return cycle
 
-    def _journal_cycle(self, applied: int, now: float, robots: set[int] | None) -> None:
+    def _journal_cycle(self, rows: list[tuple[str, float, dict[str, Any]]], replayed: int,
+                       now: float, robots: set[int] | None) -> None:
         """Commit the cycle: the parts of the robots it changed (all after a recomputation),
         of their orders, of new orders and of orders that closed, and the moves reported."""
         eng = self.engine
@@ -249,7 +250,8 @@ class Service:
                     self._open.discard(oid)
         moves = [move_row(mv) for mv in eng.moves[self._moves_written:]]
         self._moves_written = len(eng.moves)
-        self.journal.add_cycle(applied, now, parts(eng, sorted(orders), robots), moves)
+        self.journal.add_cycle(rows, now, parts(eng, sorted(orders), robots), moves,
+                               replayed=replayed)
 
     def _publish(self, commands: list[Any], reported: set[int], recomputed: bool) -> None:
         """Publish the cycle's commands (robots long-polling get them at once); ``reported``:
