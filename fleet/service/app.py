@@ -136,8 +136,7 @@ def create_app(svc: Service) -> FastAPI:
             yield
         finally:
             # Let the cycle under way finish (its commit included), then close the journal.
-            svc.stopping = True
-            svc._wake.set()
+            svc.stop()
             try:
                 await asyncio.wait_for(task, 30.0)
             except (TimeoutError, asyncio.CancelledError):
@@ -285,9 +284,8 @@ def create_app(svc: Service) -> FastAPI:
             status = svc.robot_status(r)
             if wait <= 0 or status in ("failed", "done") or svc.stopping:
                 return {"command": None, "status": status}
-            v = svc.version
             t0 = asyncio.get_running_loop().time()
-            await svc.wait_change(v, wait)
+            await svc.wait_robot(r, wait)
             wait -= asyncio.get_running_loop().time() - t0
 
     @app.post("/api/robots/{r}/reports")

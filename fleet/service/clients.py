@@ -35,6 +35,9 @@ RETRY_SECONDS = 0.2
 """Pause between attempts while the service does not answer."""
 CONNECT_SECONDS = 30.0
 """How long the first contact is retried before the clients give up."""
+POLL_SECONDS = 10.0
+"""A robot's long-poll for its next command lasts between half and one and a half times this
+(drawn at each poll, so that the idle robots' polls do not all expire at once)."""
 
 
 class ServiceUnreachable(FleetError):
@@ -92,9 +95,20 @@ class _Client:
         return None
 
 
-async def _robot(c: _Client, r: int, speed: float, pm: PointMass, scale: float,
+async def _robot(shared: _Client, r: int, speed: float, pm: PointMass, scale: float,
+                 delay: float, fail_per_unit: float, seed: int, delivery: int) -> None:
+    # (a connection pool of its own, as a robot on the floor has: one pool for hundreds of
+    # robots' long-polls spent seconds of this process's time per round of polls)
+    async with httpx.AsyncClient(base_url=shared.http.base_url, timeout=shared.http.timeout,
+                                 limits=httpx.Limits(max_connections=2), trust_env=False) as http:
+        await _drive(_Client(http, shared.token, shared.stats, shared.stop), r, speed, pm,
+                     scale, delay, fail_per_unit, seed, delivery)
+
+
+async def _drive(c: _Client, r: int, speed: float, pm: PointMass, scale: float,
                  delay: float, fail_per_unit: float, seed: int, delivery: int) -> None:
     rng = random.Random(f"{seed}:robot:{r}")
+    polls = random.Random(f"{seed}:poll:{r}")
     reg = await c.call("POST", f"/api/robots/{r}/register", json={"speed": speed})
     if reg is None:
         return
@@ -105,7 +119,8 @@ async def _robot(c: _Client, r: int, speed: float, pm: PointMass, scale: float,
     after = 0
     while not c.stop.is_set():
         got = await c.call("GET", f"/api/robots/{r}/command", token,
-                           params={"wait": 10.0, "after": after})
+                           params={"wait": POLL_SECONDS * (0.5 + polls.random()),
+                                   "after": after})
         if got is None or got["status"] in ("failed", "done"):
             return
         cmd = got["command"]
@@ -147,9 +162,8 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
                 say: Callable[[str], None]) -> ClientStats:
     stats = ClientStats()
     stop = asyncio.Event()
-    limits = httpx.Limits(max_connections=robots + 50, max_keepalive_connections=robots + 50)
     async with httpx.AsyncClient(base_url=url, timeout=httpx.Timeout(30.0, connect=5.0),
-                                 limits=limits, trust_env=False) as http:
+                                 trust_env=False) as http:
         c = _Client(http, token, stats, stop)
         info = await c.call("GET", "/api/info", give_up=CONNECT_SECONDS)
         if info is None or "time_scale" not in info:

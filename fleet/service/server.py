@@ -124,6 +124,9 @@ class Service:
             r: command_dict(c) for r, (c, _, _) in self.engine.in_flight.items()}
         """Robot -> its command in flight, as published."""
         self.reported: dict[int, int] = dict(self.engine.last_seq)
+        self._status: dict[int, str] = {r: self._engine_status(r) for r in self.engine.state.robots}
+        """Robot -> its status when not moving, as published (see :meth:`robot_status`)."""
+        self._robot_wake: dict[int, asyncio.Event] = {}
         self.stopping = False
 
     # -- time and identity ------------------------------------------------------------------
@@ -270,11 +273,21 @@ class Service:
             self.reported[r] = eng.last_seq.get(r, 0)
         for c in commands:
             self.commands[c.robot] = command_dict(c)
+        # (a recomputation may fail robots or put rescuers in play: every status is read again)
+        changed = set(eng.state.robots) | set(self._status) if recomputed else got | reported
+        for r in changed:
+            self._status[r] = self._engine_status(r)
         if recomputed:
             self._recomputed_at = t
         self.version += 1
         done, self._published = self._published, asyncio.Event()
         done.set()
+        # (only the robots concerned are woken: waking every long-poll at each publication
+        # cost the loop milliseconds at a few hundred robots, which the next report waited for)
+        for r in changed:
+            ev = self._robot_wake.pop(r, None)
+            if ev is not None:
+                ev.set()
 
     @property
     def view(self) -> dict[str, Any]:
@@ -311,9 +324,14 @@ class Service:
         return view
 
     def robot_status(self, r: int) -> str:
-        """``moving``, ``idle`` (no command now), ``failed`` or ``done`` (off the fleet)."""
+        """``moving``, ``idle`` (no command now), ``failed`` or ``done`` (off the fleet), as
+        last published."""
         if r in self.commands:
             return "moving"
+        return self._status.get(r, "idle")
+
+    def _engine_status(self, r: int) -> str:
+        """Robot ``r``'s status when it has no command (read while no cycle runs)."""
         rb = self.engine.state.robots.get(r)
         if rb is None:
             return "idle"
@@ -322,6 +340,26 @@ class Service:
         if r > self.fleet and rb.status is not RobotStatus.ACTIVE:
             return "done"
         return "idle"
+
+    async def wait_robot(self, r: int, timeout: float) -> None:
+        """Return once robot ``r``'s command or status may have changed, or after ``timeout``
+        seconds."""
+        if self.stopping:
+            return
+        ev = self._robot_wake.get(r)
+        if ev is None:
+            ev = self._robot_wake[r] = asyncio.Event()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(ev.wait(), max(0.0, min(timeout, 60.0)))
+
+    def stop(self) -> None:
+        """Stop the loop after the cycle under way; wake every request waiting."""
+        self.stopping = True
+        self._wake.set()
+        self._published.set()
+        for ev in self._robot_wake.values():
+            ev.set()
+        self._robot_wake.clear()
 
     async def wait_change(self, version: int, timeout: float) -> None:
         """Return once :attr:`version` is past ``version`` or after ``timeout`` seconds."""
