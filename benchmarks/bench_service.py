@@ -27,7 +27,8 @@ from fleet.operations.world import world_from_dict
 from fleet.physical.dynamics import PointMass
 from fleet.service.clients import run_clients
 from fleet.service.feed import world_feed
-from tests.service_http import TOKEN, journal_trajectories, start, stop
+from fleet.service.local import LOCAL_TOKEN as TOKEN
+from fleet.service.local import journal_trajectories, start, stop
 
 
 def main() -> None:

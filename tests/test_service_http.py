@@ -17,8 +17,9 @@ from fleet.operations.run import run_scenario
 from fleet.physical.dynamics import PointMass
 from fleet.service.clients import run_clients
 from fleet.service.feed import scenario_feed
+from fleet.service.local import LOCAL_TOKEN as TOKEN
+from fleet.service.local import journal_trajectories, serving, start, stop
 from tests.conftest import ROOT
-from tests.service_http import TOKEN, journal_trajectories, serving, start, stop
 from tests.test_viewer import BROWSER, needs_browser
 
 CASE = ROOT / "scenarios" / "case_study.yaml"

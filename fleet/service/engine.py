@@ -52,7 +52,15 @@ from fleet.operations.control.state import OFF, FleetState, RobotStatus
 from fleet.operations.stations import Stations
 from fleet.physical.moves import Move, Point, waypoint
 from fleet.service.execution import ReportedPlan
-from fleet.service.messages import Command, Cycle, EventRequest, OrderRequest, QueueState, Report
+from fleet.service.messages import (
+    Command,
+    Cycle,
+    EventRequest,
+    OrderRequest,
+    QueueState,
+    Report,
+    report_is_new,
+)
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
@@ -222,11 +230,8 @@ class LiveFleet:
         """Whether ``rep`` is new (``False``: a repeat of a report already taken); raises
         :class:`RequestError` 409 for a command the robot was not given."""
         got = self.in_flight.get(rep.robot)
-        if got is not None and got[0].seq == rep.seq:
-            return True
-        if rep.seq <= self.last_seq.get(rep.robot, 0) and (got is None or rep.seq < got[0].seq):
-            return False
-        raise RequestError(409, f"robot {rep.robot} has no command {rep.seq} in flight")
+        return report_is_new(rep.robot, rep.seq, got[0].seq if got else None,
+                             self.last_seq.get(rep.robot, 0))
 
     # -- the loop ---------------------------------------------------------------------------
     def step(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float,

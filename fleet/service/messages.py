@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
+from fleet.errors import RequestError
 from fleet.types import Cell, Event, RobotId
 
-__all__ = ["Command", "Report", "OrderRequest", "EventRequest", "QueueState", "Cycle"]
+__all__ = ["Command", "Report", "OrderRequest", "EventRequest", "QueueState", "Cycle",
+           "report_is_new"]
 
 
 @dataclass(frozen=True)
@@ -89,3 +91,12 @@ class Cycle:
     """Robots whose state the cycle changed (``None``: it recomputed, any may have)."""
 
 
+def report_is_new(robot: RobotId, seq: int, in_flight: int | None, last: int) -> bool:
+    """Whether robot ``robot``'s report of command ``seq`` is new (``False``: a repeat of a
+    report already taken), given the number of its command in flight (``None``: none) and of
+    the last it reported; raises :class:`RequestError` 409 for a command it was not given."""
+    if in_flight == seq:
+        return True
+    if seq <= last:
+        return False
+    raise RequestError(409, f"robot {robot} has no command {seq} in flight")

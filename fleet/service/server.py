@@ -32,7 +32,7 @@ from fleet.operations.control.state import UNDER_WAY, RobotStatus
 from fleet.operations.records import OrderStatus
 from fleet.service.engine import LiveFleet
 from fleet.service.journal import Journal
-from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report
+from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report, report_is_new
 from fleet.service.metrics import Metrics
 from fleet.service.snapshot import (
     command_dict,
@@ -94,12 +94,9 @@ class Service:
             base = 0.0
             self._restart: str | None = None
         else:
-            dispatched = {d["service"] for d in (v for k, v in got.parts.items()
-                                                 if k.startswith("order:")) if d["service"]}
-            queue = [_order(d) for seq, d in got.orders
-                     if seq <= got.applied and d["order"] not in dispatched]
             self.engine = restore(sc, fleet, got.parts, [move_from_row(r) for r in got.moves],
-                                  queue, mode=mode, seed=seed, window=window, speed=speed,
+                                  [_order(d) for seq, d in got.orders if seq <= got.applied],
+                                  mode=mode, seed=seed, window=window, speed=speed,
                                   say=self.say)
             base = got.time + max(0.0, time.time() - got.wall) * time_scale
             self._restart = "service restarted from its journal"
@@ -162,13 +159,9 @@ class Service:
 
     def check_report(self, r: int, seq: int) -> bool:
         """Whether a report is new (``False``: a repeat); 409 if robot ``r`` has no command
-        ``seq``."""
+        ``seq`` (judged on the commands published, as the robots see them)."""
         cmd = self.commands.get(r)
-        if cmd is not None and cmd["seq"] == seq:
-            return True
-        if seq <= self.reported.get(r, 0):
-            return False
-        raise RequestError(409, f"robot {r} has no command {seq} in flight")
+        return report_is_new(r, seq, cmd["seq"] if cmd else None, self.reported.get(r, 0))
 
     # -- the loop ---------------------------------------------------------------------------
     async def pump(self) -> None:

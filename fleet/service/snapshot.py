@@ -11,7 +11,7 @@ not done, and recomputes the supervisor from that state, as the controller does 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from fleet.config.scenario import Scenario
@@ -96,12 +96,13 @@ def open_orders(eng: LiveFleet) -> set[int]:
 
 def restore(
     sc: Scenario, fleet: int, state: Mapping[str, Mapping[str, Any]], moves: list[Move],
-    queue: list[OrderRequest], *, mode: str, seed: int, window: float = 0.0,
+    orders: Sequence[OrderRequest], *, mode: str, seed: int, window: float = 0.0,
     speed: Callable[[RobotId], float], say: Callable[[str], None] | None = None,
 ) -> LiveFleet:
     """An engine in the state that the parts ``state`` describe (key -> its last value), with
-    the reported ``moves`` so far and the orders still ``queue``-d. It has no plan yet: the
-    first :meth:`~LiveFleet.step` recomputes (``cause``)."""
+    the reported ``moves`` so far; of the accepted ``orders`` (in order), those not dispatched
+    are queued again. It has no plan yet: the first :meth:`~LiveFleet.step` recomputes
+    (``cause``)."""
     eng = LiveFleet(sc, fleet, mode=mode, seed=seed, window=window, speed=speed, say=say)
     st = eng.state
     for key, d in state.items():
@@ -147,5 +148,5 @@ def restore(
         eng.held = set(m["held"])
         eng.resume_pending(m["boxes_due"], m["fail_on_report"])
     eng.moves = list(moves)
-    eng.queue = list(queue)
+    eng.queue = [q for q in orders if q.order not in eng.fleet_order]
     return eng
