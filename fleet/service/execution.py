@@ -44,23 +44,30 @@ class ReportedPlan:
         """The plan of ``sup`` (its events walked through the robots' automata)."""
         local = list(sup.initial)
         index = {m.robot: i for i, m in enumerate(sup.models)}
+        succ = [m.succ for m in sup.models]
+        cells = [m.cells for m in sup.models]
         moves: list[Move] = []
         src: list[Cell] = []
         dst: list[Cell] = []
-        of_robot: dict[RobotId, list[int]] = {}
+        of_robot: dict[RobotId, list[int]] = {r: [] for r in index}
+        origin = (0.0, 0.0)
         for p, e in enumerate(sup.plan):
             r = e // 10
             i = index[r]
-            m = sup.models[i]
-            after = next(t for ev, t in m.succ[local[i]] if ev == e)
-            a, b = m.cells[local[i]], m.cells[after]
+            here = local[i]
+            after = here
+            for ev, t in succ[i][here]:  # (a plan's event is defined where it is taken)
+                if ev == e:
+                    after = t
+                    break
+            a, b = cells[i][here], cells[i][after]
             local[i] = after
             src.append(a)
             dst.append(b)
-            of_robot.setdefault(r, []).append(p)
+            of_robot[r].append(p)
             # (untimed: the robots' reports time them)
-            moves.append(Move(p, r, e, a, b, 0.0, 0.0, 0.0, (0.0, 0.0), (0.0, 0.0), 1.0,
-                              after=after))
+            moves.append(Move(p, r, e, a, b, 0.0, 0.0, 0.0, origin, origin, 1.0, after=after))
+        of_robot = {r: ps for r, ps in of_robot.items() if ps}
         lead = cell_leads(np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64),
                           delivery).tolist()
         return cls(PlanRun(sup, moves), src, dst, lead, of_robot, dict.fromkeys(of_robot, 0))
