@@ -55,11 +55,12 @@ class ReportedPlan:
             r = e // 10
             i = index[r]
             here = local[i]
-            after = here
-            for ev, t in succ[i][here]:  # (a plan's event is defined where it is taken)
+            for ev, t in succ[i][here]:
                 if ev == e:
                     after = t
                     break
+            else:  # pragma: no cover - a defect: every plan run was verified
+                raise RuntimeError(f"plan event {e} is not defined in robot {r}'s state {here}")
             a, b = cells[i][here], cells[i][after]
             local[i] = after
             src.append(a)
