@@ -6,6 +6,8 @@ The commands' arguments are added to the main parser by :func:`add_commands` (:m
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import ipaddress
 import os
 import secrets
@@ -59,10 +61,30 @@ def _check_port(host: str, port: int) -> None:
                          f"({e.strerror or e})") from None
 
 
+def _server_class() -> type:
+    import uvicorn
+
+    class Server(uvicorn.Server):
+        """uvicorn's server, which tells the service at once when it is asked to stop: the
+        robots' long-polls then return within uvicorn's grace period instead of being
+        cancelled at its end (a traceback in the log)."""
+
+        def __init__(self, config: Any, svc: Any) -> None:
+            super().__init__(config)
+            self.svc = svc
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            super().handle_exit(sig, frame)
+            with contextlib.suppress(RuntimeError):  # (no loop running yet: nothing waits)
+                asyncio.get_running_loop().call_soon_threadsafe(self.svc.stop)
+
+    return Server
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from cli import _scenario_path
+    from cli import _scenario_path, _Terminated
     from fleet.config.io import load_scenario
     from fleet.config.outputs import safe_name
     from fleet.service.app import create_app
@@ -94,12 +116,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     print(f"  {url}/ live page, {url}/docs API, {url}/metrics", flush=True)
     config = uvicorn.Config(create_app(svc), host=args.host, port=args.port, log_level="warning",
                             access_log=False, timeout_graceful_shutdown=2)
-    server = uvicorn.Server(config)
+    server = _server_class()(config, svc)
     # (the engine's cycles run in a worker thread beside the event loop: with Python's
     # default 5 ms switch interval a thread waiting for the interpreter lock adds up to that
     # to a command's latency each time it hands over)
     sys.setswitchinterval(0.0005)
-    server.run()
+    # (uvicorn raises the signal again once it has stopped: that is the stop asked for)
+    with contextlib.suppress(KeyboardInterrupt, _Terminated):
+        server.run()
     return 0 if server.started else 2
 
 

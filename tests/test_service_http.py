@@ -42,12 +42,17 @@ def _delivered_trips(parts):
 def test_case_study_over_http(case, tmp_path):
     """30 robot clients run the case study through the service: all 30 orders delivered, the
     trajectory checker finds every pair of robots apart in the reported moves, and the trips
-    delivered are those of fleet run --policy dependency."""
+    delivered are those of fleet run --policy dependency; Ctrl-C then stops the service cleanly."""
     journal = tmp_path / "case.journal"
-    with serving(journal, scale=40.0) as srv:
+    srv = start(journal, scale=40.0)
+    try:
         st = run_clients(srv.url, TOKEN, 30, scenario_feed(case), seed=4,
                          speed_range=(0.8, 1.2), delay=0.2, max_seconds=240)
         metrics = httpx.get(f"{srv.url}/metrics", trust_env=False).text
+    finally:
+        err = stop(srv)
+    # (stopped with robots' long-polls still open: they return, nothing is cancelled)
+    assert srv.proc.returncode == 0 and "Traceback" not in err, err[-2000:]
     assert st.refusals == 0, st.refused
     assert st.final["orders"]["delivered"] == 30 and st.orders_sent == 30
     assert st.final["rejected_plans"] == 0

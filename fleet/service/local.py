@@ -83,8 +83,9 @@ def start(journal: Path, *args: str, port: int | None = None, scale: float = 20.
     raise FleetError(f"fleet serve did not answer within {START_SECONDS:g} s")
 
 
-def stop(s: LocalServer) -> None:
-    """Stop the server as Ctrl-C does (killed if it has not stopped after 20 s)."""
+def stop(s: LocalServer) -> str:
+    """Stop the server as Ctrl-C does (killed if it has not stopped after 20 s); what it
+    wrote to its standard error."""
     if s.proc.poll() is None:
         s.proc.send_signal(signal.SIGINT)
         try:
@@ -92,6 +93,7 @@ def stop(s: LocalServer) -> None:
         except subprocess.TimeoutExpired:
             s.proc.kill()
             s.proc.wait(10)
+    return s.proc.stderr.read().decode(errors="replace") if s.proc.stderr else ""
 
 
 @contextlib.contextmanager

@@ -145,6 +145,8 @@ class Service:
     # -- inputs -----------------------------------------------------------------------------
     async def submit(self, kind: str, body: dict[str, Any]) -> Any:
         """Queue an input; returns once it is journaled (an order: its id)."""
+        if self.stopping:
+            raise RequestError(503, "the service is stopping: try again once it is back")
         if len(self._inbox) >= MAX_INBOX:
             raise RequestError(503, "the service is overloaded: try again shortly")
         fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
