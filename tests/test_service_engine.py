@@ -125,3 +125,38 @@ def test_a_restored_engine_has_the_same_state_and_finishes_the_run(case, tmp_pat
     assert all(o.status is OrderStatus.DELIVERED for o in back.state.orders.values())
     assert len(back.state.orders) == 30
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+
+
+def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) -> None:
+    """An input queued behind the last cycle when the service stops, and one sent after, get a
+    503 (neither journaled nor acknowledged: their clients retry once the service is back);
+    the inputs a cycle took are journaled."""
+    import asyncio
+
+    from fleet.service.journal import Journal
+    from fleet.service.server import Service
+
+    async def run() -> list[object]:
+        svc = Service(case, fleet=30, journal=tmp_path / "j", token="t" * 20)
+        pump = asyncio.create_task(svc.pump())
+        await svc.submit("register", {"robot": 1, "speed": 1.0})
+        taken = asyncio.create_task(svc.submit("register", {"robot": 2, "speed": 1.0}))
+        while not svc.lock.locked():  # (the loop is in its cycle for robot 2)
+            await asyncio.sleep(0)
+        queued = asyncio.create_task(svc.submit("register", {"robot": 3, "speed": 1.0}))
+        await asyncio.sleep(0)
+        svc.stop()
+        await pump
+        late = svc.submit("register", {"robot": 4, "speed": 1.0})
+        out = await asyncio.wait_for(asyncio.gather(taken, queued, late, return_exceptions=True),
+                                     30.0)
+        svc.journal.close()
+        return out
+
+    taken, queued, late = asyncio.run(run())
+    assert taken is None
+    for got in (queued, late):
+        assert isinstance(got, RequestError) and got.status == 503 and "stopping" in str(got)
+    j = Journal(tmp_path / "j")
+    assert sorted(j.load().registered) == [1, 2]
+    j.close()

@@ -47,6 +47,7 @@ __all__ = ["Service", "MAX_INBOX"]
 
 MAX_INBOX = 100_000
 """Inputs waiting for the loop beyond which requests are refused (503) rather than queued."""
+STOPPING = "the service is stopping: try again once it is back"
 
 
 class Service:
@@ -146,7 +147,7 @@ class Service:
     async def submit(self, kind: str, body: dict[str, Any]) -> Any:
         """Queue an input; returns once it is journaled (an order: its id)."""
         if self.stopping:
-            raise RequestError(503, "the service is stopping: try again once it is back")
+            raise RequestError(503, STOPPING)
         if len(self._inbox) >= MAX_INBOX:
             raise RequestError(503, "the service is overloaded: try again shortly")
         fut: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
@@ -210,6 +211,12 @@ class Service:
                 # reported command moves on, so that the robots' retries are repeats)
                 self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)},
                               cycle.recomputations > 0)
+        # (inputs queued behind the last cycle were neither journaled nor acknowledged: their
+        # requests are answered, so that their clients retry once the service is back)
+        for _, _, fut in self._inbox:
+            if fut is not None and not fut.done():
+                fut.set_exception(RequestError(503, STOPPING))
+        self._inbox = []
 
     def _cycle(self, inputs: list[OrderRequest | EventRequest | Report],
                rows: list[tuple[str, float, dict[str, Any]]], now: float, cause: str | None,
