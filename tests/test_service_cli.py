@@ -65,3 +65,21 @@ def test_robots_without_a_service_give_up(capsys, monkeypatch):
         port = s.getsockname()[1]  # (closed again: nothing listens there)
     assert main(["robots", f"http://127.0.0.1:{port}", "--token", TOKEN]) == 2
     assert "no service answers at" in _err(capsys)
+
+
+def test_a_journal_in_use(tmp_path, capsys):
+    """A second service on a journal another one holds is refused (two would number their
+    orders alike and lose one of each pair); once the first closes it, it opens."""
+    journal = tmp_path / "j.journal"
+    sc = load_scenario(ROOT / "scenarios" / "case_study.yaml")
+    first = Service(sc, fleet=30, journal=journal, token=TOKEN)
+    with socket.socket() as s:  # (a port in use: were the journal taken, serve stops there)
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = str(s.getsockname()[1])
+        argv = ["serve", "--token", TOKEN, "--journal", str(journal), "--port", port]
+        assert main(argv) == 2
+        assert "in use by another fleet serve" in _err(capsys)
+        first.journal.close()
+        assert main(argv) == 2
+        assert "cannot listen there" in _err(capsys)

@@ -19,6 +19,7 @@ but not of the machine, and costs no wait for the disk (BENCHMARKS.md measures b
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import time
 from collections.abc import Iterable, Mapping
@@ -85,6 +86,7 @@ class Journal:
             raise JournalError(f"journal sync {sync!r}: expected one of {', '.join(SYNC)}")
         if header is None and not self.path.is_file():
             raise JournalError(f"journal {self.path}: no such file")
+        self._lock = _take_lock(self.path) if header is not None else None
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("pragma journal_mode=wal")
@@ -92,9 +94,11 @@ class Journal:
             self._db.executescript(_SCHEMA)
             row = self._db.execute("select value from meta where key='header'").fetchone()
         except sqlite3.Error as e:
+            self._release()
             raise JournalError(f"journal {self.path}: cannot be opened ({e})") from None
         if row is None:
             if header is None:
+                self.close()
                 raise JournalError(f"journal {self.path}: not a journal of fleet serve")
             self._db.execute("insert into meta values ('header', ?)", (json.dumps(dict(header)),))
             self.header = dict(header)
@@ -103,6 +107,7 @@ class Journal:
             want = dict(header) if header is not None else self.header
             for key in ("scenario", "fleet"):
                 if self.header.get(key) != want.get(key):
+                    self.close()
                     raise JournalError(
                         f"journal {self.path}: written for {key} {self.header.get(key)!r}, "
                         f"not {want.get(key)!r}")
@@ -113,6 +118,12 @@ class Journal:
 
     def close(self) -> None:
         self._db.close()
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            os.close(self._lock)  # (the lock goes with its descriptor)
+            self._lock = None
 
     def add_cycle(self, inputs: Iterable[tuple[str, float, Mapping[str, Any]]], t: float,
                   parts: Mapping[str, str], moves: list[list[Any]], *, replayed: int = 0
@@ -170,3 +181,27 @@ class Journal:
             if out.wall is None or wall >= out.wall:
                 out.time, out.wall = max(out.time, t), wall
         return out
+
+
+def _take_lock(path: Path) -> int | None:
+    """Hold ``PATH.lock`` exclusively for as long as the journal is open for writing (raises
+    :class:`JournalError` if another process holds it): two services on one journal would
+    number their orders alike and lose one of each pair. A file of its own, since closing
+    any other descriptor of the database would drop SQLite's own locks; ``None`` where the
+    system has no ``flock``."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    lock = path.with_name(path.name + ".lock")
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError as e:
+        raise JournalError(f"journal {path}: cannot create its lock file ({e.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise JournalError(f"journal {path}: in use by another fleet serve (stop it first)"
+                           ) from None
+    return fd
