@@ -170,6 +170,18 @@ def test_bad_requests_get_a_4xx_naming_the_problem(fuzzed):
         assert isinstance(err, str) and "\n" not in err and len(err) < 300
 
 
+def test_a_streamed_body_too_large_and_a_bare_registration(fuzzed):
+    """A body over the limit sent in chunks (no length declared) gets the same 413 as a
+    declared one; a registration needs no body (its speed is 1 by default)."""
+    http, tokens = fuzzed
+    op = {"Authorization": f"Bearer {TOKEN}", "content-type": "application/json"}
+    got = http.post("/api/orders", content=iter([b'{"item": 12, "zz": "' + b"x" * 20_000, b'"}']),
+                    headers=op)
+    assert got.status_code == 413 and "body over 16384 bytes" in got.json()["error"]
+    got = http.post("/api/robots/5/register", headers=op)
+    assert got.status_code == 200 and got.json()["robot"] == 5
+
+
 JSON = hs.recursive(hs.none() | hs.booleans() | hs.integers() | hs.floats() | hs.text(max_size=20),
                     lambda kids: hs.lists(kids, max_size=4)
                     | hs.dictionaries(hs.sampled_from(["item", "start", "goal", "kind", "cell",

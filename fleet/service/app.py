@@ -106,24 +106,28 @@ class _LimitBody:
                 await _error(413, f"body over {self.limit} bytes")(scope, receive, send)
                 return
         seen = 0
+        refused = False
 
         async def limited() -> Any:
-            nonlocal seen
+            nonlocal seen, refused
             msg = await receive()
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
                 if seen > self.limit:
-                    raise _TooLarge
+                    # (answered here: the framework would call an error while it reads the
+                    # body a parsing error; the application sees the client gone)
+                    if not refused:
+                        refused = True
+                        await _error(413, f"body over {self.limit} bytes")(scope, receive, send)
+                    return {"type": "http.disconnect"}
             return msg
 
-        try:
-            await self.app(scope, limited, send)
-        except _TooLarge:
-            await _error(413, f"body over {self.limit} bytes")(scope, receive, send)
+        async def guarded(message: Any) -> None:
+            if not refused:
+                await send(message)
 
+        await self.app(scope, limited, guarded)
 
-class _TooLarge(Exception):
-    pass
 
 
 def create_app(svc: Service) -> FastAPI:
@@ -259,15 +263,16 @@ def create_app(svc: Service) -> FastAPI:
         return {"accepted": True}
 
     @app.post("/api/robots/{r}/register")
-    async def register(r: Annotated[int, Path(ge=1, le=10_000_000)], body: RegisterBody,
-                       _: Operator) -> dict[str, Any]:
+    async def register(r: Annotated[int, Path(ge=1, le=10_000_000)], _: Operator,
+                       body: RegisterBody | None = None) -> dict[str, Any]:
         """A robot joins: its token for its command and report endpoints."""
         async with svc.lock:
             allowed = svc.may_register(r)
         if not allowed:
             raise RequestError(404, f"robot {r} is neither in the fleet of {svc.fleet} nor "
                                     "wanted by the service")
-        await svc.submit("register", {"robot": r, "speed": body.speed})
+        speed = body.speed if body is not None else RegisterBody().speed
+        await svc.submit("register", {"robot": r, "speed": speed})
         return {"robot": r, "token": svc.robot_token(r)}
 
     @app.get("/api/robots/{r}/command")
