@@ -102,14 +102,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     window = args.batching_window
     if window is None:
         window = float(sc.world.get("batching_window", 0.0)) if sc.world else 0.0
+    _check_port(args.host, args.port)  # (first: a refused start writes no journal)
     svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
                   mode=args.mode, seed=args.seed, window=window, sync=args.sync,
                   say=lambda msg: None)
-    try:
-        _check_port(args.host, args.port)
-    except FleetError:
-        svc.journal.close()
-        raise
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)

@@ -70,16 +70,27 @@ def test_robots_without_a_service_give_up(capsys, monkeypatch):
 def test_a_journal_in_use(tmp_path, capsys):
     """A second service on a journal another one holds is refused (two would number their
     orders alike and lose one of each pair); once the first closes it, it opens."""
+    from fleet.service.journal import Journal, JournalError
+
     journal = tmp_path / "j.journal"
     sc = load_scenario(ROOT / "scenarios" / "case_study.yaml")
     first = Service(sc, fleet=30, journal=journal, token=TOKEN)
-    with socket.socket() as s:  # (a port in use: were the journal taken, serve stops there)
+    with pytest.raises(JournalError, match="in use by another fleet serve"):
+        Journal(journal, first.journal.header)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = str(s.getsockname()[1])  # (free once closed)
+    assert main(["serve", "--token", TOKEN, "--journal", str(journal), "--port", port]) == 2
+    assert "in use by another fleet serve" in _err(capsys)
+    first.journal.close()
+    Service(sc, fleet=30, journal=journal, token=TOKEN).journal.close()
+
+
+def test_a_refused_start_writes_no_journal(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         s.listen()
-        port = str(s.getsockname()[1])
-        argv = ["serve", "--token", TOKEN, "--journal", str(journal), "--port", port]
-        assert main(argv) == 2
-        assert "in use by another fleet serve" in _err(capsys)
-        first.journal.close()
-        assert main(argv) == 2
-        assert "cannot listen there" in _err(capsys)
+        assert main(["serve", "--token", TOKEN, "--port", str(s.getsockname()[1])]) == 2
+    assert "cannot listen there" in _err(capsys)
+    assert list(tmp_path.iterdir()) == []
