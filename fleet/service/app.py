@@ -95,15 +95,17 @@ class _LimitBody:
 
     def __init__(self, app: Any, limit: int) -> None:
         self.app, self.limit = app, limit
+        self.too_large = _error(413, f"body over {limit} bytes")  # (sent as often as needed)
 
     async def __call__(self, scope: MutableMapping[str, Any], receive: Callable[[], Awaitable[Any]],
                        send: Callable[[Any], Awaitable[None]]) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        too_large = self.too_large
         for k, v in scope.get("headers", ()):
             if k == b"content-length" and (not v.isdigit() or int(v) > self.limit):
-                await _error(413, f"body over {self.limit} bytes")(scope, receive, send)
+                await too_large(scope, receive, send)
                 return
         seen = 0
         refused = False
@@ -114,11 +116,11 @@ class _LimitBody:
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
                 if seen > self.limit:
-                    # (answered here: the framework would call an error while it reads the
-                    # body a parsing error; the application sees the client gone)
+                    # (answered here, since the framework reports any error raised while it
+                    # reads a body as a parsing error; the application sees the client gone)
                     if not refused:
                         refused = True
-                        await _error(413, f"body over {self.limit} bytes")(scope, receive, send)
+                        await too_large(scope, receive, send)
                     return {"type": "http.disconnect"}
             return msg
 
@@ -271,8 +273,7 @@ def create_app(svc: Service) -> FastAPI:
         if not allowed:
             raise RequestError(404, f"robot {r} is neither in the fleet of {svc.fleet} nor "
                                     "wanted by the service")
-        speed = body.speed if body is not None else RegisterBody().speed
-        await svc.submit("register", {"robot": r, "speed": speed})
+        await svc.submit("register", {"robot": r, "speed": (body or RegisterBody()).speed})
         return {"robot": r, "token": svc.robot_token(r)}
 
     @app.get("/api/robots/{r}/command")
