@@ -28,7 +28,6 @@ from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cached_property
-from operator import itemgetter
 
 import numpy as np
 
@@ -625,8 +624,7 @@ def _build_many(
         e_ev.append(10 * robot[mask] + SOUTH)
     src_all, dst_all, ev_all = (np.concatenate(x) for x in (e_src, e_dst, e_ev))
     order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
-    succ = _group(list(zip(ev_all[order].tolist(), dst_all[order].tolist(), strict=True)),
-                  np.bincount(src_all, minlength=total))
+    succ = _group(ev_all[order], dst_all[order], np.bincount(src_all, minlength=total))
     cells_l, phases_l, remaining_l = cells.tolist(), phases.tolist(), remaining.tolist()
     out = []
     for k, (t, _) in enumerate(planned):
@@ -637,26 +635,26 @@ def _build_many(
     return out
 
 
-def _group(pairs: list[tuple[Event, int]], counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
-    """``pairs`` cut into consecutive tuples of ``counts[s]`` items, one per state ``s``:
-    states of equally many moves are done together (``itemgetter`` and ``zip`` run in C; a
-    tuple per state built in Python took half the time of building all the models)."""
+def _group(events: np.ndarray, targets: np.ndarray,
+           counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
+    """The moves ``(events[i], targets[i])`` cut into consecutive tuples of ``counts[s]``
+    moves, one per state ``s``. States of equally many moves are done together, a column of
+    their j-th moves at a time: ``zip`` makes the pairs and the tuples in C (a tuple per state
+    built in Python took half the time of building all the models; pairs made first and picked
+    by index took a third more than this)."""
     out = np.empty(len(counts), dtype=object)
     out[:] = [()] * len(counts)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     for k in range(1, int(counts.max(initial=0)) + 1):
         states = np.flatnonzero(counts == k)
         if len(states):
-            cols = [_pick(pairs, starts[states] + j) for j in range(k)]
+            at = starts[states]
+            cols = [zip(events[at + j].tolist(), targets[at + j].tolist(), strict=True)
+                    for j in range(k)]
             # (fromiter keeps each tuple one object; a list would become a 3-d array)
             out[states] = np.fromiter(zip(*cols, strict=True), dtype=object, count=len(states))
     result: list[tuple[tuple[Event, int], ...]] = out.tolist()
     return result
-
-
-def _pick(items: list[tuple[Event, int]], idx: np.ndarray) -> tuple[tuple[Event, int], ...]:
-    got = itemgetter(*idx.tolist())(items)
-    return (got,) if len(idx) == 1 else got
 
 
 REVERSE = {1: 5, 5: 1, 3: 7, 7: 3}
