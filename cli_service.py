@@ -105,7 +105,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     _check_port(args.host, args.port)  # (first: a refused start writes no journal)
     svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
                   mode=args.mode, seed=args.seed, window=window, sync=args.sync,
-                  say=lambda msg: None)
+                  new_token=args.new_token, say=lambda msg: None)
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)
@@ -166,6 +166,7 @@ def _cmd_robots(args: argparse.Namespace) -> int:
                      time_unit_seconds=unit, max_seconds=args.max_seconds,
                      say=lambda msg: print(f"  {msg}", flush=True))
     o = st.final.get("orders", {})
+    o0 = st.before.get("orders", {})
     left = sum(o.get(k, 0) for k in ("queued", "held", "open", "carried"))
     rt = sorted(st.report_ms)
     lat = st.final.get("command_latency_ms") or {}
@@ -176,9 +177,13 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     def q(p: float) -> float | None:
         return rt[min(len(rt) - 1, int(p * len(rt)))] if rt else None
 
+    done = {k: o.get(k, 0) - o0.get(k, 0) for k in ("delivered", "impossible")}
+    earlier = "" if not o0.get("delivered") and not o0.get("impossible") else (
+        f" (the service's totals, with its earlier orders: {o.get('delivered', 0)} delivered, "
+        f"{o.get('impossible', 0)} impossible)")
     print(f"  robots {st.robots}, moves {st.moves}, breakdowns {st.failures}, orders sent "
-          f"{st.orders_sent}, delivered {o.get('delivered', 0)}, impossible "
-          f"{o.get('impossible', 0)}, unfinished {left}")
+          f"{st.orders_sent}, delivered {done['delivered']}, impossible {done['impossible']}, "
+          f"unfinished {left}{earlier}")
     print(f"  report round trip (ms): median {ms(q(0.5))}, p99 {ms(q(0.99))}; command latency "
           f"(ms): p50 {ms(lat.get('p50'))}, p99 {ms(lat.get('p99'))}")
     for line in st.refused[:5]:
@@ -204,7 +209,11 @@ def add_commands(sub: Any, within: Any) -> None:
                     help="journal durability: each commit on the disk (survives a power cut), "
                          "or with the OS (survives a crash of the service; no disk wait)")
     sv.add_argument("--token", help="operator token for orders, events and registration "
-                    "(default: FLEET_TOKEN, or a new random one, printed)")
+                    "(default: FLEET_TOKEN, or a new random one, printed); a journal "
+                    "keeps the token it was started with")
+    sv.add_argument("--new-token", action="store_true",
+                    help="replace the journal's operator token by this one (robots registered "
+                         "under the old one register again)")
     sv.add_argument("--fleet", type=within(1, 5000, int), default=None,
                     help="robots 1..N take orders (default: the world's fleet, or the "
                          "scenario's robots)")

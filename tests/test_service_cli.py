@@ -67,6 +67,24 @@ def test_robots_without_a_service_give_up(capsys, monkeypatch):
     assert "no service answers at" in _err(capsys)
 
 
+def test_robots_say_they_wait_and_keep_to_max_seconds(capsys, monkeypatch):
+    """While no service answers the clients say so, and --max-seconds bounds the wait."""
+    import threading
+
+    monkeypatch.setattr(clients, "CONNECT_SECONDS", 1e6)
+    port = _free_port()
+    rc: list[int] = []
+    t = threading.Thread(target=lambda: rc.append(main(
+        ["robots", f"http://127.0.0.1:{port}", "--token", TOKEN, "--max-seconds", "1"])),
+        daemon=True)
+    t.start()
+    t.join(60)  # (a hang fails the test rather than the run)
+    assert rc == [2]
+    out = capsys.readouterr()
+    assert f"no answer from http://127.0.0.1:{port} yet: trying for up to 1 s" in out.out
+    assert "no service answers at" in out.err
+
+
 def test_a_journal_in_use(tmp_path, capsys):
     """A second service on a journal another one holds is refused (two would number their
     orders alike and lose one of each pair); once the first closes it, it opens."""
@@ -94,3 +112,32 @@ def test_a_refused_start_writes_no_journal(tmp_path, capsys, monkeypatch):
         assert main(["serve", "--token", TOKEN, "--port", str(s.getsockname()[1])]) == 2
     assert "cannot listen there" in _err(capsys)
     assert list(tmp_path.iterdir()) == []
+
+
+def _free_port() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return str(s.getsockname()[1])  # (free once closed)
+
+
+def test_a_journal_keeps_its_operator_token(tmp_path, capsys, monkeypatch):
+    """A restart under another operator token (or none: a new random one) is refused, since
+    every registered robot's token derives from it; --new-token replaces it. The journal
+    holds no copy of the token."""
+    from fleet.service.journal import JournalError
+
+    monkeypatch.delenv("FLEET_TOKEN", raising=False)
+    journal = tmp_path / "j.journal"
+    other = "another-operator-token-7"
+    sc = load_scenario(ROOT / "scenarios" / "case_study.yaml")
+    Service(sc, fleet=30, journal=journal, token=TOKEN).journal.close()
+    for argv in (["--token", other], []):
+        assert main(["serve", *argv, "--journal", str(journal), "--port", _free_port()]) == 2
+        assert "another operator token" in _err(capsys)
+    Service(sc, fleet=30, journal=journal, token=TOKEN).journal.close()  # the same: taken
+    Service(sc, fleet=30, journal=journal, token=other, new_token=True).journal.close()
+    with pytest.raises(JournalError, match="another operator token"):
+        Service(sc, fleet=30, journal=journal, token=TOKEN)
+    Service(sc, fleet=30, journal=journal, token=other).journal.close()
+    for f in tmp_path.iterdir():
+        assert TOKEN.encode() not in f.read_bytes() and other.encode() not in f.read_bytes()

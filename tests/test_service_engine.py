@@ -160,3 +160,34 @@ def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) 
     j = Journal(tmp_path / "j")
     assert sorted(j.load().registered) == [1, 2]
     j.close()
+
+
+def test_a_long_poll_waiting_at_the_stop_gets_a_503(case, tmp_path) -> None:
+    """A robot's long-poll still waiting when the service stops is answered 503 ("stopping":
+    its client polls again once the service is back), not with an empty answer that reads as a
+    poll that timed out."""
+    import asyncio
+
+    import httpx
+
+    from fleet.service.app import create_app
+    from fleet.service.server import STOPPING, Service
+
+    async def run() -> httpx.Response:
+        svc = Service(case, fleet=30, journal=tmp_path / "j", token="t" * 20)
+        pump = asyncio.create_task(svc.pump())
+        await svc.submit("register", {"robot": 1, "speed": 1.0})
+        auth = {"Authorization": f"Bearer {svc.robot_token(1)}"}
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=create_app(svc)),
+                                     base_url="http://service") as http:
+            poll = asyncio.create_task(http.get("/api/robots/1/command?wait=30", headers=auth))
+            while 1 not in svc._robot_wake:  # (the poll is waiting: robot 1 has no order)
+                await asyncio.sleep(0.01)
+            svc.stop()
+            got = await asyncio.wait_for(poll, 30.0)
+        await pump
+        svc.journal.close()
+        return got
+
+    got = asyncio.run(run())
+    assert got.status_code == 503 and got.json() == {"error": STOPPING}

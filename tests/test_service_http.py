@@ -182,6 +182,33 @@ def test_a_streamed_body_too_large_and_a_bare_registration(fuzzed):
     assert got.status_code == 200 and got.json()["robot"] == 5
 
 
+def test_the_openapi_document_says_what_the_service_answers(fuzzed):
+    """The served OpenAPI names the bearer tokens where they are needed, and documents the
+    refusals in the shape they are sent (``{"error": ...}``, not FastAPI's ``detail``)."""
+    http, tokens = fuzzed
+    spec = http.get("/openapi.json").json()
+    assert spec["components"]["securitySchemes"]["HTTPBearer"]["scheme"] == "bearer"
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
+    for path, method in (("/api/orders", "post"), ("/api/events", "post"),
+                         ("/api/robots/{r}/command", "get"), ("/api/robots/{r}/reports", "post")):
+        op = spec["paths"][path][method]
+        assert op["security"] == [{"HTTPBearer": []}], path
+        for code in ("401", "403", "422"):
+            schema = op["responses"][code]["content"]["application/json"]["schema"]
+            assert schema == {"$ref": "#/components/schemas/ErrorBody"}, (path, code)
+    assert "security" not in spec["paths"]["/api/state"]["get"]
+    got = _send(http, tokens, "POST", "/api/orders", "op", b'{"item": "12"}')
+    assert set(got.json()) == set(spec["components"]["schemas"]["ErrorBody"]["properties"])
+
+
+def test_an_unregistered_robot_is_named(fuzzed):
+    http, tokens = fuzzed
+    for method, path in (("GET", "/api/robots/999/command"), ("POST", "/api/robots/6/reports")):
+        got = _send(http, tokens, method, path, "r3", b'{"seq": 1, "x": 0, "y": 0}')
+        assert got.status_code == 404, got.text
+        assert got.json()["error"].startswith(f"robot {path.split('/')[3]} is not registered")
+
+
 JSON = hs.recursive(hs.none() | hs.booleans() | hs.integers() | hs.floats() | hs.text(max_size=20),
                     lambda kids: hs.lists(kids, max_size=4)
                     | hs.dictionaries(hs.sampled_from(["item", "start", "goal", "kind", "cell",

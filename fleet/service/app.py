@@ -18,16 +18,17 @@ from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
 from importlib import resources
 from typing import Annotated, Any, Literal
 
-from fastapi import Depends, FastAPI, Header, Path, Query, Request
+from fastapi import Depends, FastAPI, Path, Query, Request, Security
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response, StreamingResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from fleet.errors import RequestError
-from fleet.service.server import Service
+from fleet.service.server import STOPPING, Service
 
-__all__ = ["MAX_BODY", "create_app"]
+__all__ = ["MAX_BODY", "ErrorBody", "create_app"]
 
 MAX_BODY = 16_384
 """Largest request body accepted, in bytes."""
@@ -72,6 +73,29 @@ class ReportBody(_Body):
     y: Coordinate
     started: Annotated[float, Field(ge=0.0, le=1e6, allow_inf_nan=False)] = 0.0
     failed: bool = False
+
+
+class ErrorBody(BaseModel):
+    """Every refusal (4xx) and 503: one line naming the problem."""
+
+    error: str
+
+
+def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI's entries for the refusals a route may answer (all in :class:`ErrorBody`)."""
+    return {c: {"model": ErrorBody, "description": _WHY[c]} for c in codes}
+
+
+_WHY = {
+    401: "No token (Authorization: Bearer ...)",
+    403: "Not the token this route needs",
+    404: "No such order or robot",
+    409: "The input contradicts the state (a failure of a robot not in play, a report of a "
+         "command not given)",
+    413: f"Body over {MAX_BODY} bytes",
+    422: "The body or a parameter does not fit its schema or the layout",
+    503: "The service is stopping: retry once it is back",
+}
 
 
 def _error(status: int, message: str) -> JSONResponse:
@@ -165,10 +189,15 @@ def create_app(svc: Service) -> FastAPI:
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         return _error(exc.status_code, str(exc.detail))
 
-    async def bearer(authorization: Annotated[str | None, Header()] = None) -> str:
-        if not authorization or not authorization.startswith("Bearer "):
+    scheme = HTTPBearer(auto_error=False, description=(
+        "The operator's token (fleet serve --token) for orders, events and registration; a "
+        "robot's own token (its registration's answer) for its command and reports."))
+
+    async def bearer(cred: Annotated[HTTPAuthorizationCredentials | None, Security(scheme)]
+                     ) -> str:
+        if cred is None:
             raise RequestError(401, "missing token (Authorization: Bearer ...)")
-        return authorization[7:]
+        return cred.credentials
 
     async def operator(token: Annotated[str, Depends(bearer)]) -> None:
         if not hmac.compare_digest(token, svc.token):
@@ -176,6 +205,9 @@ def create_app(svc: Service) -> FastAPI:
 
     async def robot(r: Annotated[int, Path(ge=1, le=10_000_000)],
                     token: Annotated[str, Depends(bearer)]) -> int:
+        if r not in svc.registered:  # (robot numbers are public: GET /api/state lists them)
+            raise RequestError(404, f"robot {r} is not registered "
+                                    f"(POST /api/robots/{r}/register first)")
         if not hmac.compare_digest(token, svc.robot_token(r)):
             raise RequestError(403, f"not robot {r}'s token")
         return r
@@ -233,12 +265,12 @@ def create_app(svc: Service) -> FastAPI:
             svc.view  # noqa: B018 - (brings the gauges up to date)
         return Response(svc.metrics.text(), media_type="text/plain; version=0.0.4")
 
-    @app.get("/api/operator")
+    @app.get("/api/operator", responses=_errors(401, 403))
     async def check_operator(_: Operator) -> dict[str, Any]:
         """Whether the token is the operator's (403 if not)."""
         return {"operator": True}
 
-    @app.post("/api/orders", status_code=202)
+    @app.post("/api/orders", status_code=202, responses=_errors(401, 403, 413, 422, 503))
     async def submit_order(body: OrderBody, _: Operator) -> dict[str, Any]:
         """Accept an order (journaled before this answer); its id."""
         async with svc.lock:
@@ -246,13 +278,14 @@ def create_app(svc: Service) -> FastAPI:
         oid = await svc.submit("order", body.model_dump())
         return {"order": oid, "status": "queued"}
 
-    @app.get("/api/orders/{oid}")
+    @app.get("/api/orders/{oid}", responses=_errors(404, 422))
     async def order(oid: Annotated[int, Path(ge=1, le=10_000_000)]) -> dict[str, Any]:
         """An order's status and times."""
         async with svc.lock:
             return svc.engine.order_status(oid)
 
-    @app.post("/api/events", status_code=202)
+    @app.post("/api/events", status_code=202,
+              responses=_errors(401, 403, 409, 413, 422, 503))
     async def event(body: EventBody, _: Operator) -> dict[str, Any]:
         """A box fell on ``cell``, was cleared from it, or ``robot`` failed."""
         target = body.robot if body.kind == "failure" else body.cell
@@ -264,7 +297,7 @@ def create_app(svc: Service) -> FastAPI:
         await svc.submit("event", {"kind": body.kind, "target": target})
         return {"accepted": True}
 
-    @app.post("/api/robots/{r}/register")
+    @app.post("/api/robots/{r}/register", responses=_errors(401, 403, 404, 413, 422, 503))
     async def register(r: Annotated[int, Path(ge=1, le=10_000_000)], _: Operator,
                        body: RegisterBody | None = None) -> dict[str, Any]:
         """A robot joins: its token for its command and report endpoints."""
@@ -276,7 +309,7 @@ def create_app(svc: Service) -> FastAPI:
         await svc.submit("register", {"robot": r, "speed": (body or RegisterBody()).speed})
         return {"robot": r, "token": svc.robot_token(r)}
 
-    @app.get("/api/robots/{r}/command")
+    @app.get("/api/robots/{r}/command", responses=_errors(401, 403, 404, 422))
     async def command(r: Robot, wait: Annotated[float, Query(ge=0.0, le=60.0)] = 0.0,
                       after: Annotated[int, Query(ge=0)] = 0) -> dict[str, Any]:
         """Robot ``r``'s command in flight (the same until reported), waiting up to ``wait``
@@ -287,14 +320,16 @@ def create_app(svc: Service) -> FastAPI:
             cmd = svc.commands.get(r)
             if cmd is not None and cmd["seq"] > after:
                 return {"command": cmd, "status": "moving"}
+            if svc.stopping:  # (not an empty answer, which would read as a poll timed out)
+                raise RequestError(503, STOPPING)
             status = svc.robot_status(r)
-            if wait <= 0 or status in ("failed", "done") or svc.stopping:
+            if wait <= 0 or status in ("failed", "done"):
                 return {"command": None, "status": status}
             t0 = asyncio.get_running_loop().time()
             await svc.wait_robot(r, wait)
             wait -= asyncio.get_running_loop().time() - t0
 
-    @app.post("/api/robots/{r}/reports")
+    @app.post("/api/robots/{r}/reports", responses=_errors(401, 403, 404, 409, 413, 422, 503))
     async def report(r: Robot, body: ReportBody) -> dict[str, Any]:
         """Robot ``r`` reached the waypoint of command ``seq`` (journaled before this
         answer; a repeat is answered the same and taken once)."""

@@ -57,6 +57,8 @@ class ClientStats:
     refusals: int = 0
     report_ms: list[float] = field(default_factory=list)
     """Round trip of each report (journaled before the answer)."""
+    before: dict[str, Any] = field(default_factory=dict)
+    """The service's state when the clients began (a journal may hold earlier orders)."""
     final: dict[str, Any] = field(default_factory=dict)
     """The service's state at the end."""
 
@@ -165,11 +167,22 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
     async with httpx.AsyncClient(base_url=url, timeout=httpx.Timeout(30.0, connect=5.0),
                                  trust_env=False) as http:
         c = _Client(http, token, stats, stop)
-        info = await c.call("GET", "/api/info", give_up=CONNECT_SECONDS)
+        give_up = min(CONNECT_SECONDS, max_seconds)
+
+        async def patience() -> None:
+            await asyncio.sleep(min(2.0, give_up / 2))
+            say(f"no answer from {url} yet: trying for up to {give_up:g} s")
+
+        notice = asyncio.create_task(patience())
+        try:
+            info = await c.call("GET", "/api/info", give_up=give_up)
+        finally:
+            notice.cancel()
         if info is None or "time_scale" not in info:
             raise ServiceUnreachable(f"{url} is not a fleet service (/api/info)")
         if await c.call("GET", "/api/operator") is None:
             raise ServiceUnreachable(f"{url} refused the operator token")
+        stats.before = await c.call("GET", "/api/state") or {}
         scale = float(info["time_scale"])
         pm = PointMass(tuple(info["gain"]), float(info["stop_distance"]))
         delivery = int(info["delivery"])

@@ -18,8 +18,11 @@ but not of the machine, and costs no wait for the disk (BENCHMARKS.md measures b
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import os
+import secrets
 import sqlite3
 import time
 from collections.abc import Iterable, Mapping
@@ -124,6 +127,28 @@ class Journal:
         if self._lock is not None:
             os.close(self._lock)  # (the lock goes with its descriptor)
             self._lock = None
+
+    def claim_token(self, token: str, *, replace: bool = False) -> None:
+        """Bind the journal to the operator's ``token``: the robots' tokens derive from it, so a
+        restart under another one would leave every registered robot refused. A journal
+        without a token yet (new, or from before this check) takes ``token``; one with
+        another raises :class:`JournalError`, unless ``replace`` (the robots then register
+        again). Only a salted HMAC of the token is stored."""
+        row = self._db.execute("select value from meta where key='token'").fetchone()
+        if row is not None and not replace:
+            held = json.loads(row[0])
+            mac = hmac.new(bytes.fromhex(held["salt"]), token.encode(), hashlib.sha256)
+            if hmac.compare_digest(mac.hexdigest(), held["mac"]):
+                return
+            self.close()
+            raise JournalError(
+                f"journal {self.path}: its service has another operator token: pass that one "
+                "(--token or FLEET_TOKEN), or replace it with --new-token (registered robots "
+                "then register again)")
+        salt = secrets.token_bytes(16)
+        mac = hmac.new(salt, token.encode(), hashlib.sha256)
+        self._db.execute("insert or replace into meta values ('token', ?)",
+                         (json.dumps({"salt": salt.hex(), "mac": mac.hexdigest()}),))
 
     def add_cycle(self, inputs: Iterable[tuple[str, float, Mapping[str, Any]]], t: float,
                   parts: Mapping[str, str], moves: list[list[Any]], *, replayed: int = 0

@@ -72,18 +72,22 @@ class Service:
         The dispatcher's batching window (:class:`~fleet.service.engine.LiveFleet`).
     sync
         The journal's durability (:class:`~fleet.service.journal.Journal`).
+    new_token
+        Replace the operator token the journal was written under by ``token`` (otherwise a
+        different one is refused: :meth:`~fleet.service.journal.Journal.claim_token`).
     say
         Progress messages.
     """
 
     def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str,
                  time_scale: float = 1.0, mode: str = "default", seed: int = 0,
-                 window: float = 0.0, sync: str = "full",
+                 window: float = 0.0, sync: str = "full", new_token: bool = False,
                  say: Callable[[str], None] | None = None) -> None:
         self.sc, self.fleet, self.token, self.time_scale = sc, fleet, token, time_scale
         self.say = say or (lambda msg: None)
         self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
                                          "seed": seed}, sync=sync)
+        self.journal.claim_token(token, replace=new_token)
         got = self.journal.load()
         self.registered: dict[int, float] = dict(got.registered)
         speed = self._speed
