@@ -40,7 +40,7 @@ from fleet.errors import (
 from fleet.models.automaton import AT_ITEM, TO_GOAL, GridPaths, RobotModel
 from fleet.operations.control.incremental import MAX_SLACK, Rest, extend
 from fleet.operations.control.recorder import Recorder
-from fleet.operations.control.remodel import PathCache, model_for, sidings
+from fleet.operations.control.remodel import PathCache, build_together, model_for, sidings
 from fleet.operations.control.state import FleetState, RobotStatus
 from fleet.operations.records import OrderStatus, Recomputation
 from fleet.physical.dependency import Reusable
@@ -355,9 +355,11 @@ def _models(
     reach its item or goal any more and gave its task up (the caller builds them again)."""
     models: list[RobotModel] = []
     initial: list[int] = []
-    for r in state.active():
+    robots = list(state.active())
+    fresh = build_together(state, robots, grid)
+    for r in robots:
         try:
-            m, q = model_for(state, r, grid)
+            m, q = model_for(state, r, grid, fresh.get(r))
         except UnreachableError as exc:
             if not abandon(state, r, grid, f"impossible after {cause}: {exc}"):
                 state.give_up(r, t, f"impossible after {cause}: {exc}")

@@ -9,6 +9,7 @@ distances over the grid are kept per set of obstacles (:class:`PathCache`).
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterable
 
 from fleet.errors import FleetError, UnreachableError
 from fleet.models.automaton import (
@@ -16,6 +17,7 @@ from fleet.models.automaton import (
     GridPaths,
     RobotModel,
     build_model,
+    build_models,
     without_reversing,
 )
 from fleet.models.detour import build_detour_model
@@ -25,7 +27,7 @@ from fleet.supervision.replan import clears_off_paths, same_task
 from fleet.supervision.yielding import Sidings
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["PathCache", "model_for", "sidings"]
+__all__ = ["PathCache", "build_together", "model_for", "sidings"]
 
 
 class PathCache:
@@ -47,9 +49,10 @@ class PathCache:
         return self._paths[blocked]
 
 
-def model_for(state: FleetState, r: RobotId, paths: GridPaths) -> tuple[RobotModel, int]:
+def model_for(state: FleetState, r: RobotId, paths: GridPaths,
+              fresh: RobotModel | None = None) -> tuple[RobotModel, int]:
     """Robot ``r``'s automaton for the rest of its task, and its local state in it (recorded in
-    ``state``).
+    ``state``). ``fresh``: its shortest-path automaton already built (:func:`build_together`).
 
     The model of the last plan is kept, with the robot's current state in it, as long as the
     robot's task and detour allowance are the same and the cells blocked since it was built
@@ -67,14 +70,7 @@ def model_for(state: FleetState, r: RobotId, paths: GridPaths) -> tuple[RobotMod
     blocked = paths.blocked
     slack = state.slack.get(r, 0)
     m = rb.model
-    if (
-        m is not None and m.task.robot == r and rb.model_slack >= slack
-        and same_task(m.task, rb.task)
-        and (rb.model_blocked == blocked or (
-            m.cell_set().isdisjoint(blocked - rb.model_blocked)
-            and (not (cleared := _cleared(state, rb.model_blocked - blocked))
-                 or clears_off_paths(m, rb.state, cleared, rb.model_slack, paths))))
-    ):
+    if fresh is None and m is not None and _still_valid(state, r, paths):
         # (A failed robot's cell it still avoids stays on record, so that the model is
         # checked again once that cell really clears.)
         if rb.model_blocked != blocked:
@@ -88,7 +84,8 @@ def model_for(state: FleetState, r: RobotId, paths: GridPaths) -> tuple[RobotMod
             # Its only ways start backwards (it faces a dead end): it turns round first.
             m = build_detour_model(layout, task, blocked=blocked, slack=slack)
     else:
-        m = build_model(layout, task, blocked=blocked, paths=None if task.rescue else paths)
+        m = fresh or build_model(layout, task, blocked=blocked,
+                                 paths=None if task.rescue else paths)
         if rb.heading and not task.rescue and _starts_backwards(m, rb.heading):
             # A change ahead of a robot on its way: it keeps going forward, along the
             # shortest paths that do not start by reversing; if all of them do, along the
@@ -102,6 +99,44 @@ def model_for(state: FleetState, r: RobotId, paths: GridPaths) -> tuple[RobotMod
                                            heading=rb.heading)
     rb.model, rb.state, rb.model_blocked, rb.model_slack = m, m.initial, blocked, slack
     return m, m.initial
+
+
+def _still_valid(state: FleetState, r: RobotId, paths: GridPaths) -> bool:
+    """Whether robot ``r`` keeps the automaton of the last plan (see :func:`model_for`)."""
+    rb = state.robots[r]
+    m, blocked = rb.model, paths.blocked
+    return (
+        m is not None and m.task.robot == r and rb.model_slack >= state.slack.get(r, 0)
+        and same_task(m.task, rb.task)
+        and (rb.model_blocked == blocked or (
+            m.cell_set().isdisjoint(blocked - rb.model_blocked)
+            and (not (cleared := _cleared(state, rb.model_blocked - blocked))
+                 or clears_off_paths(m, rb.state, cleared, rb.model_slack, paths))))
+    )
+
+
+def build_together(state: FleetState, robots: Iterable[RobotId],
+                   paths: GridPaths) -> dict[RobotId, RobotModel]:
+    """The shortest-path automata that :func:`model_for` would build anew for ``robots`` (those
+    with no detour allowance and no rescue whose automaton is no longer valid), built in one
+    :func:`~fleet.models.automaton.build_models` (the same automata, state for state; a
+    recomputation for a few new orders spent most of its model building on each robot's own
+    distance search and expansion). Empty if fewer than two need one, or if one of them does
+    not fit: :func:`model_for` then builds each itself and raises for the first that does not.
+    """
+    tasks = []
+    for r in robots:
+        if state.slack.get(r, 0) == 0 and not _still_valid(state, r, paths):
+            task = state.current_task(r)
+            if not task.rescue:
+                tasks.append(task)
+    if len(tasks) < 2:
+        return {}
+    try:
+        built = build_models(state.layout, tasks, blocked=paths.blocked, paths=paths)
+    except FleetError:
+        return {}
+    return {m.robot: m for m in built}
 
 
 def _cleared(state: FleetState, cells: frozenset[Cell]) -> frozenset[Cell]:
