@@ -113,13 +113,13 @@ def test_automata_built_together_are_those_built_one_by_one():
     left to ``model_for``, and a task that does not fit leaves everything to it."""
     from fleet.config.io import load_scenario
     from fleet.operations.control import FleetState
-    from fleet.operations.control.remodel import PathCache, build_together, model_for
+    from fleet.operations.control.remodel import TOGETHER, PathCache, build_together, model_for
     from tests.conftest import ROOT
 
     sc = load_scenario(ROOT / "scenarios" / "warehouse_shelves.yaml")
     lay = sc.layout
     state = FleetState(lay, lambda: 1.0)
-    items = sorted(lay.shelf_cells())[::97][:6]
+    items = sorted(lay.shelf_cells())[::37][:TOGETHER + 3]
     starts, goals = lay.allowed_starts(), lay.allowed_goals()
     for r, item in enumerate(items, start=1):
         state.add_robot(Task(r, starts[r % len(starts)], goals[-r % len(goals)], item=item), 0.0)
@@ -127,13 +127,15 @@ def test_automata_built_together_are_those_built_one_by_one():
     state.slack[2] = 3  # (a detour allowance: model_for builds a detour automaton)
     model_for(state, 3, paths)  # (valid now: kept)
     got = build_together(state, state.active(), paths)
-    assert sorted(got) == [1, 4, 5, 6]
+    assert sorted(got) == [1, *range(4, TOGETHER + 4)]
     for r, m in got.items():
         one = build_model(lay, state.current_task(r), paths=paths)
         assert (m.cells, m.phases, m.succ, m.remaining, m.initial, m.marked) == (
             one.cells, one.phases, one.succ, one.remaining, one.initial, one.marked)
-    assert build_together(state, [1, 3], paths) == {}  # (one to build: model_for builds it)
+    few = [1, 3, *range(4, TOGETHER + 2)]  # (one fewer to build than TOGETHER)
+    assert build_together(state, few, paths) == {}
     walled = PathCache(lay)(frozenset({lay.below(items[0]), lay.above(items[0])}
                                       if lay.access == "above-below" else
                                       set(lay.access_cells(items[0]))))
-    assert build_together(state, [1, 4, 5], walled) == {}
+    assert len(build_together(state, state.active(), paths)) == TOGETHER + 1
+    assert build_together(state, state.active(), walled) == {}

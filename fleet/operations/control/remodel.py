@@ -27,7 +27,12 @@ from fleet.supervision.replan import clears_off_paths, same_task
 from fleet.supervision.yielding import Sidings
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["PathCache", "build_together", "model_for", "sidings"]
+__all__ = ["PathCache", "TOGETHER", "build_together", "model_for", "sidings"]
+
+TOGETHER = 8
+"""Fewest new automata built together: below, one at a time is faster (the batch's array
+operations per layer of the paths cost more than a few robots' own searches; 161 x 63 map:
+5.4 against 12.7 ms for two robots, 25.2 against 22.5 ms for eight)."""
 
 
 class PathCache:
@@ -121,8 +126,9 @@ def build_together(state: FleetState, robots: Iterable[RobotId],
     with no detour allowance and no rescue whose automaton is no longer valid), built in one
     :func:`~fleet.models.automaton.build_models` (the same automata, state for state; a
     recomputation for a few new orders spent most of its model building on each robot's own
-    distance search and expansion). Empty if fewer than two need one, or if one of them does
-    not fit: :func:`model_for` then builds each itself and raises for the first that does not.
+    distance search and expansion). Empty if fewer than :data:`TOGETHER` need one, or if one
+    of them does not fit: :func:`model_for` then builds each itself and raises for the first
+    that does not.
     """
     tasks = []
     for r in robots:
@@ -130,7 +136,7 @@ def build_together(state: FleetState, robots: Iterable[RobotId],
             task = state.current_task(r)
             if not task.rescue:
                 tasks.append(task)
-    if len(tasks) < 2:
+    if len(tasks) < TOGETHER:
         return {}
     try:
         built = build_models(state.layout, tasks, blocked=paths.blocked, paths=paths)
