@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from fleet.config.scenario import Scenario
 from fleet.errors import RequestError
 from fleet.physical.dynamics import PointMass
-from fleet.physical.moves import Timing
+from fleet.physical.moves import Move, Timing
 from fleet.physical.trajectory import TrajectoryReport, check_trajectories
 from fleet.service.engine import LiveFleet
 from fleet.service.messages import Command, EventRequest, OrderRequest, Report
@@ -25,6 +25,8 @@ class Drive:
     end: float
     cycles: int
     trajectory: TrajectoryReport
+    moves: list[Move]
+    """Every move reported (those of ``before`` first)."""
     refused: list[str] = field(default_factory=list)
 
 
@@ -43,10 +45,11 @@ def case_inputs(sc: Scenario) -> list[tuple[float, OrderRequest | EventRequest]]
 def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest | EventRequest]],
           *, seed: int = 0, speed: tuple[float, float] = (1.0, 1.0), delay: float = 0.0,
           engine: LiveFleet | None = None, start: float = 0.0,
-          until: float = float("inf")) -> Drive:
+          until: float = float("inf"), before: Sequence[Move] = ()) -> Drive:
     """Run ``inputs`` through an engine with simulated robots until nothing is left to do
     or until ``until`` (moves then in flight stay so); ``engine``, ``start``: carry on with an
-    engine at that time (its moves in flight are carried out first)."""
+    engine at that time (its moves in flight are carried out first), ``before`` the moves
+    reported until then (the trajectory checker reads them all)."""
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     timing = Timing.of(pm)
     rng = random.Random(seed)
@@ -55,6 +58,7 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
     todo = list(inputs)
     heap: list[tuple[float, int, int, float, tuple[float, float]]] = []
     now, cycles, refused = start, 0, []
+    moves = list(before)
     failed: set[int] = set()
 
     def carry(c: Command) -> None:
@@ -89,11 +93,12 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
         for c in eng.step(batch, now).commands:
             if c.robot not in failed:
                 carry(c)
+        moves += eng.take_moves()
         if cycles > 200_000:
             raise RuntimeError("the simulated robots did not finish")
     st = eng.state
-    traj = check_trajectories(eng.moves, pm, sorted(st.robots), t_end=now,
+    traj = check_trajectories(moves, pm, sorted(st.robots), t_end=now,
                               delivery=sc.layout.delivery, initial=st.initial_xy,
                               initial_cells=st.initial_cells, removed=st.removed,
                               cols=sc.layout.cols)
-    return Drive(eng, now, cycles, traj, refused)
+    return Drive(eng, now, cycles, traj, moves, refused)

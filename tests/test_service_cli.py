@@ -141,3 +141,11 @@ def test_a_journal_keeps_its_operator_token(tmp_path, capsys, monkeypatch):
     Service(sc, fleet=30, journal=journal, token=other).journal.close()
     for f in tmp_path.iterdir():
         assert TOKEN.encode() not in f.read_bytes() and other.encode() not in f.read_bytes()
+    import sqlite3
+
+    with sqlite3.connect(journal) as db:
+        db.execute("update meta set value = '{\"salt\": 7}' where key = 'token'")
+    db.close()
+    with pytest.raises(JournalError, match="operator token record is damaged"):
+        Service(sc, fleet=30, journal=journal, token=other)
+    Service(sc, fleet=30, journal=journal, token=other, new_token=True).journal.close()

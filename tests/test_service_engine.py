@@ -39,6 +39,10 @@ def test_case_study_by_reports_matches_the_controller(case) -> None:
     ref = run_scenario(case, policy="dependency")
     assert _trips(orders) == _trips(ref.orders.values())
     assert not d.engine.records.rejected_plans
+    # (the engine hands its reported moves on and keeps no history of them: over a day of
+    # hundreds of robots that would grow by gigabytes)
+    assert len(d.moves) > 30 * 10 and d.engine.moves == []
+    assert d.engine.records.moves == [] and d.engine.records.log == []
 
 
 @settings(max_examples=25, deadline=None)
@@ -112,16 +116,16 @@ def test_a_restored_engine_has_the_same_state_and_finishes_the_run(case, tmp_pat
     assert eng.in_flight and eng.state.orders  # mid-run
     j = Journal(tmp_path / "j", {"scenario": case.name, "fleet": 30})
     everything = parts(eng, sorted(eng.state.orders))
-    j.add_cycle([], half.end, everything, [move_row(m) for m in eng.moves])
-    got = j.load()
-    back = restore(case, 30, got.parts, [move_from_row(r) for r in got.moves], list(eng.queue),
-                   mode="default", seed=5, speed=lambda r: 1.0)
+    j.add_cycle([], half.end, everything, [move_row(m) for m in half.moves])
+    got = j.load(moves=True)
+    back = restore(case, 30, got.parts, list(eng.queue), mode="default", seed=5,
+                   speed=lambda r: 1.0)
     assert parts(back, sorted(back.state.orders)) == everything
-    assert back.moves == eng.moves
+    assert [move_from_row(r) for r in got.moves] == half.moves
     rest = [(t, x) for t, x in inputs if t > 45.0]
     cyc = back.step([], half.end, "restored")
     assert cyc.recomputations == 1 and not (set(c.robot for c in cyc.commands) & set(eng.in_flight))
-    d = drive(case, 30, rest, seed=5, engine=back, start=half.end)
+    d = drive(case, 30, rest, seed=5, engine=back, start=half.end, before=half.moves)
     assert all(o.status is OrderStatus.DELIVERED for o in back.state.orders.values())
     assert len(back.state.orders) == 30
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
@@ -191,3 +195,32 @@ def test_a_long_poll_waiting_at_the_stop_gets_a_503(case, tmp_path) -> None:
 
     got = asyncio.run(run())
     assert got.status_code == 503 and got.json() == {"error": STOPPING}
+
+
+def test_a_journal_loads_its_orders_and_registrations_not_its_history(tmp_path) -> None:
+    """A restart reads the orders, the registrations and the inputs after the last cycle; the
+    reports before it and the moves are read only when asked (a day holds millions)."""
+    import json
+    import sqlite3
+
+    from fleet.service.journal import Journal
+
+    j = Journal(tmp_path / "j", {"scenario": "s", "fleet": 3})
+    report = {"robot": 1, "seq": 1, "x": 0.0, "y": 0.0}
+    j.add_cycle([("register", 0.0, {"robot": 1, "speed": 1.5}), ("order", 0.0, {"order": 1}),
+                 ("report", 1.0, report)], 1.0, {"robot:1": "{}"}, [[1, 2]])
+    j.add_cycle([("report", 2.0, {**report, "seq": 2}), ("order", 2.0, {"order": 2})], 2.0,
+                {}, [[3, 4]])
+    j.close()
+    with sqlite3.connect(tmp_path / "j") as db:  # (an input journaled after the last cycle)
+        db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
+                   (9e9, 3.0, "report", json.dumps({**report, "seq": 3})))
+    db.close()
+    j = Journal(tmp_path / "j", {"scenario": "s", "fleet": 3})
+    got = j.load()
+    assert [d["order"] for _, d in got.orders] == [1, 2] and got.registered == {1: 1.5}
+    assert got.moves == [] and got.parts == {"robot:1": {}}
+    assert [(kind, d["seq"]) for _, kind, d in got.pending] == [("report", 3)]
+    assert got.time == 3.0
+    assert j.load(moves=True).moves == [[1, 2], [3, 4]]
+    j.close()

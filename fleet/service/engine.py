@@ -116,7 +116,8 @@ class LiveFleet:
         self.last_seq: dict[RobotId, int] = {}
         """The last command number each robot reported."""
         self.moves: list[Move] = []
-        """Reported moves with their service times (for the trajectory checker)."""
+        """Moves reported since the last :meth:`take_moves`, with their service times (the
+        engine keeps no history of moves: its memory stays bounded over a day)."""
         self._paths = PathCache(sc.layout)
         self._aisles = frozenset(sc.layout.aisle_cells())
         self._rng = random.Random(f"{seed}:dispatch")
@@ -166,6 +167,11 @@ class LiveFleet:
         return {"order": oid, "status": o.status.value, "robot": o.robot, "item": o.item,
                 "start": o.start, "goal": o.goal, "dispatched": o.dispatched,
                 "picked": o.picked, "delivered": o.delivered, "note": o.note}
+
+    def take_moves(self) -> list[Move]:
+        """The moves reported since the last call (for the journal, the trajectory checker)."""
+        out, self.moves = self.moves, []
+        return out
 
     # -- saved and restored state (:mod:`fleet.service.snapshot`) ---------------------------
     def boxes_due(self) -> list[Cell]:
@@ -408,8 +414,7 @@ class LiveFleet:
         start = min(cmd.issued + max(0.0, rep.started), now)
         stop = (rep.x, rep.y)
         real = mv._replace(start=start, report=now, stop=None if stop == mv.x1 else stop)
-        self.moves.append(real)
-        self.records.commanded([real])
+        self.moves.append(real)  # (not in the recorder's log: the journal is the record)
         if st.robots[r].free <= now:
             st.robots[r].free = now
         if cmd.dst == self.sc.layout.delivery:

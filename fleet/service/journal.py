@@ -47,6 +47,7 @@ create table if not exists inputs (
     body text not null);
 create table if not exists parts (key text primary key, value text not null);
 create table if not exists moves (seq integer primary key, row text not null);
+create index if not exists inputs_kept on inputs(seq) where kind != 'report';
 """
 
 
@@ -62,7 +63,7 @@ class Loaded:
     parts: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Each part's last value (robots, orders, maps)."""
     moves: list[list[Any]] = field(default_factory=list)
-    """Every reported move, as rows."""
+    """Every reported move, as rows (read only if asked: a restart needs none)."""
     orders: list[tuple[int, dict[str, Any]]] = field(default_factory=list)
     """Every accepted order (input seq, body), in acceptance order."""
     registered: dict[int, float] = field(default_factory=dict)
@@ -136,9 +137,15 @@ class Journal:
         again). Only a salted HMAC of the token is stored."""
         row = self._db.execute("select value from meta where key='token'").fetchone()
         if row is not None and not replace:
-            held = json.loads(row[0])
-            mac = hmac.new(bytes.fromhex(held["salt"]), token.encode(), hashlib.sha256)
-            if hmac.compare_digest(mac.hexdigest(), held["mac"]):
+            try:
+                held = json.loads(row[0])
+                mac = hmac.new(bytes.fromhex(held["salt"]), token.encode(), hashlib.sha256)
+                same = hmac.compare_digest(mac.hexdigest(), str(held["mac"]))
+            except (ValueError, KeyError, TypeError):
+                self.close()
+                raise JournalError(f"journal {self.path}: its operator token record is "
+                                   "damaged (--new-token writes a new one)") from None
+            if same:
                 return
             self.close()
             raise JournalError(
@@ -182,8 +189,12 @@ class Journal:
         self.applied = applied
         return seqs
 
-    def load(self) -> Loaded:
-        """The journal's content (see :class:`Loaded`)."""
+    def load(self, *, moves: bool = False) -> Loaded:
+        """The journal's content (see :class:`Loaded`; the reported moves with ``moves``).
+
+        A day's journal holds millions of reports: the restart reads the orders and
+        registrations (an index of the inputs that are not reports) and the inputs after the
+        last cycle, not the reports before it, nor (unless asked) the moves."""
         out = Loaded(dict(self.header))
         db = self._db
         meta = dict(db.execute("select key, value from meta where key != 'header'").fetchall())
@@ -193,16 +204,20 @@ class Journal:
         for k, v in db.execute("select key, value from parts"):
             out.parts[k] = json.loads(v)
             self._last[k] = v
-        out.moves = [json.loads(r) for (r,) in db.execute("select row from moves order by seq")]
-        for seq, wall, t, kind, body in db.execute(
-                "select seq, wall, t, kind, body from inputs order by seq"):
+        if moves:
+            out.moves = [json.loads(r) for (r,) in db.execute("select row from moves order by seq")]
+        kept = db.execute("select seq, wall, t, kind, body from inputs where kind != 'report' "
+                          "order by seq").fetchall()
+        after = db.execute("select seq, wall, t, kind, body from inputs where seq > ? "
+                           "order by seq", (out.applied,)).fetchall()
+        for seq, _, _, kind, body in kept:
             d = json.loads(body)
             if kind == "order":
                 out.orders.append((seq, d))
             elif kind == "register":
                 out.registered[int(d["robot"])] = float(d["speed"])
-            if seq > out.applied:
-                out.pending.append((seq, kind, d))
+        for seq, wall, t, kind, body in after:
+            out.pending.append((seq, kind, json.loads(body)))
             if out.wall is None or wall >= out.wall:
                 out.time, out.wall = max(out.time, t), wall
         return out

@@ -111,7 +111,7 @@ def journal_trajectories(journal: Path, pm: PointMass, delivery: int, cols: int
     """The journal's content and the trajectory checker on every move the robots reported."""
     j = Journal(journal)
     try:
-        got = j.load()
+        got = j.load(moves=True)
     finally:
         j.close()
     moves = [move_from_row(r) for r in got.moves]

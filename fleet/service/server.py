@@ -28,7 +28,7 @@ from typing import Any
 
 from fleet.config.scenario import Scenario
 from fleet.errors import RequestError
-from fleet.operations.control.state import UNDER_WAY, RobotStatus
+from fleet.operations.control.state import RobotStatus
 from fleet.operations.records import OrderStatus
 from fleet.service.engine import LiveFleet
 from fleet.service.journal import Journal
@@ -36,11 +36,10 @@ from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report, re
 from fleet.service.metrics import Metrics
 from fleet.service.snapshot import (
     command_dict,
-    move_from_row,
     move_row,
-    open_orders,
     parts,
     restore,
+    unfinished_orders,
 )
 
 __all__ = ["Service", "MAX_INBOX"]
@@ -99,7 +98,7 @@ class Service:
             base = 0.0
             self._restart: str | None = None
         else:
-            self.engine = restore(sc, fleet, got.parts, [move_from_row(r) for r in got.moves],
+            self.engine = restore(sc, fleet, got.parts,
                                   [_order(d) for seq, d in got.orders if seq <= got.applied],
                                   mode=mode, seed=seed, window=window, speed=speed,
                                   say=self.say)
@@ -114,8 +113,10 @@ class Service:
         self.lock = asyncio.Lock()
         """Held by the loop while the engine changes; requests that read it take it too."""
         self._orders_written = len(self.engine.state.orders)
-        self._open = open_orders(self.engine)
-        self._moves_written = len(self.engine.moves)
+        self._unfinished = unfinished_orders(self.engine)
+        """The controller's orders not delivered (a delivered order stays so; one given up may
+        be taken up again): the only ones whose parts a cycle may change."""
+        self._delivered = len(self.engine.state.orders) - len(self._unfinished)
         self._reported_at: dict[int, float] = {}
         self._recomputed_at = -math.inf
         self.metrics = Metrics()
@@ -241,24 +242,22 @@ class Service:
         st = eng.state
         new = range(self._orders_written + 1, len(st.orders) + 1)
         self._orders_written = len(st.orders)
+        orders = set(new)
         if robots is None:
-            open_now = open_orders(eng)
-            orders = open_now | self._open | set(new)
-            self._open = open_now
+            orders |= self._unfinished
         else:
-            orders = set(new)
             for r in robots:
                 rb = st.robots.get(r)
                 for oid in (rb.order if rb else None, st.rescue_order.get(r)):
                     if oid is not None:
                         orders.add(oid)
-            for oid in orders:
-                if st.orders[oid].status in UNDER_WAY:
-                    self._open.add(oid)
-                else:
-                    self._open.discard(oid)
-        moves = [move_row(mv) for mv in eng.moves[self._moves_written:]]
-        self._moves_written = len(eng.moves)
+        for oid in orders:
+            if st.orders[oid].status is not OrderStatus.DELIVERED:
+                self._unfinished.add(oid)
+            elif oid in self._unfinished or oid in new:
+                self._unfinished.discard(oid)
+                self._delivered += 1
+        moves = [move_row(mv) for mv in eng.take_moves()]
         self.journal.add_cycle(rows, now, parts(eng, sorted(orders), robots), moves,
                                replayed=replayed)
 
@@ -312,8 +311,9 @@ class Service:
                          "to": [flight["x"], flight["y"]] if flight else None,
                          "order": rb.order}
         counts = {s.value: 0 for s in OrderStatus}
-        for o in list(st.orders.values()):
-            counts[o.status.value] += 1
+        for oid in self._unfinished:  # (not every order of the day: those delivered are counted)
+            counts[st.orders[oid].status.value] += 1
+        counts[OrderStatus.DELIVERED.value] += self._delivered
         counts["held"] = len(eng.held)
         counts["queued"] = len(eng.queue) - counts["held"]
         recs = eng.records.recomputations

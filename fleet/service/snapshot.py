@@ -15,14 +15,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from fleet.config.scenario import Scenario
-from fleet.operations.control.state import UNDER_WAY, RobotState, RobotStatus
+from fleet.operations.control.state import RobotState, RobotStatus
 from fleet.operations.records import OrderRecord, OrderStatus
 from fleet.physical.moves import Move
 from fleet.service.engine import LiveFleet
 from fleet.service.messages import Command, OrderRequest
 from fleet.types import RobotId, Task
 
-__all__ = ["command_dict", "parts", "move_row", "move_from_row", "open_orders", "restore"]
+__all__ = ["command_dict", "parts", "move_row", "move_from_row", "unfinished_orders", "restore"]
 
 
 def move_row(mv: Move) -> list[Any]:
@@ -89,19 +89,20 @@ def parts(eng: LiveFleet, orders: Iterable[int], robots: Iterable[RobotId] | Non
     return out
 
 
-def open_orders(eng: LiveFleet) -> set[int]:
-    """The controller's orders not finished yet."""
-    return {o.order for o in eng.state.orders.values() if o.status in UNDER_WAY}
+def unfinished_orders(eng: LiveFleet) -> set[int]:
+    """The controller's orders not delivered (under way, or given up: such an order may be
+    taken up again)."""
+    return {o.order for o in eng.state.orders.values() if o.status is not OrderStatus.DELIVERED}
 
 
 def restore(
-    sc: Scenario, fleet: int, state: Mapping[str, Mapping[str, Any]], moves: list[Move],
+    sc: Scenario, fleet: int, state: Mapping[str, Mapping[str, Any]],
     orders: Sequence[OrderRequest], *, mode: str, seed: int, window: float = 0.0,
     speed: Callable[[RobotId], float], say: Callable[[str], None] | None = None,
 ) -> LiveFleet:
-    """An engine in the state that the parts ``state`` describe (key -> its last value), with
-    the reported ``moves`` so far; of the accepted ``orders`` (in order), those not dispatched
-    are queued again. It has no plan yet: the first :meth:`~LiveFleet.step` recomputes
+    """An engine in the state that the parts ``state`` describe (key -> its last value); of
+    the accepted ``orders`` (in order), those not dispatched are queued again (the moves
+    reported so far stay in the journal: the engine needs none of them). It has no plan yet: the first :meth:`~LiveFleet.step` recomputes
     (``cause``)."""
     eng = LiveFleet(sc, fleet, mode=mode, seed=seed, window=window, speed=speed, say=say)
     st = eng.state
@@ -147,6 +148,5 @@ def restore(
         st.removed = {r: t for r, t in m["removed"]}
         eng.held = set(m["held"])
         eng.resume_pending(m["boxes_due"], m["fail_on_report"])
-    eng.moves = list(moves)
     eng.queue = [q for q in orders if q.order not in eng.fleet_order]
     return eng
