@@ -7,13 +7,16 @@ and, in this process, 200 robot clients with the world's orders, boxes and break
 (``fleet robots``' code) running until every order is finished. Reported: the service's
 command latency (a robot's report arriving to its next command, when the report enables one at
 once) and recomputation times, the clients' report round trip (journaled before the answer),
-and the orders sent against those the journal accounts for (delivered, impossible, unfinished).
+the orders sent against those the journal accounts for (delivered, impossible, unfinished),
+and the processor time of the service and of the clients per second of the run (in cores: both
+share the machine, so their sum near its core count means the run measures a saturated machine).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -49,21 +52,26 @@ def main() -> None:
     for sync in args.sync.split(","):
         with tempfile.TemporaryDirectory() as tmp:
             journal = Path(tmp) / "bench.journal"
+            before = os.times()
             srv = start(journal, "large_warehouse", "--fleet", str(args.robots), "--sync", sync,
                         scale=args.time_scale)
             try:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 st = run_clients(srv.url, TOKEN, args.robots, feed, seed=args.seed,
                                  failure_rate=cfg.failure_rate,
                                  time_unit_seconds=cfg.time_unit_seconds)
                 wall = time.perf_counter() - t0
+                clients_cpu = time.process_time() - c0
                 state = httpx.get(f"{srv.url}/api/state", trust_env=False, timeout=30).json()
             finally:
                 stop(srv)
+            after = os.times()  # (the service is a child waited for: its processor time)
+            service_cpu = (after.children_user - before.children_user
+                           + after.children_system - before.children_system)
             got, traj = journal_trajectories(journal, pm, sc.layout.delivery, sc.layout.cols)
         kept = [d for k, d in got.parts.items() if k.startswith("order:")]
         o = state["orders"]
-        lat, rec = state["command_latency_ms"], state["recompute_ms"]
+        lat, rec, com = state["command_latency_ms"], state["recompute_ms"], state["commit_ms"]
         rt = sorted(st.report_ms)
         accounted = o["delivered"] + o["impossible"]
         rows.append([
@@ -74,7 +82,9 @@ def main() -> None:
             round(lat["plain_p99"], 1),
             round(percentile(rt, 50), 1), round(percentile(rt, 99), 1),
             rec["n"], round(rec["p50"], 1), round(rec["p99"], 1), round(rec["max"], 1),
-            traj.collisions, st.refusals,
+            round(com["p50"], 1), round(com["p99"], 1), round(com["max"], 1),
+            traj.collisions, st.refusals, round(service_cpu / wall, 2),
+            round(clients_cpu / wall, 2),
         ])
     print(f"## {args.robots} robot clients, {orders} orders ({cfg.arrival_rate:g}/h for "
           f"{args.horizon:g} s), boxes and breakdowns of the world, on loopback\n")
@@ -85,7 +95,9 @@ def main() -> None:
          "same, reports that waited for no recomputation: p50 (ms)", "p99 (ms)",
          "report round trip p50 (ms)", "report round trip p99 (ms)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)",
-         "collisions (reported moves)", "4xx answers"], rows))
+         "journal commit p50 (ms)", "journal commit p99 (ms)", "journal commit max (ms)",
+         "collisions (reported moves)", "4xx answers", "service CPU (cores)",
+         "clients CPU (cores)"], rows))
 
 
 if __name__ == "__main__":

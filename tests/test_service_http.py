@@ -64,6 +64,8 @@ def test_case_study_over_http(case, tmp_path):
         (o.item, o.start, o.goal) for o in ref.orders.values())
     assert 'fleet_orders{status="delivered"} 30.0' in metrics
     assert "fleet_recompute_seconds_count" in metrics
+    assert "fleet_journal_commit_seconds_count" in metrics
+    assert st.final["commit_ms"]["n"] > 30 and st.final["commit_ms"]["p50"] > 0
 
 
 def test_a_crash_loses_no_order(case, tmp_path):

@@ -235,7 +235,8 @@ def create_app(svc: Service) -> FastAPI:
         async with svc.lock:  # (the engine is not changing)
             view = svc.view
         return {**view, "time": svc.now(), "command_latency_ms": svc.metrics.latency_ms(),
-                "recompute_ms": svc.metrics.recompute_ms()}
+                "recompute_ms": svc.metrics.recompute_ms(),
+                "commit_ms": svc.metrics.commit_ms()}
 
     @app.get("/api/stream")
     async def stream(request: Request) -> StreamingResponse:

@@ -1,7 +1,7 @@
 """The service's metrics in the Prometheus text format (``GET /metrics``), by prometheus_client.
 
 Counters and gauges of orders, deliveries, the queue and the robots; histograms of the
-recomputation times, of an engine cycle, and of the command latency (from a robot's report
+recomputation times, of an engine cycle, of its journal commit, and of the command latency (from a robot's report
 arriving to the next command it is given, when that report enables one at once).
 """
 
@@ -36,12 +36,17 @@ class Metrics:
                                    registry=r)
         self.cycle_time = Histogram("fleet_cycle_seconds", "Wall-clock time of an engine "
                                     "cycle", buckets=_SECONDS, registry=r)
+        self.commit_time = Histogram(
+            "fleet_journal_commit_seconds", "Wall-clock time of a cycle's journal commit "
+            "(its serialisation included; with --sync full it waits for the disk)",
+            buckets=_SECONDS, registry=r)
         self.command_latency = Histogram(
             "fleet_command_latency_seconds", "From a robot's report to its next command",
             buckets=_SECONDS, registry=r)
         self.latencies: deque[float] = deque(maxlen=KEEP)
         self.plain: deque[float] = deque(maxlen=KEEP)
         self.recomputes: deque[float] = deque(maxlen=KEEP)
+        self.commits: deque[float] = deque(maxlen=KEEP)
 
     def latency(self, seconds: float, recomputed: bool) -> None:
         """A command issued ``seconds`` after the report that enabled it arrived
@@ -65,6 +70,16 @@ class Metrics:
         out = _quantiles_ms(self.recomputes)
         out["max"] = max(self.recomputes) * 1000 if self.recomputes else None
         return out
+
+    def commit_ms(self) -> dict[str, float | int | None]:
+        """The same of the cycles' journal commits, with the longest."""
+        out = _quantiles_ms(self.commits)
+        out["max"] = max(self.commits) * 1000 if self.commits else None
+        return out
+
+    def commit(self, seconds: float) -> None:
+        self.commit_time.observe(seconds)
+        self.commits.append(seconds)
 
     def cycle(self, seconds: float, recomputations: Sequence[float]) -> None:
         self.cycle_time.observe(seconds)

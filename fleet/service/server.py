@@ -230,8 +230,10 @@ class Service:
         the lock held)."""
         t0 = time.perf_counter()
         cycle = self.engine.step(inputs, now, cause)
-        self.metrics.cycle(time.perf_counter() - t0, cycle.seconds)
+        t1 = time.perf_counter()
+        self.metrics.cycle(t1 - t0, cycle.seconds)
         self._journal_cycle(rows, replayed, now, cycle.robots)
+        self.metrics.commit(time.perf_counter() - t1)
         return cycle
 
     def _journal_cycle(self, rows: list[tuple[str, float, dict[str, Any]]], replayed: int,
