@@ -8,7 +8,9 @@ appended, and the last input applied is noted. So the journal grows with the inp
 moves only, not with the number of cycles, and after a crash (``kill -9``) it holds every
 acknowledged input and every command a robot may be carrying out. Restarting with it
 (:meth:`Journal.load`) gives the last state committed (and any inputs journaled after it, which
-the restarted engine applies again: none when every cycle commits its inputs itself).
+the restarted engine applies again: none when every cycle commits its inputs itself), without
+reading the day's reports and moves. A journal also keeps a salted HMAC of its service's
+operator token (:meth:`Journal.claim_token`): the robots' tokens derive from it.
 
 By default commits use ``synchronous=FULL``: in WAL mode a commit is on the disk when it
 returns, so an acknowledgement survives a power cut too. With ``sync="normal"`` a commit is in
