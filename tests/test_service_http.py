@@ -201,6 +201,12 @@ def test_the_openapi_document_says_what_the_service_answers(fuzzed):
     assert "security" not in spec["paths"]["/api/state"]["get"]
     got = _send(http, tokens, "POST", "/api/orders", "op", b'{"item": "12"}')
     assert set(got.json()) == set(spec["components"]["schemas"]["ErrorBody"]["properties"])
+    # The docs' pages load their scripts from the service itself (no CDN: offline networks).
+    for page in ("/docs", "/redoc"):
+        html = http.get(page).text
+        assert "cdn." not in html and "/static-offline-docs/" in html, page
+    js = http.get("/static-offline-docs/swagger-ui-bundle.js")
+    assert js.status_code == 200 and len(js.content) > 100_000
 
 
 def test_an_unregistered_robot_is_named(fuzzed):

@@ -22,6 +22,7 @@ from fastapi import Depends, FastAPI, Path, Query, Request, Security
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi_offline import FastAPIOffline
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -173,8 +174,11 @@ def create_app(svc: Service) -> FastAPI:
                 task.cancel()
             svc.journal.close()
 
-    app = FastAPI(title="fleet scheduling service", lifespan=lifespan,
-                  description="Orders in, commands out, reports back (iSupCon supervisors).")
+    # (the API docs' pages with Swagger UI and ReDoc served from the package, not a CDN: a
+    # warehouse's network may have no way out)
+    app = FastAPIOffline(title="fleet scheduling service", lifespan=lifespan,
+                         description="Orders in, commands out, reports back (iSupCon "
+                                     "supervisors).")
     app.add_middleware(_LimitBody, limit=MAX_BODY)
 
     @app.exception_handler(RequestError)
