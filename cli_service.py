@@ -88,6 +88,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from fleet.config.io import load_scenario
     from fleet.config.outputs import safe_name
     from fleet.service.app import create_app
+    from fleet.service.journal import TokenMismatchError
     from fleet.service.server import Service
 
     path = _scenario_path(args)
@@ -103,14 +104,23 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if window is None:
         window = float(sc.world.get("batching_window", 0.0)) if sc.world else 0.0
     _check_port(args.host, args.port)  # (first: a refused start writes no journal)
-    svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
-                  mode=args.mode, seed=args.seed, window=window, sync=args.sync,
-                  new_token=args.new_token, say=lambda msg: None)
+    try:
+        svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
+                      mode=args.mode, seed=args.seed, window=window, sync=args.sync,
+                      new_token=args.new_token, say=lambda msg: None)
+    except TokenMismatchError:
+        if not generated:
+            raise
+        raise FleetError(f"journal {journal}: its service has an operator token and none was "
+                         "given: pass it (--token or FLEET_TOKEN), or --new-token to start "
+                         "with a new one (registered robots then register again)") from None
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)
     if generated:
         print(f"  operator token (pass --token or FLEET_TOKEN to keep it): {token}", flush=True)
+    if args.new_token and svc.restarted:
+        print("  operator token replaced: robots registered before register again", flush=True)
     if not _loopback(args.host):
         print(f"  warning: serving on {args.host}, not a loopback address", file=sys.stderr)
     print(f"  {url}/ live page, {url}/docs API, {url}/metrics", flush=True)

@@ -131,9 +131,10 @@ def test_a_journal_keeps_its_operator_token(tmp_path, capsys, monkeypatch):
     other = "another-operator-token-7"
     sc = load_scenario(ROOT / "scenarios" / "case_study.yaml")
     Service(sc, fleet=30, journal=journal, token=TOKEN).journal.close()
-    for argv in (["--token", other], []):
+    for argv, says in ((["--token", other], "another operator token"),
+                       ([], "has an operator token and none was given")):
         assert main(["serve", *argv, "--journal", str(journal), "--port", _free_port()]) == 2
-        assert "another operator token" in _err(capsys)
+        assert says in _err(capsys)
     Service(sc, fleet=30, journal=journal, token=TOKEN).journal.close()  # the same: taken
     Service(sc, fleet=30, journal=journal, token=other, new_token=True).journal.close()
     with pytest.raises(JournalError, match="another operator token"):

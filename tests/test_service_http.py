@@ -195,7 +195,7 @@ def test_the_openapi_document_says_what_the_service_answers(fuzzed):
                          ("/api/robots/{r}/command", "get"), ("/api/robots/{r}/reports", "post")):
         op = spec["paths"][path][method]
         assert op["security"] == [{"HTTPBearer": []}], path
-        for code in ("401", "403", "422"):
+        for code in ("401", "403", "422", "503"):
             schema = op["responses"][code]["content"]["application/json"]["schema"]
             assert schema == {"$ref": "#/components/schemas/ErrorBody"}, (path, code)
     assert "security" not in spec["paths"]["/api/state"]["get"]

@@ -88,7 +88,7 @@ def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 _WHY = {
-    401: "No token (Authorization: Bearer ...)",
+    401: "No bearer token (Authorization: Bearer ...)",
     403: "Not the token this route needs",
     404: "No such order or robot",
     409: "The input contradicts the state (a failure of a robot not in play, a report of a "
@@ -200,7 +200,7 @@ def create_app(svc: Service) -> FastAPI:
     async def bearer(cred: Annotated[HTTPAuthorizationCredentials | None, Security(scheme)]
                      ) -> str:
         if cred is None:
-            raise RequestError(401, "missing token (Authorization: Bearer ...)")
+            raise RequestError(401, "no bearer token (Authorization: Bearer ...)")
         return cred.credentials
 
     async def operator(token: Annotated[str, Depends(bearer)]) -> None:
@@ -314,7 +314,7 @@ def create_app(svc: Service) -> FastAPI:
         await svc.submit("register", {"robot": r, "speed": (body or RegisterBody()).speed})
         return {"robot": r, "token": svc.robot_token(r)}
 
-    @app.get("/api/robots/{r}/command", responses=_errors(401, 403, 404, 422))
+    @app.get("/api/robots/{r}/command", responses=_errors(401, 403, 404, 422, 503))
     async def command(r: Robot, wait: Annotated[float, Query(ge=0.0, le=60.0)] = 0.0,
                       after: Annotated[int, Query(ge=0)] = 0) -> dict[str, Any]:
         """Robot ``r``'s command in flight (the same until reported), waiting up to ``wait``

@@ -211,8 +211,8 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
             left = o["queued"] + o["held"] + o["open"] + o["carried"]
             if time.monotonic() - last_say > 5:
                 last_say = time.monotonic()
-                say(f"t={state['time']:.0f}: {o['delivered']} delivered, {left} under way, "
-                    f"{state['moving']} robots moving")
+                say(f"t={state['time']:.0f}: the service's orders: {o['delivered']} delivered, "
+                    f"{left} under way; {state['moving']} robots moving")
             if time.monotonic() - t0 > max_seconds:
                 say(f"stopping after {max_seconds:g} s")
                 break

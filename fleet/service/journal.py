@@ -34,7 +34,7 @@ from typing import Any
 
 from fleet.errors import FleetError
 
-__all__ = ["JournalError", "Journal", "Loaded", "INPUT_KINDS", "SYNC"]
+__all__ = ["JournalError", "TokenMismatchError", "Journal", "Loaded", "INPUT_KINDS", "SYNC"]
 
 SYNC = ("full", "normal")
 """Durability levels: on the disk at each commit, or with the operating system."""
@@ -55,6 +55,17 @@ create index if not exists inputs_kept on inputs(seq) where kind != 'report';
 
 class JournalError(FleetError):
     """The journal cannot be opened or belongs to another service (names the file)."""
+
+
+class TokenMismatchError(JournalError):
+    """The journal was started under another operator token (:meth:`Journal.claim_token`)."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(
+            f"journal {path}: its service has another operator token: pass that one (--token "
+            "or FLEET_TOKEN), or replace it with --new-token (registered robots then register "
+            "again)")
+        self.path = path
 
 
 @dataclass
@@ -150,10 +161,7 @@ class Journal:
             if same:
                 return
             self.close()
-            raise JournalError(
-                f"journal {self.path}: its service has another operator token: pass that one "
-                "(--token or FLEET_TOKEN), or replace it with --new-token (registered robots "
-                "then register again)")
+            raise TokenMismatchError(self.path)
         salt = secrets.token_bytes(16)
         mac = hmac.new(salt, token.encode(), hashlib.sha256)
         self._db.execute("insert or replace into meta values ('token', ?)",
