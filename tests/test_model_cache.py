@@ -126,16 +126,16 @@ def test_automata_built_together_are_those_built_one_by_one():
     paths = PathCache(lay)(frozenset())
     state.slack[2] = 3  # (a detour allowance: model_for builds a detour automaton)
     model_for(state, 3, paths)  # (valid now: kept)
-    got = build_together(state, state.active(), paths)
+    got, _ = build_together(state, state.active(), paths)
     assert sorted(got) == [1, *range(4, TOGETHER + 4)]
     for r, m in got.items():
         one = build_model(lay, state.current_task(r), paths=paths)
         assert (m.cells, m.phases, m.succ, m.remaining, m.initial, m.marked) == (
             one.cells, one.phases, one.succ, one.remaining, one.initial, one.marked)
     few = [1, 3, *range(4, TOGETHER + 2)]  # (one fewer to build than TOGETHER)
-    assert build_together(state, few, paths) == {}
+    assert build_together(state, few, paths)[0] == {}
     walled = PathCache(lay)(frozenset({lay.below(items[0]), lay.above(items[0])}
                                       if lay.access == "above-below" else
                                       set(lay.access_cells(items[0]))))
-    assert len(build_together(state, state.active(), paths)) == TOGETHER + 1
-    assert build_together(state, state.active(), walled) == {}
+    assert len(build_together(state, state.active(), paths)[0]) == TOGETHER + 1
+    assert build_together(state, state.active(), walled)[0] == {}

@@ -156,7 +156,6 @@ class _LimitBody:
         await self.app(scope, limited, guarded)
 
 
-
 def create_app(svc: Service) -> FastAPI:
     """The service's ASGI application; its lifespan runs :meth:`Service.pump`."""
 

@@ -152,8 +152,8 @@ class Journal:
         if row is not None and not replace:
             try:
                 held = json.loads(row[0])
-                mac = hmac.new(bytes.fromhex(held["salt"]), token.encode(), hashlib.sha256)
-                same = hmac.compare_digest(mac.hexdigest(), str(held["mac"]))
+                same = hmac.compare_digest(_mac(bytes.fromhex(held["salt"]), token),
+                                           str(held["mac"]))
             except (ValueError, KeyError, TypeError):
                 self.close()
                 raise JournalError(f"journal {self.path}: its operator token record is "
@@ -163,9 +163,8 @@ class Journal:
             self.close()
             raise TokenMismatchError(self.path)
         salt = secrets.token_bytes(16)
-        mac = hmac.new(salt, token.encode(), hashlib.sha256)
         self._db.execute("insert or replace into meta values ('token', ?)",
-                         (json.dumps({"salt": salt.hex(), "mac": mac.hexdigest()}),))
+                         (json.dumps({"salt": salt.hex(), "mac": _mac(salt, token)}),))
 
     def add_cycle(self, inputs: Iterable[tuple[str, float, Mapping[str, Any]]], t: float,
                   parts: Mapping[str, str], moves: list[list[Any]], *, replayed: int = 0
@@ -231,6 +230,11 @@ class Journal:
             if out.wall is None or wall >= out.wall:
                 out.time, out.wall = max(out.time, t), wall
         return out
+
+
+def _mac(salt: bytes, token: str) -> str:
+    """What a journal keeps of an operator token: its HMAC under the journal's salt."""
+    return hmac.new(salt, token.encode(), hashlib.sha256).hexdigest()
 
 
 def _take_lock(path: Path) -> int | None:

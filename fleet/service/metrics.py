@@ -1,8 +1,9 @@
 """The service's metrics in the Prometheus text format (``GET /metrics``), by prometheus_client.
 
 Counters and gauges of orders, deliveries, the queue and the robots; histograms of the
-recomputation times, of an engine cycle, of its journal commit, and of the command latency (from a robot's report
-arriving to the next command it is given, when that report enables one at once).
+recomputation times, of an engine cycle, of its journal commit, and of the command latency
+(from a robot's report arriving to the next command it is given, when that report enables one
+at once).
 """
 
 from __future__ import annotations
@@ -67,15 +68,11 @@ class Metrics:
 
     def recompute_ms(self) -> dict[str, float | int | None]:
         """The same of the recomputation times, with the longest."""
-        out = _quantiles_ms(self.recomputes)
-        out["max"] = max(self.recomputes) * 1000 if self.recomputes else None
-        return out
+        return _quantiles_ms(self.recomputes, longest=True)
 
     def commit_ms(self) -> dict[str, float | int | None]:
         """The same of the cycles' journal commits, with the longest."""
-        out = _quantiles_ms(self.commits)
-        out["max"] = max(self.commits) * 1000 if self.commits else None
-        return out
+        return _quantiles_ms(self.commits, longest=True)
 
     def commit(self, seconds: float) -> None:
         self.commit_time.observe(seconds)
@@ -98,8 +95,13 @@ class Metrics:
         return generate_latest(self.registry)
 
 
-def _quantiles_ms(values: deque[float]) -> dict[str, float | int | None]:
-    if not values:
-        return {"p50": None, "p99": None, "n": 0}
+def _quantiles_ms(values: deque[float], longest: bool = False
+                  ) -> dict[str, float | int | None]:
+    """Median, 99th percentile, count (and with ``longest`` the maximum) of ``values`` in ms."""
     a = np.fromiter(values, dtype=float) * 1000
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "n": len(a)}
+    out: dict[str, float | int | None] = {
+        "p50": float(np.percentile(a, 50)) if len(a) else None,
+        "p99": float(np.percentile(a, 99)) if len(a) else None, "n": len(a)}
+    if longest:
+        out["max"] = float(a.max()) if len(a) else None
+    return out

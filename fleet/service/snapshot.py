@@ -102,8 +102,8 @@ def restore(
 ) -> LiveFleet:
     """An engine in the state that the parts ``state`` describe (key -> its last value); of
     the accepted ``orders`` (in order), those not dispatched are queued again (the moves
-    reported so far stay in the journal: the engine needs none of them). It has no plan yet: the first :meth:`~LiveFleet.step` recomputes
-    (``cause``)."""
+    reported so far stay in the journal: the engine needs none of them). It has no plan yet:
+    the first :meth:`~LiveFleet.step` recomputes (``cause``)."""
     eng = LiveFleet(sc, fleet, mode=mode, seed=seed, window=window, speed=speed, say=say)
     st = eng.state
     for key, d in state.items():

@@ -356,10 +356,10 @@ def _models(
     models: list[RobotModel] = []
     initial: list[int] = []
     robots = list(state.active())
-    fresh = build_together(state, robots, grid)
+    fresh, kept = build_together(state, robots, grid)
     for r in robots:
         try:
-            m, q = model_for(state, r, grid, fresh.get(r))
+            m, q = model_for(state, r, grid, fresh.get(r), kept=r in kept)
         except UnreachableError as exc:
             if not abandon(state, r, grid, f"impossible after {cause}: {exc}"):
                 state.give_up(r, t, f"impossible after {cause}: {exc}")

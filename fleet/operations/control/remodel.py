@@ -55,9 +55,10 @@ class PathCache:
 
 
 def model_for(state: FleetState, r: RobotId, paths: GridPaths,
-              fresh: RobotModel | None = None) -> tuple[RobotModel, int]:
+              fresh: RobotModel | None = None, kept: bool = False) -> tuple[RobotModel, int]:
     """Robot ``r``'s automaton for the rest of its task, and its local state in it (recorded in
-    ``state``). ``fresh``: its shortest-path automaton already built (:func:`build_together`).
+    ``state``). ``fresh``: its shortest-path automaton already built; ``kept``: its automaton
+    already found still valid (both by :func:`build_together`).
 
     The model of the last plan is kept, with the robot's current state in it, as long as the
     robot's task and detour allowance are the same and the cells blocked since it was built
@@ -75,7 +76,7 @@ def model_for(state: FleetState, r: RobotId, paths: GridPaths,
     blocked = paths.blocked
     slack = state.slack.get(r, 0)
     m = rb.model
-    if fresh is None and m is not None and _still_valid(state, r, paths):
+    if fresh is None and m is not None and (kept or _still_valid(state, r, paths)):
         # (A failed robot's cell it still avoids stays on record, so that the model is
         # checked again once that cell really clears.)
         if rb.model_blocked != blocked:
@@ -120,29 +121,32 @@ def _still_valid(state: FleetState, r: RobotId, paths: GridPaths) -> bool:
     )
 
 
-def build_together(state: FleetState, robots: Iterable[RobotId],
-                   paths: GridPaths) -> dict[RobotId, RobotModel]:
+def build_together(state: FleetState, robots: Iterable[RobotId], paths: GridPaths
+                   ) -> tuple[dict[RobotId, RobotModel], set[RobotId]]:
     """The shortest-path automata that :func:`model_for` would build anew for ``robots`` (those
     with no detour allowance and no rescue whose automaton is no longer valid), built in one
     :func:`~fleet.models.automaton.build_models` (the same automata, state for state; a
     recomputation for a few new orders spent most of its model building on each robot's own
-    distance search and expansion). Empty if fewer than :data:`TOGETHER` need one, or if one
-    of them does not fit: :func:`model_for` then builds each itself and raises for the first
-    that does not.
+    distance search and expansion), and the robots whose automaton is still valid (checked
+    once). The automata are none if fewer than :data:`TOGETHER` need one, or if one of them
+    does not fit: :func:`model_for` then builds each itself and raises for the first that
+    does not.
     """
-    tasks = []
+    tasks, kept = [], set()
     for r in robots:
-        if state.slack.get(r, 0) == 0 and not _still_valid(state, r, paths):
+        if state.robots[r].model is not None and _still_valid(state, r, paths):
+            kept.add(r)
+        elif state.slack.get(r, 0) == 0:
             task = state.current_task(r)
             if not task.rescue:
                 tasks.append(task)
     if len(tasks) < TOGETHER:
-        return {}
+        return {}, kept
     try:
         built = build_models(state.layout, tasks, blocked=paths.blocked, paths=paths)
     except FleetError:
-        return {}
-    return {m.robot: m for m in built}
+        return {}, kept
+    return {m.robot: m for m in built}, kept
 
 
 def _cleared(state: FleetState, cells: frozenset[Cell]) -> frozenset[Cell]:
