@@ -1,4 +1,5 @@
 import networkx as nx
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -272,13 +273,14 @@ def test_distance_rows_are_networkx_shortest_path_lengths(inst):
 
     lay, _, blocked = inst
     g = _grid_graph(lay, blocked)
-    paths = GridPaths(lay, blocked)
+    together, alone = GridPaths(lay, blocked), GridPaths(lay, blocked)
     sources = sorted(g)[:9]
-    paths.prefetch(sources)
+    together.prefetch(sources)  # (level by level, for a batch; Dijkstra for a few sources)
     for s in sources:
         want = nx.single_source_shortest_path_length(g, s)
-        row = paths.dist(s)
-        assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want
+        for row in (together.dist(s), alone.dist(s)):
+            assert row.dtype == np.int32
+            assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want
 
 
 def test_build_models_shares_the_distances_it_is_given(case_layout):

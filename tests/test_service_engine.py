@@ -224,3 +224,81 @@ def test_a_journal_loads_its_orders_and_registrations_not_its_history(tmp_path) 
     assert got.time == 3.0
     assert j.load(moves=True).moves == [[1, 2], [3, 4]]
     j.close()
+
+
+def test_a_replanned_plan_reuses_the_kept_robots_walks_and_is_the_plan_walked_afresh(
+        case, monkeypatch) -> None:
+    """ReportedPlan.of does not walk again the robots whose automaton, state and events a
+    change left as they were: the plan it builds so is the plan walked from scratch, field for
+    field, and the kept walks are really used (the test would not notice otherwise)."""
+    from fleet.service.execution import ReportedPlan
+
+    of, reuse = ReportedPlan.of.__func__, ReportedPlan._reuse
+    reused, compared = [], []
+
+    def spy_reuse(self, sup, index, groups, walked, cols):
+        walk = reuse(self, sup, index, groups, walked, cols)
+        reused.append((len(groups) - len(walk), len(walk)))
+        return walk
+
+    def spy_of(cls, sup, delivery, previous=None):
+        got = of(cls, sup, delivery, previous)
+        fresh = of(cls, sup, delivery)
+        assert got.after.tolist() == fresh.after.tolist()
+        assert (got.src, got.dst, got.lead, got.of_robot) == (
+            fresh.src, fresh.dst, fresh.lead, fresh.of_robot)
+        compared.append(previous is not None)
+        return got
+
+    monkeypatch.setattr(ReportedPlan, "of", classmethod(spy_of))
+    monkeypatch.setattr(ReportedPlan, "_reuse", spy_reuse)
+    inputs = case_inputs(case) + [(40.0, EventRequest("box", 54)), (90.0, EventRequest(
+        "clear", 54)), (60.0, EventRequest("failure", 7))]
+    d = drive(case, 30, sorted(inputs, key=lambda x: x[0]), seed=1, speed=(0.7, 1.3), delay=0.3)
+    assert sum(compared) >= 3
+    assert sum(k for k, _ in reused) > 0 and sum(w for _, w in reused) > 0
+    assert d.trajectory.collisions == 0
+
+
+def test_a_robot_whose_moves_change_order_is_walked_again() -> None:
+    """Two robots keep automaton and state across a replan; one keeps its moves, the other
+    takes its shortest paths in another order (same number of moves): the first is read off
+    the previous plan, the second walked again, and the plan is the one walked afresh."""
+    from fleet.models.automaton import build_model
+    from fleet.models.layout import parse_ascii
+    from fleet.service.execution import ReportedPlan
+    from fleet.supervision.supervisor import Supervisor
+    from fleet.types import Task
+
+    lay = parse_ascii(["...", "...", "...", "..."])
+    a = build_model(lay, Task(robot=1, start=1, goal=12))
+    b = build_model(lay, Task(robot=2, start=3, goal=10))
+    first = [15, 13, 13, 15, 15, 15, 15, 25, 27, 27, 25, 25, 25, 25]
+    old = ReportedPlan.of(Supervisor.from_plan([a, b], [a.initial, b.initial], first,
+                                               [1] * len(first)), lay.delivery)
+    old.commit(0)
+    old.next[1] += 1
+    old.commit(7)
+    old.next[2] += 1
+    # robot 1 as before; robot 2 goes south first, then west (was: west, then south)
+    again = [13, 13, 15, 15, 15, 15, 25, 25, 25, 27, 27, 25]
+    sup = Supervisor.from_plan([a, b], old.state, again, [1] * len(again))
+    walked = []
+    reuse = ReportedPlan._reuse
+
+    def spy(self, *args):
+        walk = reuse(self, *args)
+        walked.append([r for r, _, _ in walk])
+        return walk
+
+    ReportedPlan._reuse = spy
+    try:
+        got = ReportedPlan.of(sup, lay.delivery, old)
+    finally:
+        ReportedPlan._reuse = reuse
+    fresh = ReportedPlan.of(sup, lay.delivery)
+    assert walked == [[2]]
+    assert got.table.tolist() == fresh.table.tolist()
+    assert (got.src, got.dst, got.lead, got.of_robot) == (fresh.src, fresh.dst, fresh.lead,
+                                                           fresh.of_robot)
+    assert [got.commit(p).dst for p in got.of_robot[2]] == [6, 9, 12, 11, 10, 13]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
 from fleet.models.layout import AISLE, Layout
 from fleet.types import Cell
@@ -24,6 +24,9 @@ __all__ = ["INF", "DIRECTIONS", "GridPaths", "Layers", "grid_graph", "shortest_p
 
 INF = int(np.iinfo(np.int32).max)
 """Distance of an unreachable cell."""
+_FEW = 4
+"""Fewest sources whose distance rows :func:`_bfs_rows` computes level by level (161 x 63 map,
+one source: 0.5 ms by Dijkstra, 1.2 ms by levels; 16 sources: 0.7 and 0.5 ms each)."""
 DIRECTIONS = (1, 3, 5, 7)
 """Event codes (N, E, S, W) of the rows of :attr:`Layout.neighbour_table`."""
 
@@ -114,9 +117,14 @@ def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
     ``breadth_first_order`` gives each source's visiting order and predecessors, from which
     all depths follow at once: in one visiting order a node's parent comes earlier, and the
     parents' positions never decrease, so each level ends where the parents of the level
-    before end (a ``searchsorted`` per level over every source's order at once).
+    before end (a ``searchsorted`` per level over every source's order at once). For fewer
+    than :data:`_FEW` sources scipy's Dijkstra with unit weights is faster (a level costs a
+    few array operations here, shared by every source of a batch).
     """
     n = graph.shape[0]
+    if len(sources) < _FEW:
+        d = dijkstra(graph, directed=True, indices=sources, unweighted=True)
+        return np.where(np.isfinite(d), d, INF).astype(np.int32).reshape(len(sources), n)
     rank = np.empty(n, dtype=np.int64)
     orders, parents, offsets = [], [], [0]
     for s in sources:

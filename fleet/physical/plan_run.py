@@ -26,7 +26,7 @@ from fleet.physical.moves import Move
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Event, RobotId
 
-__all__ = ["PlanRun"]
+__all__ = ["PlanRun", "rest_of"]
 
 
 class PlanRun:
@@ -153,36 +153,45 @@ class PlanRun:
         self, schedule: Schedule,
     ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], Reusable]:
         """:meth:`rest` read off the schedule's columns (numpy), with the same result."""
-        sup, moves, cols = self.sup, self.moves, schedule.columns
-        left = np.flatnonzero(np.frombuffer(self.done, dtype=np.uint8) == 0)
-        of_round = np.repeat(np.arange(len(sup.rounds), dtype=np.int64), sup.rounds)[left]
-        # Each round keeps its events left, in order; rounds left empty are dropped.
-        renumbered = np.zeros(len(left), dtype=np.int64)
-        if len(left):
-            renumbered[1:] = np.cumsum(of_round[1:] != of_round[:-1])
-        sizes = np.bincount(renumbered).tolist() if len(left) else []
-        events = cols["event"][left]
-        by_robot = np.argsort(events // 10, kind="stable")
-        robots = (events // 10)[by_robot]
-        cuts = [0, *(np.flatnonzero(robots[1:] != robots[:-1]) + 1).tolist(), len(left)]
-        pos_a = left[by_robot]
-        pos = pos_a.tolist()
-        round_of = renumbered[by_robot].tolist()
-        event_of = events[by_robot].tolist()
-        after_of = cols["after"][left][by_robot].tolist()
-        move_of = list(map(moves.__getitem__, pos))
-        timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
-        untaken: dict[RobotId, list[Move]] = {}
-        at: dict[RobotId, np.ndarray] = {}
-        groups = range(len(cuts) - 1) if len(left) else range(0)
-        for g in sorted(groups, key=lambda g: pos[cuts[g]]):  # robots by their first event left
-            a, b = cuts[g], cuts[g + 1]
-            r = event_of[a] // 10
-            timed[r] = list(zip(round_of[a:b], event_of[a:b], after_of[a:b], strict=True))
-            untaken[r] = move_of[a:b]
-            at[r] = pos_a[a:b]
-        rest = Supervisor.from_plan(sup.models, self.state, events.tolist(), sizes, sup.stats)
+        cols = schedule.columns
+        rest, timed, at = rest_of(self.sup, self.state, self.done, cols["event"], cols["after"])
+        moves = self.moves
+        untaken = {r: list(map(moves.__getitem__, pos.tolist())) for r, pos in at.items()}
         return rest, timed, Reusable(untaken, at, schedule)
 
     def model_of(self, r: RobotId) -> RobotModel:
         return self.sup.models[self._index[r]]
+
+
+def rest_of(
+    sup: Supervisor, state: Sequence[int], done: bytearray, events: np.ndarray,
+    after: np.ndarray,
+) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], dict[RobotId, np.ndarray]]:
+    """The events of ``sup`` not ``done`` as a plan from ``state`` (each round keeps its events
+    left, in order; rounds left empty are dropped), each robot's events in it as ``(round,
+    event, local state reached)``, and their positions in ``sup``'s plan. ``events`` and
+    ``after`` are the plan's events and the local states they reach, as arrays."""
+    left = np.flatnonzero(np.frombuffer(done, dtype=np.uint8) == 0)
+    of_round = np.repeat(np.arange(len(sup.rounds), dtype=np.int64), sup.rounds)[left]
+    renumbered = np.zeros(len(left), dtype=np.int64)
+    if len(left):
+        renumbered[1:] = np.cumsum(of_round[1:] != of_round[:-1])
+    sizes = np.bincount(renumbered).tolist() if len(left) else []
+    ev = events[left]
+    by_robot = np.argsort(ev // 10, kind="stable")
+    robots = (ev // 10)[by_robot]
+    cuts = [0, *(np.flatnonzero(robots[1:] != robots[:-1]) + 1).tolist(), len(left)]
+    pos_a = left[by_robot]
+    pos = pos_a.tolist()
+    round_of = renumbered[by_robot].tolist()
+    event_of = ev[by_robot].tolist()
+    after_of = after[left][by_robot].tolist()
+    timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
+    at: dict[RobotId, np.ndarray] = {}
+    groups = range(len(cuts) - 1) if len(left) else range(0)
+    for g in sorted(groups, key=lambda g: pos[cuts[g]]):  # robots by their first event left
+        a, b = cuts[g], cuts[g + 1]
+        r = event_of[a] // 10
+        timed[r] = list(zip(round_of[a:b], event_of[a:b], after_of[a:b], strict=True))
+        at[r] = pos_a[a:b]
+    return Supervisor.from_plan(sup.models, state, ev.tolist(), sizes, sup.stats), timed, at

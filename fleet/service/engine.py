@@ -128,12 +128,13 @@ class LiveFleet:
         self._fix: dict[tuple[RobotId, int], tuple[int, str]] = {}
         self._fail_on_report: set[RobotId] = set()
         self._boxes_due: list[Cell] = []
+        self._free: tuple[frozenset[Cell], Sequence[Cell], Sequence[Cell]] | None = None
 
     # -- reading ----------------------------------------------------------------------------
     @property
     def sup(self) -> Supervisor | None:
         """The plan in force (``None``: none; the robots hold or have finished)."""
-        return self._plan.run.sup if self._plan is not None else None
+        return self._plan.sup if self._plan is not None else None
 
     def idle(self) -> list[RobotId]:
         """Robots of the fleet in the waiting area with no order, in number order."""
@@ -339,12 +340,18 @@ class LiveFleet:
         if q.item is not None:
             s, g = self.stations.ends(q.item)
             return q.start or s, q.goal or g
-        blocked = self.state.blocked()
-        start = q.start or self._rng.choice(
-            [c for c in self.stations.starts if c not in blocked] or self.stations.starts)
-        goal = q.goal or self._rng.choice(
-            [c for c in self.stations.goals if c not in blocked] or self.stations.goals)
-        return start, goal
+        starts, goals = self._free_ends()
+        return q.start or self._rng.choice(starts), q.goal or self._rng.choice(goals)
+
+    def _free_ends(self) -> tuple[Sequence[Cell], Sequence[Cell]]:
+        """The start and goal cells not blocked (all if every one is), kept while the blocked
+        cells are the same (on a map without shelves every aisle cell is both: thousands)."""
+        blocked = frozenset(self.state.blocked())
+        if self._free is None or self._free[0] != blocked:
+            st = self.stations
+            self._free = (blocked, [c for c in st.starts if c not in blocked] or st.starts,
+                          [c for c in st.goals if c not in blocked] or st.goals)
+        return self._free[1], self._free[2]
 
     def _recompute(self, change: Change, out: Cycle) -> None:
         """Recompute from the state now, with the rest of the plan in force (as the controller
@@ -352,7 +359,7 @@ class LiveFleet:
         prev: Supervisor | None = None
         rest: Rest | None = None
         if self._plan is not None:
-            sup, timed, untaken = self._plan.run.rest()
+            sup, timed, untaken = self._plan.rest()
             prev, rest = sup, Rest(sup, timed, untaken)
         t0 = time.perf_counter()
         res = recompute(self.state, change, prev, rest, paths=self._paths,
@@ -362,10 +369,10 @@ class LiveFleet:
         self._install(res.sup, change.time)
 
     def _install(self, sup: Supervisor | None, now: float) -> None:
-        self._plan = None
+        previous, self._plan = self._plan, None
         if sup is None or not safe_to_run(self.state, sup, self.records, now):
             return  # the robots hold where they are until the next change
-        self._plan = ReportedPlan.of(sup, self.sc.layout.delivery)
+        self._plan = ReportedPlan.of(sup, self.sc.layout.delivery, previous)
         delivery = self.sc.layout.delivery
         self._vacate = {c.src: r for r, (c, _, _) in self.in_flight.items()
                         if 0 < c.src < delivery}
@@ -379,16 +386,16 @@ class LiveFleet:
 
     def _issue(self, plan: ReportedPlan, r: RobotId, p: int, now: float) -> Command:
         lay, st = self.sc.layout, self.state
-        mv = plan.run.commit(p)
+        mv = plan.commit(p)
         plan.next[r] += 1
-        m = plan.run.model_of(r)
+        m = plan.model_of(r)
         rb = st.robots[r]
         x1 = waypoint(lay, m, mv.dst)
         x0 = st.xy.get(r) or waypoint(lay, m, mv.src)
         real = mv._replace(command=now, start=now, report=now, x0=x0, x1=x1, speed=rb.speed)
         order = st.order_of(r)
         before = (order.picked, order.delivered) if order is not None else (None, None)
-        st.absorb([real], plan.run.model_of)
+        st.absorb([real], plan.model_of)
         seq = self.issued.get(r, 0) + 1
         self.issued[r] = seq
         if order is not None:

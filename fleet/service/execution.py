@@ -4,8 +4,12 @@ The plan's events in order, each with its robot, source and target cells and its
 last earlier event that leaves its target cell (:func:`~fleet.physical.dependency.cell_leads`).
 A robot's next event may be commanded once its previous command has reported and its lead has
 reported; an event with no lead waits instead for a move still in flight from an earlier plan
-that leaves its target cell (the engine's *vacate* cells). The events commanded are marked in
-a :class:`~fleet.physical.plan_run.PlanRun`, whose rest is the plan from the cells they reach.
+that leaves its target cell (the engine's *vacate* cells). The events commanded are marked, and
+the rest of the plan is the plan from the cells they reach (:meth:`ReportedPlan.rest`).
+
+A plan is replaced at every change, long before most of its events are commanded, so it is
+walked once as arrays (each robot's events through its automaton) and a
+:class:`~fleet.physical.moves.Move` is made only for an event when it is commanded.
 """
 
 from __future__ import annotations
@@ -15,63 +19,126 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fleet.models.automaton import RobotModel
 from fleet.physical.dependency import cell_leads
 from fleet.physical.moves import Move
-from fleet.physical.plan_run import PlanRun
+from fleet.physical.plan_run import rest_of
 from fleet.supervision.supervisor import Supervisor
-from fleet.types import Cell, RobotId
+from fleet.types import Cell, Event, RobotId
 
 __all__ = ["ReportedPlan"]
+
+_ORIGIN = (0.0, 0.0)
 
 
 @dataclass
 class ReportedPlan:
     """A plan under execution by reports, with its dependencies (see the module)."""
 
-    run: PlanRun
+    sup: Supervisor
+    index: dict[RobotId, int]
+    """Robot -> its automaton's index in the plan."""
+    events: np.ndarray
+    """The plan's events (int64)."""
+    after: np.ndarray
+    """The local state each event reaches in its robot's automaton (int64)."""
+    table: np.ndarray
+    """Rows: :attr:`after`, the source and the target cells (int64, 3 x events)."""
     src: list[Cell]
     dst: list[Cell]
     lead: list[int]
     of_robot: dict[RobotId, list[int]]
-    """Robot -> its events' plan positions, in order."""
+    """Robot -> its events' plan positions, in order (robots in the order of the plan's
+    automata)."""
     next: dict[RobotId, int] = field(default_factory=dict)
     """Robot -> index into ``of_robot[r]`` of its next event to command."""
     reported: set[int] = field(default_factory=set)
     """Plan positions whose moves have reported."""
+    done: bytearray = field(default_factory=bytearray)
+    """1 at each plan position commanded."""
+    state: list[int] = field(default_factory=list)
+    """Each robot's local state (in the order of the plan's automata) once its commanded moves
+    report."""
 
     @classmethod
-    def of(cls, sup: Supervisor, delivery: Cell) -> ReportedPlan:
-        """The plan of ``sup`` (its events walked through the robots' automata)."""
-        local = list(sup.initial)
+    def of(cls, sup: Supervisor, delivery: Cell, previous: ReportedPlan | None = None
+           ) -> ReportedPlan:
+        """The plan of ``sup`` (its events walked through the robots' automata). ``previous``:
+        the plan whose rest ``sup`` replans; a robot with the same automaton, local state and
+        events left as there is not walked again (most robots keep their moves at a change)."""
+        n = len(sup.plan)
+        events = np.asarray(sup.plan, dtype=np.int64).reshape(n)
+        robot = events // 10
+        by_robot = np.argsort(robot, kind="stable")
+        ordered = robot[by_robot]
+        cuts = [0, *(np.flatnonzero(ordered[1:] != ordered[:-1]) + 1).tolist(), n]
+        groups = list(zip(ordered[cuts[:-1]].tolist() if n else [], cuts[:-1], cuts[1:],
+                          strict=True))
+        walked = events[by_robot]
+        # (each column in robot order: states reached, source and target cells)
+        cols = np.empty((3, n), dtype=np.int64)
         index = {m.robot: i for i, m in enumerate(sup.models)}
-        succ = [m.succ for m in sup.models]
-        cells = [m.cells for m in sup.models]
-        moves: list[Move] = []
-        src: list[Cell] = []
-        dst: list[Cell] = []
-        of_robot: dict[RobotId, list[int]] = {r: [] for r in index}
-        origin = (0.0, 0.0)
-        for p, e in enumerate(sup.plan):
-            r = e // 10
+        if previous is not None:
+            groups = previous._reuse(sup, index, groups, walked, cols)
+        for r, a, b in groups:
             i = index[r]
-            here = local[i]
-            for ev, t in succ[i][here]:
-                if ev == e:
-                    after = t
-                    break
-            else:  # pragma: no cover - a defect: every plan run was verified
-                raise RuntimeError(f"plan event {e} is not defined in robot {r}'s state {here}")
-            a, b = cells[i][here], cells[i][after]
-            local[i] = after
-            src.append(a)
-            dst.append(b)
-            of_robot[r].append(p)
-            # (untimed: the robots' reports time them)
-            moves.append(Move(p, r, e, a, b, 0.0, 0.0, 0.0, origin, origin, 1.0, after=after))
-        of_robot = {r: ps for r, ps in of_robot.items() if ps}
-        lead = cell_leads(np.asarray(src, dtype=np.int64), np.asarray(dst, dtype=np.int64),
-                          delivery).tolist()
-        return cls(PlanRun(sup, moves), src, dst, lead, of_robot, dict.fromkeys(of_robot, 0))
+            m = sup.models[i]
+            here = sup.initial[i]
+            succ = m.succ
+            states = [here]
+            for e in walked[a:b].tolist():
+                for ev, t in succ[here]:
+                    if ev == e:
+                        here = t
+                        break
+                else:  # pragma: no cover - a defect: every plan run was verified
+                    raise RuntimeError(f"plan event {e} is not defined in robot {r}'s state "
+                                       f"{here}")
+                states.append(here)
+            cells = list(map(m.cells.__getitem__, states))
+            cols[0, a:b], cols[1, a:b], cols[2, a:b] = states[1:], cells[:-1], cells[1:]
+        table = np.empty((3, n), dtype=np.int64)
+        table[:, by_robot] = cols
+        after, src, dst = table
+        positions = by_robot.tolist()
+        spans = {int(ordered[a]): (a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
+                 } if n else {}
+        of_robot = {m.robot: positions[slice(*spans[m.robot])] for m in sup.models
+                    if m.robot in spans}
+        lead = cell_leads(src, dst, delivery).tolist()
+        return cls(sup, index, events, after, table, src.tolist(), dst.tolist(), lead, of_robot,
+                   dict.fromkeys(of_robot, 0), set(), bytearray(n), list(sup.initial))
+
+    def _reuse(self, sup: Supervisor, index: Mapping[RobotId, int],
+               groups: list[tuple[RobotId, int, int]], walked: np.ndarray, cols: np.ndarray
+               ) -> list[tuple[RobotId, int, int]]:
+        """Fill ``cols`` (states reached, source and target cells of ``walked``, the new plan's
+        events in robot order) for the robots of ``groups`` whose events left here are theirs
+        in the new plan from the same automaton and state; return the other groups."""
+        walk, kept, frm = [], [], []
+        for g in groups:
+            r, a, b = g
+            i, j = index[r], self.index.get(r)
+            ps = self.of_robot.get(r)
+            if (j is None or ps is None or self.sup.models[j] is not sup.models[i]
+                    or self.state[j] != sup.initial[i] or len(ps) - self.next[r] != b - a):
+                walk.append(g)
+                continue
+            kept.append(g)
+            frm += ps[self.next[r]:]
+        if not kept:
+            return walk
+        at = np.concatenate([np.arange(a, b) for _, a, b in kept])
+        came = np.asarray(frm, dtype=np.int64)
+        same = self.events[came] == walked[at]
+        if not same.all():  # (another order of moves for some robot: walked again)
+            lengths = [b - a for _, a, b in kept]
+            ok = np.logical_and.reduceat(same, np.cumsum([0, *lengths[:-1]]))
+            walk += [g for g, good in zip(kept, ok.tolist(), strict=True) if not good]
+            keep = np.repeat(ok, lengths)
+            at, came = at[keep], came[keep]
+        cols[:, at] = self.table[:, came]
+        return sorted(walk, key=lambda g: g[1])
 
     def ready(self, moving: Container[RobotId], vacate: Mapping[Cell, RobotId]
               ) -> Iterator[tuple[RobotId, int]]:
@@ -86,3 +153,35 @@ class ReportedPlan:
             if (q >= 0 and q not in self.reported) or (q < 0 and self.dst[p] in vacate):
                 continue
             yield r, p
+
+    def commit(self, p: int) -> Move:
+        """Command the move at plan position ``p`` (untimed: the robot's report times it); its
+        robot's earlier moves must be commanded already, which keeps the moves commanded closed
+        under the plan's dependencies."""
+        if self.done[p]:
+            raise ValueError(f"the move at plan position {p} is commanded already")
+        e = int(self.events[p])
+        after = int(self.after[p])
+        i = self.index[e // 10]
+        m, here = self.sup.models[i], self.state[i]
+        # (each command checked against the automaton, from the state the robot's commanded
+        # moves reach: what the robots are told is a move of the verified plan)
+        if ((e, after) not in m.succ[here] or m.cells[here] != self.src[p]
+                or m.cells[after] != self.dst[p]):  # pragma: no cover - a defect
+            raise RuntimeError(f"plan position {p}: event {e} from state {here} is not the "
+                               f"automaton's move to state {after}")
+        self.done[p] = 1
+        self.state[i] = after
+        return Move(p, e // 10, e, self.src[p], self.dst[p], 0.0, 0.0, 0.0, _ORIGIN, _ORIGIN,
+                    1.0, after=after)
+
+    def rest(self) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]],
+                            dict[RobotId, list[Move]]]:
+        """The events not commanded yet, as a plan from the cells the commanded moves reach;
+        each robot's events in it as ``(round, event, local state reached)``; no scheduled
+        moves (the reports time the moves)."""
+        rest, timed, _ = rest_of(self.sup, self.state, self.done, self.events, self.after)
+        return rest, timed, {}
+
+    def model_of(self, r: RobotId) -> RobotModel:
+        return self.sup.models[self.index[r]]
