@@ -302,3 +302,30 @@ def test_a_robot_whose_moves_change_order_is_walked_again() -> None:
     assert (got.src, got.dst, got.lead, got.of_robot) == (fresh.src, fresh.dst, fresh.lead,
                                                            fresh.of_robot)
     assert [got.commit(p).dst for p in got.of_robot[2]] == [6, 9, 12, 11, 10, 13]
+
+
+def test_the_journal_log_is_copied_into_the_database_by_its_own_thread(tmp_path) -> None:
+    """A commit never checkpoints (SQLite's automatic checkpoint is off on the writer): a
+    thread of the journal does, on its own connection, and stops with the journal."""
+    import json
+    import sqlite3
+    import threading
+
+    from fleet.service.journal import Journal, _checkpoint
+
+    j = Journal(tmp_path / "j", {"scenario": "s", "fleet": 3}, sync="normal")
+    assert j._db.execute("pragma wal_autocheckpoint").fetchone() == (0,)
+    thread = j._checkpoints._thread
+    assert thread.is_alive() and thread in threading.enumerate()
+    for k in range(50):
+        j.add_cycle([("report", float(k), {"robot": 1, "seq": k})], float(k),
+                    {"robot:1": json.dumps({"pad": "x" * 5000, "k": k})}, [[k]])
+    db = sqlite3.connect(tmp_path / "j", isolation_level=None)
+    log, done = _checkpoint(db)
+    assert log > 0 and done == log  # (every page of the log is in the database now)
+    db.close()
+    j.close()
+    assert not thread.is_alive()
+    reader = Journal(tmp_path / "j")  # (read only: no thread)
+    assert reader.load().parts["robot:1"]["k"] == 49 and reader._checkpoints is None
+    reader.close()

@@ -15,7 +15,9 @@ operator token (:meth:`Journal.claim_token`): the robots' tokens derive from it.
 By default commits use ``synchronous=FULL``: in WAL mode a commit is on the disk when it
 returns, so an acknowledgement survives a power cut too. With ``sync="normal"`` a commit is in
 the operating system's hands when it returns: it survives a crash of the service (``kill -9``)
-but not of the machine, and costs no wait for the disk (BENCHMARKS.md measures both).
+but not of the machine, and costs no wait for the disk (BENCHMARKS.md measures both). Either
+way the log is copied into the database (checkpointed) by a thread of the journal's own, not by
+the commit that happens to fill it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import json
 import os
 import secrets
 import sqlite3
+import threading
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -34,13 +37,20 @@ from typing import Any
 
 from fleet.errors import FleetError
 
-__all__ = ["JournalError", "TokenMismatchError", "Journal", "Loaded", "INPUT_KINDS", "SYNC"]
+__all__ = ["JournalError", "TokenMismatchError", "Journal", "Loaded", "INPUT_KINDS", "SYNC",
+           "CHECKPOINT_EVERY"]
 
 SYNC = ("full", "normal")
 """Durability levels: on the disk at each commit, or with the operating system."""
 
 INPUT_KINDS = ("order", "event", "report", "register")
 """What the journal records as inputs."""
+
+CHECKPOINT_EVERY = 0.5
+"""Seconds between two checkpoints of the journal's write-ahead log, in a thread of its own."""
+_RESTART_FRAMES = 16_384
+"""Pages in the write-ahead log (4 KiB each) beyond which a checkpoint that could not copy them
+all waits for the writer and starts the log again (the log does not grow without bound)."""
 
 _SCHEMA = """
 create table if not exists meta (key text primary key, value text not null);
@@ -104,6 +114,7 @@ class Journal:
         if header is None and not self.path.is_file():
             raise JournalError(f"journal {self.path}: no such file")
         self._lock = _take_lock(self.path) if header is not None else None
+        self._checkpoints: _Checkpoints | None = None
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("pragma journal_mode=wal")
@@ -132,8 +143,17 @@ class Journal:
         row = self._db.execute("select value from meta where key='applied'").fetchone()
         self.applied = int(row[0]) if row else 0
         """The last input seq a committed cycle applied."""
+        if header is not None:
+            # SQLite copies the log into the database in the commit that takes it past 1,000
+            # pages (about every 4 s under the large map's load): that commit, and every
+            # command waiting for it, took 10-60 ms. A thread of its own does it instead.
+            self._db.execute("pragma wal_autocheckpoint=0")
+            self._checkpoints = _Checkpoints(self.path, sync)
 
     def close(self) -> None:
+        if self._checkpoints is not None:
+            self._checkpoints.stop()
+            self._checkpoints = None
         self._db.close()
         self._release()
 
@@ -230,6 +250,44 @@ class Journal:
             if out.wall is None or wall >= out.wall:
                 out.time, out.wall = max(out.time, t), wall
         return out
+
+
+class _Checkpoints:
+    """Checkpoints of a journal's write-ahead log every :data:`CHECKPOINT_EVERY` seconds, on a
+    connection of their own in a thread of their own: a passive checkpoint copies what it can
+    without waiting for the writer (who goes on appending meanwhile, as WAL mode allows)."""
+
+    def __init__(self, path: Path, sync: str) -> None:
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(path, sync),
+                                        name="journal checkpoints", daemon=True)
+        self._thread.start()
+
+    def _run(self, path: Path, sync: str) -> None:
+        db = sqlite3.connect(path, isolation_level=None)
+        try:
+            db.execute(f"pragma synchronous={sync}")
+            while not self._stop.wait(CHECKPOINT_EVERY):
+                _checkpoint(db)
+        finally:
+            db.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def _checkpoint(db: sqlite3.Connection) -> tuple[int, int]:
+    """One checkpoint of the journal open in ``db``: its log's pages and how many of them are
+    in the database now (``-1, -1``: it failed this time; the writer's own commits say if
+    the disk has a real problem)."""
+    try:
+        _, log, done = db.execute("pragma wal_checkpoint(PASSIVE)").fetchone()
+        if log > _RESTART_FRAMES and done < log:
+            _, log, done = db.execute("pragma wal_checkpoint(RESTART)").fetchone()
+    except sqlite3.Error:
+        return -1, -1
+    return int(log), int(done)
 
 
 def _mac(salt: bytes, token: str) -> str:
