@@ -6,7 +6,9 @@ For each journal durability, a ``fleet serve large_warehouse`` process on a free
 and, in this process, 200 robot clients with the world's orders, boxes and breakdowns
 (``fleet robots``' code) running until every order is finished. Reported: the service's
 command latency (a robot's report arriving to its next command, when the report enables one at
-once) and recomputation times, the clients' report round trip (journaled before the answer),
+once), the recomputation times and those of the cycles that recomputed (the search with the
+verifier and the plan's walk: what a report arriving meanwhile waits for), the clients' report
+round trip (journaled before the answer),
 the orders sent against those the journal accounts for (delivered, impossible, unfinished),
 and the processor time of the service and of the clients per second of the run (in cores: both
 share the machine, so their sum near its core count means the run measures a saturated machine).
@@ -72,6 +74,7 @@ def main() -> None:
         kept = [d for k, d in got.parts.items() if k.startswith("order:")]
         o = state["orders"]
         lat, rec, com = state["command_latency_ms"], state["recompute_ms"], state["commit_ms"]
+        cyc = state["recomputing_cycle_ms"]
         rt = sorted(st.report_ms)
         accounted = o["delivered"] + o["impossible"]
         rows.append([
@@ -82,6 +85,7 @@ def main() -> None:
             round(lat["plain_p99"], 1),
             round(percentile(rt, 50), 1), round(percentile(rt, 99), 1),
             rec["n"], round(rec["p50"], 1), round(rec["p99"], 1), round(rec["max"], 1),
+            round(cyc["p50"], 1), round(cyc["p99"], 1),
             round(com["p50"], 1), round(com["p99"], 1), round(com["max"], 1),
             traj.collisions, st.refusals, round(service_cpu / wall, 2),
             round(clients_cpu / wall, 2),
@@ -95,6 +99,7 @@ def main() -> None:
          "same, reports that waited for no recomputation: p50 (ms)", "p99 (ms)",
          "report round trip p50 (ms)", "report round trip p99 (ms)", "recomputations",
          "recompute p50 (ms)", "recompute p99 (ms)", "recompute max (ms)",
+         "recomputing cycle p50 (ms)", "recomputing cycle p99 (ms)",
          "journal commit p50 (ms)", "journal commit p99 (ms)", "journal commit max (ms)",
          "collisions (reported moves)", "4xx answers", "service CPU (cores)",
          "clients CPU (cores)"], rows))

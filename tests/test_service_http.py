@@ -66,6 +66,10 @@ def test_case_study_over_http(case, tmp_path):
     assert "fleet_recompute_seconds_count" in metrics
     assert "fleet_journal_commit_seconds_count" in metrics
     assert st.final["commit_ms"]["n"] > 30 and st.final["commit_ms"]["p50"] > 0
+    assert "fleet_recomputing_cycle_seconds_count" in metrics
+    cyc, rec = st.final["recomputing_cycle_ms"], st.final["recompute_ms"]
+    # (a cycle holds its recomputations, and may hold more than one)
+    assert 0 < cyc["n"] <= rec["n"] and cyc["max"] >= rec["max"]
 
 
 def test_a_crash_loses_no_order(case, tmp_path):

@@ -239,6 +239,7 @@ def create_app(svc: Service) -> FastAPI:
             view = svc.view
         return {**view, "time": svc.now(), "command_latency_ms": svc.metrics.latency_ms(),
                 "recompute_ms": svc.metrics.recompute_ms(),
+                "recomputing_cycle_ms": svc.metrics.recomputing_ms(),
                 "commit_ms": svc.metrics.commit_ms()}
 
     @app.get("/api/stream")

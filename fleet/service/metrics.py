@@ -37,6 +37,10 @@ class Metrics:
                                    registry=r)
         self.cycle_time = Histogram("fleet_cycle_seconds", "Wall-clock time of an engine "
                                     "cycle", buckets=_SECONDS, registry=r)
+        self.recomputing_time = Histogram(
+            "fleet_recomputing_cycle_seconds", "Wall-clock time of an engine cycle that "
+            "recomputed the supervisor (what a report arriving meanwhile waits for)",
+            buckets=_SECONDS, registry=r)
         self.commit_time = Histogram(
             "fleet_journal_commit_seconds", "Wall-clock time of a cycle's journal commit "
             "(its serialisation included; with --sync full it waits for the disk)",
@@ -47,6 +51,7 @@ class Metrics:
         self.latencies: deque[float] = deque(maxlen=KEEP)
         self.plain: deque[float] = deque(maxlen=KEEP)
         self.recomputes: deque[float] = deque(maxlen=KEEP)
+        self.recomputing: deque[float] = deque(maxlen=KEEP)
         self.commits: deque[float] = deque(maxlen=KEEP)
 
     def latency(self, seconds: float, recomputed: bool) -> None:
@@ -70,6 +75,11 @@ class Metrics:
         """The same of the recomputation times, with the longest."""
         return _quantiles_ms(self.recomputes, longest=True)
 
+    def recomputing_ms(self) -> dict[str, float | int | None]:
+        """The same of the cycles that recomputed (the search, the verifier and the plan's
+        walk around it), with the longest."""
+        return _quantiles_ms(self.recomputing, longest=True)
+
     def commit_ms(self) -> dict[str, float | int | None]:
         """The same of the cycles' journal commits, with the longest."""
         return _quantiles_ms(self.commits, longest=True)
@@ -80,6 +90,9 @@ class Metrics:
 
     def cycle(self, seconds: float, recomputations: Sequence[float]) -> None:
         self.cycle_time.observe(seconds)
+        if recomputations:
+            self.recomputing_time.observe(seconds)
+            self.recomputing.append(seconds)
         for s in recomputations:
             self.recompute.observe(s)
             self.recomputes.append(s)
