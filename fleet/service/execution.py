@@ -8,8 +8,10 @@ that leaves its target cell (the engine's *vacate* cells). The events commanded 
 the rest of the plan is the plan from the cells they reach (:meth:`ReportedPlan.rest`).
 
 A plan is replaced at every change, long before most of its events are commanded, so it is
-walked once as arrays (each robot's events through its automaton) and a
-:class:`~fleet.physical.moves.Move` is made only for an event when it is commanded.
+walked once as arrays (each robot's events through its automaton; a robot whose automaton,
+state and events a change kept is read off the plan before) and a
+:class:`~fleet.physical.moves.Move` is made only for an event when it is commanded, after a
+check that it is its automaton's move from the state the robot's commanded moves reach.
 """
 
 from __future__ import annotations

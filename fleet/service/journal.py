@@ -145,8 +145,9 @@ class Journal:
         """The last input seq a committed cycle applied."""
         if header is not None:
             # SQLite copies the log into the database in the commit that takes it past 1,000
-            # pages (about every 4 s under the large map's load): that commit, and every
-            # command waiting for it, took 10-60 ms. A thread of its own does it instead.
+            # pages, and the commands waiting for that commit wait for the copy too: a thread
+            # of the journal does it instead (BENCHMARKS.md: the large map's first 120 s,
+            # commit p99 5.1-5.6 -> 3.5-3.8 ms).
             self._db.execute("pragma wal_autocheckpoint=0")
             self._checkpoints = _Checkpoints(self.path, sync)
 
@@ -264,9 +265,12 @@ class _Checkpoints:
         self._thread.start()
 
     def _run(self, path: Path, sync: str) -> None:
-        db = sqlite3.connect(path, isolation_level=None)
         try:
+            db = sqlite3.connect(path, isolation_level=None)
             db.execute(f"pragma synchronous={sync}")
+        except sqlite3.Error:
+            return  # (no checkpoints then: the writer's own commits report a broken journal)
+        try:
             while not self._stop.wait(CHECKPOINT_EVERY):
                 _checkpoint(db)
         finally:
