@@ -33,6 +33,7 @@ def one(tree: Path, horizon: float, robots: int, seed: int) -> dict[str, float]:
     import gc
 
     sys.path.insert(0, str(tree))
+    from analysis.tables import percentile
     from fleet.config.io import load_scenario
     from fleet.operations.world import world_from_dict
     from fleet.service.engine import LiveFleet
@@ -68,8 +69,7 @@ def one(tree: Path, horizon: float, robots: int, seed: int) -> dict[str, float]:
     delivered = sum(o.delivered is not None for o in eng.state.orders.values())
 
     def q(v: list[float], p: float) -> float:
-        return round(float(statistics.quantiles(v, n=100)[int(p) - 1]) * 1000, 2) if p < 100 \
-            else round(max(v) * 1000, 2)
+        return round(percentile(v, p) * 1000, 2)
 
     return {"recomputing cycles": len(recomputing),
             "recomputing cycle p50 (ms)": q(recomputing, 50),

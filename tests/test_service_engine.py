@@ -260,7 +260,7 @@ def test_a_replanned_plan_reuses_the_kept_robots_walks_and_is_the_plan_walked_af
     assert d.trajectory.collisions == 0
 
 
-def test_a_robot_whose_moves_change_order_is_walked_again() -> None:
+def test_a_robot_whose_moves_change_order_is_walked_again(monkeypatch) -> None:
     """Two robots keep automaton and state across a replan; one keeps its moves, the other
     takes its shortest paths in another order (same number of moves): the first is read off
     the previous plan, the second walked again, and the plan is the one walked afresh."""
@@ -291,11 +291,9 @@ def test_a_robot_whose_moves_change_order_is_walked_again() -> None:
         walked.append([r for r, _, _ in walk])
         return walk
 
-    ReportedPlan._reuse = spy
-    try:
-        got = ReportedPlan.of(sup, lay.delivery, old)
-    finally:
-        ReportedPlan._reuse = reuse
+    monkeypatch.setattr(ReportedPlan, "_reuse", spy)
+    got = ReportedPlan.of(sup, lay.delivery, old)
+    monkeypatch.undo()
     fresh = ReportedPlan.of(sup, lay.delivery)
     assert walked == [[2]]
     assert got.table.tolist() == fresh.table.tolist()

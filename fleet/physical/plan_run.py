@@ -122,42 +122,17 @@ class PlanRun:
         robot's moves in it as ``(round, event, local state reached)``; and its scheduled
         moves not yet commanded (for a schedule that keeps them: a
         :class:`~fleet.physical.dependency.Reusable` if the schedule has columns)."""
-        if self.schedule is not None:
-            return self._rest_off_columns(self.schedule)
-        sup, done, moves = self.sup, self.done, self.moves
-        plan: list[Event] = []
-        rounds: list[int] = []
-        timed: dict[RobotId, list[tuple[int, Event, int]]] = {}
-        untaken: dict[RobotId, list[Move]] = {}
-        k = 0
-        for n in sup.rounds:
-            left = [moves[p] for p in range(k, k + n) if not done[p]]
-            k += n
-            if not left:
-                continue
-            t = len(rounds)
-            rounds.append(len(left))
-            for mv in left:
-                plan.append(mv.event)
-                r = mv.robot
-                if r in timed:
-                    timed[r].append((t, mv.event, mv.after))
-                    untaken[r].append(mv)
-                else:
-                    timed[r] = [(t, mv.event, mv.after)]
-                    untaken[r] = [mv]
-        rest = Supervisor.from_plan(sup.models, self.state, plan, rounds, sup.stats)
-        return rest, timed, untaken
-
-    def _rest_off_columns(
-        self, schedule: Schedule,
-    ) -> tuple[Supervisor, dict[RobotId, list[tuple[int, Event, int]]], Reusable]:
-        """:meth:`rest` read off the schedule's columns (numpy), with the same result."""
-        cols = schedule.columns
-        rest, timed, at = rest_of(self.sup, self.state, self.done, cols["event"], cols["after"])
         moves = self.moves
+        if self.schedule is not None:  # (read off its columns)
+            events, after = self.schedule.columns["event"], self.schedule.columns["after"]
+        else:
+            events = np.fromiter((mv.event for mv in moves), dtype=np.int64, count=len(moves))
+            after = np.fromiter((mv.after for mv in moves), dtype=np.int64, count=len(moves))
+        rest, timed, at = rest_of(self.sup, self.state, self.done, events, after)
         untaken = {r: list(map(moves.__getitem__, pos.tolist())) for r, pos in at.items()}
-        return rest, timed, Reusable(untaken, at, schedule)
+        if self.schedule is None:
+            return rest, timed, untaken
+        return rest, timed, Reusable(untaken, at, self.schedule)
 
     def model_of(self, r: RobotId) -> RobotModel:
         return self.sup.models[self._index[r]]

@@ -42,10 +42,9 @@ class ReportedPlan:
     """Robot -> its automaton's index in the plan."""
     events: np.ndarray
     """The plan's events (int64)."""
-    after: np.ndarray
-    """The local state each event reaches in its robot's automaton (int64)."""
     table: np.ndarray
-    """Rows: :attr:`after`, the source and the target cells (int64, 3 x events)."""
+    """Rows: the local state each event reaches in its robot's automaton (:attr:`after`), its
+    source and its target cells (int64, 3 x events)."""
     src: list[Cell]
     dst: list[Cell]
     lead: list[int]
@@ -74,14 +73,13 @@ class ReportedPlan:
         by_robot = np.argsort(robot, kind="stable")
         ordered = robot[by_robot]
         cuts = [0, *(np.flatnonzero(ordered[1:] != ordered[:-1]) + 1).tolist(), n]
-        groups = list(zip(ordered[cuts[:-1]].tolist() if n else [], cuts[:-1], cuts[1:],
-                          strict=True))
+        every = list(zip(ordered[cuts[:-1]].tolist() if n else [], cuts[:-1], cuts[1:],
+                         strict=True))
         walked = events[by_robot]
         # (each column in robot order: states reached, source and target cells)
         cols = np.empty((3, n), dtype=np.int64)
         index = {m.robot: i for i, m in enumerate(sup.models)}
-        if previous is not None:
-            groups = previous._reuse(sup, index, groups, walked, cols)
+        groups = every if previous is None else previous._reuse(sup, index, every, walked, cols)
         for r, a, b in groups:
             i = index[r]
             m = sup.models[i]
@@ -101,14 +99,13 @@ class ReportedPlan:
             cols[0, a:b], cols[1, a:b], cols[2, a:b] = states[1:], cells[:-1], cells[1:]
         table = np.empty((3, n), dtype=np.int64)
         table[:, by_robot] = cols
-        after, src, dst = table
+        _, src, dst = table
         positions = by_robot.tolist()
-        spans = {int(ordered[a]): (a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True)
-                 } if n else {}
+        spans = {r: (a, b) for r, a, b in every}
         of_robot = {m.robot: positions[slice(*spans[m.robot])] for m in sup.models
                     if m.robot in spans}
         lead = cell_leads(src, dst, delivery).tolist()
-        return cls(sup, index, events, after, table, src.tolist(), dst.tolist(), lead, of_robot,
+        return cls(sup, index, events, table, src.tolist(), dst.tolist(), lead, of_robot,
                    dict.fromkeys(of_robot, 0), set(), bytearray(n), list(sup.initial))
 
     def _reuse(self, sup: Supervisor, index: Mapping[RobotId, int],
@@ -140,7 +137,13 @@ class ReportedPlan:
             keep = np.repeat(ok, lengths)
             at, came = at[keep], came[keep]
         cols[:, at] = self.table[:, came]
-        return sorted(walk, key=lambda g: g[1])
+        return walk
+
+    @property
+    def after(self) -> np.ndarray:
+        """The local state each event reaches in its robot's automaton (a row of
+        :attr:`table`)."""
+        return self.table[0]
 
     def ready(self, moving: Container[RobotId], vacate: Mapping[Cell, RobotId]
               ) -> Iterator[tuple[RobotId, int]]:

@@ -134,7 +134,7 @@ def build_together(state: FleetState, robots: Iterable[RobotId], paths: GridPath
     """
     tasks, kept = [], set()
     for r in robots:
-        if state.robots[r].model is not None and _still_valid(state, r, paths):
+        if _still_valid(state, r, paths):
             kept.add(r)
         elif state.slack.get(r, 0) == 0:
             task = state.current_task(r)
