@@ -234,7 +234,7 @@ def test_a_search_that_gives_up_bounds_every_plan_from_below(inst, cap):
     got, used, floor = plan_robot(last, last.initial, res, max_expansions=cap)
     if got is None:
         event("gave up")
-        assert used > cap and floor <= end
+        assert used == cap and floor <= end  # (it expanded its cap of states, no more)
     else:
         assert len(got) == len(best)
 

@@ -161,9 +161,9 @@ def plan_robot(
             if tail is not None:
                 return _unwind(seen, key, big) + tail, expanded, f
             continue
+        if max_expansions is not None and expanded >= max_expansions:
+            return None, expanded, f  # (the states expanded: the cap, not one more)
         expanded += 1
-        if max_expansions is not None and expanded > max_expansions:
-            return None, expanded, f
         if deadline is not None and not expanded & 1023 and time.perf_counter() > deadline:
             return None, expanded, f
         c = cells[s]
