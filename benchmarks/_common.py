@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -45,3 +45,38 @@ def timed(fn: Callable[[], T]) -> tuple[T, float]:
     t = time.perf_counter()
     out = fn()
     return out, time.perf_counter() - t
+
+
+def revision(tree: Path) -> str:
+    """The short commit of checkout ``tree`` (its folder's name if git cannot tell)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
+                              check=True, capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return tree.name
+
+
+def side_by_side_args(ap: argparse.ArgumentParser, runs: int) -> None:
+    """Add ``--runs``, ``--against DIR`` (another checkout) and the children's hidden ``--one``
+    to ``ap``: the options of the scripts that run :func:`alternate`."""
+    ap.add_argument("--runs", type=int, default=runs)
+    ap.add_argument("--against", type=Path, help="another checkout to run side by side")
+    ap.add_argument("--one", type=Path, help=argparse.SUPPRESS)  # (a child: one run of a tree)
+
+
+def alternate(script: str, trees: list[Path], runs: int, args: list[str]) -> dict[Path, list[Any]]:
+    """Run ``script --one TREE ARGS`` for each of ``trees``, ``runs`` times, alternating the
+    order run by run, each in a fresh process; the JSON each child printed last, per tree."""
+    import json
+    import subprocess
+
+    got: dict[Path, list[Any]] = {t: [] for t in trees}
+    for k in range(runs):
+        for tree in trees if k % 2 == 0 else trees[::-1]:
+            out = subprocess.run([sys.executable, script, "--one", str(tree), *args],
+                                 check=True, capture_output=True, text=True, cwd=tree)
+            got[tree].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(f"  run {k + 1} of {runs}: {tree}", flush=True)
+    return got

@@ -19,13 +19,12 @@ import argparse
 import dataclasses
 import json
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from _common import ROOT, machine
+from _common import ROOT, alternate, machine, revision, side_by_side_args
 
 
 def one(tree: Path, horizon: float, robots: int, seed: int) -> dict[str, float]:
@@ -86,9 +85,7 @@ def main() -> None:
     ap.add_argument("--horizon", type=float, default=600.0, help="orders up to (time units)")
     ap.add_argument("--robots", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--against", type=Path, help="another checkout to run side by side")
-    ap.add_argument("--one", type=Path, help=argparse.SUPPRESS)  # (a child: one run of a tree)
+    side_by_side_args(ap, runs=3)
     args = ap.parse_args()
     if args.one is not None:
         print(json.dumps(one(args.one, args.horizon, args.robots, args.seed)))
@@ -99,17 +96,10 @@ def main() -> None:
     trees = [ROOT] + ([args.against.resolve()] if args.against else [])
     if args.against is not None and not (args.against / "fleet" / "service").is_dir():
         sys.exit(f"bench_engine: error: {args.against} is not a checkout with fleet/service")
-    got: dict[Path, list[dict[str, float]]] = {t: [] for t in trees}
-    for k in range(args.runs):
-        for tree in trees if k % 2 == 0 else trees[::-1]:
-            out = subprocess.run(
-                [sys.executable, __file__, "--one", str(tree), "--horizon", str(args.horizon),
-                 "--robots", str(args.robots), "--seed", str(args.seed)],
-                check=True, capture_output=True, text=True, cwd=tree)
-            got[tree].append(json.loads(out.stdout.strip().splitlines()[-1]))
-            print(f"  run {k + 1} of {args.runs}: {tree}", flush=True)
+    got = alternate(__file__, trees, args.runs, ["--horizon", str(args.horizon), "--robots",
+                                                 str(args.robots), "--seed", str(args.seed)])
     head = list(got[ROOT][0])
-    rows = [[_rev(t), k + 1, *r.values()] for t in trees for k, r in enumerate(got[t])]
+    rows = [[revision(t), k + 1, *r.values()] for t in trees for k, r in enumerate(got[t])]
     print(f"\n## the engine alone: large map, {args.robots} robots, the world's orders and "
           f"boxes to {args.horizon:g} s, seed {args.seed}\n")
     print(markdown_table(["code", "run", *head], rows))
@@ -119,14 +109,6 @@ def main() -> None:
         base = statistics.median(r[key] for r in got[trees[1]])
         print(f"\nrecomputing cycle, median of the runs' medians: {mine:.1f} ms against "
               f"{base:.1f} ms ({mine / base:.2f} x)")
-
-
-def _rev(tree: Path) -> str:
-    try:
-        return subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
-                              check=True, capture_output=True, text=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return tree.name
 
 
 if __name__ == "__main__":

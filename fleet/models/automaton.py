@@ -609,11 +609,15 @@ def _build_many(
     first = offset + wait
     s0 = offset[wait == 1]
     remaining[s0] = remaining[first[wait == 1]] + 1  # (cells and phases of s0 are 0 already)
-    # edges: the legs', then the south moves joining the pieces
+    # edges: the legs', then the south moves joining the pieces. An event is written as its
+    # index in ``events`` (model k's four events at 4k..4k+3), a target as its state's number
+    # in its own model: both index tables of Python ints that every move then shares (as the
+    # states' cells, phases and remaining counts share ``numbers``).
     e_src = [base[L.edge_leg] + L.edge_from]
     e_dst = [base[L.edge_leg] - offset[owner[L.edge_leg]] + L.edge_to]
-    e_ev = [10 * robot[owner[L.edge_leg]] + np.asarray(DIRECTIONS)[L.edge_dir]]
+    e_ev = [4 * owner[L.edge_leg] + L.edge_dir]
     goal_at = offset + base3 + n3 - 1
+    south = DIRECTIONS.index(SOUTH)
     joins = [(s0, (first - offset)[wait == 1], wait == 1),
              (item_at - 1, item_at - offset[ab], ab),
              (item_at, item_at + 1 - offset[ab], ab),
@@ -621,11 +625,15 @@ def _build_many(
     for frm, to, mask in joins:
         e_src.append(frm)
         e_dst.append(to)
-        e_ev.append(10 * robot[mask] + SOUTH)
+        e_ev.append(4 * np.flatnonzero(mask) + south)
     src_all, dst_all, ev_all = (np.concatenate(x) for x in (e_src, e_dst, e_ev))
     order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
-    succ = _group(ev_all[order], dst_all[order], np.bincount(src_all, minlength=total))
-    cells_l, phases_l, remaining_l = cells.tolist(), phases.tolist(), remaining.tolist()
+    events = np.array((10 * robot[:, None] + np.asarray(DIRECTIONS)).ravel().tolist(), dtype=object)
+    numbers = np.array(range(max(int(size.max()), layout.delivery + 1, int(remaining.max()) + 1)),
+                       dtype=object)
+    succ = _group(events[ev_all[order]], numbers[dst_all[order]],
+                  np.bincount(src_all, minlength=total))
+    cells_l, phases_l, remaining_l = (numbers[x].tolist() for x in (cells, phases, remaining))
     out = []
     for k, (t, _) in enumerate(planned):
         a, b = int(offset[k]), int(offset[k] + size[k])
@@ -637,13 +645,13 @@ def _build_many(
 
 def _group(events: np.ndarray, targets: np.ndarray,
            counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
-    """The moves ``(events[i], targets[i])`` cut into consecutive tuples of ``counts[s]``
-    moves, one per state ``s``. States of equally many moves are done together, a column of
-    their j-th moves at a time: ``zip`` makes the pairs and the tuples in C (a tuple per state
-    built in Python took half the time of building all the models; pairs made first and picked
-    by index took a third more than this)."""
+    """The moves ``(events[i], targets[i])`` (object arrays of Python ints) cut into
+    consecutive tuples of ``counts[s]`` moves, one per state ``s``. States of equally many moves
+    are done together, a column of their j-th moves at a time: ``zip`` makes the pairs and the
+    tuples in C (a tuple per state built in Python took half the time of building all the
+    models; pairs made first and picked by index took a third more than this)."""
     out = np.empty(len(counts), dtype=object)
-    out[:] = [()] * len(counts)
+    out.fill(())  # (an array from a list of empty tuples would be 2-d: 50 ms at 640,000 states)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     for k in range(1, int(counts.max(initial=0)) + 1):
         states = np.flatnonzero(counts == k)

@@ -160,8 +160,8 @@ class Layers:
     its target last: ``state_leg``, ``state_local``, ``state_cell`` and ``state_level``
     (distance to the target) list them a layer of every leg at a time, each leg's states in
     that order. Edges run one step closer to the target: ``edge_leg``, ``edge_from``,
-    ``edge_dir`` (index into :data:`DIRECTIONS`) and ``edge_to``, listed in the order of their
-    source states, each state's in direction order.
+    ``edge_dir`` (index into :data:`DIRECTIONS`) and ``edge_to``, listed a layer at a time,
+    each layer's direction by direction (so a state's edges come in direction order).
     """
 
     state_leg: np.ndarray
@@ -213,19 +213,31 @@ def shortest_path_layers(
     f_leg = np.flatnonzero(length > 0)
     f_local, f_cell, f_level = np.zeros(len(f_leg), np.int64), src[f_leg], length[f_leg]
     while len(f_leg):
-        c = np.concatenate([np.stack([f_leg, f_local, np.full(len(f_leg), d), neighbours[d][f_cell]])
-                            for d in range(4)], axis=1)
-        ahead = np.tile(f_level - 1, 4)
-        ok = flat[base[c[0]] + c[3]] == ahead  # one step closer to the target
-        c, ahead = c[:, ok], ahead[ok]
-        new, inverse = np.unique(c[0] * width + c[3], return_inverse=True)
+        # A layer's steps, direction by direction. A frontier is in (leg, cell) order and a
+        # step moves every cell by the same offset, so each direction's keys come sorted: the
+        # stable sort that merges the four runs is close to linear.
+        f_base = base[f_leg]
+        picked = [np.flatnonzero(flat[f_base + neighbours[d][f_cell]] == f_level - 1)
+                  for d in range(4)]
+        at = np.concatenate(picked)
+        step_dir = np.repeat(np.arange(4), [len(p) for p in picked])
+        step_leg = f_leg[at]
+        key = step_leg * width + neighbours[step_dir, f_cell[at]]
+        order = np.argsort(key, kind="stable")
+        ordered = key[order]
+        first = np.ones(len(ordered), dtype=bool)
+        first[1:] = ordered[1:] != ordered[:-1]
+        new = ordered[first]
+        inverse = np.empty(len(key), dtype=np.int64)
+        inverse[order] = np.cumsum(first) - 1
         n_leg, n_cell = new // width, new % width
         n_local = count[n_leg] + np.arange(len(new)) - np.searchsorted(n_leg, n_leg)
         n_level = np.empty(len(new), dtype=np.int64)
-        n_level[inverse] = ahead
-        np.add.at(count, n_leg, 1)
+        n_level[inverse] = f_level[at] - 1
+        count += np.bincount(n_leg, minlength=legs)
         for out, part in zip((s_leg, s_local, s_cell, s_level, e_leg, e_from, e_dir, e_to),
-                             (n_leg, n_local, n_cell, n_level, c[0], c[1], c[2], n_local[inverse]),
+                             (n_leg, n_local, n_cell, n_level, step_leg, f_local[at], step_dir,
+                              n_local[inverse]),
                              strict=True):
             out.append(part)
         more = n_level > 0
