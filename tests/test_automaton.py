@@ -283,6 +283,34 @@ def test_distance_rows_are_networkx_shortest_path_lengths(inst):
             assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want
 
 
+def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):
+    """A request larger than the cache keeps all its rows, and asking again computes nothing
+    (the cache had dropped the oldest rows of a request as soon as it held more than its
+    cap, and its caller then computed them again one by one); new rows push out the rows
+    asked for least recently, never those of the request itself. Rows against networkx."""
+    import fleet.models.paths as P
+
+    computed: list[int] = []
+    bfs = P._bfs_rows
+    monkeypatch.setattr(P, "_bfs_rows", lambda g, src: computed.extend(src) or bfs(g, src))
+    paths = P.GridPaths(case_layout, max_rows=3)
+    a, b, c, d, e, f = 1, 2, 3, 4, 61, 62
+    paths.prefetch([a, b, c, d])
+    paths.prefetch([a, b, c, d])
+    assert sorted(computed) == [a, b, c, d] and len(paths._rows) == 4
+    paths.prefetch([a])  # a is now the row asked for most recently
+    paths.prefetch([e])  # b and c, asked for least recently, make room
+    assert list(paths._rows) == [d, a, e] and computed[-1] == e
+    paths.prefetch([a, e, f])  # over the cap by one: none of the request's rows goes
+    assert sorted(paths._rows) == [a, e, f]
+    g = _grid_graph(case_layout, frozenset())
+    for s in (a, e, f):
+        want = nx.single_source_shortest_path_length(g, s)
+        row = paths.dist(s)
+        assert {x: int(row[x]) for x in range(len(row)) if row[x] < P.INF} == want
+    assert sorted(computed) == [a, b, c, d, e, f]
+
+
 def test_build_models_shares_the_distances_it_is_given(case_layout):
     from fleet.errors import LayoutError
     from fleet.models.paths import GridPaths

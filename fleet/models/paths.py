@@ -38,7 +38,8 @@ class GridPaths:
     distances are computed in batches and cached, so building many models is cheap.
     """
 
-    def __init__(self, layout: Layout, blocked: Iterable[Cell] = ()) -> None:
+    def __init__(self, layout: Layout, blocked: Iterable[Cell] = (), *,
+                 max_rows: int | None = None) -> None:
         self.layout = layout
         self.blocked = frozenset(int(c) for c in blocked)
         n = layout.size
@@ -60,16 +61,25 @@ class GridPaths:
         # (float64 weights: scipy's searches take that type, and would copy any other per call)
         self._graph = csr_matrix((np.ones(len(s)), (s, t)), shape=(n + 2, n + 2))
         self._rows: dict[Cell, np.ndarray] = {}
+        self.max_rows = max_rows or max(256, 2**25 // (4 * len(passable)))
+        """How many rows the cache keeps (default: about 32 MB of them, at least 256)."""
 
     def prefetch(self, sources: Iterable[Cell]) -> None:
         """Compute and cache the distance rows of ``sources``.
 
-        The cache keeps at most about 32 MB of rows (the oldest go first), so that one instance
-        can serve a long run of model building."""
-        todo = sorted({int(c) for c in sources} - self._rows.keys())
-        cap = max(256, 2**25 // (4 * len(self.passable)))
-        while self._rows and len(self._rows) + len(todo) > cap:
-            del self._rows[next(iter(self._rows))]
+        The cache keeps :attr:`max_rows` rows, so that one instance can serve a long run of
+        model building: rows asked for again move to the back, and the rows asked for least
+        recently make room for new ones. The rows of ``sources`` stay (a request larger than
+        the cache keeps them all), as their caller reads them next."""
+        wanted = {int(c) for c in sources}
+        rows = self._rows
+        for c in wanted & rows.keys():
+            rows[c] = rows.pop(c)
+        todo = sorted(wanted - rows.keys())
+        excess = len(rows) + len(todo) - self.max_rows
+        if todo and excess > 0:
+            for c in [c for c in rows if c not in wanted][:excess]:
+                del rows[c]
         for i in range(0, len(todo), 256):
             chunk = todo[i : i + 256]
             for c, row in zip(chunk, _bfs_rows(self._graph, chunk), strict=True):
