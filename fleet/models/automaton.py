@@ -485,8 +485,9 @@ def build_models(
     """Build the models of many robots: the automata of :func:`build_model`, state for state.
 
     Distances to every leg's target come from one batched breadth-first search, and the legs of
-    all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse: about
-    1 s, where one model at a time took 2-2.5 s; BENCHMARKS.md).
+    all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse:
+    0.6-0.9 s, 0.45-0.6 s with the distance rows already in ``paths``, where one model at a
+    time took 2-2.5 s; BENCHMARKS.md).
 
     ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
     distances serve later searches too, such as PIBT's).
