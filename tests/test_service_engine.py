@@ -327,3 +327,37 @@ def test_the_journal_log_is_copied_into_the_database_by_its_own_thread(tmp_path)
     reader = Journal(tmp_path / "j")  # (read only: no thread)
     assert reader.load().parts["robot:1"]["k"] == 49 and reader._checkpoints is None
     reader.close()
+
+
+def test_a_journal_whose_checkpoint_thread_has_no_connection_checkpoints_in_its_commits(
+        tmp_path, monkeypatch) -> None:
+    """If the checkpoint thread cannot open its connection, the writer keeps SQLite's
+    automatic checkpoints, so that the log stays bounded (it had grown until the journal
+    closed), and the journal works as before."""
+    import json
+    import sqlite3
+
+    import fleet.service.journal as jm
+
+    real = sqlite3.connect
+    calls = []
+
+    def connect(*a, **k):
+        calls.append(a)
+        if len(calls) == 2:  # (the writer's is the first, the thread's the second)
+            raise sqlite3.OperationalError("unable to open database file")
+        return real(*a, **k)
+
+    monkeypatch.setattr(jm.sqlite3, "connect", connect)
+    j = jm.Journal(tmp_path / "j", {"scenario": "s", "fleet": 3}, sync="normal")
+    assert len(calls) == 2 and j._checkpoints is None
+    assert j._db.execute("pragma wal_autocheckpoint").fetchone() == (1000,)
+    for k in range(400):  # (about 1,600 pages of log: past the automatic checkpoint's 1,000)
+        j.add_cycle([("report", float(k), {"robot": 1, "seq": k})], float(k),
+                    {"robot:1": json.dumps({"pad": "x" * 15000, "k": k})}, [[k]])
+    assert (tmp_path / "j-wal").stat().st_size < 1200 * 4096
+    j.close()
+    monkeypatch.setattr(jm.sqlite3, "connect", real)
+    reader = jm.Journal(tmp_path / "j")
+    assert reader.load().parts["robot:1"]["k"] == 399
+    reader.close()

@@ -147,9 +147,14 @@ class Journal:
             # SQLite copies the log into the database in the commit that takes it past 1,000
             # pages, and the commands waiting for that commit wait for the copy too: a thread
             # of the journal does it instead (BENCHMARKS.md: the large map's first 120 s,
-            # commit p99 5.1-5.6 -> 3.5-3.8 ms).
-            self._db.execute("pragma wal_autocheckpoint=0")
-            self._checkpoints = _Checkpoints(self.path, sync)
+            # commit p99 5.1-5.6 -> 3.5-3.8 ms). If the thread cannot have a connection,
+            # the commits go on checkpointing (the log must not grow until the journal closes).
+            try:
+                self._checkpoints = _Checkpoints(self.path, sync)
+            except sqlite3.Error:
+                pass
+            else:
+                self._db.execute("pragma wal_autocheckpoint=0")
 
     def close(self) -> None:
         if self._checkpoints is not None:
@@ -259,17 +264,19 @@ class _Checkpoints:
     without waiting for the writer (who goes on appending meanwhile, as WAL mode allows)."""
 
     def __init__(self, path: Path, sync: str) -> None:
+        """Raises :class:`sqlite3.Error` if the connection cannot be opened (no thread then)."""
+        db = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
+        try:
+            db.execute(f"pragma synchronous={sync}")
+        except sqlite3.Error:
+            db.close()
+            raise
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(path, sync),
+        self._thread = threading.Thread(target=self._run, args=(db,),
                                         name="journal checkpoints", daemon=True)
         self._thread.start()
 
-    def _run(self, path: Path, sync: str) -> None:
-        try:
-            db = sqlite3.connect(path, isolation_level=None)
-            db.execute(f"pragma synchronous={sync}")
-        except sqlite3.Error:
-            return  # (no checkpoints then: the writer's own commits report a broken journal)
+    def _run(self, db: sqlite3.Connection) -> None:
         try:
             while not self._stop.wait(CHECKPOINT_EVERY):
                 _checkpoint(db)
