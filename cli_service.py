@@ -10,7 +10,6 @@ import asyncio
 import contextlib
 import ipaddress
 import os
-import secrets
 import socket
 import sys
 from pathlib import Path
@@ -31,13 +30,13 @@ def default_fleet(sc: Any) -> int:
     return max((t.robot for t in sc.tasks()), default=10)
 
 
-def _token(args: argparse.Namespace) -> tuple[str, bool]:
+def _token(args: argparse.Namespace) -> str | None:
+    """The operator token given (``None``: none, the service generates one)."""
     token = args.token or os.environ.get("FLEET_TOKEN")
-    if token is None:
-        return secrets.token_urlsafe(24), True
-    if not 16 <= len(token) <= 200 or not token.isprintable() or " " in token:
+    if token is not None and (not 16 <= len(token) <= 200 or not token.isprintable()
+                              or " " in token):
         raise FleetError("--token / FLEET_TOKEN: give 16 to 200 printable characters, no spaces")
-    return token, False
+    return token
 
 
 def _loopback(host: str) -> bool:
@@ -88,13 +87,12 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from fleet.config.io import load_scenario
     from fleet.config.outputs import safe_name
     from fleet.service.app import create_app
-    from fleet.service.journal import TokenMismatchError
     from fleet.service.server import Service
 
     path = _scenario_path(args)
     sc = load_scenario(path)
     fleet = args.fleet or default_fleet(sc)
-    token, generated = _token(args)
+    token = _token(args)
     journal = Path(args.journal or f"fleet-serve-{safe_name(sc.name)}.journal")
     if journal.exists() and not journal.is_file():
         raise FleetError(f"--journal {journal}: not a file")
@@ -104,21 +102,15 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if window is None:
         window = float(sc.world.get("batching_window", 0.0)) if sc.world else 0.0
     _check_port(args.host, args.port)  # (first: a refused start writes no journal)
-    try:
-        svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
-                      mode=args.mode, seed=args.seed, window=window, sync=args.sync,
-                      new_token=args.new_token, say=lambda msg: None)
-    except TokenMismatchError:
-        if not generated:
-            raise
-        raise FleetError(f"journal {journal}: its service has an operator token and none was "
-                         "given: pass it (--token or FLEET_TOKEN), or --new-token to start "
-                         "with a new one (registered robots then register again)") from None
+    svc = Service(sc, fleet=fleet, journal=journal, token=token, time_scale=args.time_scale,
+                  mode=args.mode, seed=args.seed, window=window, sync=args.sync,
+                  new_token=args.new_token, say=lambda msg: None)
     url = f"http://{args.host}:{args.port}"
     print(f"fleet serve: {sc.name} ({path}), {fleet} robots, journal {journal}"
           + (" (restored)" if svc.restarted else ""), flush=True)
-    if generated:
-        print(f"  operator token (pass --token or FLEET_TOKEN to keep it): {token}", flush=True)
+    if svc.token_generated:
+        print(f"  operator token (pass --token or FLEET_TOKEN to keep it): {svc.token}",
+              flush=True)
     if args.new_token and svc.restarted:
         print("  operator token replaced: robots registered before register again", flush=True)
     if not _loopback(args.host):

@@ -124,7 +124,7 @@ def test_a_journal_keeps_its_operator_token(tmp_path, capsys, monkeypatch):
     """A restart under another operator token (or none: a new random one) is refused, since
     every registered robot's token derives from it; --new-token replaces it. The journal
     holds no copy of the token."""
-    from fleet.service.journal import JournalError
+    from fleet.service.journal import JournalError, TokenMismatchError
 
     monkeypatch.delenv("FLEET_TOKEN", raising=False)
     journal = tmp_path / "j.journal"
@@ -139,7 +139,16 @@ def test_a_journal_keeps_its_operator_token(tmp_path, capsys, monkeypatch):
     Service(sc, fleet=30, journal=journal, token=other, new_token=True).journal.close()
     with pytest.raises(JournalError, match="another operator token"):
         Service(sc, fleet=30, journal=journal, token=TOKEN)
+    with pytest.raises(TokenMismatchError, match="none was given") as refused:
+        Service(sc, fleet=30, journal=journal, token=None)  # (a new one is generated)
+    assert refused.value.given is False and refused.value.path == journal
     Service(sc, fleet=30, journal=journal, token=other).journal.close()
+    fresh = Service(sc, fleet=30, journal=tmp_path / "new.journal", token=None)
+    assert fresh.token_generated and len(fresh.token) >= 16 and fresh.token != TOKEN
+    fresh.journal.close()
+    again = Service(sc, fleet=30, journal=tmp_path / "new.journal", token=fresh.token)
+    assert not again.token_generated
+    again.journal.close()
     for f in tmp_path.iterdir():
         assert TOKEN.encode() not in f.read_bytes() and other.encode() not in f.read_bytes()
     import sqlite3

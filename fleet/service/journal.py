@@ -68,14 +68,18 @@ class JournalError(FleetError):
 
 
 class TokenMismatchError(JournalError):
-    """The journal was started under another operator token (:meth:`Journal.claim_token`)."""
+    """The journal was started under another operator token (:meth:`Journal.claim_token`);
+    ``given``: whether the operator gave the token refused (else it was generated for a
+    start without one)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, given: bool = True) -> None:
+        what = "another operator token: pass that one" if given else (
+            "an operator token and none was given: pass it")
         super().__init__(
-            f"journal {path}: its service has another operator token: pass that one (--token "
-            "or FLEET_TOKEN), or replace it with --new-token (registered robots then register "
-            "again)")
+            f"journal {path}: its service has {what} (--token or FLEET_TOKEN), or start "
+            "with a new one with --new-token (registered robots then register again)")
         self.path = path
+        self.given = given
 
 
 @dataclass
@@ -168,12 +172,13 @@ class Journal:
             os.close(self._lock)  # (the lock goes with its descriptor)
             self._lock = None
 
-    def claim_token(self, token: str, *, replace: bool = False) -> None:
+    def claim_token(self, token: str, *, replace: bool = False, given: bool = True) -> None:
         """Bind the journal to the operator's ``token``: the robots' tokens derive from it, so a
         restart under another one would leave every registered robot refused. A journal
         without a token yet (new, or from before this check) takes ``token``; one with
-        another raises :class:`JournalError`, unless ``replace`` (the robots then register
-        again). Only a salted HMAC of the token is stored."""
+        another raises :class:`TokenMismatchError` (``given``: whether the operator gave
+        ``token``, for its message), unless ``replace`` (the robots then register again).
+        Only a salted HMAC of the token is stored."""
         row = self._db.execute("select value from meta where key='token'").fetchone()
         if row is not None and not replace:
             try:
@@ -187,7 +192,7 @@ class Journal:
             if same:
                 return
             self.close()
-            raise TokenMismatchError(self.path)
+            raise TokenMismatchError(self.path, given)
         salt = secrets.token_bytes(16)
         self._db.execute("insert or replace into meta values ('token', ?)",
                          (json.dumps({"salt": salt.hex(), "mac": _mac(salt, token)}),))

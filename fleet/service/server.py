@@ -20,6 +20,7 @@ import hashlib
 import hmac
 import math
 import os
+import secrets
 import sys
 import time
 from collections.abc import Callable
@@ -62,7 +63,8 @@ class Service:
         The SQLite journal (created if missing; restarting with it restores the state).
     token
         The operator's token: orders, events and robot registration need it; each robot's own
-        token is derived from it (:meth:`robot_token`).
+        token is derived from it (:meth:`robot_token`). ``None``: a new one is generated
+        (:attr:`token`, :attr:`token_generated`), which a journal bound to another refuses.
     time_scale
         Service seconds per wall-clock second.
     mode, seed
@@ -78,15 +80,18 @@ class Service:
         Progress messages.
     """
 
-    def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str,
+    def __init__(self, sc: Scenario, *, fleet: int, journal: str | Path, token: str | None,
                  time_scale: float = 1.0, mode: str = "default", seed: int = 0,
                  window: float = 0.0, sync: str = "full", new_token: bool = False,
                  say: Callable[[str], None] | None = None) -> None:
-        self.sc, self.fleet, self.token, self.time_scale = sc, fleet, token, time_scale
+        self.token_generated = token is None
+        """Whether :attr:`token` was generated here (none was given)."""
+        self.token = token or secrets.token_urlsafe(24)
+        self.sc, self.fleet, self.time_scale = sc, fleet, time_scale
         self.say = say or (lambda msg: None)
         self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
                                          "seed": seed}, sync=sync)
-        self.journal.claim_token(token, replace=new_token)
+        self.journal.claim_token(self.token, replace=new_token, given=token is not None)
         got = self.journal.load()
         self.registered: dict[int, float] = dict(got.registered)
         speed = self._speed
