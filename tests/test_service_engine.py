@@ -260,6 +260,52 @@ def test_a_replanned_plan_reuses_the_kept_robots_walks_and_is_the_plan_walked_af
     assert d.trajectory.collisions == 0
 
 
+@pytest.mark.parametrize("seed", [1, 4])
+def test_ready_looks_only_at_released_robots_and_finds_what_a_full_scan_finds(
+        case, monkeypatch, seed) -> None:
+    """ReportedPlan.ready looks only at the robots a report may have released; at every cycle
+    of a day with a box, a clear and a failure it returns what a scan of every robot of the
+    plan returns (the oracle, the rule of the module docstring), and it looks at fewer robots
+    than the scan over the run."""
+    from fleet.service.execution import ReportedPlan
+
+    ready = ReportedPlan.ready
+    looked, scanned, calls = [], [], []
+
+    def full_scan(plan, moving, vacate):
+        out = []
+        for r, ps in plan.of_robot.items():
+            k = plan.next[r]
+            if k == len(ps) or r in moving:
+                continue
+            p = ps[k]
+            q = plan.lead[p]
+            if (q >= 0 and q not in plan.reported) or (q < 0 and plan.dst[p] in vacate):
+                continue
+            out.append((r, p))
+        return out
+
+    def checked(self, moving, vacate):
+        want = full_scan(self, moving, vacate)
+        looked.append(len(self.check))
+        scanned.append(len(self.of_robot))
+        got = ready(self, moving, vacate)
+        assert got == want
+        calls.append(bool(got))
+        return got
+
+    monkeypatch.setattr(ReportedPlan, "ready", checked)
+    inputs = case_inputs(case) + [(40.0, EventRequest("box", 54)), (90.0, EventRequest(
+        "clear", 54)), (60.0, EventRequest("failure", 7))]
+    d = drive(case, 30, sorted(inputs, key=lambda x: x[0]), seed=seed, speed=(0.7, 1.3),
+              delay=0.3)
+    assert len(calls) > 100 and any(calls)
+    assert sum(looked) < sum(scanned) / 2
+    assert d.trajectory.collisions == 0
+    assert all(o.delivered is not None for o in d.engine.state.orders.values()
+               if o.order <= 30)
+
+
 def test_a_robot_whose_moves_change_order_is_walked_again(monkeypatch) -> None:
     """Two robots keep automaton and state across a replan; one keeps its moves, the other
     takes its shortest paths in another order (same number of moves): the first is read off

@@ -431,10 +431,15 @@ class LiveFleet:
         fix = self._fix.pop((r, cmd.seq), None)
         if fix is not None:
             setattr(st.orders[fix[0]], fix[1], now)
-        if plan is not None and plan is self._plan:
-            plan.reported.add(mv.position)
+        now_plan = self._plan
+        if plan is not None and plan is now_plan:
+            plan.report(mv.position)
         if self._vacate.get(cmd.src) == r:
             del self._vacate[cmd.src]
+            if now_plan is not None:
+                now_plan.vacated(cmd.src)
+        if now_plan is not None:
+            now_plan.wake(r)
         if (r, cmd.seq) in self._replan_on:
             self._replan_on.discard((r, cmd.seq))
             return True

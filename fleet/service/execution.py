@@ -16,7 +16,7 @@ check that it is its automaton's move from the state the robot's commanded moves
 
 from __future__ import annotations
 
-from collections.abc import Container, Iterator, Mapping
+from collections.abc import Container, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +60,13 @@ class ReportedPlan:
     state: list[int] = field(default_factory=list)
     """Each robot's local state (in the order of the plan's automata) once its commanded moves
     report."""
+    check: set[RobotId] = field(default_factory=set)
+    """Robots whose next event :meth:`ready` looks at next (all at first; then those a report
+    may have released: :meth:`wake`, :meth:`report`, :meth:`vacated`)."""
+    on_lead: dict[int, list[RobotId]] = field(default_factory=dict)
+    """Plan position -> the robots whose next event waits for its report."""
+    on_cell: dict[Cell, list[RobotId]] = field(default_factory=dict)
+    """Cell -> the robots whose next event waits for a move from an earlier plan to leave it."""
 
     @classmethod
     def of(cls, sup: Supervisor, delivery: Cell, previous: ReportedPlan | None = None
@@ -106,7 +113,8 @@ class ReportedPlan:
                     if m.robot in spans}
         lead = cell_leads(src, dst, delivery).tolist()
         return cls(sup, index, events, table, src.tolist(), dst.tolist(), lead, of_robot,
-                   dict.fromkeys(of_robot, 0), set(), bytearray(n), list(sup.initial))
+                   dict.fromkeys(of_robot, 0), set(), bytearray(n), list(sup.initial),
+                   set(of_robot))
 
     def _reuse(self, sup: Supervisor, index: Mapping[RobotId, int],
                groups: list[tuple[RobotId, int, int]], walked: np.ndarray, cols: np.ndarray
@@ -146,18 +154,47 @@ class ReportedPlan:
         return self.table[0]
 
     def ready(self, moving: Container[RobotId], vacate: Mapping[Cell, RobotId]
-              ) -> Iterator[tuple[RobotId, int]]:
+              ) -> list[tuple[RobotId, int]]:
         """Each robot not ``moving`` whose next event the reports allow, with its position
-        (``vacate``: cells that moves in flight from earlier plans are leaving)."""
-        for r, ps in self.of_robot.items():
+        (``vacate``: cells that moves in flight from earlier plans are leaving), in the order
+        of the plan's automata. Only the robots in :attr:`check` are looked at: a robot found
+        waiting is noted under the report or the cell it waits for, a moving one waits for its
+        own report (:meth:`wake`), so a cycle costs the robots its reports released, not the
+        fleet. The robots returned are to be commanded (the caller commands them all)."""
+        out = []
+        index = self.index
+        for r in sorted(self.check, key=index.__getitem__):
+            ps = self.of_robot[r]
             k = self.next[r]
             if k == len(ps) or r in moving:
                 continue
             p = ps[k]
             q = self.lead[p]
-            if (q >= 0 and q not in self.reported) or (q < 0 and self.dst[p] in vacate):
-                continue
-            yield r, p
+            if q >= 0 and q not in self.reported:
+                self.on_lead.setdefault(q, []).append(r)
+            elif q < 0 and self.dst[p] in vacate:
+                self.on_cell.setdefault(self.dst[p], []).append(r)
+            else:
+                out.append((r, p))
+        self.check.clear()
+        return out
+
+    def wake(self, r: RobotId) -> None:
+        """Robot ``r`` reported (a move of this plan or an earlier one): look at it again (if
+        the plan has moves for it)."""
+        if r in self.of_robot:
+            self.check.add(r)
+
+    def report(self, p: int) -> None:
+        """The move at plan position ``p`` reported: the robots waiting for it are looked at
+        again."""
+        self.reported.add(p)
+        self.check.update(self.on_lead.pop(p, ()))
+
+    def vacated(self, cell: Cell) -> None:
+        """A move from an earlier plan left ``cell``: the robots waiting for it are looked at
+        again."""
+        self.check.update(self.on_cell.pop(cell, ()))
 
     def commit(self, p: int) -> Move:
         """Command the move at plan position ``p`` (untimed: the robot's report times it); its
