@@ -71,11 +71,12 @@ class GridPaths:
         model building: rows asked for again move to the back, and the rows asked for least
         recently make room for new ones. The rows of ``sources`` stay (a request larger than
         the cache keeps them all), as their caller reads them next."""
-        wanted = {int(c) for c in sources}
+        wanted = dict.fromkeys(int(c) for c in sources)  # (in the order asked)
         rows = self._rows
-        for c in wanted & rows.keys():
-            rows[c] = rows.pop(c)
-        todo = sorted(wanted - rows.keys())
+        for c in wanted:
+            if c in rows:
+                rows[c] = rows.pop(c)
+        todo = sorted(wanted.keys() - rows.keys())
         excess = len(rows) + len(todo) - self.max_rows
         if todo and excess > 0:
             for c in [c for c in rows if c not in wanted][:excess]:
