@@ -23,7 +23,7 @@ WF = {"s.yaml": OK + "world: {fleet: 2, horizon: 50}\n"}
 _case("cli-no-command", F, [],
       "fleet: error: give a command: supervise, run, baseline, report or montecarlo")
 _case("cli-unknown-command", F, ["fly"],
-      "argument command: invalid choice: 'fly' (choose from 'supervise', 'run', 'baseline', 'repo")
+      "argument command: invalid choice: 'fly' (choose from 'run', 'supervise', 'baseline', 'repo")
 _case("cli-scenario-missing", F, ["supervise", "{d}/nope.yaml"],
       '{d}/nope.yaml: cannot read scenario (No such file or directory)')
 _case("cli-scenario-folder", F, ["supervise", "{d}"],
