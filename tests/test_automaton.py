@@ -309,6 +309,8 @@ def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):
         row = paths.dist(s)
         assert {x: int(row[x]) for x in range(len(row)) if row[x] < P.INF} == want
     assert sorted(computed) == [a, b, c, d, e, f]
+    with pytest.raises(ValueError, match="max_rows 0 must be at least 1"):
+        P.GridPaths(case_layout, max_rows=0)
 
 
 def test_build_models_shares_the_distances_it_is_given(case_layout):

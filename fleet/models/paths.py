@@ -61,16 +61,20 @@ class GridPaths:
         # (float64 weights: scipy's searches take that type, and would copy any other per call)
         self._graph = csr_matrix((np.ones(len(s)), (s, t)), shape=(n + 2, n + 2))
         self._rows: dict[Cell, np.ndarray] = {}
-        self.max_rows = max_rows or max(256, 2**25 // (4 * len(passable)))
+        if max_rows is not None and max_rows < 1:
+            raise ValueError(f"GridPaths: max_rows {max_rows} must be at least 1")
+        self.max_rows = max_rows if max_rows is not None else max(256, 2**25 // (4 * len(passable)))
         """How many rows the cache keeps (default: about 32 MB of them, at least 256)."""
 
     def prefetch(self, sources: Iterable[Cell]) -> None:
         """Compute and cache the distance rows of ``sources``.
 
         The cache keeps :attr:`max_rows` rows, so that one instance can serve a long run of
-        model building: rows asked for again move to the back, and the rows asked for least
-        recently make room for new ones. The rows of ``sources`` stay (a request larger than
-        the cache keeps them all), as their caller reads them next."""
+        model building: rows prefetched again move to the back (a hit in :meth:`dist` does
+        not move its row), and the rows prefetched least recently make room for new ones. The
+        rows of ``sources`` stay (a request larger than the cache keeps them all, and the next
+        miss brings the cache back to its size, from the oldest rows), as their caller reads
+        them next."""
         wanted = dict.fromkeys(int(c) for c in sources)  # (in the order asked)
         rows = self._rows
         for c in wanted:
