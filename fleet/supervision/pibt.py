@@ -39,8 +39,6 @@ from array import array
 from collections.abc import Sequence
 from dataclasses import replace
 
-import numpy as np
-
 from fleet.errors import BudgetExceededError
 from fleet.models.automaton import DELIVERED, TO_GOAL, TO_ITEM, RobotModel
 from fleet.supervision.clearance import Budget
@@ -111,7 +109,7 @@ class _Fleet:
             m.task.item: i for i, m in enumerate(models)
             if m.task.rescue and m.task.item is not None and not sidings.passable[m.task.item]}
         self.opened: set[Cell] = set()  # such cells once their rescuer entered
-        self._goal_rows: dict[Cell, array[int]] = {}
+        self._rows_to: dict[Cell, array[int]] = {}
         self._targets: dict[int, tuple[RobotModel, Cell | None]] = {}
         if sidings.paths is not None:
             goals = sorted({m.task.goal for m in models})
@@ -130,31 +128,34 @@ class _Fleet:
         return (self.phase[i] in (TO_ITEM, TO_GOAL) and not self.models[i].task.rescue
                 and 0 < self.here[i] < self.delivery and self.sd.paths is not None)
 
-    def goal_row(self, goal: Cell) -> array[int]:
-        """The distances to ``goal`` (an array: reading one cell is much faster than numpy)."""
-        row = self._goal_rows.get(goal)
+    def row_to(self, cell: Cell) -> array[int]:
+        """The distances to ``cell`` (a goal, or the cell a robot picks its item from), kept
+        for the search: an array, as reading one cell is much faster than numpy's, and read
+        from the grid's cache once (a search on a map with more such cells than the cache
+        holds would otherwise compute rows again at every step)."""
+        row = self._rows_to.get(cell)
         if row is None:
             assert self.sd.paths is not None
-            row = self._goal_rows[goal] = array("i")
+            row = self._rows_to[cell] = array("i")
             # (from the bytes: array("i", row) reads the numpy row an element at a time)
-            row.frombytes(self.sd.paths.dist(goal).astype(f"i{row.itemsize}").tobytes())
+            row.frombytes(self.sd.paths.dist(cell).astype(f"i{row.itemsize}").tobytes())
         return row
 
-    def heuristic(self, i: int) -> array[int] | np.ndarray | None:
+    def heuristic(self, i: int) -> array[int] | None:
         """Distances to the cell robot ``i`` heads for now (its item's access cell, or its
         goal), ``None`` without grid distances."""
         if self.sd.paths is None:
             return None
         m = self.models[i]
         if self.phase[i] >= TO_GOAL or m.task.item is None:
-            return self.goal_row(m.task.goal)
+            return self.row_to(m.task.goal)
         got = self._targets.get(i)
         if got is None or got[0] is not m:  # near the item: a cell whose next state picks it
             got = self._targets[i] = (m, next(
                 (m.cells[s] for s in range(m.num_states) if m.phases[s] == TO_ITEM
                  and any(m.phases[t] != TO_ITEM for _, t in m.succ[s])), None))
         target = got[1]
-        return None if target is None else self.sd.paths.dist(target)
+        return None if target is None else self.row_to(target)
 
     def forward(self, i: int) -> list[tuple[Event, int, Cell, int]]:
         """The moves of robot ``i``'s automaton from where it is: (event, next state or -1,
@@ -189,7 +190,7 @@ class _Fleet:
         if new is not None:
             self.models[i], self.q[i] = new, new.initial
         elif back:
-            self.q[i], self.row[i] = -1, self.goal_row(self.models[i].task.goal)
+            self.q[i], self.row[i] = -1, self.row_to(self.models[i].task.goal)
         else:
             self.q[i] = t
         m, q = self.models[i], self.q[i]
@@ -298,7 +299,7 @@ def pibt_plan(
         rest = fl.rest_of[i]
         if rest is None:
             rest = descent_model(fl.original[i], trail[-1][1],
-                                 fl.goal_row(fl.original[i].task.goal), fl.nbr)
+                                 fl.row_to(fl.original[i].task.goal), fl.nbr)
         out_models.append(chain_model(fl.original[i], trail, fl.first[i], rest))
         out_initial.append(0)
     return plan, rounds, out_models, out_initial
