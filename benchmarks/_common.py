@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -49,8 +51,6 @@ def timed(fn: Callable[[], T]) -> tuple[T, float]:
 
 def revision(tree: Path) -> str:
     """The short commit of checkout ``tree`` (its folder's name if git cannot tell)."""
-    import subprocess
-
     try:
         return subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
                               check=True, capture_output=True, text=True).stdout.strip()
@@ -69,9 +69,6 @@ def side_by_side_args(ap: argparse.ArgumentParser, runs: int) -> None:
 def alternate(script: str, trees: list[Path], runs: int, args: list[str]) -> dict[Path, list[Any]]:
     """Run ``script --one TREE ARGS`` for each of ``trees``, ``runs`` times, alternating the
     order run by run, each in a fresh process; the JSON each child printed last, per tree."""
-    import json
-    import subprocess
-
     got: dict[Path, list[Any]] = {t: [] for t in trees}
     for k in range(runs):
         for tree in trees if k % 2 == 0 else trees[::-1]:

@@ -86,7 +86,7 @@ class Service:
                  say: Callable[[str], None] | None = None) -> None:
         self.token_generated = token is None
         """Whether :attr:`token` was generated here (none was given)."""
-        self.token = token or secrets.token_urlsafe(24)
+        self.token = secrets.token_urlsafe(24) if token is None else token
         self.sc, self.fleet, self.time_scale = sc, fleet, time_scale
         self.say = say or (lambda msg: None)
         self.journal = Journal(journal, {"scenario": sc.name, "fleet": fleet, "mode": mode,
