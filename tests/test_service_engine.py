@@ -131,6 +131,62 @@ def test_a_restored_engine_has_the_same_state_and_finishes_the_run(case, tmp_pat
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
 
 
+def test_held_moves_are_recorded_as_made_released_at_reports_and_restored(case, tmp_path
+                                                                          ) -> None:
+    """At a dispatch the moving robots' next moves are held behind their moves in flight: the
+    fleet state has the robots in the held moves' target cells, the new plan starts there, and
+    the journal keeps them, so that a restored engine releases them too."""
+    from fleet.service.journal import Journal
+    from fleet.service.snapshot import parts, restore
+
+    inputs = case_inputs(case)
+    half = drive(case, 30, inputs, seed=5, until=20.0)  # (the second batch's dispatch)
+    eng = half.engine
+    assert len(eng.held_moves) >= 2
+    for r, h in eng.held_moves.items():
+        cmd = eng.in_flight[r][0]
+        assert cmd.dst == h.move.src and eng.state.robots[r].cell == h.move.dst
+        m = eng.state.robots[r].model
+        assert m is not None and m.cells[eng.state.robots[r].state] == h.move.dst
+    j = Journal(tmp_path / "j", {"scenario": case.name, "fleet": 30})
+    everything = parts(eng, sorted(eng.state.orders))
+    j.add_cycle([], half.end, everything, [])
+    back = restore(case, 30, j.load().parts, list(eng.queue), mode="default", seed=5,
+                   speed=lambda r: 1.0)
+    assert {r: h.move for r, h in back.held_moves.items()} == {
+        r: h.move for r, h in eng.held_moves.items()}
+    assert parts(back, sorted(back.state.orders)) == everything
+    rest = [(t, x) for t, x in inputs if t > 20.0]
+    for engine in (eng, back):
+        held = set(engine.held_moves)
+        d = drive(case, 30, rest, seed=5, engine=engine, start=half.end, before=half.moves)
+        assert not engine.held_moves
+        assert held <= {mv.robot for mv in d.moves[len(half.moves):] if mv.command > half.end}
+        assert all(o.status is OrderStatus.DELIVERED for o in engine.state.orders.values())
+        assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+
+
+def test_a_robot_that_fails_at_the_report_its_held_move_waits_for_gives_it_up(case) -> None:
+    """The failed robot stays in the cell it reached (not the held move's target), gets no
+    command, and its order is still delivered by the rescue without a collision."""
+    inputs = case_inputs(case)
+    half = drive(case, 30, inputs, seed=5, until=20.0)
+    eng = half.engine
+    r = min(eng.held_moves)
+    cmd, h = eng.in_flight[r][0], eng.held_moves[r]
+    t = half.end + 0.5
+    cyc = eng.step([Report(r, cmd.seq, cmd.x, cmd.y, failed=True)], t)
+    assert r not in eng.held_moves and r not in eng.in_flight
+    assert r not in {c.robot for c in cyc.commands} and cyc.recomputations >= 1
+    rb = eng.state.robots[r]
+    assert rb.status.value == "failed" and rb.cell == cmd.dst == h.move.src
+    assert eng.state.failed_cells[r] == cmd.dst and rb.phase == h.before[1]
+    rest = [(x, y) for x, y in inputs if x > 20.0]
+    d = drive(case, 30, rest, seed=5, engine=eng, start=t, before=half.moves)
+    assert all(o.status is OrderStatus.DELIVERED for o in eng.state.orders.values())
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+
+
 def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) -> None:
     """An input queued behind the last cycle when the service stops, and one sent after, get a
     503 (neither journaled nor acknowledged: their clients retry once the service is back);

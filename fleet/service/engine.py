@@ -19,6 +19,17 @@ report. So the commands issued at any time are closed under the plan's order, wh
 robots' speeds and delays: the cells they hold are those of a prefix of a verified
 collision-free plan.
 
+Before a dispatch is recomputed for, the engine *commits a horizon*: each moving robot whose
+next move in the plan waits for nothing but its own report (the move's lead has reported) is
+given that move as *held*, released at the robot's report whatever plan is then in force, and
+the new plan is computed from the cells the held moves reach (their source cells are vacated
+for it as a move in flight's are). A held move is what the plan in force would command at that
+report anyway, so this changes no safety argument; it lets the service command the robots
+that report while the new plan is computed (:mod:`fleet.service.server`). A held move is an
+ordinary move on the grid (no pick, no entry, no delivery, no rescuer), and a robot that fails
+at the report its held move waits for gives it up: its cell and automaton state are restored
+and the plan is recomputed from the cells the robots hold.
+
 Decisions where the issue is silent: orders are dispatched first in, first out to the idle
 robots of the fleet (lowest number first), entering at the start cell nearest to the item and
 leaving at the goal cell nearest to it (:class:`~fleet.operations.stations.Stations`), unless
@@ -38,10 +49,12 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import RequestError
+from fleet.models.automaton import AT_ITEM, DELIVERED, TO_GOAL
 from fleet.models.tasks import pickable_items
 from fleet.operations.control.changes import apply_event
 from fleet.operations.control.incremental import Rest
@@ -64,7 +77,21 @@ from fleet.service.messages import (
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["LiveFleet"]
+__all__ = ["LiveFleet", "HeldMove"]
+
+
+@dataclass(frozen=True)
+class HeldMove:
+    """A robot's next move, committed behind the move it has in flight (see the module)."""
+
+    move: Move
+    """The move, recorded in the fleet state already (its times and start point are set when
+    it is released)."""
+    plan: ReportedPlan | None
+    """The plan it is a move of (``None`` once restored from the journal)."""
+    before: tuple[Cell, int, int, int]
+    """The robot's cell, phase, heading and count of commanded moves before the move was
+    recorded (restored if the robot fails before it is released)."""
 
 
 class LiveFleet:
@@ -111,6 +138,8 @@ class LiveFleet:
         """The other way round."""
         self.in_flight: dict[RobotId, tuple[Command, Move, ReportedPlan | None]] = {}
         """Commands issued and not reported yet, with their moves and plans."""
+        self.held_moves: dict[RobotId, HeldMove] = {}
+        """Moves committed behind a move in flight, released at its report."""
         self.issued: dict[RobotId, int] = {}
         """The last command number issued to each robot."""
         self.last_seq: dict[RobotId, int] = {}
@@ -129,6 +158,8 @@ class LiveFleet:
         self._fail_on_report: set[RobotId] = set()
         self._boxes_due: list[Cell] = []
         self._free: tuple[frozenset[Cell], Sequence[Cell], Sequence[Cell]] | None = None
+        self._released: list[Command] = []
+        """Held moves released by the reports of the cycle under way."""
 
     # -- reading ----------------------------------------------------------------------------
     @property
@@ -202,6 +233,12 @@ class LiveFleet:
             self._fix[key] = (int(oid), str(what))
         if pending and pending.get("replan"):
             self._replan_on.add(key)
+
+    def resume_held(self, r: RobotId, mv: Move, before: Sequence[int]) -> None:
+        """Restore a held move (recorded in the fleet state already) behind robot ``r``'s move
+        in flight."""
+        cell, phase, heading, commanded = (int(x) for x in before)
+        self.held_moves[r] = HeldMove(mv, None, (cell, phase, heading, commanded))
 
     def resume_pending(self, boxes_due: Sequence[Cell], failing: Sequence[RobotId]) -> None:
         self._boxes_due = list(boxes_due)
@@ -280,10 +317,12 @@ class LiveFleet:
             self.due = None
             tasks = self._dispatch(now)
         if tasks:
+            self._commit_horizon(now)
             self._recompute(Change(now, f"dispatch of {tasks} orders"), out)
         elif replan or (cause is not None and not out.recomputations):
             self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
-        out.commands = self._release(now)
+        released, self._released = self._released, []
+        out.commands = released + self._release(now)
         if out.recomputations:
             out.robots = None
         elif out.robots is not None:
@@ -376,6 +415,66 @@ class LiveFleet:
         delivery = self.sc.layout.delivery
         self._vacate = {c.src: r for r, (c, _, _) in self.in_flight.items()
                         if 0 < c.src < delivery}
+        self._vacate.update((h.move.src, r) for r, h in self.held_moves.items())
+
+    def _commit_horizon(self, now: float) -> None:
+        """Hold each moving robot's next move of the plan in force that waits only for the
+        robot's own report (see the module), recorded in the fleet state as commanded."""
+        plan = self._plan
+        if plan is None:
+            return
+        st, delivery = self.state, self.sc.layout.delivery
+        for r in sorted(self.in_flight):
+            rb = st.robots.get(r)
+            ps = plan.of_robot.get(r)
+            if (ps is None or plan.next[r] == len(ps) or r in self.held_moves or rb is None
+                    or r in self._fail_on_report or rb.status is not RobotStatus.ACTIVE
+                    or rb.task.rescue or r in st.rescuer_of):
+                continue
+            p = ps[plan.next[r]]
+            q, src, dst = plan.lead[p], plan.src[p], plan.dst[p]
+            if (q >= 0 and q not in plan.reported) or (q < 0 and dst in self._vacate) or not (
+                    0 < src < delivery and 0 < dst < delivery):
+                continue
+            m = plan.model_of(r)
+            was, then = m.phases[plan.state[plan.index[r]]], m.phases[int(plan.after[p])]
+            if was < AT_ITEM <= then or was < TO_GOAL <= then < DELIVERED:
+                continue  # (a pick sets its order's time at the report: not held)
+            before = (rb.cell, rb.phase, rb.heading, st.commanded.get(r, 0))
+            free, xy = rb.free, st.xy.get(r)
+            mv = plan.commit(p)
+            plan.next[r] += 1
+            mv = mv._replace(x1=waypoint(self.sc.layout, m, dst), speed=rb.speed)
+            st.absorb([mv], plan.model_of)
+            # (where the robot is and when it reported stay those of its move in flight)
+            rb.free = free
+            if xy is None:
+                st.xy.pop(r, None)
+            else:
+                st.xy[r] = xy
+            self.held_moves[r] = HeldMove(mv, plan, before)
+
+    def _take_held(self, r: RobotId, now: float, failing: bool) -> None:
+        """Robot ``r`` reported the move its held move waits for: command the held move, or
+        give it up if the robot fails (its cell, phase, heading and count restored; its
+        automaton is built again and the plan recomputed from the cells the robots hold)."""
+        h = self.held_moves.pop(r)
+        st = self.state
+        rb = st.robots[r]
+        mv = h.move
+        if failing:
+            rb.cell, rb.phase, rb.heading, commanded = h.before
+            st.commanded[r] = commanded
+            rb.model = None
+            self._plan = None
+            return
+        seq = self.issued.get(r, 0) + 1
+        self.issued[r] = seq
+        x0 = st.xy.get(r) or mv.x1
+        real = mv._replace(command=now, start=now, report=now, x0=x0)
+        cmd = Command(r, seq, mv.event, mv.src, mv.dst, mv.x1[0], mv.x1[1], now, x0[0], x0[1])
+        self.in_flight[r] = (cmd, real, h.plan)
+        self._released.append(cmd)
 
     def _release(self, now: float) -> list[Command]:
         """Command every robot whose next move the reports allow."""
@@ -440,6 +539,8 @@ class LiveFleet:
                 now_plan.vacated(cmd.src)
         if now_plan is not None:
             now_plan.wake(r)
+        if r in self.held_moves:
+            self._take_held(r, now, rep.failed or r in self._fail_on_report)
         if (r, cmd.seq) in self._replan_on:
             self._replan_on.discard((r, cmd.seq))
             return True

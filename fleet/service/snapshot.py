@@ -1,9 +1,9 @@
 """The service's state as JSON parts, and an engine restored from them after a crash.
 
-A *part* is one robot (its task, cell, phase, status, the command it has in flight), one order,
-or the fleet-wide maps (boxes, failed robots, rescues). The journal writes, after each cycle, the
-parts that changed (:func:`parts`); a restart folds them to the last value of each and builds the
-engine from there (:func:`restore`). The robots' automata and the plan are not kept: the
+A *part* is one robot (its task, cell, phase, status, the command it has in flight, the move held
+behind it), one order, or the fleet-wide maps (boxes, failed robots, rescues). The journal
+writes, after each cycle, the parts that changed (:func:`parts`); a restart folds them to the
+last value of each and builds the engine from there (:func:`restore`). The robots' automata and the plan are not kept: the
 restored engine rebuilds every robot's automaton from its cell and the part of its task it has
 not done, and recomputes the supervisor from that state, as the controller does at any change.
 """
@@ -43,6 +43,7 @@ def _task(t: Task) -> dict[str, Any]:
 def _robot(eng: LiveFleet, r: RobotId, rb: RobotState) -> dict[str, Any]:
     st = eng.state
     flight = eng.in_flight.get(r)
+    held = eng.held_moves.get(r)
     return {
         "task": _task(rb.task), "cell": rb.cell, "phase": rb.phase, "status": rb.status.value,
         "speed": rb.speed, "order": rb.order, "heading": rb.heading, "free": rb.free,
@@ -51,6 +52,7 @@ def _robot(eng: LiveFleet, r: RobotId, rb: RobotState) -> dict[str, Any]:
         "issued": eng.issued.get(r, 0), "reported": eng.last_seq.get(r, 0),
         "flight": None if flight is None else [command_dict(flight[0]), move_row(flight[1])],
         "pending": eng.pending_on(r),
+        "held": None if held is None else [move_row(held.move), list(held.before)],
     }
 
 
@@ -128,6 +130,9 @@ def restore(
             if d["flight"] is not None:
                 cmd, row = d["flight"]
                 eng.resume_flight(Command(**cmd), move_from_row(row), d["pending"])
+            if d.get("held") is not None:  # (absent from journals written before held moves)
+                row, before = d["held"]
+                eng.resume_held(r, move_from_row(row), before)
         elif kind == "order":
             o = dict(d)
             service = o.pop("service")
