@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from fleet.config.scenario import Scenario
 from fleet.errors import RequestError
+from fleet.operations.control.state import RobotStatus
 from fleet.physical.dynamics import PointMass
 from fleet.physical.moves import Move, Timing
 from fleet.physical.trajectory import TrajectoryReport, check_trajectories
@@ -45,11 +46,17 @@ def case_inputs(sc: Scenario) -> list[tuple[float, OrderRequest | EventRequest]]
 def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest | EventRequest]],
           *, seed: int = 0, speed: tuple[float, float] = (1.0, 1.0), delay: float = 0.0,
           engine: LiveFleet | None = None, start: float = 0.0,
-          until: float = float("inf"), before: Sequence[Move] = ()) -> Drive:
+          until: float = float("inf"), before: Sequence[Move] = (),
+          recompute_time: float = 0.0, taken: list[Report] | None = None) -> Drive:
     """Run ``inputs`` through an engine with simulated robots until nothing is left to do
     or until ``until`` (moves then in flight stay so); ``engine``, ``start``: carry on with an
     engine at that time (its moves in flight are carried out first), ``before`` the moves
-    reported until then (the trajectory checker reads them all)."""
+    reported until then (the trajectory checker reads them all).
+
+    ``recompute_time`` > 0: as the service runs it, a dispatch's recomputation is deferred and
+    takes that long (service time): the reports arriving meanwhile go to
+    :meth:`~LiveFleet.take_reports` at their time (those it takes are appended to ``taken``),
+    the rest and the other inputs to :meth:`~LiveFleet.finish`."""
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     timing = Timing.of(pm)
     rng = random.Random(seed)
@@ -59,9 +66,10 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
     heap: list[tuple[float, int, int, float, tuple[float, float]]] = []
     now, cycles, refused = start, 0, []
     moves = list(before)
-    failed: set[int] = set()
 
     def carry(c: Command) -> None:
+        if eng.state.robots[c.robot].status is RobotStatus.FAILED:
+            raise AssertionError(f"robot {c.robot} was commanded after it failed")
         mv = eng.in_flight[c.robot][1]
         wait = rng.expovariate(1.0 / delay) if delay > 0 else 0.0
         dur, stop = timing(mv.x0, mv.x1, mv.speed)
@@ -83,15 +91,32 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
                 except RequestError as e:
                     refused.append(str(e))
                     continue
-                if obj.kind == "failure":
-                    failed.add(obj.target)
             batch.append(obj)
         while heap and heap[0][0] <= now:
             _, r, seq, wait, stop = heapq.heappop(heap)
             batch.append(Report(r, seq, stop[0], stop[1], started=wait))
         cycles += 1
-        for c in eng.step(batch, now).commands:
-            if c.robot not in failed:
+        cyc = eng.step(batch, now, defer=recompute_time > 0)
+        for c in cyc.commands:  # (the engine commands no failed robot)
+            carry(c)
+        while cyc.job is not None:  # (the service's light cycles, until the plan is ready)
+            ready = now + recompute_time
+            waiting: list[OrderRequest | EventRequest | Report] = []
+            while heap and heap[0][0] <= ready:
+                now, r, seq, wait, stop = heapq.heappop(heap)
+                rep = Report(r, seq, stop[0], stop[1], started=wait)
+                if eng.take_reports([rep], now):
+                    waiting.append(rep)
+                elif taken is not None:
+                    taken.append(rep)
+                for c in eng.released():
+                    carry(c)
+            while todo and todo[0][0] <= ready:
+                waiting.append(todo.pop(0)[1])
+            now = ready
+            eng.run(cyc.job)
+            cyc = eng.finish(cyc.job, waiting, now)
+            for c in cyc.commands:
                 carry(c)
         moves += eng.take_moves()
         if cycles > 200_000:

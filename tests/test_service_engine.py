@@ -187,6 +187,69 @@ def test_a_robot_that_fails_at_the_report_its_held_move_waits_for_gives_it_up(ca
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
 
 
+def test_reports_taken_while_a_plan_is_recomputed_release_the_held_moves(case) -> None:
+    """As the service runs a dispatch's recomputation (deferred, 3 s of service time here),
+    the reports that release held moves are taken meanwhile; the run is the controller's, with
+    the robots apart."""
+    taken: list[Report] = []
+    d = drive(case, 30, case_inputs(case), seed=3, speed=(0.7, 1.3), delay=0.3,
+              recompute_time=3.0, taken=taken)
+    orders = d.engine.state.orders.values()
+    assert len(taken) >= 3
+    assert Counter(o.status for o in orders) == {OrderStatus.DELIVERED: 30}
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+    assert d.trajectory.min_separation >= 0.5
+    assert _trips(orders) == _trips(run_scenario(case, policy="dependency").orders.values())
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), delay=st.sampled_from([0.0, 0.5, 3.0]),
+       lo=st.floats(0.3, 1.0), took=st.sampled_from([0.2, 1.0, 4.0]), fail=st.booleans())
+def test_recomputations_that_take_time_keep_the_robots_apart(case, seed, delay, lo, took,
+                                                             fail) -> None:
+    """Whatever the recomputations' time, and with a robot failing, no two robots come
+    closer than the safety distance and every order is delivered (with a failure: or given up
+    with a reason, as a failed robot in an item's only access cell makes it, whatever the
+    recomputations' time)."""
+    inputs = case_inputs(case)
+    if fail:
+        inputs = sorted([*inputs, (23.0, EventRequest("failure", 1 + seed % 12))],
+                        key=lambda x: x[0])
+    d = drive(case, 30, inputs, seed=seed, speed=(lo, 1.5), delay=delay, recompute_time=took)
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+    orders = d.engine.state.orders.values()
+    assert len(orders) == 30
+    done = [OrderStatus.DELIVERED] + ([OrderStatus.IMPOSSIBLE] if fail else [])
+    assert all(o.status in done and (o.status is OrderStatus.DELIVERED or o.note)
+               for o in orders)
+
+
+def test_a_recomputation_reads_nothing_the_reports_taken_meanwhile_change(case) -> None:
+    """The plan of a deferred recomputation is the same whether it is computed before or after
+    the reports taken meanwhile (the service runs the two at once, in two threads)."""
+    inputs = case_inputs(case)
+    batch = [x for t, x in inputs if t == 20.0]
+    got = []
+    for first in (True, False):
+        eng = drive(case, 30, inputs, seed=5, until=19.9).engine
+        cyc = eng.step(batch, 20.0, defer=True)
+        job = cyc.job
+        assert job is not None and not cyc.recomputations and eng.held_moves
+        reports = [Report(r, eng.in_flight[r][0].seq, eng.in_flight[r][0].x,
+                          eng.in_flight[r][0].y) for r in sorted(eng.held_moves)]
+        if first:
+            eng.run(job)
+        assert eng.take_reports(reports, 20.5) == []
+        released = eng.released()
+        if not first:
+            eng.run(job)
+        assert job.sup is not None
+        after = eng.finish(job, [], 21.0)
+        got.append((job.sup.plan, [(c.robot, c.event) for c in released],
+                    [(c.robot, c.event) for c in after.commands]))
+    assert got[0] == got[1] and got[0][1]
+
+
 def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) -> None:
     """An input queued behind the last cycle when the service stops, and one sent after, get a
     503 (neither journaled nor acknowledged: their clients retry once the service is back);

@@ -77,7 +77,20 @@ from fleet.service.messages import (
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["LiveFleet", "HeldMove"]
+__all__ = ["LiveFleet", "HeldMove", "Recomputing"]
+
+
+@dataclass
+class Recomputing:
+    """A recomputation prepared by :meth:`LiveFleet.step` and computed by
+    :meth:`LiveFleet.run`: the change, the rest of the plan in force, and once run the new
+    plan (``None``: none, the robots hold) and the seconds it took."""
+
+    change: Change
+    prev: Supervisor | None
+    rest: Rest | None
+    sup: Supervisor | None = None
+    seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -279,13 +292,16 @@ class LiveFleet:
 
     # -- the loop ---------------------------------------------------------------------------
     def step(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float,
-             cause: str | None = None) -> Cycle:
+             cause: str | None = None, *, defer: bool = False) -> Cycle:
         """Apply ``inputs`` in order at service time ``now``, recompute where a change asks for
         it (and in any case with ``cause``, such as a restart), and issue every command the
         reports allow.
 
         A failure of a moving robot takes effect at its report (it fails in the cell it
-        reaches); a box on a cell a robot holds falls once the robot has left it."""
+        reaches); a box on a cell a robot holds falls once the robot has left it. A dispatch
+        first commands what the plan in force allows now and commits the horizon (see the
+        module); with ``defer`` its recomputation is not run but returned (:attr:`Cycle.job`:
+        :meth:`run` it, meanwhile :meth:`take_reports`, then :meth:`finish`)."""
         out = Cycle()
         replan = False
         for inp in inputs:
@@ -316,14 +332,21 @@ class LiveFleet:
         if self.due is not None and now >= self.due:
             self.due = None
             tasks = self._dispatch(now)
+        early: list[Command] = []
         if tasks:
+            early = self._release(now)
             self._commit_horizon(now)
-            self._recompute(Change(now, f"dispatch of {tasks} orders"), out)
+            job = self._prepare(Change(now, f"dispatch of {tasks} orders"))
+            if defer:
+                out.job = job
+            else:
+                self.run(job)
+                self._installed(job, out)
         elif replan or (cause is not None and not out.recomputations):
             self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
         released, self._released = self._released, []
-        out.commands = released + self._release(now)
-        if out.recomputations:
+        out.commands = released + early + (self._release(now) if out.job is None else [])
+        if out.recomputations or out.job is not None:
             out.robots = None
         elif out.robots is not None:
             out.robots.update(x.robot for x in inputs if isinstance(x, Report))
@@ -395,17 +418,64 @@ class LiveFleet:
     def _recompute(self, change: Change, out: Cycle) -> None:
         """Recompute from the state now, with the rest of the plan in force (as the controller
         does at a cut: the moves in flight count as made)."""
+        job = self._prepare(change)
+        self.run(job)
+        self._installed(job, out)
+
+    def _prepare(self, change: Change) -> Recomputing:
         prev: Supervisor | None = None
         rest: Rest | None = None
         if self._plan is not None:
             sup, timed, untaken = self._plan.rest()
             prev, rest = sup, Rest(sup, timed, untaken)
+        return Recomputing(change, prev, rest)
+
+    def run(self, job: Recomputing) -> None:
+        """Compute ``job``'s plan (:meth:`step` with ``defer``). It reads and changes the
+        fleet state but nothing :meth:`take_reports` changes, so the two may run at once (in
+        two threads); nothing else may meanwhile."""
         t0 = time.perf_counter()
-        res = recompute(self.state, change, prev, rest, paths=self._paths,
+        res = recompute(self.state, job.change, job.prev, job.rest, paths=self._paths,
                         recorder=self.records, mode=self.mode, seed=self.seed)
-        out.seconds.append(time.perf_counter() - t0)
+        job.sup, job.seconds = res.sup, time.perf_counter() - t0
+
+    def _installed(self, job: Recomputing, out: Cycle) -> None:
+        out.seconds.append(job.seconds)
         out.recomputations += 1
-        self._install(res.sup, change.time)
+        self._install(job.sup, job.change.time)
+
+    def take_reports(self, reports: Sequence[Report], now: float) -> list[Report]:
+        """While a job is run: take the reports that release a held move (those of the move
+        a robot's held move waits for, with no failure) and return the others, which wait for
+        :meth:`finish`; the commands released are returned by :meth:`released`."""
+        rest = []
+        for rep in reports:
+            r = rep.robot
+            got = self.in_flight.get(r)
+            if (r in self.held_moves and got is not None and got[0].seq == rep.seq
+                    and not rep.failed and r not in self._fail_on_report
+                    and (r, rep.seq) not in self._replan_on):
+                self._reported(rep, now)
+            else:
+                rest.append(rep)
+        return rest
+
+    def released(self) -> list[Command]:
+        """The held moves :meth:`take_reports` released since the last call."""
+        out, self._released = self._released, []
+        return out
+
+    def finish(self, job: Recomputing, inputs: Sequence[OrderRequest | EventRequest | Report],
+               now: float) -> Cycle:
+        """Install ``job``'s plan (once :meth:`run`), then :meth:`step` (with ``defer``) on the
+        inputs that arrived meanwhile and were not taken."""
+        out = Cycle()
+        self._installed(job, out)
+        cyc = self.step(inputs, now, defer=True)
+        cyc.recomputations += out.recomputations
+        cyc.seconds = out.seconds + cyc.seconds
+        cyc.robots = None
+        return cyc
 
     def _install(self, sup: Supervisor | None, now: float) -> None:
         previous, self._plan = self._plan, None

@@ -8,9 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from fleet.errors import RequestError
 from fleet.types import Cell, Event, RobotId
+
+if TYPE_CHECKING:
+    from fleet.service.engine import Recomputing
 
 __all__ = ["Command", "Report", "OrderRequest", "EventRequest", "QueueState", "Cycle",
            "report_is_new"]
@@ -89,6 +93,9 @@ class Cycle:
     """Wall-clock seconds of each recomputation."""
     robots: set[RobotId] | None = field(default_factory=set)
     """Robots whose state the cycle changed (``None``: it recomputed, any may have)."""
+    job: Recomputing | None = None
+    """A recomputation left to run (:class:`~fleet.service.engine.Recomputing`; ``step``
+    with ``defer``), ``None``: none."""
 
 
 def report_is_new(robot: RobotId, seq: int, in_flight: int | None, last: int) -> bool:
