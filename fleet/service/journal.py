@@ -7,8 +7,8 @@ that changed (:mod:`fleet.service.snapshot`) replace their old values, the moves
 appended, and the last input applied is noted. So the journal grows with the inputs and the
 moves only, not with the number of cycles, and after a crash (``kill -9``) it holds every
 acknowledged input and every command a robot may be carrying out. Restarting with it
-(:meth:`Journal.load`) gives the last state committed (and any inputs journaled after it, which
-the restarted engine applies again: none when every cycle commits its inputs itself), without
+(:meth:`Journal.load`) gives the last state committed (and the inputs journaled after it, which
+the restarted engine applies again, in order: those taken while a recomputation ran), without
 reading the day's reports and moves. A journal also keeps a salted HMAC of its service's
 operator token (:meth:`Journal.claim_token`): the robots' tokens derive from it.
 
@@ -206,14 +206,10 @@ class Journal:
         again); returns the new inputs' sequence numbers."""
         changed = {k: v for k, v in parts.items() if self._last.get(k) != v}
         wall = time.time()
-        seqs = []
         db = self._db
         db.execute("begin immediate")
         try:
-            for kind, ti, body in inputs:
-                cur = db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
-                                 (wall, ti, kind, json.dumps(dict(body))))
-                seqs.append(int(cur.lastrowid or 0))
+            seqs = _insert(db, inputs, wall)
             applied = max(seqs[-1] if seqs else 0, replayed, self.applied)
             db.executemany("insert or replace into parts values (?, ?)", changed.items())
             db.executemany("insert into moves(row) values (?)",
@@ -227,6 +223,20 @@ class Journal:
             raise
         self._last.update(changed)
         self.applied = applied
+        return seqs
+
+    def add_inputs(self, inputs: Iterable[tuple[str, float, Mapping[str, Any]]]) -> list[int]:
+        """Commit inputs ``(kind, service time, body)`` that no cycle has applied yet (taken
+        while a recomputation runs: a restart applies them again, in order, as it does any
+        input after the last cycle); their sequence numbers."""
+        db = self._db
+        db.execute("begin immediate")
+        try:
+            seqs = _insert(db, inputs, time.time())
+            db.execute("commit")
+        except BaseException:
+            db.execute("rollback")
+            raise
         return seqs
 
     def load(self, *, moves: bool = False) -> Loaded:
@@ -291,6 +301,17 @@ class _Checkpoints:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
+
+
+def _insert(db: sqlite3.Connection, inputs: Iterable[tuple[str, float, Mapping[str, Any]]],
+            wall: float) -> list[int]:
+    """Append ``inputs`` (in a transaction of the caller's); their sequence numbers."""
+    seqs = []
+    for kind, t, body in inputs:
+        cur = db.execute("insert into inputs(wall, t, kind, body) values (?, ?, ?, ?)",
+                         (wall, t, kind, json.dumps(dict(body))))
+        seqs.append(int(cur.lastrowid or 0))
+    return seqs
 
 
 def _checkpoint(db: sqlite3.Connection) -> tuple[int, int]:

@@ -2,11 +2,17 @@
 
 Requests never touch the engine. A request is checked, put in the inbox and answered once the
 loop has committed it to the journal. The loop (:meth:`Service.pump`) takes everything in the
-inbox at once and, in a worker thread (a recomputation at a few hundred robots takes tens of
-milliseconds; the server keeps answering meanwhile), runs one engine cycle on those inputs and
-commits the inputs with the cycle's outcome in one transaction; only then does it acknowledge
-the inputs and publish the new commands and the fleet's state (:attr:`Service.view`) that the
-requests read.
+inbox at once and, in a worker thread, runs one engine cycle on those inputs and commits the
+inputs with the cycle's outcome in one transaction; only then does it acknowledge the inputs
+and publish the new commands and the fleet's state (:attr:`Service.view`) that the requests
+read.
+
+A dispatch's recomputation (tens of milliseconds at a few hundred robots, more on a busy
+machine) runs in a worker thread of its own while the loop goes on taking the robots' reports:
+a report that releases a held move (:mod:`fleet.service.engine`) is journaled and its command
+published at once; every other input is journaled and acknowledged, and applied once the new
+plan is installed. A restart applies the inputs journaled after the last cycle again, in order,
+which releases the same held moves.
 
 Service time runs at ``time_scale`` times the wall clock from the journal's last entry, so the
 robot clients may run faster than real time with the same dynamics.
@@ -31,7 +37,7 @@ from fleet.config.scenario import Scenario
 from fleet.errors import RequestError
 from fleet.operations.control.state import RobotStatus
 from fleet.operations.records import OrderStatus
-from fleet.service.engine import LiveFleet
+from fleet.service.engine import LiveFleet, Recomputing
 from fleet.service.journal import Journal
 from fleet.service.messages import Cycle, EventRequest, OrderRequest, Report, report_is_new
 from fleet.service.metrics import Metrics
@@ -214,13 +220,14 @@ class Service:
                 cycle = await asyncio.to_thread(
                     self._cycle, [x for x in inputs if x is not None],
                     [(kind, now, body) for kind, body, _ in batch], now, cause, replayed)
-                for _, body, fut in batch:
-                    if fut is not None and not fut.done():
-                        fut.set_result(body.get("order"))
+                _acknowledge(batch)
                 # (the reports re-applied after a restart count too: their robots' last
                 # reported command moves on, so that the robots' retries are repeats)
                 self._publish(cycle.commands, {x.robot for x in inputs if isinstance(x, Report)},
-                              cycle.recomputations > 0)
+                              recomputed=cycle.recomputations > 0,
+                              refresh=cycle.recomputations > 0 or cycle.job is not None)
+                while cycle.job is not None:
+                    cycle = await self._meanwhile(cycle.job)
         # (inputs queued behind the last cycle were neither journaled nor acknowledged: their
         # requests are answered, so that their clients retry once the service is back)
         for _, _, fut in self._inbox:
@@ -232,12 +239,75 @@ class Service:
                rows: list[tuple[str, float, dict[str, Any]]], now: float, cause: str | None,
                replayed: int) -> Cycle:
         """One engine cycle and its commit with the new inputs ``rows`` (in a worker thread,
-        the lock held)."""
+        the lock held); a dispatch's recomputation is left to :meth:`_meanwhile`."""
         t0 = time.perf_counter()
-        cycle = self.engine.step(inputs, now, cause)
+        cycle = self.engine.step(inputs, now, cause, defer=True)
         t1 = time.perf_counter()
         self.metrics.cycle(t1 - t0, cycle.seconds)
         self._journal_cycle(rows, replayed, now, cycle.robots)
+        self.metrics.commit(time.perf_counter() - t1)
+        return cycle
+
+    async def _meanwhile(self, job: Recomputing) -> Cycle:
+        """Run ``job`` in a worker thread and take the inputs arriving meanwhile
+        (:meth:`_take`); then install its plan and apply the inputs that waited for it (the
+        lock held throughout: requests that read the engine wait, the robots' reports do
+        not)."""
+        t0 = time.perf_counter()
+        runner = asyncio.ensure_future(asyncio.to_thread(self.engine.run, job))
+        waiting: list[OrderRequest | EventRequest | Report] = []
+        replayed = 0
+        while True:
+            if not runner.done() and not self._inbox:
+                woken = asyncio.ensure_future(self._wake.wait())
+                await asyncio.wait({runner, woken}, return_when=asyncio.FIRST_COMPLETED)
+                woken.cancel()
+            self._wake.clear()
+            batch, self._inbox = self._inbox, []
+            if batch:
+                replayed = await self._take(batch, waiting)
+            if runner.done() and not self._inbox:
+                break
+        runner.result()  # (an error in it ends the service: see pump)
+        cycle = await asyncio.to_thread(self._finish, job, waiting, self.now(), replayed, t0)
+        self._publish(cycle.commands, {x.robot for x in waiting if isinstance(x, Report)},
+                      recomputed=True, refresh=True)
+        return cycle
+
+    async def _take(self, batch: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]],
+                    waiting: list[OrderRequest | EventRequest | Report]) -> int:
+        """While a recomputation runs: take the reports of ``batch`` that release held moves
+        (not those of a robot reported failed meanwhile), journal the whole batch (the rest is
+        applied after the recomputation, in order), acknowledge it and publish the commands;
+        the last sequence number journaled."""
+        now = self.now()
+        for kind, body, _ in batch:
+            if kind == "register":
+                self.registered[int(body["robot"])] = float(body["speed"])
+        inputs = [x for x in (_input(kind, body) for kind, body, _ in batch) if x is not None]
+        failing = {x.target for x in [*waiting, *inputs]
+                   if isinstance(x, EventRequest) and x.kind == "failure"}
+        reports = [x for x in inputs if isinstance(x, Report) and x.robot not in failing]
+        left = {id(x) for x in self.engine.take_reports(reports, now)}
+        commands = self.engine.released()
+        taken = {x.robot for x in reports if id(x) not in left}
+        waiting += [x for x in inputs if not isinstance(x, Report) or x.robot not in taken]
+        t = time.perf_counter()
+        seqs = await asyncio.to_thread(self.journal.add_inputs,
+                                       [(kind, now, body) for kind, body, _ in batch])
+        self.metrics.commit(time.perf_counter() - t)
+        _acknowledge(batch)
+        self._publish(commands, taken, recomputed=False, refresh=False)
+        return seqs[-1]
+
+    def _finish(self, job: Recomputing, waiting: list[OrderRequest | EventRequest | Report],
+                now: float, replayed: int, t0: float) -> Cycle:
+        """Install ``job``'s plan, apply the inputs that waited, and commit (a worker thread;
+        ``t0``: when the recomputation started, for the metrics)."""
+        cycle = self.engine.finish(job, waiting, now)
+        t1 = time.perf_counter()
+        self.metrics.cycle(t1 - t0, cycle.seconds)
+        self._journal_cycle([], replayed, now, None)
         self.metrics.commit(time.perf_counter() - t1)
         return cycle
 
@@ -268,10 +338,12 @@ class Service:
         self.journal.add_cycle(rows, now, parts(eng, sorted(orders), robots), moves,
                                replayed=replayed)
 
-    def _publish(self, commands: list[Any], reported: set[int], recomputed: bool) -> None:
+    def _publish(self, commands: list[Any], reported: set[int], *, recomputed: bool,
+                 refresh: bool) -> None:
         """Publish the cycle's commands (robots long-polling get them at once); ``reported``:
         robots whose reports the cycle took (a command for one of them counts in the command
-        latency)."""
+        latency); ``recomputed``: the cycle installed a new plan (its reports waited for it);
+        ``refresh``: any robot's status may have changed."""
         eng = self.engine
         t = time.perf_counter()
         got = {c.robot for c in commands}
@@ -286,7 +358,7 @@ class Service:
         for c in commands:
             self.commands[c.robot] = command_dict(c)
         # (a recomputation may fail robots or put rescuers in play: every status is read again)
-        changed = set(eng.state.robots) | set(self._status) if recomputed else got | reported
+        changed = set(eng.state.robots) | set(self._status) if refresh else got | reported
         for r in changed:
             self._status[r] = self._engine_status(r)
         if recomputed:
@@ -380,6 +452,13 @@ class Service:
             return
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(self._published.wait(), max(0.0, min(timeout, 60.0)))
+
+
+def _acknowledge(batch: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]]) -> None:
+    """Answer the requests of ``batch`` (journaled): an order with its id."""
+    for _, body, fut in batch:
+        if fut is not None and not fut.done():
+            fut.set_result(body.get("order"))
 
 
 def _order(d: dict[str, Any]) -> OrderRequest:
