@@ -243,11 +243,33 @@ def test_a_recomputation_reads_nothing_the_reports_taken_meanwhile_change(case) 
         released = eng.released()
         if not first:
             eng.run(job)
-        assert job.sup is not None
+        assert job.plan is not None
         after = eng.finish(job, [], 21.0)
-        got.append((job.sup.plan, [(c.robot, c.event) for c in released],
+        got.append((job.plan.sup.plan, [(c.robot, c.event) for c in released],
                     [(c.robot, c.event) for c in after.commands]))
     assert got[0] == got[1] and got[0][1]
+
+
+def test_a_cycle_found_quick_neither_recomputes_nor_dispatches(case, monkeypatch) -> None:
+    """is_quick (the service runs such a cycle in its loop thread) is never wrong about a
+    cycle, over two case-study days with a box and a failure; and most cycles are quick."""
+    seen = []
+    step = LiveFleet.step
+
+    def checked(self, inputs, now, cause=None, *, defer=False):  # type: ignore[no-untyped-def]
+        quick = self.is_quick(inputs, now, cause)
+        out = step(self, inputs, now, cause, defer=defer)
+        seen.append((quick, bool(out.recomputations or out.job)))
+        return out
+
+    monkeypatch.setattr(LiveFleet, "step", checked)
+    inputs = case_inputs(case)
+    drive(case, 30, inputs, seed=3, speed=(0.7, 1.3), delay=0.3, recompute_time=1.0)
+    drive(case, 30, sorted([*inputs, (23.0, EventRequest("failure", 4))], key=lambda x: x[0]),
+          seed=4)
+    drive(case, 30, inputs, seed=5, engine=LiveFleet(case, 30, window=2.0))  # (dispatch due)
+    assert not [x for x in seen if x == (True, True)]
+    assert sum(q for q, _ in seen) >= 0.8 * len(seen)
 
 
 def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) -> None:
@@ -261,6 +283,9 @@ def test_a_stopping_service_answers_the_inputs_it_will_not_take(case, tmp_path) 
 
     async def run() -> list[object]:
         svc = Service(case, fleet=30, journal=tmp_path / "j", token="t" * 20)
+        # (every cycle in a worker thread, as one that recomputes runs: the loop waits for it
+        # with the lock held, and serves the requests meanwhile)
+        svc.engine.is_quick = lambda *a, **k: False  # type: ignore[method-assign]
         pump = asyncio.create_task(svc.pump())
         await svc.submit("register", {"robot": 1, "speed": 1.0})
         taken = asyncio.create_task(svc.submit("register", {"robot": 2, "speed": 1.0}))

@@ -84,12 +84,15 @@ __all__ = ["LiveFleet", "HeldMove", "Recomputing"]
 class Recomputing:
     """A recomputation prepared by :meth:`LiveFleet.step` and computed by
     :meth:`LiveFleet.run`: the change, the rest of the plan in force, and once run the new
-    plan (``None``: none, the robots hold) and the seconds it took."""
+    plan, checked and walked for execution (``None``: none, or it failed the check: the robots
+    hold), and the seconds the search took."""
 
     change: Change
     prev: Supervisor | None
     rest: Rest | None
-    sup: Supervisor | None = None
+    held: tuple[RobotId, ...] = ()
+    """The robots given held moves just before."""
+    plan: ReportedPlan | None = None
     seconds: float = 0.0
 
 
@@ -328,15 +331,15 @@ class LiveFleet:
                 replan = False
         if self.due is None and self.queue and next(self._idle(), None) is not None:
             self.due = now + self.window
-        tasks = 0
+        dispatched: list[RobotId] = []
         if self.due is not None and now >= self.due:
             self.due = None
-            tasks = self._dispatch(now)
+            dispatched = self._dispatch(now)
         early: list[Command] = []
-        if tasks:
+        if dispatched:
             early = self._release(now)
-            self._commit_horizon(now)
-            job = self._prepare(Change(now, f"dispatch of {tasks} orders"))
+            job = self._prepare(Change(now, f"dispatch of {len(dispatched)} orders"),
+                                held=self._commit_horizon(now))
             if defer:
                 out.job = job
             else:
@@ -346,12 +349,33 @@ class LiveFleet:
             self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
         released, self._released = self._released, []
         out.commands = released + early + (self._release(now) if out.job is None else [])
-        if out.recomputations or out.job is not None:
+        if out.recomputations:
             out.robots = None
         elif out.robots is not None:
             out.robots.update(x.robot for x in inputs if isinstance(x, Report))
             out.robots.update(c.robot for c in out.commands)
+            if out.job is not None:  # (the robots dispatched and those given held moves)
+                out.robots.update(dispatched, out.job.held)
         return out
+
+    def is_quick(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float,
+                 cause: str | None = None) -> bool:
+        """Whether :meth:`step` on these arguments surely neither recomputes nor dispatches (a
+        cycle of reports and orders that costs microseconds: the service runs it without a
+        hand-over to a worker thread). Conservative: ``False`` may still be quick."""
+        if cause is not None or self._boxes_due:
+            return False
+        if self.due is not None and now >= self.due:
+            return False
+        orders = bool(self.queue)
+        for x in inputs:
+            if isinstance(x, EventRequest):
+                return False
+            if isinstance(x, OrderRequest):
+                orders = True
+            elif x.failed or x.robot in self._fail_on_report or (x.robot, x.seq) in self._replan_on:
+                return False
+        return not (orders and self.due is None and self.window <= 0)
 
     def _held(self, cell: Cell) -> bool:
         """Whether a robot stands in ``cell`` or moves into or out of it."""
@@ -373,9 +397,10 @@ class LiveFleet:
         self._recompute(change, out)
         return True
 
-    def _dispatch(self, now: float) -> int:
+    def _dispatch(self, now: float) -> list[RobotId]:
+        """Give queued orders to idle robots; the robots dispatched."""
         idle = self.idle()
-        tasks = 0
+        tasks = []
         keep: list[OrderRequest] = []
         boxes = self.state.boxes
         for q in self.queue:
@@ -394,7 +419,7 @@ class LiveFleet:
             if fo is not None:
                 self.fleet_order[q.order] = fo
                 self.service_order[fo] = q.order
-            tasks += 1
+            tasks.append(r)
         self.queue = keep
         return tasks
 
@@ -422,27 +447,31 @@ class LiveFleet:
         self.run(job)
         self._installed(job, out)
 
-    def _prepare(self, change: Change) -> Recomputing:
+    def _prepare(self, change: Change, held: Sequence[RobotId] = ()) -> Recomputing:
         prev: Supervisor | None = None
         rest: Rest | None = None
         if self._plan is not None:
             sup, timed, untaken = self._plan.rest()
             prev, rest = sup, Rest(sup, timed, untaken)
-        return Recomputing(change, prev, rest)
+        return Recomputing(change, prev, rest, tuple(held))
 
     def run(self, job: Recomputing) -> None:
-        """Compute ``job``'s plan (:meth:`step` with ``defer``). It reads and changes the
-        fleet state but nothing :meth:`take_reports` changes, so the two may run at once (in
-        two threads); nothing else may meanwhile."""
+        """Compute ``job``'s plan, check it with the verifier and walk it for execution
+        (:meth:`step` with ``defer``). It reads and changes the fleet state and reads the plan
+        in force, but nothing :meth:`take_reports` changes, so the two may run at once (in two
+        threads); nothing else may meanwhile."""
         t0 = time.perf_counter()
         res = recompute(self.state, job.change, job.prev, job.rest, paths=self._paths,
                         recorder=self.records, mode=self.mode, seed=self.seed)
-        job.sup, job.seconds = res.sup, time.perf_counter() - t0
+        job.seconds = time.perf_counter() - t0
+        if res.sup is not None and safe_to_run(self.state, res.sup, self.records,
+                                               job.change.time):
+            job.plan = ReportedPlan.of(res.sup, self.sc.layout.delivery, self._plan)
 
     def _installed(self, job: Recomputing, out: Cycle) -> None:
         out.seconds.append(job.seconds)
         out.recomputations += 1
-        self._install(job.sup, job.change.time)
+        self._install(job.plan)
 
     def take_reports(self, reports: Sequence[Report], now: float) -> list[Report]:
         """While a job is run: take the reports that release a held move (those of the move
@@ -477,22 +506,23 @@ class LiveFleet:
         cyc.robots = None
         return cyc
 
-    def _install(self, sup: Supervisor | None, now: float) -> None:
-        previous, self._plan = self._plan, None
-        if sup is None or not safe_to_run(self.state, sup, self.records, now):
+    def _install(self, plan: ReportedPlan | None) -> None:
+        self._plan = plan
+        if plan is None:
             return  # the robots hold where they are until the next change
-        self._plan = ReportedPlan.of(sup, self.sc.layout.delivery, previous)
         delivery = self.sc.layout.delivery
         self._vacate = {c.src: r for r, (c, _, _) in self.in_flight.items()
                         if 0 < c.src < delivery}
         self._vacate.update((h.move.src, r) for r, h in self.held_moves.items())
 
-    def _commit_horizon(self, now: float) -> None:
+    def _commit_horizon(self, now: float) -> list[RobotId]:
         """Hold each moving robot's next move of the plan in force that waits only for the
-        robot's own report (see the module), recorded in the fleet state as commanded."""
+        robot's own report (see the module), recorded in the fleet state as commanded; the
+        robots given one."""
         plan = self._plan
+        out: list[RobotId] = []
         if plan is None:
-            return
+            return out
         st, delivery = self.state, self.sc.layout.delivery
         for r in sorted(self.in_flight):
             rb = st.robots.get(r)
@@ -523,6 +553,8 @@ class LiveFleet:
             else:
                 st.xy[r] = xy
             self.held_moves[r] = HeldMove(mv, plan, before)
+            out.append(r)
+        return out
 
     def _take_held(self, r: RobotId, now: float, failing: bool) -> None:
         """Robot ``r`` reported the move its held move waits for: command the held move, or

@@ -214,12 +214,19 @@ class Service:
             replayed = self._pending[-1][0] if self._pending else 0
             self._pending = []
             cause, self._restart = self._restart, None
+            applied = [x for x in inputs if x is not None]
+            rows = [(kind, now, body) for kind, body, _ in batch]
             async with self.lock:
-                # (in a worker thread, so that the loop serves on and the inputs arriving
-                # meanwhile make the next batch; one hop and one commit per cycle)
-                cycle = await asyncio.to_thread(
-                    self._cycle, [x for x in inputs if x is not None],
-                    [(kind, now, body) for kind, body, _ in batch], now, cause, replayed)
+                if self.engine.is_quick(applied, now, cause):
+                    # (reports and orders only: the step takes microseconds and the commit
+                    # well under a millisecond; a hand-over to a thread and back would cost
+                    # more, and milliseconds when the processors are busy)
+                    cycle = self._cycle(applied, rows, now, cause, replayed)
+                else:
+                    # (in a worker thread, so that the loop serves on and the inputs arriving
+                    # meanwhile make the next batch; one hop and one commit per cycle)
+                    cycle = await asyncio.to_thread(self._cycle, applied, rows, now, cause,
+                                                    replayed)
                 _acknowledge(batch)
                 # (the reports re-applied after a restart count too: their robots' last
                 # reported command moves on, so that the robots' retries are repeats)
@@ -265,7 +272,7 @@ class Service:
             self._wake.clear()
             batch, self._inbox = self._inbox, []
             if batch:
-                replayed = await self._take(batch, waiting)
+                replayed = self._take(batch, waiting)
             if runner.done() and not self._inbox:
                 break
         runner.result()  # (an error in it ends the service: see pump)
@@ -274,8 +281,8 @@ class Service:
                       recomputed=True, refresh=True)
         return cycle
 
-    async def _take(self, batch: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]],
-                    waiting: list[OrderRequest | EventRequest | Report]) -> int:
+    def _take(self, batch: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]],
+              waiting: list[OrderRequest | EventRequest | Report]) -> int:
         """While a recomputation runs: take the reports of ``batch`` that release held moves
         (not those of a robot reported failed meanwhile), journal the whole batch (the rest is
         applied after the recomputation, in order), acknowledge it and publish the commands;
@@ -293,8 +300,7 @@ class Service:
         taken = {x.robot for x in reports if id(x) not in left}
         waiting += [x for x in inputs if not isinstance(x, Report) or x.robot not in taken]
         t = time.perf_counter()
-        seqs = await asyncio.to_thread(self.journal.add_inputs,
-                                       [(kind, now, body) for kind, body, _ in batch])
+        seqs = self.journal.add_inputs([(kind, now, body) for kind, body, _ in batch])
         self.metrics.commit(time.perf_counter() - t)
         _acknowledge(batch)
         self._publish(commands, taken, recomputed=False, refresh=False)
