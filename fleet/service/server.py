@@ -2,10 +2,11 @@
 
 Requests never touch the engine. A request is checked, put in the inbox and answered once the
 loop has committed it to the journal. The loop (:meth:`Service.pump`) takes everything in the
-inbox at once and, in a worker thread, runs one engine cycle on those inputs and commits the
-inputs with the cycle's outcome in one transaction; only then does it acknowledge the inputs
-and publish the new commands and the fleet's state (:attr:`Service.view`) that the requests
-read.
+inbox at once, runs one engine cycle on those inputs and commits the inputs with the cycle's
+outcome in one transaction; only then does it acknowledge the inputs and publish the new
+commands and the fleet's state (:attr:`Service.view`) that the requests read. A cycle of
+reports and orders runs in the loop's own thread (microseconds, and a commit); one that may
+recompute in a worker thread, so that the server keeps answering meanwhile.
 
 A dispatch's recomputation (tens of milliseconds at a few hundred robots, more on a busy
 machine) runs in a worker thread of its own while the loop goes on taking the robots' reports:
@@ -245,8 +246,8 @@ class Service:
     def _cycle(self, inputs: list[OrderRequest | EventRequest | Report],
                rows: list[tuple[str, float, dict[str, Any]]], now: float, cause: str | None,
                replayed: int) -> Cycle:
-        """One engine cycle and its commit with the new inputs ``rows`` (in a worker thread,
-        the lock held); a dispatch's recomputation is left to :meth:`_meanwhile`."""
+        """One engine cycle and its commit with the new inputs ``rows`` (the lock held); a
+        dispatch's recomputation is left to :meth:`_meanwhile`."""
         t0 = time.perf_counter()
         cycle = self.engine.step(inputs, now, cause, defer=True)
         t1 = time.perf_counter()
