@@ -19,16 +19,12 @@ report. So the commands issued at any time are closed under the plan's order, wh
 robots' speeds and delays: the cells they hold are those of a prefix of a verified
 collision-free plan.
 
-Before a dispatch is recomputed for, the engine *commits a horizon*: each moving robot whose
-next move in the plan waits for nothing but its own report (the move's lead has reported) is
-given that move as *held*, released at the robot's report whatever plan is then in force, and
-the new plan is computed from the cells the held moves reach (their source cells are vacated
-for it as a move in flight's are). A held move is what the plan in force would command at that
-report anyway, so this changes no safety argument; it lets the service command the robots
-that report while the new plan is computed (:mod:`fleet.service.server`). A held move is an
-ordinary move on the grid (no pick, no entry, no delivery, no rescuer), and a robot that fails
-at the report its held move waits for gives it up: its cell and automaton state are restored
-and the plan is recomputed from the cells the robots hold.
+Before a dispatch is recomputed for, the engine commits a horizon: each moving robot whose
+next move waits only for its own report is given that move as *held*
+(:mod:`fleet.service.horizon`), released at its report whatever plan is then in force; the new
+plan starts from the cells the held moves reach. So the service can command the robots that
+report while the new plan is computed (:meth:`LiveFleet.run` beside
+:meth:`LiveFleet.take_reports`; :mod:`fleet.service.server`).
 
 Decisions where the issue is silent: orders are dispatched first in, first out to the idle
 robots of the fleet (lowest number first), entering at the start cell nearest to the item and
@@ -54,7 +50,6 @@ from typing import Any
 
 from fleet.config.scenario import Scenario, TimedEvent
 from fleet.errors import RequestError
-from fleet.models.automaton import AT_ITEM, DELIVERED, TO_GOAL
 from fleet.models.tasks import pickable_items
 from fleet.operations.control.changes import apply_event
 from fleet.operations.control.incremental import Rest
@@ -65,6 +60,7 @@ from fleet.operations.control.state import OFF, FleetState, RobotStatus
 from fleet.operations.stations import Stations
 from fleet.physical.moves import Move, Point, waypoint
 from fleet.service.execution import ReportedPlan
+from fleet.service.horizon import HeldMove, give_up, hold_next_moves
 from fleet.service.messages import (
     Command,
     Cycle,
@@ -77,7 +73,7 @@ from fleet.service.messages import (
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task
 
-__all__ = ["LiveFleet", "HeldMove", "Recomputing"]
+__all__ = ["LiveFleet", "Recomputing"]
 
 
 @dataclass
@@ -94,20 +90,6 @@ class Recomputing:
     """The robots given held moves just before."""
     plan: ReportedPlan | None = None
     seconds: float = 0.0
-
-
-@dataclass(frozen=True)
-class HeldMove:
-    """A robot's next move, committed behind the move it has in flight (see the module)."""
-
-    move: Move
-    """The move, recorded in the fleet state already (its times and start point are set when
-    it is released)."""
-    plan: ReportedPlan | None
-    """The plan it is a move of (``None`` once restored from the journal)."""
-    before: tuple[Cell, int, int, int]
-    """The robot's cell, phase, heading and count of commanded moves before the move was
-    recorded (restored if the robot fails before it is released)."""
 
 
 class LiveFleet:
@@ -516,45 +498,14 @@ class LiveFleet:
         self._vacate.update((h.move.src, r) for r, h in self.held_moves.items())
 
     def _commit_horizon(self, now: float) -> list[RobotId]:
-        """Hold each moving robot's next move of the plan in force that waits only for the
-        robot's own report (see the module), recorded in the fleet state as commanded; the
-        robots given one."""
-        plan = self._plan
-        out: list[RobotId] = []
-        if plan is None:
-            return out
-        st, delivery = self.state, self.sc.layout.delivery
-        for r in sorted(self.in_flight):
-            rb = st.robots.get(r)
-            ps = plan.of_robot.get(r)
-            if (ps is None or plan.next[r] == len(ps) or r in self.held_moves or rb is None
-                    or r in self._fail_on_report or rb.status is not RobotStatus.ACTIVE
-                    or rb.task.rescue or r in st.rescuer_of):
-                continue
-            p = ps[plan.next[r]]
-            q, src, dst = plan.lead[p], plan.src[p], plan.dst[p]
-            if (q >= 0 and q not in plan.reported) or (q < 0 and dst in self._vacate) or not (
-                    0 < src < delivery and 0 < dst < delivery):
-                continue
-            m = plan.model_of(r)
-            was, then = m.phases[plan.state[plan.index[r]]], m.phases[int(plan.after[p])]
-            if was < AT_ITEM <= then or was < TO_GOAL <= then < DELIVERED:
-                continue  # (a pick sets its order's time at the report: not held)
-            before = (rb.cell, rb.phase, rb.heading, st.commanded.get(r, 0))
-            free, xy = rb.free, st.xy.get(r)
-            mv = plan.commit(p)
-            plan.next[r] += 1
-            mv = mv._replace(x1=waypoint(self.sc.layout, m, dst), speed=rb.speed)
-            st.absorb([mv], plan.model_of)
-            # (where the robot is and when it reported stay those of its move in flight)
-            rb.free = free
-            if xy is None:
-                st.xy.pop(r, None)
-            else:
-                st.xy[r] = xy
-            self.held_moves[r] = HeldMove(mv, plan, before)
-            out.append(r)
-        return out
+        """Hold the next moves that wait only for their robots' own reports
+        (:func:`~fleet.service.horizon.hold_next_moves`); the robots given one."""
+        if self._plan is None:
+            return []
+        held = hold_next_moves(self._plan, self.state, self.in_flight, self._vacate,
+                               skip=self.held_moves.keys() | self._fail_on_report)
+        self.held_moves.update(held)
+        return list(held)
 
     def _take_held(self, r: RobotId, now: float, failing: bool) -> None:
         """Robot ``r`` reported the move its held move waits for: command the held move, or
@@ -562,12 +513,9 @@ class LiveFleet:
         automaton is built again and the plan recomputed from the cells the robots hold)."""
         h = self.held_moves.pop(r)
         st = self.state
-        rb = st.robots[r]
         mv = h.move
         if failing:
-            rb.cell, rb.phase, rb.heading, commanded = h.before
-            st.commanded[r] = commanded
-            rb.model = None
+            give_up(st, h)
             self._plan = None
             return
         seq = self.issued.get(r, 0) + 1
