@@ -3,9 +3,10 @@
 A *part* is one robot (its task, cell, phase, status, the command it has in flight, the move held
 behind it), one order, or the fleet-wide maps (boxes, failed robots, rescues). The journal
 writes, after each cycle, the parts that changed (:func:`parts`); a restart folds them to the
-last value of each and builds the engine from there (:func:`restore`). The robots' automata and the plan are not kept: the
-restored engine rebuilds every robot's automaton from its cell and the part of its task it has
-not done, and recomputes the supervisor from that state, as the controller does at any change.
+last value of each and builds the engine from there (:func:`restore`). The robots' automata
+and the plan are not kept: the restored engine rebuilds every robot's automaton from its cell
+and the part of its task it has not done, and recomputes the supervisor from that state, as
+the controller does at any change.
 """
 
 from __future__ import annotations
