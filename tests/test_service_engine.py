@@ -187,6 +187,36 @@ def test_a_robot_that_fails_at_the_report_its_held_move_waits_for_gives_it_up(ca
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
 
 
+def test_a_failure_the_model_ignores_lets_the_held_move_go_ahead(case) -> None:
+    """A robot above the fleet (a rescue or replacement robot: the model does not fail those)
+    reporting a failure at the report its held move waits for: the held move is commanded and
+    the fleet goes on (it had dropped the plan and stopped until the next change)."""
+    inputs = case_inputs(case)
+    half = drive(case, 30, inputs, seed=5, until=20.0)
+    eng = half.engine
+    r = max(eng.held_moves)
+    cmd, h = eng.in_flight[r][0], eng.held_moves[r]
+    eng.fleet = r - 1  # (robot r is above the fleet now)
+    t = half.end + 0.5
+    cyc = eng.step([Report(r, cmd.seq, cmd.x, cmd.y, failed=True)], t)
+    assert [(c.src, c.dst) for c in cyc.commands if c.robot == r] == [(h.move.src, h.move.dst)]
+    assert eng.sup is not None and eng.state.robots[r].status.value == "active"
+    d = drive(case, 30, [(x, y) for x, y in inputs if x > 20.0], seed=5, engine=eng, start=t,
+              before=half.moves)
+    assert all(o.status is OrderStatus.DELIVERED for o in eng.state.orders.values())
+    assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
+
+
+def test_every_delivery_report_names_its_order_for_the_journal(case) -> None:
+    """The order whose pick or delivery time a report sets is listed for the journal (a
+    delivery is recorded when commanded; its report's time reached the journal only if the
+    cycle happened to write the order)."""
+    d = drive(case, 30, case_inputs(case), seed=3, recompute_time=1.0)
+    delivered = {o.order for o in d.engine.state.orders.values()
+                 if o.status is OrderStatus.DELIVERED}
+    assert len(delivered) == 30 and delivered <= d.engine.timed_orders
+
+
 def test_reports_taken_while_a_plan_is_recomputed_release_the_held_moves(case) -> None:
     """As the service runs a dispatch's recomputation (deferred, 3 s of service time here),
     the reports that release held moves are taken meanwhile; the run is the controller's, with

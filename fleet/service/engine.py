@@ -158,6 +158,11 @@ class LiveFleet:
         self._free: tuple[frozenset[Cell], Sequence[Cell], Sequence[Cell]] | None = None
         self._released: list[Command] = []
         """Held moves released by the reports of the cycle under way."""
+        self.timed_orders: set[int] = set()
+        """Orders whose pick or delivery time a report set (the service journals them and
+        clears this)."""
+        self._journal_all = False
+        """A command released a replacement robot: the cycle changed robots it names not."""
 
     # -- reading ----------------------------------------------------------------------------
     @property
@@ -296,8 +301,8 @@ class LiveFleet:
                     self._fail_on_report.add(inp.robot)
                 if inp.robot in self._fail_on_report and inp.robot not in self.in_flight:
                     self._fail_on_report.discard(inp.robot)
-                    replan = False
-                    self._change(EventRequest("failure", inp.robot), now, out)
+                    if self._change(EventRequest("failure", inp.robot), now, out):
+                        replan = False
             elif isinstance(inp, OrderRequest):
                 self.queue.append(inp)
             elif inp.kind == "failure" and inp.target in self.in_flight:
@@ -331,8 +336,9 @@ class LiveFleet:
             self._recompute(Change(now, cause or "replacement robot after a rescue"), out)
         released, self._released = self._released, []
         out.commands = released + early + (self._release(now) if out.job is None else [])
-        if out.recomputations:
+        if out.recomputations or self._journal_all:
             out.robots = None
+            self._journal_all = False
         elif out.robots is not None:
             out.robots.update(x.robot for x in inputs if isinstance(x, Report))
             out.robots.update(c.robot for c in out.commands)
@@ -554,6 +560,7 @@ class LiveFleet:
                 self._fix[(r, seq)] = (order.order, "delivered")
         if st.replan:
             self._replan_on.add((r, seq))
+            self._journal_all = True  # (the replacement robot and its order are new parts)
         cmd = Command(r, seq, mv.event, mv.src, mv.dst, x1[0], x1[1], now, x0[0], x0[1])
         self.in_flight[r] = (cmd, real, plan)
         return cmd
@@ -580,6 +587,7 @@ class LiveFleet:
         fix = self._fix.pop((r, cmd.seq), None)
         if fix is not None:
             setattr(st.orders[fix[0]], fix[1], now)
+            self.timed_orders.add(fix[0])
         now_plan = self._plan
         if plan is not None and plan is now_plan:
             plan.report(mv.position)
@@ -590,7 +598,13 @@ class LiveFleet:
         if now_plan is not None:
             now_plan.wake(r)
         if r in self.held_moves:
-            self._take_held(r, now, rep.failed or r in self._fail_on_report)
+            # (a failure the model ignores, of a robot above the fleet or not active, leaves
+            # the robot moving: its held move goes ahead)
+            failing = ((rep.failed or r in self._fail_on_report) and r <= self.fleet
+                       and st.robots[r].status is RobotStatus.ACTIVE)
+            self._take_held(r, now, failing)
+            if failing:
+                return True  # (the plan was dropped: recomputed for the failure, or else now)
         if (r, cmd.seq) in self._replan_on:
             self._replan_on.discard((r, cmd.seq))
             return True

@@ -298,8 +298,9 @@ class Service:
         reports = [x for x in inputs if isinstance(x, Report) and x.robot not in failing]
         left = {id(x) for x in self.engine.take_reports(reports, now)}
         commands = self.engine.released()
-        taken = {x.robot for x in reports if id(x) not in left}
-        waiting += [x for x in inputs if not isinstance(x, Report) or x.robot not in taken]
+        done = {id(x) for x in reports} - left
+        taken = {x.robot for x in reports if id(x) in done}
+        waiting += [x for x in inputs if id(x) not in done]
         t = time.perf_counter()
         seqs = self.journal.add_inputs([(kind, now, body) for kind, body, _ in batch])
         self.metrics.commit(time.perf_counter() - t)
@@ -326,7 +327,8 @@ class Service:
         st = eng.state
         new = range(self._orders_written + 1, len(st.orders) + 1)
         self._orders_written = len(st.orders)
-        orders = set(new)
+        orders = set(new) | eng.timed_orders
+        eng.timed_orders.clear()
         if robots is None:
             orders |= self._unfinished
         else:
