@@ -102,21 +102,18 @@ def drive(sc: Scenario, fleet: int, inputs: Sequence[tuple[float, OrderRequest |
         while cyc.job is not None:  # (the service's light cycles, until the plan is ready)
             ready = now + recompute_time
             waiting: list[OrderRequest | EventRequest | Report] = []
-            failing: set[int] = set()  # (as the service: no report taken after its failure)
             while (heap and heap[0][0] <= ready) or (todo and todo[0][0] <= ready):
+                x: OrderRequest | EventRequest | Report
                 if todo and todo[0][0] <= ready and not (heap and heap[0][0] < todo[0][0]):
-                    now, obj = todo.pop(0)
-                    if isinstance(obj, EventRequest) and obj.kind == "failure":
-                        failing.add(obj.target)
-                    waiting.append(obj)
-                    continue
-                now, r, seq, wait, stop = heapq.heappop(heap)
-                rep = Report(r, seq, stop[0], stop[1], started=wait)
-                if r in failing or eng.take_reports([rep], now):
-                    waiting.append(rep)
-                elif taken is not None:
-                    taken.append(rep)
-                for c in eng.released():
+                    now, x = todo.pop(0)
+                else:
+                    now, r, seq, wait, stop = heapq.heappop(heap)
+                    x = Report(r, seq, stop[0], stop[1], started=wait)
+                released, left = eng.take_reports([x], now)
+                waiting += left
+                if isinstance(x, Report) and not left and taken is not None:
+                    taken.append(x)
+                for c in released:
                     carry(c)
             now = ready
             eng.run(cyc.job)

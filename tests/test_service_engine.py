@@ -269,8 +269,8 @@ def test_a_recomputation_reads_nothing_the_reports_taken_meanwhile_change(case) 
                           eng.in_flight[r][0].y) for r in sorted(eng.held_moves)]
         if first:
             eng.run(job)
-        assert eng.take_reports(reports, 20.5) == []
-        released = eng.released()
+        released, left = eng.take_reports(reports, 20.5)
+        assert left == []
         if not first:
             eng.run(job)
         assert job.plan is not None

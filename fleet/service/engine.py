@@ -158,11 +158,13 @@ class LiveFleet:
         self._free: tuple[frozenset[Cell], Sequence[Cell], Sequence[Cell]] | None = None
         self._released: list[Command] = []
         """Held moves released by the reports of the cycle under way."""
+        self._failing_meanwhile: set[RobotId] = set()
+        """Robots a failure event names that arrived while a job runs (:meth:`take_reports`)."""
         self.timed_orders: set[int] = set()
         """Orders whose pick or delivery time a report set (the service journals them and
         clears this)."""
         self._journal_all = False
-        """A command released a replacement robot: the cycle changed robots it names not."""
+        """A command released a replacement robot: the cycle changed robots it does not name."""
 
     # -- reading ----------------------------------------------------------------------------
     @property
@@ -461,26 +463,27 @@ class LiveFleet:
         out.recomputations += 1
         self._install(job.plan)
 
-    def take_reports(self, reports: Sequence[Report], now: float) -> list[Report]:
-        """While a job is run: take the reports that release a held move (those of the move
-        a robot's held move waits for, with no failure) and return the others, which wait for
-        :meth:`finish`; the commands released are returned by :meth:`released`."""
-        rest = []
-        for rep in reports:
-            r = rep.robot
-            got = self.in_flight.get(r)
-            if (r in self.held_moves and got is not None and got[0].seq == rep.seq
-                    and not rep.failed and r not in self._fail_on_report
-                    and (r, rep.seq) not in self._replan_on):
-                self._reported(rep, now)
+    def take_reports(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float
+                     ) -> tuple[list[Command], list[OrderRequest | EventRequest | Report]]:
+        """While a job is run: take the reports among ``inputs`` that release a held move
+        (those of the move a robot's held move waits for, with no failure: none of a robot
+        that a failure event among ``inputs`` or the inputs left since the job began names);
+        the commands released, and the inputs left, in order, to wait for :meth:`finish`."""
+        self._failing_meanwhile.update(
+            x.target for x in inputs if isinstance(x, EventRequest) and x.kind == "failure")
+        left: list[OrderRequest | EventRequest | Report] = []
+        for x in inputs:
+            got = self.in_flight.get(x.robot) if isinstance(x, Report) else None
+            if (isinstance(x, Report) and x.robot in self.held_moves and got is not None
+                    and got[0].seq == x.seq and not x.failed
+                    and x.robot not in self._fail_on_report
+                    and x.robot not in self._failing_meanwhile
+                    and (x.robot, x.seq) not in self._replan_on):
+                self._reported(x, now)
             else:
-                rest.append(rep)
-        return rest
-
-    def released(self) -> list[Command]:
-        """The held moves :meth:`take_reports` released since the last call."""
-        out, self._released = self._released, []
-        return out
+                left.append(x)
+        released, self._released = self._released, []
+        return released, left
 
     def finish(self, job: Recomputing, inputs: Sequence[OrderRequest | EventRequest | Report],
                now: float) -> Cycle:
@@ -488,6 +491,7 @@ class LiveFleet:
         inputs that arrived meanwhile and were not taken."""
         out = Cycle()
         self._installed(job, out)
+        self._failing_meanwhile.clear()
         cyc = self.step(inputs, now, defer=True)
         cyc.recomputations += out.recomputations
         cyc.seconds = out.seconds + cyc.seconds
@@ -524,13 +528,9 @@ class LiveFleet:
             give_up(st, h)
             self._plan = None
             return
-        seq = self.issued.get(r, 0) + 1
-        self.issued[r] = seq
         x0 = st.xy.get(r) or mv.x1
         real = mv._replace(command=now, start=now, report=now, x0=x0)
-        cmd = Command(r, seq, mv.event, mv.src, mv.dst, mv.x1[0], mv.x1[1], now, x0[0], x0[1])
-        self.in_flight[r] = (cmd, real, h.plan)
-        self._released.append(cmd)
+        self._released.append(self._command(real, h.plan, self.issued.get(r, 0) + 1, now))
 
     def _release(self, now: float) -> list[Command]:
         """Command every robot whose next move the reports allow."""
@@ -552,7 +552,6 @@ class LiveFleet:
         before = (order.picked, order.delivered) if order is not None else (None, None)
         st.absorb([real], plan.model_of)
         seq = self.issued.get(r, 0) + 1
-        self.issued[r] = seq
         if order is not None:
             if before[0] is None and order.picked is not None:
                 self._fix[(r, seq)] = (order.order, "picked")
@@ -561,8 +560,16 @@ class LiveFleet:
         if st.replan:
             self._replan_on.add((r, seq))
             self._journal_all = True  # (the replacement robot and its order are new parts)
-        cmd = Command(r, seq, mv.event, mv.src, mv.dst, x1[0], x1[1], now, x0[0], x0[1])
-        self.in_flight[r] = (cmd, real, plan)
+        return self._command(real, plan, seq, now)
+
+    def _command(self, mv: Move, plan: ReportedPlan | None, seq: int, now: float) -> Command:
+        """Issue command ``seq`` for move ``mv`` (timed, with its start and target points) of
+        ``plan``: it is in flight from now."""
+        r = mv.robot
+        cmd = Command(r, seq, mv.event, mv.src, mv.dst, mv.x1[0], mv.x1[1], now, mv.x0[0],
+                      mv.x0[1])
+        self.issued[r] = seq
+        self.in_flight[r] = (cmd, mv, plan)
         return cmd
 
     def _reported(self, rep: Report, now: float) -> bool:

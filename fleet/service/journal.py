@@ -22,6 +22,7 @@ the commit that happens to fill it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import hmac
 import json
@@ -30,7 +31,7 @@ import secrets
 import sqlite3
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -206,9 +207,7 @@ class Journal:
         again); returns the new inputs' sequence numbers."""
         changed = {k: v for k, v in parts.items() if self._last.get(k) != v}
         wall = time.time()
-        db = self._db
-        db.execute("begin immediate")
-        try:
+        with _transaction(self._db) as db:
             seqs = _insert(db, inputs, wall)
             applied = max(seqs[-1] if seqs else 0, replayed, self.applied)
             db.executemany("insert or replace into parts values (?, ?)", changed.items())
@@ -217,10 +216,6 @@ class Journal:
             db.executemany("insert or replace into meta values (?, ?)",
                            [("applied", str(applied)), ("time", repr(t)),
                             ("wall", repr(wall))])
-            db.execute("commit")
-        except BaseException:
-            db.execute("rollback")
-            raise
         self._last.update(changed)
         self.applied = applied
         return seqs
@@ -229,15 +224,8 @@ class Journal:
         """Commit inputs ``(kind, service time, body)`` that no cycle has applied yet (taken
         while a recomputation runs: a restart applies them again, in order, as it does any
         input after the last cycle); their sequence numbers."""
-        db = self._db
-        db.execute("begin immediate")
-        try:
-            seqs = _insert(db, inputs, time.time())
-            db.execute("commit")
-        except BaseException:
-            db.execute("rollback")
-            raise
-        return seqs
+        with _transaction(self._db) as db:
+            return _insert(db, inputs, time.time())
 
     def load(self, *, moves: bool = False) -> Loaded:
         """The journal's content (see :class:`Loaded`; the reported moves with ``moves``).
@@ -301,6 +289,18 @@ class _Checkpoints:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
+
+
+@contextlib.contextmanager
+def _transaction(db: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
+    """One write transaction on ``db``: committed, or rolled back if the block raises."""
+    db.execute("begin immediate")
+    try:
+        yield db
+        db.execute("commit")
+    except BaseException:
+        db.execute("rollback")
+        raise
 
 
 def _insert(db: sqlite3.Connection, inputs: Iterable[tuple[str, float, Mapping[str, Any]]],

@@ -250,11 +250,7 @@ class Service:
         dispatch's recomputation is left to :meth:`_meanwhile`."""
         t0 = time.perf_counter()
         cycle = self.engine.step(inputs, now, cause, defer=True)
-        t1 = time.perf_counter()
-        self.metrics.cycle(t1 - t0, cycle.seconds)
-        self._journal_cycle(rows, replayed, now, cycle.robots)
-        self.metrics.commit(time.perf_counter() - t1)
-        return cycle
+        return self._committed(cycle, t0, rows, replayed, now, cycle.robots)
 
     async def _meanwhile(self, job: Recomputing) -> Cycle:
         """Run ``job`` in a worker thread and take the inputs arriving meanwhile
@@ -285,22 +281,18 @@ class Service:
     def _take(self, batch: list[tuple[str, dict[str, Any], asyncio.Future[Any] | None]],
               waiting: list[OrderRequest | EventRequest | Report]) -> int:
         """While a recomputation runs: take the reports of ``batch`` that release held moves
-        (not those of a robot reported failed meanwhile), journal the whole batch (the rest is
-        applied after the recomputation, in order), acknowledge it and publish the commands;
-        the last sequence number journaled."""
+        (:meth:`~fleet.service.engine.LiveFleet.take_reports`), journal the whole batch (the
+        rest is applied after the recomputation, in order), acknowledge it and publish the
+        commands; the last sequence number journaled."""
         now = self.now()
         for kind, body, _ in batch:
             if kind == "register":
                 self.registered[int(body["robot"])] = float(body["speed"])
         inputs = [x for x in (_input(kind, body) for kind, body, _ in batch) if x is not None]
-        failing = {x.target for x in [*waiting, *inputs]
-                   if isinstance(x, EventRequest) and x.kind == "failure"}
-        reports = [x for x in inputs if isinstance(x, Report) and x.robot not in failing]
-        left = {id(x) for x in self.engine.take_reports(reports, now)}
-        commands = self.engine.released()
-        done = {id(x) for x in reports} - left
-        taken = {x.robot for x in reports if id(x) in done}
-        waiting += [x for x in inputs if id(x) not in done]
+        commands, left = self.engine.take_reports(inputs, now)
+        kept = {id(x) for x in left}
+        taken = {x.robot for x in inputs if isinstance(x, Report) and id(x) not in kept}
+        waiting += left
         t = time.perf_counter()
         seqs = self.journal.add_inputs([(kind, now, body) for kind, body, _ in batch])
         self.metrics.commit(time.perf_counter() - t)
@@ -312,10 +304,15 @@ class Service:
                 now: float, replayed: int, t0: float) -> Cycle:
         """Install ``job``'s plan, apply the inputs that waited, and commit (a worker thread;
         ``t0``: when the recomputation started, for the metrics)."""
-        cycle = self.engine.finish(job, waiting, now)
+        return self._committed(self.engine.finish(job, waiting, now), t0, [], replayed, now,
+                               None)
+
+    def _committed(self, cycle: Cycle, t0: float, rows: list[tuple[str, float, dict[str, Any]]],
+                   replayed: int, now: float, robots: set[int] | None) -> Cycle:
+        """``cycle`` (begun at ``t0``) timed, and committed with the new inputs ``rows``."""
         t1 = time.perf_counter()
         self.metrics.cycle(t1 - t0, cycle.seconds)
-        self._journal_cycle([], replayed, now, None)
+        self._journal_cycle(rows, replayed, now, robots)
         self.metrics.commit(time.perf_counter() - t1)
         return cycle
 
