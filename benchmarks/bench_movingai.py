@@ -23,7 +23,7 @@ from cli import long_run_gc
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
 from fleet.models.automaton import GridPaths, build_models
-from fleet.supervision.clearance import MAX_STATES
+from fleet.supervision.budget import MAX_STATES
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.verify import verify_supervisor
 from fleet.supervision.yielding import grid_sidings

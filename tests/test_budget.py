@@ -9,12 +9,13 @@ import time
 
 import pytest
 
-import fleet.supervision.clearance as clearance
+import fleet.supervision.core as core
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import BudgetExceededError, ScenarioError
 from fleet.models.automaton import build_models
 from fleet.models.tasks import random_tasks
-from fleet.supervision.clearance import Budget, peel
+from fleet.supervision.budget import Budget
+from fleet.supervision.core import peel
 from fleet.supervision.isupcon import SEARCHES, compact_plan, isupcon
 from fleet.supervision.pibt import pibt_plan
 from fleet.supervision.spacetime import prioritized_plan
@@ -48,7 +49,7 @@ def test_invalid_time_limits_are_refused(bad):
 def test_peel_gives_up_before_its_first_path(monkeypatch, fleet30):
     lay, models = fleet30
     calls = []
-    monkeypatch.setattr(clearance, "find_path", lambda *a: calls.append(a))
+    monkeypatch.setattr(core, "find_path", lambda *a: calls.append(a))
     on = list(range(len(models)))
     with pytest.raises(BudgetExceededError):
         peel(models, [m.initial for m in models], on, lay.delivery, _expired())

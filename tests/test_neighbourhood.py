@@ -10,7 +10,7 @@ from fleet.config.io import builtin_scenario, load_scenario
 from fleet.errors import FleetError
 from fleet.models.automaton import build_models
 from fleet.models.tasks import random_tasks
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.compact import compact_plan
 from fleet.supervision.neighbourhood import SHARE, improve, neighbourhood
 from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, prioritized_plan, timed_events

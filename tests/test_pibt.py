@@ -10,7 +10,7 @@ from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError
 from fleet.models.automaton import GridPaths, build_model, build_models
 from fleet.models.layout import Layout, parse_ascii
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.pibt import chain_model, descent_model, pibt_plan
 from fleet.supervision.supervisor import Supervisor

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from fleet.errors import FleetError
 from fleet.models.automaton import build_models
 from fleet.models.layout import parse_ascii
-from fleet.supervision.clearance import peel
+from fleet.supervision.core import peel
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
 from fleet.supervision.supervisor import Supervisor
@@ -270,7 +270,7 @@ def test_delayed_searches_spend_at_most_their_share_of_the_budget(inst, states):
     searches every robot needs most of it); whatever the outcome, they never spent more."""
     import fleet.supervision.spacetime as sp
     from fleet.errors import BudgetExceededError
-    from fleet.supervision.clearance import Budget
+    from fleet.supervision.budget import Budget
 
     lay, tasks = inst
     models = _models(lay, tasks)

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, event, given, settings
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
 from fleet.models.automaton import GridPaths, build_model, build_models
 from fleet.models.layout import parse_ascii
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.reservations import Reservations
 from fleet.supervision.spacetime import StuckError, prioritized_plan, yielding_plan

@@ -13,14 +13,9 @@ in :mod:`fleet`; the baseline of that name is :func:`fleet.supervision.baselines
 """
 
 from fleet.supervision.baselines import BaselineResult, optimal_makespan, schedule_paths
-from fleet.supervision.clearance import (
-    ENTRY_RULES,
-    Budget,
-    certified_plan,
-    find_path,
-    peel,
-    postorder,
-)
+from fleet.supervision.budget import Budget
+from fleet.supervision.clearance import ENTRY_RULES, certified_plan
+from fleet.supervision.core import peel
 from fleet.supervision.detours import DetourResult, supervise_with_detours
 from fleet.supervision.isupcon import (
     MODES,
@@ -54,6 +49,7 @@ from fleet.supervision.retime import order_steps, plan_paths, retime_plan
 from fleet.supervision.spacetime import StuckError, order_round, prioritized_plan, timed_events
 from fleet.supervision.supervisor import SearchStats, Supervisor
 from fleet.supervision.verify import VerificationReport, verify_supervisor
+from fleet.supervision.walks import find_path, postorder
 from fleet.supervision.weave import weave
 from fleet.supervision.yielding import Sidings, grid_sidings, yield_model
 

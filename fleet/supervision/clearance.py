@@ -24,11 +24,8 @@ as many robots as possible move in each round, as the paper asks.
 
 A state where the robots already on the grid have no certificate (robots placed on the grid under
 MAPF rules, or a change mid-run) is handled exactly: the robots that do have one drive out first,
-and the rest (the *core*) is searched exhaustively, depth first with a memo of dead states and an
-early check for sets of robots that block each other for good, until a certified state is reached.
-Exhausting that search proves that no collision-free completion exists, because any completion of
-all robots contains one of the core alone. Pairs of core robots are searched first so that an
-impossible pair is named.
+and the rest (the *core*) is searched exhaustively (:mod:`fleet.supervision.core`) until a
+certified state is reached, or no collision-free completion is proven to exist.
 
 Why the result is sound, for shortest-path and detour models alike:
 
@@ -49,227 +46,22 @@ so plans looked incomplete or colliding (issue 14). Model construction now refus
 nondeterministic automaton, the verifier checks it independently, and the controller replays each
 plan with the verifier before executing it.
 """
-
 from __future__ import annotations
 
-import math
 import random
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
-from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
+from fleet.errors import BudgetExceededError
 from fleet.models.automaton import RobotModel
+from fleet.supervision.budget import Budget
+from fleet.supervision.core import core_search, peel
 from fleet.supervision.supervisor import SearchStats
 from fleet.types import Event
 
-__all__ = [
-    "Budget", "ENTRY_RULES", "certified_plan", "find_path", "least_walled_path", "peel", "postorder",
-]
+__all__ = ["ENTRY_RULES", "certified_plan"]
 
 _INF = float("inf")
-
-
-MAX_STATES = 4_000_000
-"""The default state budget of a search (``isupcon``, ``fleet supervise --max-states``): at
-1,000 robots on the MovingAI warehouse a space-time plan takes about 1.7 million states and its
-improvement (:mod:`fleet.supervision.neighbourhood`) up to 0.4 times as many more."""
-
-
-class Budget:
-    """A search budget: joint states expanded and wall-clock seconds (``None``: unlimited)."""
-
-    def __init__(
-        self, max_states: int | None = MAX_STATES, seconds: float | None = None,
-        of: float | None = None,
-    ) -> None:
-        """``of``: the time limit these ``seconds`` are what is left of (named in messages)."""
-        if max_states is not None and (isinstance(max_states, bool) or max_states < 0):
-            raise ScenarioError(f"state budget {max_states!r} must be a non-negative integer")
-        if seconds is not None and not (seconds >= 0 and math.isfinite(seconds)):
-            raise ScenarioError(f"time budget {seconds!r} must be a finite number of seconds >= 0")
-        self.max_states = max_states
-        self.seconds = seconds
-        self.of = of
-        self.start = time.perf_counter()
-        self.deadline = None if seconds is None else self.start + seconds
-        """The ``time.perf_counter()`` reading at which the time is up (``None``: never)."""
-        self.used = 0
-        self.optional = 0
-        """Of :attr:`used`, the states spent on optional work (work a search may skip, such as
-        trying to improve a plan it already has; see :meth:`spares`)."""
-
-    def spend(self, n: int = 1, check_clock: bool = False, optional: bool = False) -> bool:
-        """Count ``n`` expansions (also as optional work, with ``optional``); ``False`` once
-        the budget is exhausted.
-
-        The clock is read every 256 units, or at once with ``check_clock`` (callers that spend
-        many units at a time).
-        """
-        before = self.used
-        self.used += n
-        if optional:
-            self.optional += n
-        if self.max_states is not None and self.used > self.max_states:
-            return False
-        return not ((check_clock or before // 256 != self.used // 256) and self.expired())
-
-    def spares(self, n: int, share: float) -> bool:
-        """Whether optional work of at most ``n`` states may start: with the optional work
-        before it, it fits in ``share`` of the states, and that share of the time has not
-        passed (reads the clock); the rest stays for the work a search cannot skip."""
-        if self.max_states is not None and self.optional + n > share * self.max_states:
-            return False
-        return self.seconds is None or time.perf_counter() < self.start + share * self.seconds
-
-    def expired(self) -> bool:
-        """Whether the time is up (reads the clock)."""
-        return self.deadline is not None and time.perf_counter() > self.deadline
-
-    def check(self, doing: str) -> None:
-        """Raise :class:`BudgetExceededError` if the time is up (reads the clock): for work
-        that spends no states, so that a time limit holds there too."""
-        if self.expired():
-            raise BudgetExceededError(f"search budget ({self.describe()}) exhausted {doing}")
-
-    def describe(self) -> str:
-        parts = []
-        if self.max_states is not None:
-            parts.append(f"{self.max_states} states")
-        if self.of is not None:
-            parts.append(f"{self.of:g} s in all")
-        elif self.seconds is not None:
-            parts.append(f"{self.seconds:g} s")
-        return " / ".join(parts) or "unlimited"
-
-
-def least_walled_path(
-    m: RobotModel, start: int, walls: set[int], forbidden: frozenset[int] | set[int] = frozenset(),
-) -> list[int] | None:
-    """The grid cells after ``start`` of the path of ``m`` to its marked state through the fewest
-    cells in ``walls`` and none in ``forbidden`` (``None``: no such path); dynamic programming
-    over the acyclic automaton (ties: lowest successor state)."""
-    cells, succ = m.cells, m.succ
-    big = len(cells) + 1
-    cost: dict[int, int] = {}
-    best: dict[int, int] = {}
-    for s in postorder(m, start):
-        here = big if cells[s] in forbidden else int(cells[s] in walls and s != start)
-        if s == m.marked:
-            cost[s] = here
-            continue
-        opts = [(cost[t], t) for _, t in succ[s]]
-        c, t = min(opts) if opts else (big, -1)
-        cost[s], best[s] = min(big, here + c), t
-    if cost[start] >= big:
-        return None
-    out, at = [], start
-    while at in best:
-        at = best[at]
-        if 0 < cells[at] < m.delivery:
-            out.append(cells[at])
-    return out
-
-
-def find_path(
-    model: RobotModel, start: int, forbidden: Callable[[int], bool], prefer: Callable[[int], int]
-) -> list[int] | None:
-    """A path of local states from ``start`` (exclusive) to the marked state, or ``None``.
-
-    States whose cell satisfies ``forbidden`` are avoided; among successors, lower
-    ``prefer(cell)`` is tried first. Depth first with a memo of dead states: O(model size).
-    """
-    cells, succ, marked, remaining = model.cells, model.succ, model.marked, model.remaining
-    if start == marked:
-        return []
-    dead: set[int] = set()
-    path: list[int] = []
-    stack: list[list[int]] = []
-
-    def options(s: int) -> list[int]:
-        opts = [t for _, t in succ[s] if t not in dead and not forbidden(cells[t])]
-        if len(opts) > 1:  # popped from the end: fewest remaining events (no detour) first
-            opts.sort(key=lambda t: (remaining[t], prefer(cells[t])), reverse=True)
-        return opts
-
-    stack.append(options(start))
-    while stack:
-        opts = stack[-1]
-        if not opts:
-            stack.pop()
-            if path:
-                dead.add(path.pop())
-            continue
-        t = opts.pop()
-        if t == marked:
-            path.append(t)
-            return path
-        path.append(t)
-        stack.append(options(t))
-    return None
-
-
-def postorder(model: RobotModel, start: int) -> list[int]:
-    """The local states reachable from ``start``, every state after all its successors (a
-    reverse topological order of the acyclic automaton, by depth-first search): the order in
-    which dynamic programming over paths to the marked state visits them."""
-    succ = model.succ
-    order: list[int] = []
-    seen = {start}
-    stack = [(start, iter(succ[start]))]
-    while stack:
-        s, it = stack[-1]
-        nxt = next(it, None)
-        if nxt is None:
-            order.append(s)
-            stack.pop()
-        elif nxt[1] not in seen:
-            seen.add(nxt[1])
-            stack.append((nxt[1], iter(succ[nxt[1]])))
-    return order
-
-
-def peel(
-    models: Sequence[RobotModel], pos: Sequence[int], robots: Sequence[int], delivery: int,
-    budget: Budget | None = None,
-) -> tuple[list[int], dict[int, list[int]], list[int]]:
-    """Greedy sequential-clearance check of the robots ``robots`` (indices) standing on the grid.
-
-    Returns ``(order, paths, core)``: robots in an order in which each can drive to delivery along
-    ``paths[i]`` while the robots after it stay put, and the robots for which no such order
-    exists. Removing a robot only frees cells, so the greedy peel is exact for this property.
-    A ``budget``'s time limit is checked before each robot.
-    """
-    occ: dict[int, int] = {}
-    for i in robots:
-        c = models[i].cells[pos[i]]
-        if 0 < c < delivery:
-            occ[c] = i
-    remaining = list(robots)
-    order: list[int] = []
-    paths: dict[int, list[int]] = {}
-    progress = True
-    while remaining and progress:
-        progress = False
-        still = []
-        for i in remaining:
-            if budget is not None:
-                budget.check("checking the robots on the grid")
-
-            def held_by_other(c: int, i: int = i) -> bool:
-                return occ.get(c, i) != i
-
-            p = find_path(models[i], pos[i], held_by_other, lambda c: 0)
-            if p is None:
-                still.append(i)
-                continue
-            order.append(i)
-            paths[i] = p
-            c = models[i].cells[pos[i]]
-            if occ.get(c) == i:
-                del occ[c]
-            progress = True
-        remaining = still
-    return order, paths, remaining
 
 
 class _Engine:
@@ -586,236 +378,6 @@ class _Engine:
                 raise self._exhausted(budget, on_grid + waiting)
 
 
-def _core_search(
-    models: Sequence[RobotModel],
-    pos: list[int],
-    core: list[int],
-    budget: Budget,
-    stats: SearchStats,
-    *,
-    progress: bool = False,
-    pairs: bool = True,
-) -> list[Event] | None:
-    """Exhaustive DFS over the core robots alone (nobody else on the grid).
-
-    With ``progress=False`` it stops at the first state where the whole core is certified and
-    raises :class:`NoSupervisorError` if there is none (a proof: see the module docstring).
-    With ``progress=True`` it stops at the first state where some core robot is delivered or
-    certified, and returns ``None`` if there is none. ``pairs`` first searches each pair of core
-    robots alone, so that an impossible pair is named.
-    """
-    delivery = models[0].delivery
-    names = tuple(sorted(models[i].robot for i in core))
-
-    def certified(state: tuple[int, ...], idx: list[int], prog: bool) -> bool:
-        local = list(pos)
-        for k, i in enumerate(idx):
-            local[i] = state[k]
-        on = [i for i in idx if models[i].cells[local[i]] != delivery]
-        if prog and len(on) < len(idx):
-            return True
-        order, _, rest = peel(models, local, on, delivery, budget)
-        return bool(order) if prog else not rest
-
-    cellsets = {i: models[i].cell_set() for i in core}
-    share_memo: dict[tuple[int, int], bool] = {}
-
-    def shares_cells(i: int, j: int) -> bool:
-        key = (i, j) if i < j else (j, i)
-        hit = share_memo.get(key)
-        if hit is None:
-            hit = not cellsets[i].isdisjoint(cellsets[j])
-            share_memo[key] = hit
-        return hit
-
-    pair_memo: dict[tuple[int, int, int, int], bool] = {}
-
-    def pair_dead(i: int, si: int, j: int, sj: int) -> bool:
-        """Can robots i and j, alone from these states, no longer get past each other?"""
-        if i > j:
-            i, si, j, sj = j, sj, i, si
-        key = (i, si, j, sj)
-        hit = pair_memo.get(key)
-        if hit is None:
-            hit = search([i, j], (si, sj), False, False) is None
-            pair_memo[key] = hit
-        return hit
-
-    def doomed(idx: list[int], nxt: tuple[int, ...], k: int, t: int, prune: bool) -> bool:
-        """Dead for good: robots blocking each other for ever, or (with ``prune``) the robot
-        that just moved (index k, to state t) and another that can no longer get past it."""
-        if _doomed(models, idx, nxt, delivery):
-            return True
-        i = idx[k]
-        return prune and models[i].cells[t] != delivery and any(
-            shares_cells(i, j)
-            and models[j].cells[nxt[kk]] != delivery
-            and pair_dead(i, t, j, nxt[kk])
-            for kk, j in enumerate(idx)
-            if kk != k
-        )
-
-    def search(
-        idx: list[int], start: tuple[int, ...], prog: bool, prune: bool
-    ) -> list[Event] | None:
-        dead: set[tuple[int, ...]] = set()
-        path: list[Event] = []
-        states = [start]
-        if certified(start, idx, prog):
-            return []
-        stack = [_moves(models, idx, start, delivery)]
-        while stack:
-            if not budget.spend():
-                raise BudgetExceededError(
-                    f"search budget ({budget.describe()}) exhausted while resolving robots "
-                    f"{', '.join(map(str, names))}",
-                    names,
-                )
-            moves = stack[-1]
-            if not moves:
-                stack.pop()
-                dead.add(states.pop())
-                stats.dead_states += 1
-                if path:
-                    path.pop()
-                    stats.backtracks += 1
-                continue
-            k, e, t = moves.pop()
-            st = list(states[-1])
-            st[k] = t
-            nxt = tuple(st)
-            if nxt in dead:
-                continue
-            stats.expanded += 1
-            path.append(e)
-            states.append(nxt)
-            if certified(nxt, idx, prog):
-                return path
-            if doomed(idx, nxt, k, t, prune):
-                dead.add(nxt)
-                states.pop()
-                path.pop()
-                continue
-            stack.append(_moves(models, idx, nxt, delivery))
-        return None
-
-    def bfs(idx: list[int], start: tuple[int, ...]) -> list[Event] | None:
-        """Shortest sequence of moves to a state where some robot is delivered or certified.
-
-        Breadth first with a visited set: moves of different robots commute, so the many
-        interleavings of the same moves collapse into one state.
-        """
-        if certified(start, idx, True):
-            return []
-        parent: dict[tuple[int, ...], tuple[tuple[int, ...], Event] | None] = {start: None}
-        frontier = [start]
-        while frontier:
-            nxt_frontier = []
-            for st in frontier:
-                for k, e, t in _moves(models, idx, st, delivery):
-                    if not budget.spend():
-                        raise BudgetExceededError(
-                            f"search budget ({budget.describe()}) exhausted while resolving "
-                            f"robots {', '.join(map(str, names))}",
-                            names,
-                        )
-                    lst = list(st)
-                    lst[k] = t
-                    nxt = tuple(lst)
-                    if nxt in parent:
-                        continue
-                    parent[nxt] = (st, e)
-                    stats.expanded += 1
-                    if certified(nxt, idx, True):
-                        events: list[Event] = []
-                        cur: tuple[int, ...] | None = nxt
-                        while cur is not None and parent[cur] is not None:
-                            prev, ev = parent[cur]  # type: ignore[misc]
-                            events.append(ev)
-                            cur = prev
-                        return events[::-1]
-                    if doomed(idx, nxt, k, t, True):
-                        stats.dead_states += 1
-                        continue
-                    nxt_frontier.append(nxt)
-            frontier = nxt_frontier
-        return None
-
-    def _pair_dead(i: int, j: int) -> bool:
-        return pair_dead(i, pos[i], j, pos[j])
-
-    for a in range(len(core) if pairs else 0):
-        for b in range(a + 1, len(core)):
-            i, j = core[a], core[b]
-            if shares_cells(i, j) and _pair_dead(i, j):
-                ri, rj = models[i].robot, models[j].robot
-                raise _with_core(NoSupervisorError(
-                    f"no collision-free completion exists: robots {ri} and {rj} cannot get past "
-                    f"each other on the paths their models allow (from cells "
-                    f"{models[i].cells[pos[i]]} and {models[j].cells[pos[j]]})",
-                    (ri, rj),
-                ), names)
-    idx = sorted(core)
-    start = tuple(pos[i] for i in idx)
-    found = bfs(idx, start) if progress else search(idx, start, False, True)
-    if found is None and not progress:
-        raise _with_core(NoSupervisorError(
-            "no collision-free completion exists: robots "
-            f"{', '.join(map(str, names))} block each other on every ordering of their moves",
-            names,
-        ), names)
-    return found
-
-
-def _with_core(err: NoSupervisorError, core: tuple[int, ...]) -> NoSupervisorError:
-    """Attach the robots of the uncertified core (``err.core``) to a verdict."""
-    err.core = core  # type: ignore[attr-defined]
-    return err
-
-
-def _moves(
-    models: Sequence[RobotModel], idx: list[int], state: tuple[int, ...], delivery: int
-) -> list[tuple[int, Event, int]]:
-    """Collision-free moves of the core robots at ``state``; the last is tried first."""
-    occupied = {models[i].cells[state[k]] for k, i in enumerate(idx)}
-    out = []
-    for k, i in enumerate(idx):
-        m = models[i]
-        for e, t in m.succ[state[k]]:
-            c = m.cells[t]
-            if c == delivery or c not in occupied:
-                out.append((k, e, t))
-    # Prefer moves of robots far from delivery last-in-first-out: try the longest first.
-    out.sort(key=lambda x: models[idx[x[0]]].remaining[state[x[0]]])
-    return out
-
-
-def _doomed(
-    models: Sequence[RobotModel], idx: list[int], state: tuple[int, ...], delivery: int
-) -> bool:
-    """True if some robots each of whose next cells is held by another of them exist."""
-    holder = {}
-    for k, i in enumerate(idx):
-        c = models[i].cells[state[k]]
-        if 0 < c < delivery:
-            holder[c] = k
-    stuck = set()
-    for k, i in enumerate(idx):
-        m = models[i]
-        nxt = [m.cells[t] for _, t in m.succ[state[k]]]
-        if nxt and all(c in holder for c in nxt):
-            stuck.add(k)
-    changed = True
-    while changed and stuck:
-        changed = False
-        for k in list(stuck):
-            m = models[idx[k]]
-            if any(holder[m.cells[t]] not in stuck for _, t in m.succ[state[k]]):
-                stuck.discard(k)
-                changed = True
-    return bool(stuck)
-
-
 def _rule_longest(models: Sequence[RobotModel], pos: Sequence[int], tie: dict[int, float]):  # type: ignore[no-untyped-def]
     return lambda i: (-models[i].remaining[pos[i]], tie[i], models[i].robot)
 
@@ -898,9 +460,9 @@ def certified_plan(
             eng.run_rounds(order, [], budget)
             if snapshot is None:
                 snapshot = (len(eng.plan), len(eng.rounds), list(eng.pos), dict(eng.occ))
-                events = _core_search(models, eng.pos, core, budget, stats, progress=True)
+                events = core_search(models, eng.pos, core, budget, stats, progress=True)
             else:
-                events = _core_search(
+                events = core_search(
                     models, eng.pos, core, budget, stats, progress=True, pairs=False
                 )
             if events is None:
@@ -912,7 +474,7 @@ def certified_plan(
                 eng.occ = socc
                 for i in first_core:
                     eng.set_path(i, [])
-                events = _core_search(models, eng.pos, first_core, budget, stats, pairs=False)
+                events = core_search(models, eng.pos, first_core, budget, stats, pairs=False)
                 core = first_core
             eng.apply_events(events or [])
             left = [i for i in core if eng.pos[i] != models[i].marked]

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 from fleet.errors import BudgetExceededError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.types import Event
 
 __all__ = ["compact_plan"]

@@ -20,7 +20,7 @@ from fleet.errors import NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel, build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
-from fleet.supervision.clearance import MAX_STATES
+from fleet.supervision.budget import MAX_STATES
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.supervisor import Supervisor
 from fleet.types import Cell, RobotId, Task

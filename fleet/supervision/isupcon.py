@@ -38,7 +38,8 @@ from collections.abc import Sequence
 
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import ENTRY_RULES, MAX_STATES, Budget, certified_plan
+from fleet.supervision.budget import MAX_STATES, Budget
+from fleet.supervision.clearance import ENTRY_RULES, certified_plan
 from fleet.supervision.compact import compact_plan
 from fleet.supervision.neighbourhood import improve
 from fleet.supervision.pibt import pibt_plan

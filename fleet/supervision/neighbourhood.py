@@ -30,7 +30,7 @@ from collections.abc import Sequence
 
 from fleet.errors import BudgetExceededError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.compact import compact_plan
 from fleet.supervision.spacetime import (
     StuckError,

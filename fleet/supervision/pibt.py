@@ -41,7 +41,7 @@ from dataclasses import replace
 
 from fleet.errors import BudgetExceededError
 from fleet.models.automaton import DELIVERED, TO_GOAL, TO_ITEM, RobotModel
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.yielding import Sidings, task_from
 from fleet.types import Cell, Event
 

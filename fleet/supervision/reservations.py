@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import find_path
+from fleet.supervision.walks import find_path
 
 __all__ = ["Reservations", "cycle_free", "plan_robot"]
 

@@ -54,8 +54,9 @@ from typing import TYPE_CHECKING, TypedDict
 
 from fleet.errors import BudgetExceededError, FleetError
 from fleet.models.automaton import RobotModel
-from fleet.supervision.clearance import Budget, find_path, least_walled_path
+from fleet.supervision.budget import Budget
 from fleet.supervision.reservations import Reservations, cycle_free, plan_robot
+from fleet.supervision.walks import find_path, least_walled_path
 from fleet.supervision.yielding import BackedOff, Sidings, make_way
 from fleet.types import Event
 
@@ -394,7 +395,7 @@ def _least_walled(
     m: RobotModel, start: int, walls: set[int], forbidden: set[int]
 ) -> list[int] | None:
     """The cells in ``walls`` on the path of ``m`` from ``start`` through the fewest of them and
-    none of ``forbidden`` (:func:`~fleet.supervision.clearance.least_walled_path`)."""
+    none of ``forbidden`` (:func:`~fleet.supervision.walks.least_walled_path`)."""
     path = least_walled_path(m, start, walls, forbidden)
     return None if path is None else [c for c in path if c in walls]
 

@@ -39,8 +39,8 @@ import numpy as np
 from fleet.errors import FleetError
 from fleet.models.automaton import TO_GOAL, TO_ITEM, GridPaths, RobotModel, build_model
 from fleet.models.layout import Layout
-from fleet.supervision.clearance import least_walled_path
 from fleet.supervision.reservations import Reservations, cycle_free
+from fleet.supervision.walks import least_walled_path
 from fleet.types import Cell, Task
 
 __all__ = ["BackedOff", "Sidings", "SIDING_REACH", "grid_sidings", "make_way", "reach_and_hold",

@@ -20,7 +20,7 @@ from fleet.operations.control.remodel import PathCache, model_for
 from fleet.operations.control.state import FleetState
 from fleet.physical.dependency import Reusable
 from fleet.physical.moves import Move
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.replan import WAY_WINDOW, in_the_way, replay, same_task
 from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_plan

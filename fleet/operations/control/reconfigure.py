@@ -45,7 +45,7 @@ from fleet.operations.control.state import FleetState, RobotStatus
 from fleet.operations.records import OrderStatus, Recomputation
 from fleet.physical.dependency import Reusable
 from fleet.physical.moves import Move
-from fleet.supervision.clearance import Budget
+from fleet.supervision.budget import Budget
 from fleet.supervision.isupcon import isupcon, mostly_on_grid, pibt_supervisor, yielding_supervisor
 from fleet.supervision.replan import reachable_cells
 from fleet.supervision.supervisor import Supervisor
