@@ -14,7 +14,8 @@ from typing import Any
 from cli import _out_arg, _planned_scenario, _scenario_path, _table
 from fleet.config.outputs import check_new_file
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError, OutputError
-from fleet.models.automaton import GridPaths, build_models
+from fleet.models.automaton import GridPaths
+from fleet.models.batch import build_models
 from fleet.supervision.budget import MAX_STATES
 from fleet.supervision.isupcon import MODES, RETIME_WORK, SEARCHES, isupcon, lower_bound
 from fleet.supervision.yielding import grid_sidings

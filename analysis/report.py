@@ -154,7 +154,7 @@ def _baselines(run: RunData, time_limit: float = 10.0) -> tuple[list[str], list[
     if not path or not Path(path).is_file():
         return header, []
     from fleet.config.io import load_scenario
-    from fleet.models.automaton import build_models
+    from fleet.models.batch import build_models
     from fleet.physical.dynamics import PointMass
     from fleet.physical.executor import execute
     from fleet.supervision.baselines import lower_bound, optimal_makespan, prioritized_plan

@@ -26,7 +26,7 @@ from _common import ROOT, machine
 from analysis.tables import markdown_table
 from fleet.config.io import load_scenario
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.baselines import optimal_makespan, prioritized_plan, schedule_paths
 from fleet.supervision.isupcon import isupcon, lower_bound

@@ -20,7 +20,7 @@ from analysis.tables import markdown_table
 from cli import long_run_gc
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.yielding import grid_sidings
 

@@ -13,7 +13,7 @@ from _common import ROOT, machine, timed
 from analysis.tables import markdown_table, percentile
 from fleet.config.io import load_scenario
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.verify import verify_supervisor

@@ -17,7 +17,7 @@ from _common import MOVINGAI, movingai_args
 
 from analysis.tables import markdown_table
 from fleet.config.movingai import read_map, read_scen, scen_tasks
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 from fleet.supervision.isupcon import isupcon
 
 MAP = "warehouse-10-20-10-2-1"

@@ -33,7 +33,8 @@ def one(tree: Path, robots: int) -> dict[str, float | str]:
 
     sys.path.insert(0, str(tree))
     from fleet.config.movingai import read_map, read_scen, scen_tasks
-    from fleet.models.automaton import GridPaths, build_models
+    from fleet.models import build_models
+    from fleet.models.automaton import GridPaths
 
     gc.set_threshold(500_000, 20, 100)  # (cli.LONG_RUN_GC, as the fleet commands run)
     layout = read_map(MOVINGAI / "warehouse-10-20-10-2-1.map")

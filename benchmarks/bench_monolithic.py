@@ -20,7 +20,7 @@ from _common import ROOT, machine, timed
 
 from analysis.tables import markdown_table
 from fleet.config.io import load_scenario
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 
 
 def child(kind: str, n: int, seed: int) -> None:

@@ -22,7 +22,8 @@ from analysis.tables import markdown_table
 from cli import long_run_gc
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.models.automaton import GridPaths, build_models
+from fleet.models import build_models
+from fleet.models.automaton import GridPaths
 from fleet.supervision.budget import MAX_STATES
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.verify import verify_supervisor

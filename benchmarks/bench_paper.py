@@ -23,7 +23,7 @@ from bench_monolithic import spawn
 
 from analysis.tables import markdown_table
 from fleet.config.io import load_scenario
-from fleet.models.automaton import build_models
+from fleet.models import build_models
 from fleet.operations.run import run_scenario
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import schedule

@@ -23,11 +23,8 @@ from fleet.errors import (
     UnreachableError,
     VerificationError,
 )
-from fleet.models.automaton import (
-    RobotModel,
-    build_model,
-    build_models,
-)
+from fleet.models.automaton import RobotModel, build_model
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout, parse_ascii
 from fleet.models.paths import GridPaths, grid_graph

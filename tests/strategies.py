@@ -88,7 +88,7 @@ def models_or_reject(lay, tasks):
     from hypothesis import assume
 
     from fleet.errors import FleetError
-    from fleet.models.automaton import build_models
+    from fleet.models.batch import build_models
 
     try:
         return build_models(lay, tasks)

@@ -5,7 +5,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from fleet.errors import ScenarioError, UnreachableError
-from fleet.models.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model, build_models
+from fleet.models.automaton import AT_ITEM, TO_GOAL, TO_ITEM, build_model
+from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.types import Task
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from cli import main
 from fleet.errors import FleetError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.layout import AISLE, SHELF, WALL, Layout
 from fleet.models.tasks import pickable_items, random_tasks
 from fleet.supervision.baselines import (

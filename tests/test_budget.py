@@ -12,7 +12,7 @@ import pytest
 import fleet.supervision.core as core
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import BudgetExceededError, ScenarioError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.budget import Budget
 from fleet.supervision.core import peel

@@ -140,7 +140,7 @@ def test_supervise_applies_boxes_present_at_the_start(tmp_path, capsys, detect):
     import yaml
 
     from fleet.config.io import load_scenario, load_scenario_data
-    from fleet.models.automaton import build_models
+    from fleet.models.batch import build_models
     from fleet.supervision.isupcon import isupcon
 
     sc = load_scenario(CASE)

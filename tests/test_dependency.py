@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from strategies import instances
 
 from fleet.errors import FleetError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import schedule
 from fleet.physical.moves import Timing, can_follow, has_lift, waypoint

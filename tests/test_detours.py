@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError, NoSupervisorError
-from fleet.models.automaton import build_model, build_models
+from fleet.models.automaton import build_model
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import parse_ascii
 from fleet.supervision.detours import supervise_with_detours

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.layout import Layout, parse_ascii
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import execute, has_lift

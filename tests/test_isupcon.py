@@ -3,7 +3,7 @@ from hypothesis import assume, given, settings
 
 from fleet.config.io import builtin_scenario, load_scenario
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError, UnreachableError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.models.tasks import random_tasks
 from fleet.supervision.isupcon import isupcon, lower_bound, split_rounds

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import HealthCheck, assume, given, settings
 
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.monolithic import included_in, monolithic_supervisor
 from fleet.supervision.verify import verify_supervisor

@@ -4,7 +4,7 @@ import pytest
 
 from fleet.config.movingai import parse_map, parse_scen, read_map, read_scen, scen_tasks
 from fleet.errors import BudgetExceededError, NoSupervisorError, ScenarioError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.supervision.isupcon import isupcon, lower_bound
 from fleet.supervision.verify import verify_supervisor
 from tests.conftest import movingai_file

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from fleet.config.io import builtin_scenario, load_scenario
 from fleet.errors import FleetError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.budget import Budget
 from fleet.supervision.compact import compact_plan

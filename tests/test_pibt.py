@@ -8,7 +8,8 @@ from hypothesis import HealthCheck, event, given, settings
 
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError
-from fleet.models.automaton import GridPaths, build_model, build_models
+from fleet.models.automaton import GridPaths, build_model
+from fleet.models.batch import build_models
 from fleet.models.layout import Layout, parse_ascii
 from fleet.supervision.budget import Budget
 from fleet.supervision.isupcon import isupcon

@@ -96,7 +96,7 @@ def test_reused_schedules_equal_fresh_ones(monkeypatch):
 
 def test_schedule_rejects_moves_under_way_for_the_rounds_policy():
     from fleet.errors import ScenarioError
-    from fleet.models.automaton import build_models
+    from fleet.models.batch import build_models
     from fleet.supervision.isupcon import isupcon
 
     models = build_models(CASE.layout, list(CASE.batches[0].tasks[:3]))

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.config.scenario import scenario_from_dict
 from fleet.errors import FleetError
-from fleet.models.automaton import TO_GOAL, build_model, build_models
+from fleet.models.automaton import TO_GOAL, build_model
+from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.operations.control import FleetState
 from fleet.operations.run import run_scenario

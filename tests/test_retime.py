@@ -9,7 +9,7 @@ from strategies import instances, models_or_reject
 
 from cli import main
 from fleet.errors import BudgetExceededError, NoSupervisorError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.tasks import random_tasks
 from fleet.supervision.baselines import optimal_makespan
 from fleet.supervision.isupcon import isupcon, lower_bound

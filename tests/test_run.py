@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from cli import main
 from fleet.config.io import SCENARIO_DIR, load_scenario
-from fleet.models.automaton import build_model, build_models
+from fleet.models.automaton import build_model
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import parse_ascii
 from fleet.models.tasks import random_tasks

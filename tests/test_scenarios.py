@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.verify import verify_supervisor
 

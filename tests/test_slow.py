@@ -6,7 +6,7 @@ import pytest
 
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.config.movingai import read_map, read_scen, scen_tasks
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.operations.world import simulate, world_from_dict
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.verify import verify_supervisor

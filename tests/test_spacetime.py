@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from fleet.errors import FleetError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.supervision.core import peel
 from fleet.supervision.isupcon import isupcon, lower_bound

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from strategies import instances
 
 from fleet.errors import UnreachableError
-from fleet.models.automaton import build_models
+from fleet.models.batch import build_models
 from fleet.supervision.supervisor import Supervisor
 from fleet.supervision.verify import (
     VerificationReport,

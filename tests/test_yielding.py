@@ -9,7 +9,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 
 from fleet.errors import BudgetExceededError, FleetError, NoSupervisorError
-from fleet.models.automaton import GridPaths, build_model, build_models
+from fleet.models.automaton import GridPaths, build_model
+from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.supervision.budget import Budget
 from fleet.supervision.isupcon import isupcon

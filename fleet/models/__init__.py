@@ -2,8 +2,8 @@
 
 Layouts and their ASCII maps (:mod:`~fleet.models.layout`), distances and the DAGs of all shortest
 paths over the aisles (:mod:`~fleet.models.paths`), the per-robot automata G_k from all
-shortest paths (:mod:`~fleet.models.automaton`) and the detour models
-(:mod:`~fleet.models.detour`), and seeded random tasks
+shortest paths (:mod:`~fleet.models.automaton`; many at once: :mod:`~fleet.models.batch`), the
+detour models (:mod:`~fleet.models.detour`), and seeded random tasks
 (:mod:`~fleet.models.tasks`). Plain data in memory; every other stage builds on these.
 """
 
@@ -15,9 +15,9 @@ from fleet.models.automaton import (
     WAITING,
     RobotModel,
     build_model,
-    build_models,
     validate_task,
 )
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import ACCESS_RULES, AISLE, MAX_CELLS, SHELF, WALL, Layout, parse_ascii
 from fleet.models.paths import GridPaths, grid_graph

@@ -4,7 +4,7 @@
 :func:`shortest_path_layers` expands the DAGs of all shortest paths of many legs (source cell,
 target cell) at once, a layer of every leg per numpy step: building a thousand robots'
 automata this way costs a few hundred array operations instead of a Python loop over every
-state (:func:`fleet.models.automaton.build_models`).
+state (:func:`fleet.models.batch.build_models`).
 """
 
 from __future__ import annotations

@@ -17,7 +17,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from fleet.errors import NoSupervisorError, ScenarioError
-from fleet.models.automaton import RobotModel, build_models
+from fleet.models.automaton import RobotModel
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
 from fleet.supervision.budget import MAX_STATES

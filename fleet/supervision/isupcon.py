@@ -164,7 +164,7 @@ def isupcon(
     Examples
     --------
     >>> from fleet.models.layout import parse_ascii
-    >>> from fleet.models.automaton import build_models
+    >>> from fleet.models.batch import build_models
     >>> from fleet.types import Task
     >>> lay = parse_ascii(["....", ".#.#", "...."])
     >>> ms = build_models(lay, [Task(1, 1, 9, item=6), Task(2, 3, 11, item=8)])

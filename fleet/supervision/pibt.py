@@ -232,7 +232,7 @@ def pibt_plan(
     Two robots head-on in the top row of a loop: robot 1 pushes robot 2 back a cell and passes.
 
     >>> from fleet.models.layout import Layout, parse_ascii
-    >>> from fleet.models.automaton import build_models
+    >>> from fleet.models.batch import build_models
     >>> from fleet.supervision.yielding import grid_sidings
     >>> from fleet.types import Task
     >>> def grid(rows):

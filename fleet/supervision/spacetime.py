@@ -208,7 +208,7 @@ def prioritized_plan(
     by goal 7: robot 2 follows robot 1 down the column, each round moving both.
 
     >>> from fleet.models.layout import parse_ascii
-    >>> from fleet.models.automaton import build_models
+    >>> from fleet.models.batch import build_models
     >>> from fleet.types import Task
     >>> ms = build_models(parse_ascii(["..."] * 3),
     ...                   [Task(1, 1, 7, position=4), Task(2, 1, 7, position=1)])

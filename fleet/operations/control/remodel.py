@@ -17,9 +17,9 @@ from fleet.models.automaton import (
     GridPaths,
     RobotModel,
     build_model,
-    build_models,
     without_reversing,
 )
+from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import Layout
 from fleet.operations.control.state import FleetState
@@ -125,7 +125,7 @@ def build_together(state: FleetState, robots: Iterable[RobotId], paths: GridPath
                    ) -> tuple[dict[RobotId, RobotModel], set[RobotId]]:
     """The shortest-path automata that :func:`model_for` would build anew for ``robots`` (those
     with no detour allowance and no rescue whose automaton is no longer valid), built in one
-    :func:`~fleet.models.automaton.build_models` (the same automata, state for state; a
+    :func:`~fleet.models.batch.build_models` (the same automata, state for state; a
     recomputation for a few new orders spent most of its model building on each robot's own
     distance search and expansion), and the robots whose automaton is still valid (checked
     once). The automata are none if fewer than :data:`TOGETHER` need one, or if one of them

@@ -1,0 +1,228 @@
+"""Many robots' automata at once: the models of :func:`~fleet.models.automaton.build_model`,
+state for state, with every robot's legs expanded together by numpy.
+
+The distances to every leg's target come from one batched breadth-first search
+(:meth:`~fleet.models.paths.GridPaths.prefetch`), the DAGs of all shortest paths of all legs
+from :func:`~fleet.models.paths.shortest_path_layers`, and the states and moves of every
+automaton are laid out in flat arrays before they become each model's lists and tuples (the
+tests compare the two builders).
+"""
+
+from __future__ import annotations
+
+import gc
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+
+import numpy as np
+
+from fleet.errors import LayoutError, ScenarioError, UnreachableError
+from fleet.models.automaton import (
+    _ABOVE_BELOW,
+    _ADJACENT,
+    _CARRY,
+    AT_ITEM,
+    DELIVERED,
+    TO_GOAL,
+    TO_ITEM,
+    RobotModel,
+    _Plan,
+    _plan,
+    build_model,
+    validate_task,
+)
+from fleet.models.layout import Layout
+from fleet.models.paths import DIRECTIONS, GridPaths, shortest_path_layers
+from fleet.types import SOUTH, Cell, Event, RobotId, Task
+
+__all__ = ["build_models"]
+
+_MAX_BATCH_ROBOT = 2**59  # (10 x id + 7 within int64)
+
+
+def build_models(
+    layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = (),
+    paths: GridPaths | None = None,
+) -> list[RobotModel]:
+    """Build the models of many robots: the automata of :func:`build_model`, state for state.
+
+    Distances to every leg's target come from one batched breadth-first search, and the legs of
+    all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse:
+    0.6-0.9 s, 0.45-0.6 s with the distance rows already in ``paths``, where one model at a
+    time took 2-2.5 s; BENCHMARKS.md).
+
+    ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
+    distances serve later searches too, such as PIBT's).
+
+    Raises :class:`ScenarioError` on duplicate robot ids, and the error :func:`build_model`
+    raises for a task that does not fit.
+    """
+    seen: set[RobotId] = set()
+    for t in tasks:
+        if t.robot in seen:
+            raise ScenarioError(f"duplicate robot id {t.robot}")
+        seen.add(t.robot)
+    blocked_set = frozenset(int(c) for c in blocked)
+    if paths is None:
+        paths = GridPaths(layout, blocked_set)
+    elif paths.blocked != blocked_set or paths.layout is not layout:
+        raise LayoutError("build_models: 'paths' was built for another layout or blocked cells")
+    sources: set[Cell] = set()  # the legs' targets: models read distances to them only
+    for t in tasks:
+        sources.add(t.goal)
+        if t.item is not None and layout.is_shelf(t.item):
+            if layout.access == "above-below":
+                sources.add(layout.above(t.item))
+            else:
+                sources.update(layout.access_cells(t.item))
+    paths.prefetch(c for c in sources if 1 <= c <= layout.size)
+    # The common shapes are built together (:func:`_build_many`); a rescue and a robot standing
+    # in its item cell one by one (:func:`build_model`: the same models, as the tests check).
+    planned: list[tuple[Task, _Plan]] = []
+    alone: dict[RobotId, RobotModel] = {}
+    # (events are 10 x the robot id in int64 arrays: larger ids are built one by one)
+    together = all(t.robot < _MAX_BATCH_ROBOT for t in tasks)
+    for t in tasks:  # in order, so that the first task that does not fit raises
+        if not together or t.rescue or (
+                t.position is not None and t.position == t.item and not t.carrying):
+            alone[t.robot] = build_model(layout, t, blocked=paths.blocked,
+                                         paths=None if t.rescue else paths)
+            continue
+        validate_task(layout, t, paths.blocked)
+        entry = t.position if t.position is not None else t.start
+        if entry in paths.blocked:
+            raise UnreachableError(f"robot {t.robot}: start cell {entry} is blocked")
+        planned.append((t, _plan(layout, t, paths, entry)))
+    with _collector_paused():
+        built = {m.robot: m for m in _build_many(layout, paths, planned)} | alone
+    return [built[t.robot] for t in tasks]
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while the models' million tuples are created: they
+    hold no cycles, yet each burst of allocations set off collections that walk the objects
+    alive (BENCHMARKS.md, the 1,000 automata's build). The collector's previous state is
+    restored."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _build_many(
+    layout: Layout, paths: GridPaths, planned: Sequence[tuple[Task, _Plan]]
+) -> list[RobotModel]:
+    """The models of ``planned``, numbered exactly as :func:`_expand` numbers them, with every
+    leg expanded together by :func:`~fleet.models.paths.shortest_path_layers`.
+
+    A model is laid out as: the waiting area (if the robot is off the grid), leg 1's states,
+    the item cell (above-below), leg 3's states (adjacent: less its first, which is leg 1's
+    last, its phase that of leg 3), the delivered state.
+    """
+    if not planned:
+        return []
+    n = len(planned)
+    kind = np.array([p.kind for _, p in planned])
+    wait = np.array([t.position is None for t, _ in planned], dtype=np.int64)
+    robot = np.array([t.robot for t, _ in planned], dtype=np.int64)
+    len3 = np.array([p.length3 for _, p in planned], dtype=np.int64)
+    has1 = kind != _CARRY
+    # legs: leg 1 of the models that pick, then leg 3 of every model
+    owner = np.concatenate([np.flatnonzero(has1), np.arange(n)])
+    is3 = np.arange(len(owner)) >= int(has1.sum())
+    src = np.array([p.entry for _, p in planned if p.kind != _CARRY]
+                   + [p.resume for _, p in planned], dtype=np.int64)
+    dst = [p.target for _, p in planned if p.kind != _CARRY] + [p.goal for _, p in planned]
+    targets = sorted(set(dst))
+    row_of = np.searchsorted(np.array(targets), np.array(dst))
+    rows = np.stack([paths.dist(c) for c in targets])
+    L = shortest_path_layers(layout.neighbour_table, rows, row_of, src)
+    size_leg = np.bincount(L.state_leg, minlength=len(owner))
+    n1 = np.zeros(n, dtype=np.int64)
+    n1[owner[~is3]] = size_leg[~is3]
+    n3 = size_leg[is3]
+    ab, adj = kind == _ABOVE_BELOW, kind == _ADJACENT
+    base3 = wait + n1 + ab - adj  # leg 3's first state (adjacent: leg 1's last)
+    size = base3 + n3 + 1
+    offset = np.concatenate([[0], np.cumsum(size)[:-1]])
+    base = np.where(is3, base3[owner], wait[owner]) + offset[owner]  # per leg, global
+    total = int(size.sum())
+    cells = np.zeros(total, dtype=np.int64)
+    phases = np.zeros(total, dtype=np.int64)
+    remaining = np.zeros(total, dtype=np.int64)
+    # leg states (an adjacent model's leg-3 start is its leg-1 end, written once)
+    keep = ~(is3[L.state_leg] & adj[owner[L.state_leg]] & (L.state_local == 0))
+    g = base[L.state_leg] + L.state_local
+    leg_phase = np.where(is3, TO_GOAL, TO_ITEM)
+    leg_offset = np.where(is3, 1, len3[owner] + np.where(ab[owner], 3, 1))
+    cells[g[keep]] = L.state_cell[keep]
+    phases[g[keep]] = leg_phase[L.state_leg[keep]]
+    remaining[g[keep]] = L.state_level[keep] + leg_offset[L.state_leg[keep]]
+    phases[(offset + wait + n1 - 1)[adj]] = TO_GOAL  # the access cell ends leg 1, starts leg 3
+    item_at = (offset + wait + n1)[ab]
+    cells[item_at] = [t.item or 0 for t, p in planned if p.kind == _ABOVE_BELOW]
+    phases[item_at] = AT_ITEM
+    remaining[item_at] = len3[ab] + 2
+    done = offset + size - 1
+    cells[done], phases[done] = layout.delivery, DELIVERED
+    first = offset + wait
+    s0 = offset[wait == 1]
+    remaining[s0] = remaining[first[wait == 1]] + 1  # (cells and phases of s0 are 0 already)
+    # edges: the legs', then the south moves joining the pieces. An event is written as its
+    # index in ``events`` (model k's four events at 4k..4k+3), a target as its state's number
+    # in its own model: both index tables of Python ints that every move then shares (as the
+    # states' cells, phases and remaining counts share ``numbers``).
+    e_src = [base[L.edge_leg] + L.edge_from]
+    e_dst = [base[L.edge_leg] - offset[owner[L.edge_leg]] + L.edge_to]
+    e_ev = [4 * owner[L.edge_leg] + L.edge_dir]
+    goal_at = offset + base3 + n3 - 1
+    south = DIRECTIONS.index(SOUTH)
+    joins = [(s0, (first - offset)[wait == 1], wait == 1),
+             (item_at - 1, item_at - offset[ab], ab),
+             (item_at, item_at + 1 - offset[ab], ab),
+             (goal_at, size - 1, np.ones(n, dtype=bool))]
+    for frm, to, mask in joins:
+        e_src.append(frm)
+        e_dst.append(to)
+        e_ev.append(4 * np.flatnonzero(mask) + south)
+    src_all, dst_all, ev_all = (np.concatenate(x) for x in (e_src, e_dst, e_ev))
+    order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
+    events = np.array((10 * robot[:, None] + np.asarray(DIRECTIONS)).ravel().tolist(), dtype=object)
+    numbers = np.array(range(max(int(size.max()), layout.delivery + 1, int(remaining.max()) + 1)),
+                       dtype=object)
+    succ = _group(events[ev_all[order]], numbers[dst_all[order]],
+                  np.bincount(src_all, minlength=total))
+    cells_l, phases_l, remaining_l = (numbers[x].tolist() for x in (cells, phases, remaining))
+    out = []
+    for k, (t, _) in enumerate(planned):
+        a, b = int(offset[k]), int(offset[k] + size[k])
+        out.append(RobotModel(
+            robot=t.robot, task=t, cells=cells_l[a:b], phases=phases_l[a:b], succ=succ[a:b],
+            remaining=remaining_l[a:b], initial=0, marked=b - a - 1, delivery=layout.delivery))
+    return out
+
+
+def _group(events: np.ndarray, targets: np.ndarray,
+           counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
+    """The moves ``(events[i], targets[i])`` (object arrays of Python ints) cut into
+    consecutive tuples of ``counts[s]`` moves, one per state ``s``. States of equally many moves
+    are done together, a column of their j-th moves at a time: ``zip`` makes the pairs and the
+    tuples in C (a tuple per state built in Python took half the time of building all the
+    models; pairs made first and picked by index took a third more than this)."""
+    out = np.empty(len(counts), dtype=object)
+    out.fill(())  # (an array from a list of empty tuples would be 2-d: 50 ms at 640,000 states)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for k in range(1, int(counts.max(initial=0)) + 1):
+        states = np.flatnonzero(counts == k)
+        if len(states):
+            at = starts[states]
+            cols = [zip(events[at + j].tolist(), targets[at + j].tolist(), strict=True)
+                    for j in range(k)]
+            # (fromiter keeps each tuple one object; a list would become a 3-d array)
+            out[states] = np.fromiter(zip(*cols, strict=True), dtype=object, count=len(states))
+    result: list[tuple[tuple[Event, int], ...]] = out.tolist()
+    return result
