@@ -11,6 +11,7 @@ __all__ = [
     "ScenarioError",
     "OutputError",
     "LayoutError",
+    "ModelSizeError",
     "UnreachableError",
     "NoSupervisorError",
     "BudgetExceededError",
@@ -34,6 +35,32 @@ class OutputError(FleetError):
 
 class LayoutError(ScenarioError):
     """A warehouse layout is malformed or a cell reference does not fit it."""
+
+
+class ModelSizeError(ScenarioError):
+    """The robots' automata would hold more states than a build allows (``limit``): ``states``,
+    the count when the build stopped, and ``robot``, the robot whose automaton was the largest
+    then (``None`` if not known). An automaton holds every cell of every shortest path of its
+    trip: a long trip across open floor has hundreds of thousands."""
+
+    def __init__(self, message: str, states: int, limit: int, robot: int | None = None,
+                 largest: int = 0) -> None:
+        super().__init__(message)
+        self.states = states
+        self.limit = limit
+        self.robot = robot
+        self.largest = largest
+        """The states of ``robot``'s automaton (or of a leg of its trip) when the build
+        stopped."""
+
+    @classmethod
+    def of(cls, states: int, limit: int, robot: int | None, largest: int) -> ModelSizeError:
+        """The error with its one-line message."""
+        who = f"; robot {robot}'s alone {largest:,}" if robot is not None else ""
+        return cls(f"the automata would hold more than {limit:,} states ({states:,} when the "
+                   f"build stopped{who}): every cell of every shortest path of a trip is a "
+                   "state, and trips across open floor have very many; build fewer robots or "
+                   "shorter trips at once", states, limit, robot, largest)
 
 
 class UnreachableError(FleetError):

@@ -314,6 +314,55 @@ def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):
         P.GridPaths(case_layout, max_rows=0)
 
 
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(_fleet_tasks(), st.integers(1, 3), st.data())
+def test_models_built_a_group_at_a_time_and_within_a_cap_on_states(inst, rows, data):
+    """With a budget of rows for a build (here: the cache's size) too small for every row the
+    robots read, build_models builds them a group at a time (the same automata, the cache
+    never past its size or one robot's rows); ``max_states`` below the automata's states
+    raises ModelSizeError (one line, with the count past the cap and a robot of the build), at
+    or above it builds them."""
+    import fleet.models.batch as batch
+    from fleet.errors import FleetError, ModelSizeError
+    from fleet.models.batch import _sources
+    from fleet.models.paths import GridPaths
+
+    lay, tasks, blocked = inst
+    try:
+        want = build_models(lay, tasks, blocked=blocked)
+    except FleetError:
+        assume(False)
+    small = GridPaths(lay, blocked, max_rows=rows)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(batch, "_ROW_BYTES", 0)  # (a build's budget of rows: the cache's size)
+        got = build_models(lay, tasks, blocked=blocked, paths=small)
+    for a, b in zip(got, want, strict=True):
+        assert [getattr(a, f) for f in _FIELDS] == [getattr(b, f) for f in _FIELDS]
+    assert len(small._rows) <= max(rows, *(len(_sources(lay, t)) for t in tasks))
+    total = sum(m.num_states for m in want)
+    cap = data.draw(st.integers(0, total + 1))
+    if total <= cap:
+        assert [m.cells for m in build_models(lay, tasks, blocked=blocked, max_states=cap)] == [
+            m.cells for m in want]
+        return
+    with pytest.raises(ModelSizeError) as err:
+        build_models(lay, tasks, blocked=blocked, max_states=cap)
+    e = err.value
+    assert e.limit == cap and e.states > cap and e.robot in {t.robot for t in tasks}
+    assert 0 < e.largest <= e.states and "\n" not in str(e) and f"more than {cap:,} states" in str(e)
+
+
+def test_build_model_stops_past_its_cap_on_states(case_layout):
+    from fleet.errors import ModelSizeError
+
+    task = Task(7, 1, 70, 32)
+    m = build_model(case_layout, task)
+    build_model(case_layout, task, max_states=m.num_states)
+    with pytest.raises(ModelSizeError, match="robot 7") as err:
+        build_model(case_layout, task, max_states=m.num_states // 2)
+    assert err.value.robot == 7 and err.value.states > m.num_states // 2
+
+
 def test_build_models_shares_the_distances_it_is_given(case_layout):
     from fleet.errors import LayoutError
     from fleet.models.paths import GridPaths

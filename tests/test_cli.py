@@ -68,6 +68,17 @@ tasks:
     assert "cannot go with --no-back-off" in capsys.readouterr().err
 
 
+def test_automata_past_the_cap_on_states_are_a_one_line_error(capsys, monkeypatch):
+    """A scenario whose automata would not fit in memory (the cap: MAX_MODEL_STATES) is bad
+    input, exit 2 with one line, before anything is searched."""
+    import fleet.models.batch as batch
+
+    monkeypatch.setattr(batch, "MAX_MODEL_STATES", 100)
+    assert main(["supervise", str(CASE)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "more than 100 states" in err
+
+
 def test_budget_exit_code(capsys):
     assert main(["supervise", str(CASE), "--max-states", "10"]) == 3
     assert "budget exhausted" in capsys.readouterr().out

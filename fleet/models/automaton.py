@@ -26,7 +26,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
 
-from fleet.errors import LayoutError, ScenarioError, UnreachableError
+from fleet.errors import LayoutError, ModelSizeError, ScenarioError, UnreachableError
 from fleet.models.layout import Layout
 from fleet.models.paths import DIRECTIONS, INF, GridPaths
 from fleet.types import SOUTH, Cell, Event, RobotId, Task
@@ -39,6 +39,7 @@ __all__ = [
     "AT_ITEM",
     "TO_GOAL",
     "DELIVERED",
+    "MAX_MODEL_STATES",
     "RobotModel",
     "GridPaths",
     "build_model",
@@ -46,6 +47,13 @@ __all__ = [
 ]
 
 WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
+
+MAX_MODEL_STATES = 8_000_000
+"""The most states the automata of one build may hold, together (:func:`build_model`: one
+automaton; :func:`fleet.models.batch.build_models`: all of them). Every cell of every shortest
+path of a trip is a state: the 1,000 robots of the MovingAI warehouse take 640,000, while 340
+robots crossing a 500 x 500 open floor took 6.9 million, and their build a process of 3.4 GB
+(BENCHMARKS.md, ``benchmarks/bench_open_floor.py``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,9 +180,10 @@ def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozens
 
 
 class _Builder:
-    def __init__(self, robot: RobotId, delivery: Cell) -> None:
+    def __init__(self, robot: RobotId, delivery: Cell, max_states: int) -> None:
         self.robot = robot
         self.delivery = delivery
+        self.max_states = max_states
         self.index: dict[tuple[int, Cell], int] = {}
         self.cells: list[Cell] = []
         self.phases: list[int] = []
@@ -260,6 +269,8 @@ def _segment(
             phases.extend([phase] * len(ahead))
             remaining.extend([level + offset] * len(ahead))
             succ.extend([] for _ in ahead)
+            if len(cells) > b.max_states:
+                raise ModelSizeError.of(len(cells), b.max_states, b.robot, len(cells))
         else:
             ids = {dst: end(dst)}
         for i, e, v in found:
@@ -273,6 +284,7 @@ def build_model(
     *,
     blocked: Iterable[Cell] = (),
     paths: GridPaths | None = None,
+    max_states: int | None = None,
 ) -> RobotModel:
     """Build the automaton of one robot from its task and where it is now.
 
@@ -287,11 +299,15 @@ def build_model(
         Cells treated as obstacles (fallen boxes, failed robots).
     paths
         A shared :class:`GridPaths` for the same layout and blocked cells (faster for many models).
+    max_states
+        The most states the automaton may have (default :data:`MAX_MODEL_STATES`).
 
     Raises
     ------
     ScenarioError
         The task does not fit the layout.
+    ModelSizeError
+        The automaton would have more than ``max_states`` states.
     UnreachableError
         The item or the goal cannot be reached; names the robot and the cells.
 
@@ -313,7 +329,8 @@ def build_model(
         paths = GridPaths(layout, blocked_set)
     elif paths.blocked != blocked_set:
         raise LayoutError("build_model: 'paths' was built for other blocked cells")
-    b = _Builder(task.robot, layout.delivery)
+    b = _Builder(task.robot, layout.delivery,
+                 MAX_MODEL_STATES if max_states is None else max_states)
     here = task.position
     carrying = task.carrying or task.item is None
     if here is not None and task.item is not None and here == task.item and not task.carrying:

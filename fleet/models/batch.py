@@ -16,13 +16,14 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from fleet.errors import LayoutError, ScenarioError, UnreachableError
+from fleet.errors import LayoutError, ModelSizeError, ScenarioError, UnreachableError
 from fleet.models.automaton import (
     _ABOVE_BELOW,
     _ADJACENT,
     _CARRY,
     AT_ITEM,
     DELIVERED,
+    MAX_MODEL_STATES,
     TO_GOAL,
     TO_ITEM,
     RobotModel,
@@ -38,64 +39,123 @@ from fleet.types import SOUTH, Cell, Event, RobotId, Task
 __all__ = ["build_models"]
 
 _MAX_BATCH_ROBOT = 2**59  # (10 x id + 7 within int64)
+_ROW_BYTES = 2**28
+"""The distance rows a build reads at once: 256 MB of them (at least the cache's size), so
+that a wide map's rows, megabytes each, come a group of robots at a time (16 rows of the
+largest layout); 6,600 rows of the MovingAI warehouse."""
 
 
 def build_models(
     layout: Layout, tasks: Sequence[Task], *, blocked: Iterable[Cell] = (),
-    paths: GridPaths | None = None,
+    paths: GridPaths | None = None, max_states: int | None = None,
 ) -> list[RobotModel]:
     """Build the models of many robots: the automata of :func:`build_model`, state for state.
 
     Distances to every leg's target come from one batched breadth-first search, and the legs of
     all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse:
     0.6-0.9 s, 0.45-0.6 s with the distance rows already in ``paths``, where one model at a
-    time took 2-2.5 s; BENCHMARKS.md).
+    time took 2-2.5 s; BENCHMARKS.md). When the rows the robots read are more than 256 MB (a
+    wide map's rows are megabytes each), the robots are built a group at a time, each
+    group's rows in the cache of ``paths``.
 
     ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
-    distances serve later searches too, such as PIBT's).
+    distances serve later searches too, such as PIBT's). ``max_states``: the most states all
+    the automata may hold together (default :data:`~fleet.models.automaton.MAX_MODEL_STATES`).
 
-    Raises :class:`ScenarioError` on duplicate robot ids, and the error :func:`build_model`
-    raises for a task that does not fit.
+    Raises :class:`ScenarioError` on duplicate robot ids, :class:`ModelSizeError` past
+    ``max_states``, and the error :func:`build_model` raises for a task that does not fit.
     """
     seen: set[RobotId] = set()
     for t in tasks:
         if t.robot in seen:
             raise ScenarioError(f"duplicate robot id {t.robot}")
         seen.add(t.robot)
+    if max_states is None:
+        max_states = MAX_MODEL_STATES
     blocked_set = frozenset(int(c) for c in blocked)
     if paths is None:
         paths = GridPaths(layout, blocked_set)
     elif paths.blocked != blocked_set or paths.layout is not layout:
         raise LayoutError("build_models: 'paths' was built for another layout or blocked cells")
-    sources: set[Cell] = set()  # the legs' targets: models read distances to them only
-    for t in tasks:
-        sources.add(t.goal)
-        if t.item is not None and layout.is_shelf(t.item):
-            if layout.access == "above-below":
-                sources.add(layout.above(t.item))
-            else:
-                sources.update(layout.access_cells(t.item))
-    paths.prefetch(c for c in sources if 1 <= c <= layout.size)
     # The common shapes are built together (:func:`_build_many`); a rescue and a robot standing
     # in its item cell one by one (:func:`build_model`: the same models, as the tests check).
-    planned: list[tuple[Task, _Plan]] = []
-    alone: dict[RobotId, RobotModel] = {}
     # (events are 10 x the robot id in int64 arrays: larger ids are built one by one)
     together = all(t.robot < _MAX_BATCH_ROBOT for t in tasks)
-    for t in tasks:  # in order, so that the first task that does not fit raises
-        if not together or t.rescue or (
-                t.position is not None and t.position == t.item and not t.carrying):
-            alone[t.robot] = build_model(layout, t, blocked=paths.blocked,
-                                         paths=None if t.rescue else paths)
-            continue
-        validate_task(layout, t, paths.blocked)
-        entry = t.position if t.position is not None else t.start
-        if entry in paths.blocked:
-            raise UnreachableError(f"robot {t.robot}: start cell {entry} is blocked")
-        planned.append((t, _plan(layout, t, paths, entry)))
-    with _collector_paused():
-        built = {m.robot: m for m in _build_many(layout, paths, planned)} | alone
+    alone = [not together or t.rescue or (
+        t.position is not None and t.position == t.item and not t.carrying) for t in tasks]
+    groups = _by_rows(layout, [t for t, a in zip(tasks, alone, strict=True) if not a],
+                      max(paths.max_rows, _ROW_BYTES // (4 * len(paths.passable))))
+    built: dict[RobotId, RobotModel] = {}
+    spent = 0
+
+    def count(m: RobotModel) -> None:
+        nonlocal spent
+        built[m.robot] = m
+        spent += m.num_states
+        if spent > max_states:
+            raise ModelSizeError.of(spent, max_states, m.robot, m.num_states)
+
+    # (one group, as the rows mostly fit: every task in order, so that the first task that
+    # does not fit raises; more groups: a group at a time, then the robots built alone)
+    single = len(groups) <= 1
+    for group in groups or [[]]:
+        sources = set().union(*(_sources(layout, t) for t in group))
+        paths.prefetch(c for c in sources if 1 <= c <= layout.size)
+        planned: list[tuple[Task, _Plan]] = []
+        for t, a in zip(tasks, alone, strict=True) if single else ((t, False) for t in group):
+            if a:
+                count(build_model(layout, t, blocked=paths.blocked,
+                                  paths=None if t.rescue else paths, max_states=max_states))
+                continue
+            validate_task(layout, t, paths.blocked)
+            entry = t.position if t.position is not None else t.start
+            if entry in paths.blocked:
+                raise UnreachableError(f"robot {t.robot}: start cell {entry} is blocked")
+            planned.append((t, _plan(layout, t, paths, entry)))
+        try:
+            with _collector_paused():
+                models = _build_many(layout, paths, planned, max_states - spent)
+        except ModelSizeError as e:
+            raise ModelSizeError.of(spent + e.states, max_states, e.robot, e.largest) from None
+        for m in models:
+            count(m)
+    if not single:
+        for t, a in zip(tasks, alone, strict=True):
+            if a:
+                count(build_model(layout, t, blocked=paths.blocked,
+                                  paths=None if t.rescue else paths, max_states=max_states))
     return [built[t.robot] for t in tasks]
+
+
+def _sources(layout: Layout, t: Task) -> set[Cell]:
+    """The cells whose distance rows the model of ``t`` reads: its legs' targets."""
+    out = {t.goal}
+    if t.item is not None and layout.is_shelf(t.item):
+        if layout.access == "above-below":
+            out.add(layout.above(t.item))
+        else:
+            out.update(layout.access_cells(t.item))
+    return out
+
+
+def _by_rows(layout: Layout, tasks: Sequence[Task], rows: int) -> list[list[Task]]:
+    """``tasks`` in groups whose models read at most ``rows`` distance rows each (a task that
+    alone reads more makes a group of its own); all of them, in order, when they fit at once.
+    Otherwise the tasks go by goal, so that the robots sharing a goal share its row."""
+    if len(set().union(*(_sources(layout, t) for t in tasks))) <= rows:
+        return [list(tasks)] if tasks else []
+    groups: list[list[Task]] = []
+    group: list[Task] = []
+    held: set[Cell] = set()
+    for t in sorted(tasks, key=lambda t: (t.goal, t.robot)):
+        need = _sources(layout, t)
+        if group and len(held | need) > rows:
+            groups.append(group)
+            group, held = [], set()
+        group.append(t)
+        held |= need
+    groups.append(group)
+    return groups
 
 
 @contextmanager
@@ -114,7 +174,7 @@ def _collector_paused() -> Iterator[None]:
 
 
 def _build_many(
-    layout: Layout, paths: GridPaths, planned: Sequence[tuple[Task, _Plan]]
+    layout: Layout, paths: GridPaths, planned: Sequence[tuple[Task, _Plan]], max_states: int,
 ) -> list[RobotModel]:
     """The models of ``planned``, numbered exactly as :func:`_expand` numbers them, with every
     leg expanded together by :func:`~fleet.models.paths.shortest_path_layers`.
@@ -140,7 +200,9 @@ def _build_many(
     targets = sorted(set(dst))
     row_of = np.searchsorted(np.array(targets), np.array(dst))
     rows = np.stack([paths.dist(c) for c in targets])
-    L = shortest_path_layers(layout.neighbour_table, rows, row_of, src)
+    robots = np.array([t.robot for t, _ in planned], dtype=np.int64)
+    L = shortest_path_layers(layout.neighbour_table, rows, row_of, src, max_states=max_states,
+                             owners=robots[owner])
     size_leg = np.bincount(L.state_leg, minlength=len(owner))
     n1 = np.zeros(n, dtype=np.int64)
     n1[owner[~is3]] = size_leg[~is3]

@@ -19,6 +19,7 @@ from fleet.errors import ScenarioError, UnreachableError
 from fleet.models.automaton import (
     AT_ITEM,
     DELIVERED,
+    MAX_MODEL_STATES,
     REVERSE,
     TO_GOAL,
     TO_ITEM,
@@ -206,7 +207,7 @@ def build_detour_model(
                 f"robot {r}: goal cell {task.goal} cannot be reached (detours)")
         bound = dist[start] + slack if start in dist else math.inf
     limit = dist[start] + slack
-    b = _Builder(r, D)
+    b = _Builder(r, D, MAX_MODEL_STATES)
     ids: dict[tuple[_Node, int], int] = {}
 
     def state(x: _Node, k: int) -> int:

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
+from fleet.errors import ModelSizeError
 from fleet.models.layout import AISLE, Layout
 from fleet.types import Cell
 
@@ -63,8 +64,9 @@ class GridPaths:
         self._rows: dict[Cell, np.ndarray] = {}
         if max_rows is not None and max_rows < 1:
             raise ValueError(f"GridPaths: max_rows {max_rows} must be at least 1")
-        self.max_rows = max_rows if max_rows is not None else max(256, 2**25 // (4 * len(passable)))
-        """How many rows the cache keeps (default: about 32 MB of them, at least 256)."""
+        self.max_rows = max_rows if max_rows is not None else max(16, 2**25 // (4 * len(passable)))
+        """How many rows the cache keeps (default: about 32 MB of them, at least 16: a row of
+        the largest layout is 16 MB)."""
 
     def prefetch(self, sources: Iterable[Cell]) -> None:
         """Compute and cache the distance rows of ``sources``.
@@ -190,14 +192,17 @@ class Layers:
 
 
 def shortest_path_layers(
-    neighbours: np.ndarray, rows: np.ndarray, row_of: np.ndarray, src: np.ndarray
+    neighbours: np.ndarray, rows: np.ndarray, row_of: np.ndarray, src: np.ndarray, *,
+    max_states: int | None = None, owners: np.ndarray | None = None,
 ) -> Layers:
     """Expand the DAG of all shortest paths of every leg ``k``: from cell ``src[k]`` to the
     target whose distance row is ``rows[row_of[k]]`` (every source must reach its target).
 
     The same DAG as a walk that steps from each layer to every neighbour one closer to the
     target, done for all legs together: each step is a few array operations over the current
-    layers of every leg.
+    layers of every leg. More than ``max_states`` states in all raises
+    :class:`~fleet.errors.ModelSizeError` as soon as a layer passes it, naming the robot
+    ``owners[k]`` of the largest leg so far (``owners``: a robot id per leg).
 
     Examples
     --------
@@ -250,6 +255,11 @@ def shortest_path_layers(
         n_level = np.empty(len(new), dtype=np.int64)
         n_level[inverse] = f_level[at] - 1
         count += np.bincount(n_leg, minlength=legs)
+        if max_states is not None and (total := int(count.sum())) > max_states:
+            big = int(np.argmax(count))
+            raise ModelSizeError.of(total, max_states,
+                                    int(owners[big]) if owners is not None else None,
+                                    int(count[big]))
         for out, part in zip((s_leg, s_local, s_cell, s_level, e_leg, e_from, e_dir, e_to),
                              (n_leg, n_local, n_cell, n_level, step_leg, f_local[at], step_dir,
                               n_local[inverse]),
