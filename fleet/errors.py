@@ -56,7 +56,8 @@ class ModelSizeError(ScenarioError):
     @classmethod
     def of(cls, states: int, limit: int, robot: int | None, largest: int) -> ModelSizeError:
         """The error with its one-line message."""
-        who = f"; robot {robot}'s alone {largest:,}" if robot is not None else ""
+        who = (f"; the largest automaton, robot {robot}'s, {largest:,} so far"
+               if robot is not None else "")
         return cls(f"the automata would hold more than {limit:,} states ({states:,} when the "
                    f"build stopped{who}): every cell of every shortest path of a trip is a "
                    "state, and trips across open floor have very many; build fewer robots or "
