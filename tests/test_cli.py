@@ -79,19 +79,6 @@ def test_automata_past_the_cap_on_states_are_a_one_line_error(capsys, monkeypatc
     assert err.count("\n") == 0 and "more than 100 states" in err
 
 
-def test_a_run_past_the_cap_on_states_is_a_one_line_error_and_writes_nothing(
-        tmp_path, capsys, monkeypatch):
-    """The controller builds a batch's automata together; past the cap it stops there too
-    (one by one, each under the cap, they would take the memory the cap keeps)."""
-    import fleet.models.batch as batch
-
-    monkeypatch.setattr(batch, "MAX_MODEL_STATES", 100)
-    out = tmp_path / "run"
-    assert main(["run", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "more than 100 states" in err[0] and not out.exists()
-
-
 def test_budget_exit_code(capsys):
     assert main(["supervise", str(CASE), "--max-states", "10"]) == 3
     assert "budget exhausted" in capsys.readouterr().out

@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterable
 
-from fleet.errors import FleetError, ModelSizeError, UnreachableError
+from fleet.errors import FleetError, UnreachableError
 from fleet.models.automaton import (
     REVERSE,
     GridPaths,
@@ -130,8 +130,7 @@ def build_together(state: FleetState, robots: Iterable[RobotId], paths: GridPath
     distance search and expansion), and the robots whose automaton is still valid (checked
     once). The automata are none if fewer than :data:`TOGETHER` need one, or if one of them
     does not fit: :func:`model_for` then builds each itself and raises for the first that
-    does not. Automata past the cap on states (:class:`~fleet.errors.ModelSizeError`) are
-    an error here too: one by one they would take the memory the cap keeps.
+    does not.
     """
     tasks, kept = [], set()
     for r in robots:
@@ -145,8 +144,6 @@ def build_together(state: FleetState, robots: Iterable[RobotId], paths: GridPath
         return {}, kept
     try:
         built = build_models(state.layout, tasks, blocked=paths.blocked, paths=paths)
-    except ModelSizeError:
-        raise
     except FleetError:
         return {}, kept
     return {m.robot: m for m in built}, kept
