@@ -39,25 +39,30 @@ class LayoutError(ScenarioError):
 
 class ModelSizeError(ScenarioError):
     """The robots' automata would hold more states than a build allows (``limit``): ``states``,
-    the count when the build stopped, and ``robot``, the robot whose automaton was the largest
-    then (``None`` if not known). An automaton holds every cell of every shortest path of its
-    trip: a long trip across open floor has hundreds of thousands."""
+    the count when the build stopped, and ``robot``, the robot whose automaton was being
+    built as the count passed the limit (of robots built together, the one with the most
+    states then; ``None`` if not known), with ``largest`` of them. An automaton holds every
+    cell of every shortest path of its trip: a long trip across open floor has hundreds of
+    thousands.
 
-    def __init__(self, message: str, states: int, limit: int, robot: int | None = None,
+    Every field is also in ``args``, so that the error can be made again from them (as simpy
+    re-raises a process's error, and as worker processes pickle it)."""
+
+    def __init__(self, message: str, states: int = 0, limit: int = 0, robot: int | None = None,
                  largest: int = 0) -> None:
-        super().__init__(message)
+        super().__init__(message, states, limit, robot, largest)
         self.states = states
         self.limit = limit
         self.robot = robot
         self.largest = largest
-        """The states of ``robot``'s automaton (or of a leg of its trip) when the build
-        stopped."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
     @classmethod
     def of(cls, states: int, limit: int, robot: int | None, largest: int) -> ModelSizeError:
         """The error with its one-line message."""
-        who = (f"; the largest automaton, robot {robot}'s, {largest:,} so far"
-               if robot is not None else "")
+        who = f"; robot {robot}'s {largest:,} of them" if robot is not None else ""
         return cls(f"the automata would hold more than {limit:,} states ({states:,} when the "
                    f"build stopped{who}): every cell of every shortest path of a trip is a "
                    "state, and trips across open floor have very many; build fewer robots or "

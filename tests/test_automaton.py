@@ -353,14 +353,49 @@ def test_models_built_a_group_at_a_time_and_within_a_cap_on_states(inst, rows, d
 
 
 def test_build_model_stops_past_its_cap_on_states(case_layout):
+    """Exactly: every cap below the automaton's states raises (the states added after the
+    legs' layers count too), every cap at or above it builds it."""
     from fleet.errors import ModelSizeError
 
     task = Task(7, 1, 70, 32)
     m = build_model(case_layout, task)
-    build_model(case_layout, task, max_states=m.num_states)
-    with pytest.raises(ModelSizeError, match="robot 7") as err:
-        build_model(case_layout, task, max_states=m.num_states // 2)
-    assert err.value.robot == 7 and err.value.states > m.num_states // 2
+    for cap in range(m.num_states + 2):
+        if cap >= m.num_states:
+            assert build_model(case_layout, task, max_states=cap).cells == m.cells
+            continue
+        with pytest.raises(ModelSizeError, match="robot 7") as err:
+            build_model(case_layout, task, max_states=cap)
+        assert err.value.robot == 7 and err.value.states > cap == err.value.limit
+
+
+def test_robots_built_alone_get_what_is_left_of_the_cap(case_layout):
+    """A robot in its item cell is built alone, with the states the robots before it left
+    (not the whole cap), and the error counts theirs too."""
+    from fleet.errors import ModelSizeError
+
+    first, second = Task(2, 1, 61, item=12, position=12), Task(1, 1, 70, item=12, position=12)
+    sizes = [m.num_states for m in build_models(case_layout, [first, second])]
+    cap = sizes[0] + sizes[1] // 2
+    with pytest.raises(ModelSizeError) as err:
+        build_models(case_layout, [first, second], max_states=cap)
+    e = err.value
+    with pytest.raises(ModelSizeError) as alone:
+        build_model(case_layout, second, max_states=cap - sizes[0])
+    assert e.robot == 1 and e.largest == alone.value.largest  # (stopped where what was left ran out)
+    assert e.states == sizes[0] + e.largest and cap < e.states
+
+
+def test_the_cap_error_can_be_made_again_from_its_args():
+    """simpy re-raises a process's error as ``type(e)(*e.args)``, worker processes pickle it:
+    the same message and fields either way."""
+    import pickle
+
+    from fleet.errors import ModelSizeError
+
+    e = ModelSizeError.of(10, 5, 3, 7)
+    for again in (type(e)(*e.args), pickle.loads(pickle.dumps(e))):
+        assert str(again) == str(e) and "\n" not in str(e)
+        assert (again.states, again.limit, again.robot, again.largest) == (10, 5, 3, 7)
 
 
 def test_build_models_shares_the_distances_it_is_given(case_layout):

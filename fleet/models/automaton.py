@@ -475,6 +475,8 @@ def _leave(b: _Builder, task: Task) -> None:
 
 
 def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) -> RobotModel:
+    if len(b.cells) > b.max_states:  # (the states added after the legs' middle layers)
+        raise ModelSizeError.of(len(b.cells), b.max_states, b.robot, len(b.cells))
     return RobotModel(
         robot=task.robot,
         task=task,

@@ -56,11 +56,12 @@ def build_models(
     0.6-0.9 s, 0.45-0.6 s with the distance rows already in ``paths``, where one model at a
     time took 2-2.5 s; BENCHMARKS.md). When the rows the robots read are more than 256 MB (a
     wide map's rows are megabytes each), the robots are built a group at a time, each
-    group's rows in the cache of ``paths``.
+    group's rows in the cache of ``paths`` (and a copy of them for the expansion).
 
     ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
     distances serve later searches too, such as PIBT's). ``max_states``: the most states all
-    the automata may hold together (default :data:`~fleet.models.automaton.MAX_MODEL_STATES`).
+    the automata may hold together (default ``MAX_MODEL_STATES`` as this module reads it,
+    :data:`~fleet.models.automaton.MAX_MODEL_STATES`).
 
     Raises :class:`ScenarioError` on duplicate robot ids, :class:`ModelSizeError` past
     ``max_states``, and the error :func:`build_model` raises for a task that does not fit.
@@ -95,8 +96,16 @@ def build_models(
         if spent > max_states:
             raise ModelSizeError.of(spent, max_states, m.robot, m.num_states)
 
+    def alone_model(t: Task) -> RobotModel:
+        try:
+            return build_model(layout, t, blocked=paths.blocked,
+                               paths=None if t.rescue else paths, max_states=max_states - spent)
+        except ModelSizeError as e:
+            raise ModelSizeError.of(spent + e.states, max_states, e.robot, e.largest) from None
+
     # (one group, as the rows mostly fit: every task in order, so that the first task that
-    # does not fit raises; more groups: a group at a time, then the robots built alone)
+    # does not fit raises; more groups: a group at a time, by goal, then the robots built
+    # alone, so that the error of another bad task may come first)
     single = len(groups) <= 1
     for group in groups or [[]]:
         sources = set().union(*(_sources(layout, t) for t in group))
@@ -104,8 +113,7 @@ def build_models(
         planned: list[tuple[Task, _Plan]] = []
         for t, a in zip(tasks, alone, strict=True) if single else ((t, False) for t in group):
             if a:
-                count(build_model(layout, t, blocked=paths.blocked,
-                                  paths=None if t.rescue else paths, max_states=max_states))
+                count(alone_model(t))
                 continue
             validate_task(layout, t, paths.blocked)
             entry = t.position if t.position is not None else t.start
@@ -122,8 +130,7 @@ def build_models(
     if not single:
         for t, a in zip(tasks, alone, strict=True):
             if a:
-                count(build_model(layout, t, blocked=paths.blocked,
-                                  paths=None if t.rescue else paths, max_states=max_states))
+                count(alone_model(t))
     return [built[t.robot] for t in tasks]
 
 
@@ -176,7 +183,7 @@ def _collector_paused() -> Iterator[None]:
 def _build_many(
     layout: Layout, paths: GridPaths, planned: Sequence[tuple[Task, _Plan]], max_states: int,
 ) -> list[RobotModel]:
-    """The models of ``planned``, numbered exactly as :func:`_expand` numbers them, with every
+    """The models of ``planned``, numbered exactly as :func:`~fleet.models.automaton.build_model` numbers them, with every
     leg expanded together by :func:`~fleet.models.paths.shortest_path_layers`.
 
     A model is laid out as: the waiting area (if the robot is off the grid), leg 1's states,
