@@ -41,12 +41,21 @@ __all__ = [
     "DELIVERED",
     "MAX_MODEL_STATES",
     "RobotModel",
+    "picks",
     "GridPaths",
     "build_model",
     "validate_task",
 ]
 
 WAITING, TO_ITEM, AT_ITEM, TO_GOAL, DELIVERED = 0, 1, 2, 3, 4
+
+
+
+def picks(before: int, after: int) -> bool:
+    """Whether a move from phase ``before`` to phase ``after`` picks the item: into the item
+    cell, or (the adjacent rule) onto the goal leg from the access cell, before delivery."""
+    return before < AT_ITEM <= after or before < TO_GOAL <= after < DELIVERED
+
 
 MAX_MODEL_STATES = 8_000_000
 """The most states the automata of one build may hold, together (:func:`build_model`: one

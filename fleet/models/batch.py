@@ -86,6 +86,7 @@ def build_models(
         t.position is not None and t.position == t.item and not t.carrying) for t in tasks]
     groups = _by_rows(layout, [t for t, a in zip(tasks, alone, strict=True) if not a],
                       max(paths.max_rows, _ROW_BYTES // (4 * len(paths.passable))))
+    groups = groups or [([], set())]  # (robots built alone only)
     built: dict[RobotId, RobotModel] = {}
     spent = 0
 
@@ -96,19 +97,22 @@ def build_models(
         if spent > max_states:
             raise ModelSizeError.of(spent, max_states, m.robot, m.num_states)
 
+    def past(e: ModelSizeError) -> ModelSizeError:
+        """``e``, of a build given what was left of the cap, counting the states spent."""
+        return ModelSizeError.of(spent + e.states, max_states, e.robot, e.largest)
+
     def alone_model(t: Task) -> RobotModel:
         try:
             return build_model(layout, t, blocked=paths.blocked,
                                paths=None if t.rescue else paths, max_states=max_states - spent)
         except ModelSizeError as e:
-            raise ModelSizeError.of(spent + e.states, max_states, e.robot, e.largest) from None
+            raise past(e) from None
 
     # (one group, as the rows mostly fit: every task in order, so that the first task that
     # does not fit raises; more groups: a group at a time, by goal, then the robots built
     # alone, so that the error of another bad task may come first)
-    single = len(groups) <= 1
-    for group in groups or [[]]:
-        sources = set().union(*(_sources(layout, t) for t in group))
+    single = len(groups) == 1
+    for group, sources in groups:
         paths.prefetch(c for c in sources if 1 <= c <= layout.size)
         planned: list[tuple[Task, _Plan]] = []
         for t, a in zip(tasks, alone, strict=True) if single else ((t, False) for t in group):
@@ -124,7 +128,7 @@ def build_models(
             with _collector_paused():
                 models = _build_many(layout, paths, planned, max_states - spent)
         except ModelSizeError as e:
-            raise ModelSizeError.of(spent + e.states, max_states, e.robot, e.largest) from None
+            raise past(e) from None
         for m in models:
             count(m)
     if not single:
@@ -145,23 +149,26 @@ def _sources(layout: Layout, t: Task) -> set[Cell]:
     return out
 
 
-def _by_rows(layout: Layout, tasks: Sequence[Task], rows: int) -> list[list[Task]]:
+def _by_rows(layout: Layout, tasks: Sequence[Task], rows: int
+             ) -> list[tuple[list[Task], set[Cell]]]:
     """``tasks`` in groups whose models read at most ``rows`` distance rows each (a task that
-    alone reads more makes a group of its own); all of them, in order, when they fit at once.
-    Otherwise the tasks go by goal, so that the robots sharing a goal share its row."""
-    if len(set().union(*(_sources(layout, t) for t in tasks))) <= rows:
-        return [list(tasks)] if tasks else []
-    groups: list[list[Task]] = []
+    alone reads more makes a group of its own), with the rows' cells; all of them, in order,
+    when they fit at once. Otherwise the tasks go by goal, so that the robots sharing a goal
+    share its row."""
+    need = {t.robot: _sources(layout, t) for t in tasks}
+    every = set().union(*need.values())
+    if len(every) <= rows:
+        return [(list(tasks), every)] if tasks else []
+    groups: list[tuple[list[Task], set[Cell]]] = []
     group: list[Task] = []
     held: set[Cell] = set()
     for t in sorted(tasks, key=lambda t: (t.goal, t.robot)):
-        need = _sources(layout, t)
-        if group and len(held | need) > rows:
-            groups.append(group)
+        if group and len(held | need[t.robot]) > rows:
+            groups.append((group, held))
             group, held = [], set()
         group.append(t)
-        held |= need
-    groups.append(group)
+        held |= need[t.robot]
+    groups.append((group, held))
     return groups
 
 

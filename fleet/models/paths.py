@@ -222,6 +222,7 @@ def shortest_path_layers(
     if (length >= INF).any():
         raise ValueError("shortest_path_layers: a source does not reach its target")
     count = np.ones(legs, dtype=np.int64)  # states numbered so far, per leg
+    total = legs
     s_leg: list[np.ndarray] = [np.arange(legs)]
     s_local: list[np.ndarray] = [np.zeros(legs, np.int64)]
     s_cell: list[np.ndarray] = [src]
@@ -255,7 +256,8 @@ def shortest_path_layers(
         n_level = np.empty(len(new), dtype=np.int64)
         n_level[inverse] = f_level[at] - 1
         count += np.bincount(n_leg, minlength=legs)
-        if max_states is not None and (total := int(count.sum())) > max_states:
+        total += len(new)
+        if max_states is not None and total > max_states:
             big = int(np.argmax(count))
             raise ModelSizeError.of(total, max_states,
                                     int(owners[big]) if owners is not None else None,

@@ -23,7 +23,7 @@ from collections.abc import Container, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from fleet.models.automaton import AT_ITEM, DELIVERED, TO_GOAL
+from fleet.models.automaton import picks
 from fleet.operations.control.state import FleetState, RobotStatus
 from fleet.physical.moves import Move, waypoint
 from fleet.service.execution import ReportedPlan
@@ -68,21 +68,14 @@ def hold_next_moves(plan: ReportedPlan, state: FleetState, in_flight: Mapping[Ro
                 0 < src < delivery and 0 < dst < delivery):
             continue
         m = plan.model_of(r)
-        was, then = m.phases[plan.state[plan.index[r]]], m.phases[int(plan.after[p])]
-        if was < AT_ITEM <= then or was < TO_GOAL <= then < DELIVERED:
+        if picks(m.phases[plan.state[plan.index[r]]], m.phases[int(plan.after[p])]):
             continue  # (a pick sets its order's time at the report: not held)
         before = (rb.cell, rb.phase, rb.heading, state.commanded.get(r, 0))
-        free, xy = rb.free, state.xy.get(r)
         mv = plan.commit(p)
         plan.next[r] += 1
         mv = mv._replace(x1=waypoint(state.layout, m, dst), speed=rb.speed)
-        state.absorb([mv], plan.model_of)
         # (where the robot is and when it reported stay those of its move in flight)
-        rb.free = free
-        if xy is None:
-            state.xy.pop(r, None)
-        else:
-            state.xy[r] = xy
+        state.absorb([mv], plan.model_of, timed=False)
         out[r] = HeldMove(mv, plan, before)
     return out
 

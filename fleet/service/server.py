@@ -250,7 +250,7 @@ class Service:
         dispatch's recomputation is left to :meth:`_meanwhile`."""
         t0 = time.perf_counter()
         cycle = self.engine.step(inputs, now, cause, defer=True)
-        return self._committed(cycle, t0, rows, replayed, now, cycle.robots)
+        return self._committed(cycle, t0, rows, replayed, now)
 
     async def _meanwhile(self, job: Recomputing) -> Cycle:
         """Run ``job`` in a worker thread and take the inputs arriving meanwhile
@@ -304,15 +304,15 @@ class Service:
                 now: float, replayed: int, t0: float) -> Cycle:
         """Install ``job``'s plan, apply the inputs that waited, and commit (a worker thread;
         ``t0``: when the recomputation started, for the metrics)."""
-        return self._committed(self.engine.finish(job, waiting, now), t0, [], replayed, now,
-                               None)
+        return self._committed(self.engine.finish(job, waiting, now), t0, [], replayed, now)
 
     def _committed(self, cycle: Cycle, t0: float, rows: list[tuple[str, float, dict[str, Any]]],
-                   replayed: int, now: float, robots: set[int] | None) -> Cycle:
-        """``cycle`` (begun at ``t0``) timed, and committed with the new inputs ``rows``."""
+                   replayed: int, now: float) -> Cycle:
+        """``cycle`` (begun at ``t0``) timed, and committed with the new inputs ``rows`` and the
+        robots it names (:attr:`Cycle.robots`; ``None``: all)."""
         t1 = time.perf_counter()
         self.metrics.cycle(t1 - t0, cycle.seconds)
-        self._journal_cycle(rows, replayed, now, robots)
+        self._journal_cycle(rows, replayed, now, cycle.robots)
         self.metrics.commit(time.perf_counter() - t1)
         return cycle
 

@@ -57,6 +57,7 @@ from fleet.models.automaton import RobotModel
 from fleet.supervision.budget import Budget
 from fleet.supervision.core import core_search, peel
 from fleet.supervision.supervisor import SearchStats
+from fleet.supervision.walks import depth_first
 from fleet.types import Event
 
 __all__ = ["ENTRY_RULES", "certified_plan"]
@@ -236,7 +237,6 @@ class _Engine:
                     return None
         limit = 2 * r0 + 16
         dead: set[int] = set()
-        path: list[int] = []
 
         def options(s: int) -> list[int]:
             opts = []
@@ -254,23 +254,7 @@ class _Engine:
                 opts.sort(key=lambda t: (rem[t], len(claims.get(cells[t], ()))), reverse=True)
             return opts
 
-        stack = [options(start)]
-        while stack:
-            limit -= 1
-            if limit < 0:
-                return None
-            opts = stack[-1]
-            if not opts:
-                stack.pop()
-                if path:
-                    dead.add(path.pop())
-                continue
-            t = opts.pop()
-            path.append(t)
-            if t == marked:
-                return path
-            stack.append(options(t))
-        return None
+        return depth_first(options, start, marked, dead, limit)
 
     def _pick(self, lo: float, hi: float) -> float | None:
         if hi == _INF:

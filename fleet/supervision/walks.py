@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 from fleet.models.automaton import RobotModel
 
-__all__ = ["find_path", "least_walled_path", "postorder"]
+__all__ = ["depth_first", "find_path", "least_walled_path", "postorder"]
 
 
 def least_walled_path(
@@ -55,8 +55,6 @@ def find_path(
     if start == marked:
         return []
     dead: set[int] = set()
-    path: list[int] = []
-    stack: list[list[int]] = []
 
     def options(s: int) -> list[int]:
         opts = [t for _, t in succ[s] if t not in dead and not forbidden(cells[t])]
@@ -64,8 +62,22 @@ def find_path(
             opts.sort(key=lambda t: (remaining[t], prefer(cells[t])), reverse=True)
         return opts
 
-    stack.append(options(start))
+    return depth_first(options, start, marked, dead)
+
+
+def depth_first(options: Callable[[int], list[int]], start: int, marked: int, dead: set[int],
+                limit: int | None = None) -> list[int] | None:
+    """The path of local states after ``start`` to ``marked`` that a depth-first walk finds
+    trying ``options(s)`` from its end (``options`` leaves out the states in ``dead``, where
+    the walk records each state it backs out of), or ``None``: none, or past ``limit`` steps
+    of the walk (forward or back)."""
+    path: list[int] = []
+    stack = [options(start)]
     while stack:
+        if limit is not None:
+            limit -= 1
+            if limit < 0:
+                return None
         opts = stack[-1]
         if not opts:
             stack.pop()
@@ -73,10 +85,9 @@ def find_path(
                 dead.add(path.pop())
             continue
         t = opts.pop()
-        if t == marked:
-            path.append(t)
-            return path
         path.append(t)
+        if t == marked:
+            return path
         stack.append(options(t))
     return None
 

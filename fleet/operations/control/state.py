@@ -16,7 +16,7 @@ from enum import Enum
 
 from fleet.config.scenario import TimedEvent
 from fleet.errors import ScenarioError
-from fleet.models.automaton import AT_ITEM, DELIVERED, TO_GOAL, RobotModel
+from fleet.models.automaton import TO_GOAL, RobotModel, picks
 from fleet.models.layout import Layout
 from fleet.operations.records import OrderRecord, OrderStatus
 from fleet.physical.moves import Move
@@ -239,24 +239,28 @@ class FleetState:
         self.parked.clear()
         return revived
 
-    def absorb(self, moves: list[Move], model_of: Callable[[RobotId], RobotModel]) -> None:
+    def absorb(self, moves: list[Move], model_of: Callable[[RobotId], RobotModel], *,
+               timed: bool = True) -> None:
         """Record commanded moves (plan order; ``model_of``: each robot's automaton in the plan
-        they come from): robots' cells, phases and headings, picks, dockings, deliveries."""
+        they come from): robots' cells, phases and headings, picks, dockings, deliveries.
+        ``timed=False`` records moves not yet commanded (held moves of the service: their
+        times are set when they are): the robots' report times and points stay as they are."""
         delivery = self.layout.delivery
         for mv in moves:
             rb = self.robots[mv.robot]
             m = model_of(mv.robot)
             before = rb.phase
             after = m.phases[mv.after]
-            rb.cell, rb.free, rb.phase = mv.dst, mv.report, after
+            rb.cell, rb.phase = mv.dst, after
+            if timed:
+                rb.free = mv.report
             on_grid = 0 < mv.src < delivery and 0 < mv.dst < delivery
             rb.heading = mv.event % 10 if on_grid else 0
             self.commanded[mv.robot] = self.commanded.get(mv.robot, 0) + 1
             if rb.model is m:
                 rb.state = mv.after
             order = self.orders.get(rb.order) if rb.order is not None else None
-            picked = before < AT_ITEM <= after or (before < TO_GOAL <= after < DELIVERED)
-            if order and order.item is not None and order.picked is None and picked:
+            if order and order.item is not None and order.picked is None and picks(before, after):
                 order.picked = mv.report
             if mv.robot in self.rescuer_of and mv.dst == rb.task.item:
                 # The rescuer docks with the failed robot: from the start of this move the
@@ -270,4 +274,5 @@ class FleetState:
                 order = self.order_of(mv.robot)
                 if order is not None and order.status in UNDER_WAY:
                     order.delivered, order.status = mv.report, OrderStatus.DELIVERED
-            self.xy[mv.robot] = mv.stop if mv.stop is not None else mv.x1
+            if timed:
+                self.xy[mv.robot] = mv.stop if mv.stop is not None else mv.x1
