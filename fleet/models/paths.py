@@ -133,40 +133,45 @@ def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
     scipy's ``shortest_path`` returns float rows and took twice as long; its
     ``breadth_first_order`` gives each source's visiting order and predecessors, from which
     all depths follow at once: in one visiting order a node's parent comes earlier, and the
-    parents' positions never decrease, so each level ends where the parents of the level
-    before end (a ``searchsorted`` per level over every source's order at once). For fewer
-    than :data:`_FEW` sources scipy's Dijkstra with unit weights is faster (a level costs a
-    few array operations here, shared by every source of a batch).
+    parents' positions never decrease, so each level ends where the children of the level
+    before end: at the number of positions whose parent comes before that level's end (one
+    cumulative count over every source's order, read once per level for all sources of a
+    batch). For fewer than :data:`_FEW` sources scipy's Dijkstra with unit weights is faster
+    (a level costs a few array operations here, shared by every source of a batch).
     """
     n = graph.shape[0]
     if len(sources) < _FEW:
         d = dijkstra(graph, directed=True, indices=sources, unweighted=True)
         return np.where(np.isfinite(d), d, INF).astype(np.int32).reshape(len(sources), n)
-    rank = np.empty(n, dtype=np.int64)
+    # (int32 positions where they fit: less memory to read in the levels' counts)
+    pos = np.int32 if len(sources) * n < 2**31 else np.int64
+    rank = np.empty(n, dtype=pos)
     orders, parents, offsets = [], [], [0]
     for s in sources:
         order, pred = breadth_first_order(graph, s, directed=True, return_predecessors=True)
-        rank[order] = np.arange(offsets[-1], offsets[-1] + len(order))
-        parent = np.empty(len(order), dtype=np.int64)
-        parent[0] = offsets[-1] - 1  # the root: before its own first child's parent
+        at = offsets[-1]
+        rank[order] = np.arange(at, at + len(order), dtype=pos)
+        parent = np.empty(len(order), dtype=pos)
+        parent[0] = at - 1  # the root: before its own first child's parent
         parent[1:] = rank[pred[order[1:]]]
         orders.append(order)
         parents.append(parent)
-        offsets.append(offsets[-1] + len(order))
-    order_all, parent_all = np.concatenate(orders), np.concatenate(parents)
+        offsets.append(at + len(order))
+    # before[p]: how many positions have their parent before p (the root's parent is p - 1)
+    before = np.cumsum(np.bincount(np.concatenate(parents) + 1, minlength=offsets[-1] + 1))
     start, stop = np.asarray(offsets[:-1]), np.asarray(offsets[1:])
     bounds = [start, start + 1]  # level 0 is the root
     while True:
-        ends = np.minimum(np.searchsorted(parent_all, bounds[-1]), stop)
+        ends = np.minimum(before[bounds[-1]], stop)
         if (ends == bounds[-1]).all():
             break
         bounds.append(ends)
-    runs = np.diff(np.stack(bounds), axis=0).T.reshape(-1)  # level lengths, source by source
-    levels = np.tile(np.arange(len(bounds) - 1, dtype=np.int32), len(sources))
-    rows = np.full(len(sources) * n, INF, dtype=np.int32)
-    rows[order_all + np.repeat(np.arange(len(sources), dtype=np.int64) * n, stop - start)] = (
-        np.repeat(levels, runs))
-    return rows.reshape(len(sources), n)
+    runs = np.diff(np.stack(bounds), axis=0).T  # level lengths: a row per source
+    levels = np.arange(runs.shape[1], dtype=np.int32)
+    rows = np.full((len(sources), n), INF, dtype=np.int32)
+    for row, order, run in zip(rows, orders, runs, strict=True):
+        row[order] = np.repeat(levels, run)
+    return rows
 
 
 @dataclass(frozen=True)
@@ -252,7 +257,12 @@ def shortest_path_layers(
         inverse = np.empty(len(key), dtype=np.int64)
         inverse[order] = np.cumsum(first) - 1
         n_leg, n_cell = new // width, new % width
-        n_local = count[n_leg] + np.arange(len(new)) - np.searchsorted(n_leg, n_leg)
+        # (a new state's number in its leg: the states before it, plus its place in the
+        # layer, counted from where its leg's run begins: legs come sorted)
+        place = np.arange(len(new))
+        run = np.ones(len(new), dtype=bool)
+        run[1:] = n_leg[1:] != n_leg[:-1]
+        n_local = count[n_leg] + place - np.maximum.accumulate(np.where(run, place, 0))
         n_level = np.empty(len(new), dtype=np.int64)
         n_level[inverse] = f_level[at] - 1
         count += np.bincount(n_leg, minlength=legs)
