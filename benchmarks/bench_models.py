@@ -8,7 +8,11 @@ per run (a fresh process), the median over the three instances of: the whole bui
 rows included ("cold"); the build again with the distance rows already cached in the
 :class:`GridPaths` it is given ("rows cached", the automata alone); the memory the automata
 keep (tracemalloc, in a build of its own); the states and transitions built, and a digest of
-the automata (the same digest from two checkouts: the same automata, state for state).
+the automata (the same digest from two checkouts: the same automata, state for state). Where
+the cold build's time goes: the distance rows of the robots' goals alone ("distance rows",
+computed into a fresh :class:`GridPaths`), and the collector's first pass over the objects of
+a build ("collector's first pass": a build with the collector off, then ``gc.collect(0)``; in
+a build with it on, ``build_models`` pauses it and the pass comes as it resumes).
 ``--against DIR``: also run another checkout (``git worktree add DIR REV``), alternating run by
 run, with the ratio of the medians.
 """
@@ -38,7 +42,7 @@ def one(tree: Path, robots: int) -> dict[str, float | str]:
 
     gc.set_threshold(500_000, 20, 100)  # (cli.LONG_RUN_GC, as the fleet commands run)
     layout = read_map(MOVINGAI / "warehouse-10-20-10-2-1.map")
-    cold, warm, kept = [], [], []
+    cold, warm, kept, rows, first_pass = [], [], [], [], []
     states = transitions = 0
     digest = hashlib.sha256()
     for k in (1, 2, 3):
@@ -54,10 +58,20 @@ def one(tree: Path, robots: int) -> dict[str, float | str]:
                                 m.marked)).encode())
         del models
         paths = GridPaths(layout)
-        build_models(layout, tasks, paths=paths)  # (fills the rows' cache)
+        t = time.perf_counter()
+        paths.prefetch(sorted({task.goal for task in tasks}))
+        rows.append(time.perf_counter() - t)
+        build_models(layout, tasks, paths=paths)  # (any other rows: the items' access cells)
         t = time.perf_counter()
         build_models(layout, tasks, paths=paths)
         warm.append(time.perf_counter() - t)
+        gc.disable()  # (build_models leaves the collector as it found it: off)
+        models = build_models(layout, tasks, paths=paths)
+        t = time.perf_counter()
+        gc.collect(0)
+        first_pass.append(time.perf_counter() - t)
+        gc.enable()
+        del models
         tracemalloc.start()
         models = build_models(layout, tasks, paths=paths)
         kept.append(tracemalloc.get_traced_memory()[0] / 2**20)
@@ -65,6 +79,8 @@ def one(tree: Path, robots: int) -> dict[str, float | str]:
         del models
     return {"build, cold (s)": round(statistics.median(cold), 3),
             "build, rows cached (s)": round(statistics.median(warm), 3),
+            "distance rows (s)": round(statistics.median(rows), 3),
+            "collector's first pass (s)": round(statistics.median(first_pass), 3),
             "automata kept (MiB)": round(statistics.median(kept), 1),
             "states": states, "transitions": transitions,
             "digest": digest.hexdigest()[:12]}
@@ -89,7 +105,8 @@ def main() -> None:
     rows = [[revision(t), k + 1, *r.values()] for t in trees for k, r in enumerate(got[t])]
     print(f"\n## {args.robots} automata, random-1..3 (median of the three instances per run)\n")
     print(markdown_table(["code", "run", *head], rows))
-    for key in ("build, cold (s)", "build, rows cached (s)", "automata kept (MiB)"):
+    for key in ("build, cold (s)", "build, rows cached (s)", "distance rows (s)",
+                "collector's first pass (s)", "automata kept (MiB)"):
         mine = statistics.median(float(r[key]) for r in got[ROOT])
         line = f"\n{key}, median of the runs: {mine:g}"
         if args.against is not None:
