@@ -15,7 +15,7 @@ from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.config.scenario import TimedEvent
 from fleet.operations.control import Controller, RobotStatus
 from fleet.physical.dynamics import PointMass
-from fleet.supervision.spacetime import timed_events
+from fleet.supervision.timed import timed_events
 
 CASE = load_scenario(SCENARIO_DIR / "case_study.yaml")
 

@@ -13,8 +13,9 @@ from fleet.models.tasks import random_tasks
 from fleet.supervision.budget import Budget
 from fleet.supervision.compact import compact_plan
 from fleet.supervision.neighbourhood import SHARE, improve, neighbourhood
-from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, prioritized_plan, timed_events
+from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, prioritized_plan
 from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.timed import timed_events
 from fleet.supervision.verify import verify_supervisor
 from tests.strategies import instances, models_or_reject
 

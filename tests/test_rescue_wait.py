@@ -17,8 +17,9 @@ from fleet.models.layout import parse_ascii
 from fleet.operations.control import FleetState
 from fleet.operations.run import run_scenario
 from fleet.supervision.rescue import rescue_ends, rescue_plan
-from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervision.spacetime import StuckError, prioritized_plan
 from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.timed import timed_events
 from fleet.supervision.verify import verify_supervisor
 from fleet.supervision.weave import weave
 from fleet.types import Task

@@ -16,8 +16,9 @@ from fleet.models.batch import build_models
 from fleet.models.layout import parse_ascii
 from fleet.supervision.core import peel
 from fleet.supervision.isupcon import isupcon, lower_bound
-from fleet.supervision.spacetime import StuckError, prioritized_plan, timed_events
+from fleet.supervision.spacetime import StuckError, prioritized_plan
 from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.timed import timed_events
 from fleet.supervision.verify import verify_supervisor
 from fleet.types import Task
 from tests.strategies import instances
@@ -191,9 +192,9 @@ def test_reserve_kept_equals_reserve_of_each_track(robots, data):
     """Kept robots' reservations, laid out all at once, equal those of their tracks written
     one robot after another (robots that wait, that never move, that leave the grid)."""
     from fleet.supervision.reservations import Reservations
-    from fleet.supervision.spacetime import _track
+    from fleet.supervision.timed import track
 
-    class _Cells:  # an automaton's cells are all _track reads
+    class _Cells:  # an automaton's cells are all track reads
         def __init__(self, cells):
             self.cells = cells
 
@@ -209,7 +210,7 @@ def test_reserve_kept_equals_reserve_of_each_track(robots, data):
     a.reserve(99, [5, 6])  # reservations made before are kept
     b.reserve(99, [5, 6])
     for i, cells, start, timed in kept:
-        a.reserve(i, _track(_Cells(cells), start, timed))
+        a.reserve(i, track(_Cells(cells), start, timed))
     b.reserve_kept(kept)
     assert (a.occ, a.track, a.horizon) == (b.occ, b.track, b.horizon)
 

@@ -46,8 +46,9 @@ from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_ends, rescue_plan
 from fleet.supervision.reservations import Reservations, plan_robot
 from fleet.supervision.retime import order_steps, plan_paths, retime_plan
-from fleet.supervision.spacetime import StuckError, order_round, prioritized_plan, timed_events
+from fleet.supervision.spacetime import StuckError, prioritized_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.timed import order_round, timed_events
 from fleet.supervision.verify import VerificationReport, verify_supervisor
 from fleet.supervision.walks import find_path, postorder
 from fleet.supervision.weave import weave

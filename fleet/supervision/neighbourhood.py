@@ -32,13 +32,8 @@ from fleet.errors import BudgetExceededError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.budget import Budget
 from fleet.supervision.compact import compact_plan
-from fleet.supervision.spacetime import (
-    StuckError,
-    Timed,
-    _per_round,
-    prioritized_plan,
-    timed_events,
-)
+from fleet.supervision.spacetime import StuckError, prioritized_plan
+from fleet.supervision.timed import Timed, per_round, timed_events
 from fleet.types import Event
 
 __all__ = ["NEIGHBOURHOODS", "SHARE", "improve", "neighbourhood"]
@@ -62,7 +57,7 @@ def neighbourhood(
     ``size`` robots in all."""
     index = {m.robot: i for i, m in enumerate(models)}
     delivery = models[0].delivery
-    states = {index[r]: _per_round(start[index[r]], t) for r, t in timed.items() if t}
+    states = {index[r]: per_round(start[index[r]], t) for r, t in timed.items() if t}
     held: dict[tuple[int, int], int] = {}
     for i, st in states.items():
         cells = models[i].cells

@@ -9,7 +9,7 @@ search could not plan (:func:`in_the_way`).
 from __future__ import annotations
 
 from fleet.models.automaton import TO_GOAL, GridPaths, RobotModel
-from fleet.supervision.spacetime import Timed
+from fleet.supervision.timed import Timed
 from fleet.supervision.walks import postorder
 from fleet.types import Cell, RobotId, Task
 

@@ -56,6 +56,7 @@ from fleet.errors import BudgetExceededError, FleetError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.budget import Budget
 from fleet.supervision.reservations import Reservations, cycle_free, plan_robot
+from fleet.supervision.timed import Timed, insert_moves, merge_moves, per_round, timed_moves
 from fleet.supervision.walks import find_path, least_walled_path
 from fleet.supervision.yielding import BackedOff, Sidings, make_way
 from fleet.types import Event
@@ -63,7 +64,7 @@ from fleet.types import Event
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-__all__ = ["StuckError", "order_round", "prioritized_plan", "timed_events", "yielding_plan"]
+__all__ = ["StuckError", "prioritized_plan", "yielding_plan"]
 
 EXPANSIONS_PER_EVENT = 64
 """A* budget of one robot: this many expansions per event of its trip plus per round of the
@@ -98,53 +99,6 @@ class StuckError(FleetError):
         self.rescuer = rescuer
         """With ``rescuer``: ``robots`` stand on the grid on every way of that rescue robot to
         its failed robot (they have to move first, around the failed robot)."""
-
-
-Timed = list[tuple[int, Event, int]]
-"""One robot's plan: ``(round, event, local state reached)`` in round order."""
-
-
-def _per_round(start: int, timed: Sequence[tuple[int, Event, int]]) -> list[int]:
-    """Local states at rounds ``0, 1, ...`` of a robot whose moves happen at the given rounds."""
-    out = [start]
-    for t, _, b in timed:
-        out.extend([out[-1]] * (t + 1 - len(out)))
-        out.append(b)
-    return out
-
-
-def _track(model: RobotModel, start: int, timed: Sequence[tuple[int, Event, int]]) -> list[int]:
-    """Cells at rounds ``0, 1, ...`` of a robot whose moves happen at the given rounds."""
-    cells = model.cells
-    return [cells[s] for s in _per_round(start, timed)]
-
-
-def _timed(model: RobotModel, states: Sequence[int]) -> Timed:
-    out: Timed = []
-    for t in range(len(states) - 1):
-        a, b = states[t], states[t + 1]
-        if a != b:
-            out.append((t, next(e for e, bb in model.succ[a] if bb == b), b))
-    return out
-
-
-def timed_events(
-    models: Sequence[RobotModel], initial: Sequence[int], rounds: Sequence[int],
-    plan: Sequence[Event],
-) -> dict[int, Timed]:
-    """Robot number -> its ``(round, event, state reached)`` in a plan cut into rounds."""
-    index = {m.robot: i for i, m in enumerate(models)}
-    state = list(initial)
-    out: dict[int, Timed] = {}
-    k = 0
-    for t, n in enumerate(rounds):
-        for e in plan[k : k + n]:
-            i = index[e // 10]
-            b = next(bb for ee, bb in models[i].succ[state[i]] if ee == e)
-            state[i] = b
-            out.setdefault(e // 10, []).append((t, e, b))
-        k += n
-    return out
 
 
 def prioritized_plan(
@@ -293,7 +247,7 @@ def _prioritized(
     for i, c in (rescues or {}).items():
         if i not in pending:
             cells = models[i].cells
-            _hold_until_docked(res, i, c, [cells[s] for s in _per_round(pos[i], plans[i] or [])])
+            _hold_until_docked(res, i, c, [cells[s] for s in per_round(pos[i], plans[i] or [])])
     todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
@@ -326,7 +280,7 @@ def _prioritized(
         waiting = [j for j in waiting if j != i]
         st = _plan_one(m, pos[i], res, walls_i, budget, guaranteed or not 0 < own < delivery,
                        (prefix or {}).get(i, ()))
-        plans[i] = _timed(m, st)
+        plans[i] = timed_moves(m, st)
         track = [m.cells[s] for s in st]
         res.reserve(i, track)
         _hold_until_docked(res, i, c, track)
@@ -335,11 +289,11 @@ def _prioritized(
     for i in waiting:
         m = models[i]
         st = _plan_one(m, pos[i], res, walls, budget, True, (prefix or {}).get(i, ()))
-        plans[i] = _timed(m, st)
+        plans[i] = timed_moves(m, st)
         res.reserve(i, [m.cells[s] for s in st])
     if keep and base is not None:
-        return _insert(models, pos, plans, keep, base, res)
-    return _merge(models, pos, plans, delivery)
+        return insert_moves(models, pos, plans, keep, base, res)
+    return merge_moves(models, pos, plans, delivery)
 
 
 def _plan_on_grid(
@@ -373,7 +327,7 @@ def _plan_on_grid(
                 st = _plan_after(m, head, res, walls, budget, guaranteed)
             else:
                 st = _plan_one(m, pos[i], res, walls, budget, guaranteed, prefix.get(i, ()))
-            plans[i] = _timed(m, st)
+            plans[i] = timed_moves(m, st)
             res.reserve(i, [m.cells[s] for s in st])
         if len(left) == len(on_grid) and sidings is not None and rescuer is None and make_way(
                 left, models, pos, heads, res, walls, sidings, chains):
@@ -418,7 +372,7 @@ def _plan_one(
     With a ``prefix`` (timed moves that fit the reservations: the start of the robot's previous
     plan) the search starts where the prefix ends, and on failure from its start."""
     if prefix:
-        head = _per_round(start, prefix)
+        head = per_round(start, prefix)
         head = head[: _fitting(m, head, res, walls)]
         if len(head) > 1 and (
                 states := _search(m, head[-1], len(head) - 1, res, walls, budget)[0]) is not None:
@@ -504,120 +458,3 @@ def _fitting(m: RobotModel, head: Sequence[int], res: Reservations, walls: set[i
         if t and cells[head[t - 1]] != c and not cycle_free(res, cells[head[t - 1]], c, t - 1):
             return t
     return len(head)
-
-
-def order_round(mv: list[tuple[Event, int, int]], delivery: int) -> list[Event]:
-    """Events ``(event, src, dst)`` of one round, each after the robot leaving its target."""
-    if len(mv) == 1:
-        return [mv[0][0]]
-    leaving = {src: k for k, (_, src, _) in enumerate(mv) if 0 < src < delivery}
-    done = [False] * len(mv)
-    out: list[Event] = []
-    for k0 in range(len(mv)):
-        chain = []
-        k: int | None = k0
-        while k is not None and not done[k]:
-            done[k] = True
-            chain.append(k)
-            k = leaving.get(mv[k][2])  # the robot leaving the cell this one enters
-        out.extend(mv[j][0] for j in reversed(chain))
-    return out
-
-
-def _insert(
-    models: Sequence[RobotModel], pos: Sequence[int], plans: Sequence[Timed | None],
-    keep: Mapping[int, Timed], base: tuple[Sequence[Event], Sequence[int]], res: Reservations,
-) -> tuple[list[Event], list[int]]:
-    """The kept robots' events in ``base``'s order, the others' inserted by round."""
-    delivery = res.delivery
-    kept = {models[i].robot for i in keep}
-    index = {m.robot: i for i, m in enumerate(models)}
-    events, sizes = base
-    rounds: list[list[Event]] = []
-    k = 0
-    for n in sizes:
-        rounds.append([e for e in events[k : k + n] if e // 10 in kept])
-        k += n
-    added: dict[int, list[tuple[Event, int, int]]] = {}
-    for i, timed in enumerate(plans):
-        if not timed or i in keep:
-            continue
-        cells = models[i].cells
-        src = cells[pos[i]]
-        for t, e, b in timed:
-            added.setdefault(t, []).append((e, src, cells[b]))
-            src = cells[b]
-    for t in sorted(added):
-        while len(rounds) <= t:
-            rounds.append([])
-        if not _place_all(rounds[t], added[t], t, res, index):
-            mv = [(e, res.cell_of(index[e // 10], t), res.cell_of(index[e // 10], t + 1))
-                  for e in rounds[t]]
-            rounds[t] = order_round(mv + added[t], delivery)
-    plan = [e for r in rounds for e in r]
-    return plan, [len(r) for r in rounds if r]
-
-
-def _place_all(
-    lst: list[Event], new: list[tuple[Event, int, int]], t: int, res: Reservations,
-    index: Mapping[int, int],
-) -> bool:
-    """Insert ``new`` moves into round ``t``'s ordered events ``lst`` in place: each right after
-    the robot leaving the cell it enters, and before the robot entering the cell it leaves.
-    ``False`` (``lst`` untouched) if some move has no such position: reorder the round."""
-    d = res.delivery
-    placed = list(lst)
-    todo = list(new)
-    while todo:
-        left = []
-        for e, src, dst in todo:
-            i = index[e // 10]
-            lead = res.holder(dst, t) if 0 < dst < d else None
-            at = 0
-            if lead is not None and lead != i and lead >= 0:  # (not a failed robot's hold)
-                rl = _robot_number(placed, lead, index)
-                if rl is None:
-                    left.append((e, src, dst))  # its leader is a new move not placed yet
-                    continue
-                at = rl + 1
-            fol = res.holder(src, t + 1) if 0 < src < d else None
-            if fol is not None and fol != i and fol >= 0:
-                rf = _robot_number(placed, fol, index)
-                if rf is not None and rf < at:
-                    return False
-            placed.insert(at, e)
-        if len(left) == len(todo):
-            return False
-        todo = left
-    lst[:] = placed
-    return True
-
-
-def _robot_number(lst: list[Event], i: int, index: Mapping[int, int]) -> int | None:
-    """Position in ``lst`` of the event of the robot with index ``i``."""
-    for k, e in enumerate(lst):
-        if index[e // 10] == i:
-            return k
-    return None
-
-
-def _merge(
-    models: Sequence[RobotModel], pos: Sequence[int], plans: Sequence[Timed | None], delivery: int
-) -> tuple[list[Event], list[int]]:
-    """One plan from per-robot timed moves: leaders before followers in each round."""
-    moves: dict[int, list[tuple[Event, int, int]]] = {}
-    for i, timed in enumerate(plans):
-        if not timed:
-            continue
-        cells = models[i].cells
-        src = cells[pos[i]]
-        for t, e, b in timed:
-            dst = cells[b]
-            moves.setdefault(t, []).append((e, src, dst))
-            src = dst
-    plan: list[Event] = []
-    rounds: list[int] = []
-    for t in sorted(moves):
-        plan.extend(order_round(moves[t], delivery))
-        rounds.append(len(moves[t]))
-    return plan, rounds

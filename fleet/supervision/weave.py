@@ -21,8 +21,9 @@ from collections.abc import Sequence
 
 from fleet.models.automaton import RobotModel
 from fleet.supervision.reservations import Reservations, plan_robot
-from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT, order_round
+from fleet.supervision.spacetime import EXPANSIONS_PER_EVENT
 from fleet.supervision.supervisor import Supervisor
+from fleet.supervision.timed import order_round
 from fleet.types import Cell, Event
 
 __all__ = ["weave"]

@@ -24,8 +24,9 @@ from fleet.supervision.budget import Budget
 from fleet.supervision.replan import WAY_WINDOW, in_the_way, replay, same_task
 from fleet.supervision.reroute import continuation_model, turn_points
 from fleet.supervision.rescue import rescue_plan
-from fleet.supervision.spacetime import StuckError, Timed, timed_events, yielding_plan
+from fleet.supervision.spacetime import StuckError, yielding_plan
 from fleet.supervision.supervisor import SearchStats, Supervisor
+from fleet.supervision.timed import Timed, timed_events
 from fleet.supervision.weave import weave
 from fleet.supervision.yielding import Sidings
 from fleet.types import Cell, RobotId
