@@ -7,7 +7,8 @@ enters a cell another robot leaves in the same round comes after it (:func:`orde
 that the string, replayed event by event, never puts two robots in one cell.
 :func:`merge_moves` makes that string from every robot's timed moves, :func:`insert_moves`
 adds new robots' moves to a kept plan's rounds, keeping the kept robots' order, and
-:func:`timed_events` cuts a plan back into each robot's timed moves.
+:func:`timed_events` cuts a plan back into each robot's timed moves, and
+:func:`split_rounds` a plan into rounds.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from fleet.models.automaton import RobotModel
 from fleet.supervision.reservations import Reservations
 from fleet.types import Event
 
-__all__ = ["Timed", "insert_moves", "merge_moves", "order_round", "per_round", "timed_events",
-           "timed_moves", "track"]
+__all__ = ["Timed", "insert_moves", "merge_moves", "order_round", "per_round", "split_rounds",
+           "timed_events", "timed_moves", "track"]
 
 Timed = list[tuple[int, Event, int]]
 """One robot's plan: ``(round, event, local state reached)`` in round order."""
@@ -184,3 +185,18 @@ def merge_moves(
         plan.extend(order_round(moves[t], delivery))
         rounds.append(len(moves[t]))
     return plan, rounds
+
+
+def split_rounds(models: Sequence[RobotModel], plan: Sequence[Event]) -> list[int]:
+    """Cut a plan into maximal runs of events of distinct robots (the rounds)."""
+    rounds: list[int] = []
+    seen: set[int] = set()
+    for e in plan:
+        r = e // 10
+        if r in seen:
+            rounds.append(len(seen))
+            seen = set()
+        seen.add(r)
+    if seen:
+        rounds.append(len(seen))
+    return rounds
