@@ -5,10 +5,10 @@ plans each robot as ``(round, event, local state reached)`` triples (:data:`Time
 supervisor's plan is one string of events cut into rounds: within a round, a robot that
 enters a cell another robot leaves in the same round comes after it (:func:`order_round`), so
 that the string, replayed event by event, never puts two robots in one cell.
-:func:`merge_moves` makes that string from every robot's timed moves, :func:`insert_moves`
-adds new robots' moves to a kept plan's rounds, keeping the kept robots' order, and
-:func:`timed_events` cuts a plan back into each robot's timed moves, and
-:func:`split_rounds` a plan into rounds.
+:func:`merge_moves` makes that string from every robot's timed moves; :func:`insert_moves`
+adds new robots' moves to a kept plan's rounds, keeping the kept robots' order. The other way,
+:func:`timed_events` cuts a plan into each robot's timed moves, and :func:`split_rounds` cuts
+a plan into rounds (maximal runs of events of distinct robots).
 """
 
 from __future__ import annotations
