@@ -26,6 +26,7 @@ from analysis.parquet import export_batch
 from analysis.store import read_config, sweep_order, sweep_values, world_values
 from analysis.tables import markdown_table, percentile
 from fleet.errors import FleetError
+from fleet.operations.stats import t_half_width
 
 __all__ = ["BATCH_COLUMNS", "BATCH_KEYS", "NO_SERIES", "batch_report"]
 
@@ -47,14 +48,11 @@ _STYLE = ("body{font-family:sans-serif;max-width:64em;margin:1em auto}"
 
 def _mean_band(values: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
     """Per column of ``values`` (runs x intervals): the mean and its 95 % CI half-width."""
-    from scipy.stats import t
-
     a = np.array(values, dtype=float)
     mean = np.nanmean(a, axis=0)
     n = np.sum(~np.isnan(a), axis=0)
     sd = np.nanstd(a, axis=0, ddof=1) if a.shape[0] > 1 else np.zeros(a.shape[1])
-    half = np.where(n > 1, t.ppf(0.975, np.maximum(n - 1, 1)) * sd / np.sqrt(np.maximum(n, 1)),
-                    0.0)
+    half = np.where(n > 1, t_half_width(sd, np.maximum(n, 2)), 0.0)
     return mean, half
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from analysis.store import read_config, world_values
 from fleet.errors import FleetError
+from fleet.operations.stats import t_half_width
 
 __all__ = ["KNEE_MIN_GAP", "CapacityPoint", "capacity_points", "knee", "no_knee_reason",
            "smallest_meeting"]
@@ -62,14 +63,12 @@ class CapacityPoint:
 def _bounds(xs: list[float]) -> tuple[float, float, float]:
     """Mean and one-sided 95 % lower and upper confidence bounds (Student t); with one run no
     bound exists (-inf, inf), so no target can be met with confidence."""
-    from scipy.stats import t
-
     mean = statistics.fmean(xs)
     if math.isinf(mean):
         return mean, mean, mean
     if len(xs) < 2:
         return mean, -math.inf, math.inf
-    half = float(t.ppf(0.95, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
+    half = float(t_half_width(statistics.stdev(xs), len(xs), sides=1))
     return mean, mean - half, mean + half
 
 

@@ -22,7 +22,7 @@ from fleet.operations.detection import box_detector
 from fleet.operations.montecarlo import apply_override, parse_assignment, run_job, summarise
 from fleet.operations.records import OrderRecord, OrderStatus, Recomputation, RunResult
 from fleet.operations.run import run_scenario
-from fleet.operations.stats import mean_ci, percentile
+from fleet.operations.stats import mean_ci, percentile, t_half_width
 from fleet.operations.world import (
     DISPATCH_POLICIES,
     MAX_EVENTS,
@@ -65,5 +65,6 @@ __all__ = [
     "run_scenario",
     "simulate",
     "summarise",
+    "t_half_width",
     "world_from_dict",
 ]

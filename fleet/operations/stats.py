@@ -5,8 +5,11 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Sequence
+from typing import Any
 
-__all__ = ["percentile", "mean_ci"]
+import numpy as np
+
+__all__ = ["percentile", "mean_ci", "t_half_width"]
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -35,7 +38,18 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float]:
         return math.nan, math.nan
     if len(xs) == 1:
         return xs[0], math.nan
+    return statistics.fmean(xs), float(t_half_width(statistics.stdev(xs), len(xs)))
+
+
+def t_half_width(sd: Any, n: Any, *, level: float = 0.95, sides: int = 2) -> Any:
+    """Half-width of the Student t confidence interval of a mean: ``t * sd / sqrt(n)`` at
+    confidence ``level``, two-sided (``sides=2``) or one-sided (``sides=1``); element-wise over
+    numpy arrays of standard deviations ``sd`` and run counts ``n`` (each at least 2).
+
+    >>> round(float(t_half_width(1.0, 4)), 4), round(float(t_half_width(1.0, 4, sides=1)), 4)
+    (1.5912, 1.1767)
+    """
     from scipy.stats import t
 
-    half = float(t.ppf(0.975, len(xs) - 1)) * statistics.stdev(xs) / math.sqrt(len(xs))
-    return statistics.fmean(xs), half
+    q = 1.0 - (1.0 - level) / sides
+    return t.ppf(q, np.asarray(n) - 1) * np.asarray(sd) / np.sqrt(n)
