@@ -45,8 +45,10 @@ def add_commands(sub: Any, within: Any) -> None:
     s.add_argument("--seed", type=int, default=None, help="tie-breaking seed")
     s.add_argument("--batches", type=within(1, 10**9, int), default=None,
                    help="use only the first N batches")
-    s.add_argument("--max-states", type=int, default=MAX_STATES, help="search budget (states)")
-    s.add_argument("--time-limit", type=float, default=None, help="search budget (seconds)")
+    s.add_argument("--max-states", type=within(0, 10**12, int), default=MAX_STATES,
+                   help="search budget (states)")
+    s.add_argument("--time-limit", type=within(0.0, 1e9), default=None,
+                   help="search budget (seconds)")
     s.add_argument("--verify", action="store_true", help="check with the independent verifier")
     s.add_argument("--export", metavar="FILE", help="write the supervisor (.gen or .dot)")
     s.add_argument("--monolithic", action="store_true",
@@ -58,13 +60,16 @@ def add_commands(sub: Any, within: Any) -> None:
                    help="use the first N batches (default 1)")
     b.add_argument("--time-limit", type=within(0.001, 86_400.0), default=10.0,
                    help="CP-SAT time limit (seconds)")
-    b.add_argument("--max-states", type=int, default=200_000, help="faithful mode's budget")
+    b.add_argument("--max-states", type=within(0, 10**12, int), default=200_000,
+                   help="faithful mode's budget (states)")
     b.set_defaults(func=_cmd_baseline)
 
 
 def _cmd_supervise(args: argparse.Namespace) -> int:
     path = _scenario_path(args)
     _out_arg(args.export, "--export")
+    if args.export and Path(args.export).is_dir():
+        raise FleetError(f"--export {args.export}: is a folder (give a .gen or .dot file)")
     if args.export and Path(args.export).suffix not in (".gen", ".dot", ".gv"):
         raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.export:

@@ -37,17 +37,19 @@ _case("cli-search-unknown", F, SUP + ["--search", "astar"],
 _case("cli-d-scope-unknown", F, SUP + ["--mode", "faithful", "--d-scope", "both"],
       "argument --d-scope: invalid choice: 'both' (choose from 'global', 'local') (see 'fleet --h")
 _case("cli-time-limit-negative", F, SUP + ["--time-limit=-1"],
-      'time budget -1.0 must be a finite number of seconds >= 0')
+      "argument --time-limit: expected a finite number from 0 to 1e+09, got '-1' (see 'fleet --h")
 _case("cli-time-limit-nan", F, SUP + ["--time-limit", "nan"],
-      'time budget nan must be a finite number of seconds >= 0')
+      "argument --time-limit: expected a finite number from 0 to 1e+09, got 'nan' (see 'fleet --")
 _case("cli-time-limit-inf", F, SUP + ["--time-limit", "inf"],
-      'time budget inf must be a finite number of seconds >= 0')
+      "argument --time-limit: expected a finite number from 0 to 1e+09, got 'inf' (see 'fleet --")
 _case("cli-time-limit-text", F, SUP + ["--time-limit", "soon"],
-      "argument --time-limit: invalid float value: 'soon' (see 'fleet --help')")
+      "argument --time-limit: expected a finite number, got 'soon' (see 'fleet --help')")
 _case("cli-max-states-negative", F, SUP + ["--max-states=-5"],
-      'state budget -5 must be a non-negative integer')
+      "argument --max-states: expected a whole number from 0 to 1e+12, got '-5' (see 'fleet --h")
+_case("cli-baseline-max-states-negative", F, ["baseline", "{s}", "--max-states=-5"],
+      "argument --max-states: expected a whole number from 0 to 1e+12, got '-5' (see 'fleet --h")
 _case("cli-max-states-float", F, SUP + ["--max-states", "1.5"],
-      "argument --max-states: invalid int value: '1.5' (see 'fleet --help')")
+      "argument --max-states: expected a whole number, got '1.5' (see 'fleet --help')")
 _case("cli-batches-text", F, SUP + ["--batches", "two"],
       "argument --batches: expected a whole number, got 'two' (see 'fleet --help')")
 _case("cli-seed-text", F, SUP + ["--seed", "abc"],
@@ -56,6 +58,8 @@ _case("cli-export-unknown-ext", F, SUP + ["--export", "{d}/x.png"],
       '--export {d}/x.png: unknown format (use a .gen or .dot file)')
 _case("cli-export-no-ext", F, SUP + ["--export", "{d}/x"],
       '--export {d}/x: unknown format (use a .gen or .dot file)')
+_case("cli-export-folder", F, SUP + ["--export", "{d}"],
+      '--export {d}: is a folder (give a .gen or .dot file)')
 _case("cli-monolithic-many", {"s.yaml": GRID + "tasks: [" + ", ".join(f"{{robot: {r}, start: 1, goal: 8}}" for r in range(1, 8)) + "]\n"}, SUP + ["--monolithic"],
       '--monolithic with 7 robots: the synchronous product is exponential; use at most 5 robots (')
 _case("run-policy-unknown", F, ["run", "{s}", "--out", "{d}/o", "--policy", "chaos"],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +11,9 @@ from pathlib import Path
 import pytest
 
 from cli import main
+from fleet.config.io import load_scenario
+from fleet.errors import ScenarioError
+from fleet.models import build_models
 from tests.conftest import ROOT
 
 CASE = ROOT / "scenarios" / "case_study.yaml"
@@ -132,14 +137,27 @@ def test_unknown_option_and_format(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--time-limit=nan"], "time budget nan must be a finite number"),
-    (["--time-limit=-1"], "time budget -1.0 must be a finite number"),
-    (["--max-states=-5"], "state budget -5 must be a non-negative integer"),
+    (["--time-limit=nan"], "argument --time-limit: expected a finite number from 0 to 1e+09"),
+    (["--time-limit=-1"], "argument --time-limit: expected a finite number from 0 to 1e+09"),
+    (["--max-states=-5"], "argument --max-states: expected a whole number from 0 to 1e+12"),
 ])
 def test_bad_budgets_are_one_line_errors(args, message, capsys):
     assert main(["supervise", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"max_states": -5}, "state budget -5 must be a non-negative integer"),
+    ({"time_limit": math.nan}, "time budget nan must be a finite number of seconds >= 0"),
+])
+def test_bad_budgets_from_the_api_are_scenario_errors(kw, message):
+    """The API checks its budgets itself (the commands' options are checked before)."""
+    from fleet.supervision.isupcon import isupcon
+
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        sc = load_scenario(CASE)
+        isupcon(build_models(sc.layout, sc.tasks(1)), **kw)
 
 
 @pytest.mark.parametrize("detect", ["immediate", "robot"])
