@@ -68,12 +68,10 @@ def add_commands(sub: Any, within: Any) -> None:
 def _cmd_supervise(args: argparse.Namespace) -> int:
     path = _scenario_path(args)
     _out_arg(args.export, "--export")
-    if args.export and Path(args.export).is_dir():
-        raise FleetError(f"--export {args.export}: is a folder (give a .gen or .dot file)")
-    if args.export and Path(args.export).suffix not in (".gen", ".dot", ".gv"):
-        raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.export:
-        check_new_file(Path(args.export), "--export")
+        check_new_file(Path(args.export), "--export")  # (a folder, an existing file: first)
+        if Path(args.export).suffix not in (".gen", ".dot", ".gv"):
+            raise FleetError(f"--export {args.export}: unknown format (use a .gen or .dot file)")
     if args.search == "pibt" and args.no_back_off:
         raise FleetError("--search pibt lets robots back off: it cannot go with --no-back-off")
     sc = _planned_scenario(path)

@@ -59,7 +59,7 @@ _case("cli-export-unknown-ext", F, SUP + ["--export", "{d}/x.png"],
 _case("cli-export-no-ext", F, SUP + ["--export", "{d}/x"],
       '--export {d}/x: unknown format (use a .gen or .dot file)')
 _case("cli-export-folder", F, SUP + ["--export", "{d}"],
-      '--export {d}: is a folder (give a .gen or .dot file)')
+      '--export {d}: is a folder, not a file')
 _case("cli-monolithic-many", {"s.yaml": GRID + "tasks: [" + ", ".join(f"{{robot: {r}, start: 1, goal: 8}}" for r in range(1, 8)) + "]\n"}, SUP + ["--monolithic"],
       '--monolithic with 7 robots: the synchronous product is exponential; use at most 5 robots (')
 _case("run-policy-unknown", F, ["run", "{s}", "--out", "{d}/o", "--policy", "chaos"],

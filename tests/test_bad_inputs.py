@@ -295,6 +295,25 @@ def test_small_anchors_still_work(tmp_path, capsys):
     assert main(["supervise", str(p)]) == 0
 
 
+@pytest.mark.parametrize("text, value", [
+    ("3e2", 300.0), ("1e9", 1e9), ("-2.5e3", -2500.0), ("1E-3", 0.001), (".5e1", 5.0),
+    ("1.0e+12", 1e12), ("2.5", 2.5), ("3", 3), ("e5", "e5"), ("1e", "1e"), ("1e3x", "1e3x"),
+])
+def test_numbers_with_an_exponent_are_numbers(tmp_path, text, value):
+    """YAML 1.2's floats (1e9, no dot or sign needed), in a file and in --set: PyYAML's YAML
+    1.1 read 3e2 as a string, and a horizon of 3e2 was 'not a valid number'."""
+    from fleet.config.io import load_scenario, load_scenario_data, yaml_value
+
+    got = yaml_value(text)
+    assert got == value and type(got) is type(value)
+    p = tmp_path / "s.yaml"
+    p.write_text(f"x: {text}\n")
+    assert load_scenario_data(p) == {"x": value}
+    if isinstance(value, float) and 0 < value <= 1e6:  # (horizons up to 1e9)
+        p.write_text(OK + f"world: {{fleet: 2, horizon: {text}}}\n")
+        assert load_scenario(p).world["horizon"] == value
+
+
 def test_read_only_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
     """A folder one may not write in (faked: tests may run as root, who may write anywhere)."""
     import os

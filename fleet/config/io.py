@@ -12,6 +12,7 @@ is built or printed.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,10 @@ SCENARIO_DIR = (Path(__file__).resolve().parent.parent / "scenarios").resolve()
 wheel the files themselves)."""
 MAX_DEPTH = 64
 """The deepest nesting of lists and mappings a YAML document may have."""
+
+
+_EXPONENT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+"""Floats with an exponent and without a dot or the exponent's sign (YAML 1.2's form)."""
 
 
 def _weigh(node: Any, depth: int, memo: dict[int, int], open_: set[int]) -> int:
@@ -68,6 +73,9 @@ def _parse(text: str, where: str) -> object:
     base: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
     class _Loader(base):
+        # YAML 1.1 (PyYAML) reads a float only with a dot and a signed exponent (1.0e+9):
+        # 1e9, 3e2 and 2.5e3 were strings, and then "not a valid number". YAML 1.2 reads
+        # them as floats, as JSON and Python do; so does this loader.
         def get_single_node(self) -> Any:
             node = super().get_single_node()
             if node is not None and _weigh(node, 0, {}, set()) > MAX_SCENARIO_BYTES:
@@ -87,6 +95,7 @@ def _parse(text: str, where: str) -> object:
             elif isinstance(event, yaml.CollectionEndEvent):
                 depth -= 1
 
+    _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT, list("-+0123456789."))
     loader = _Loader(text)
     try:
         check_depth()
