@@ -18,7 +18,7 @@ from typing import Any
 from cli import MAX_JOBS, MAX_RUNS, _clip, _out_arg, _scenario_path, _write_file, _write_whole
 from fleet.config.inputs import shorten
 from fleet.config.outputs import check_new_file, check_new_folder, safe_name
-from fleet.errors import FleetError, OutputError
+from fleet.errors import FleetError, OutputError, ScenarioError
 
 __all__ = ["add_commands"]
 
@@ -376,12 +376,33 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
     from fleet.operations.montecarlo import apply_override, parse_assignment
     from fleet.operations.world import world_from_dict
 
+    def check(d: dict, source: str) -> None:
+        sc = scenario_from_dict(d, source=source, base=path.parent)
+        if sc.world is None:
+            raise FleetError(f"{source}: no 'world' section: fleet montecarlo needs a stochastic "
+                             "world")
+        world_from_dict(dict(sc.world), source)
+
+    def blamed(d: dict, given: dict, options: str) -> None:
+        """Check ``d``, made from ``given`` by ``options``: the error of a value they set names
+        them, not only the file (whose own errors come first)."""
+        try:
+            check(d, str(path))
+        except FleetError as exc:
+            check(given, str(path))
+            msg, head = str(exc), f"{path}: "
+            raise ScenarioError(f"{path} with {options}: "
+                                f"{msg[len(head):] if msg.startswith(head) else msg}") from None
+
     data = load_scenario_data(path)
     if not isinstance(data, dict):
         raise FleetError(f"{path}: top level: expected a mapping")
+    given = data
     for text in args.set or []:
         key, value = parse_assignment(text)
         data = apply_override(data, key, yaml_value(value))
+    if args.set:
+        blamed(data, given, f"--set {' '.join(_clip(t) for t in args.set)}")
     sweep_key, values = None, ["-"]
     if args.sweep:
         if len(args.sweep) > 1:
@@ -401,10 +422,10 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
     variants: dict[str, dict] = {}
     for v in values:
         d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
-        sc = scenario_from_dict(d, source=str(path), base=path.parent)
-        if sc.world is None:
-            raise FleetError(f"{path}: no 'world' section: fleet montecarlo needs a stochastic world")
-        world_from_dict(dict(sc.world), str(path))
+        if sweep_key:
+            blamed(d, data, f"--sweep {_clip(sweep_key)}={_clip(v)}")
+        else:
+            check(d, str(path))
         variants[v] = d
     return sweep_key, values, variants
 

@@ -115,13 +115,16 @@ _case("mc-seed-text", WF, MC + ["--seed", "s"],
 _case("mc-set-no-equals", WF, MC + ["--set", "world.fleet"],
       "--set 'world.fleet': expected key=value")
 _case("mc-set-unknown-key", WF, MC + ["--set", "world.colour=red"],
-      "world: unknown key 'colour' (allowed: abc, arrival_rate, batching_window, box_rate, clear_")
+      "{d}/s.yaml with --set world.colour=red: world: unknown key 'colour' (allowed: abc, arriv")
 _case("mc-set-bad-yaml", WF, MC + ["--set", "world.fleet=[1,"],
       "value '[1,': malformed YAML at line 2, column 1: did not find expected node content")
 _case("mc-set-bad-value", WF, MC + ["--set", "world.fleet=many"],
-      "world.fleet: Input should be a valid integer, got 'many'")
+      "{d}/s.yaml with --set world.fleet=many: world.fleet: Input should be a valid integer, got")
 _case("mc-set-not-world", WF, MC + ["--set", "layout.map=x"],
-      "layout '{d}/s.yaml': unknown map character 'x' at row 1, column 1 (allowed: '.' aisle, '#'")
+      "{d}/s.yaml with --set layout.map=x: layout '{d}/s.yaml': unknown map character 'x' at row")
+_case("mc-set-on-a-bad-file", {"s.yaml": OK + "world: {fleet: 0, horizon: 50}\n"},
+      MC + ["--set", "world.horizon=60"],
+      "fleet: error: {d}/s.yaml: world.fleet: Input should be greater than or equal to 1, got 0")
 _case("mc-set-empty-key", WF, MC + ["--set", "=3"],
       "--set '=3': bad key ''")
 _case("mc-sweep-no-values", WF, MC + ["--sweep", "world.fleet="],
@@ -129,9 +132,9 @@ _case("mc-sweep-no-values", WF, MC + ["--sweep", "world.fleet="],
 _case("mc-sweep-no-equals", WF, MC + ["--sweep", "world.fleet"],
       "--sweep 'world.fleet': expected key=value")
 _case("mc-sweep-bad-value", WF, MC + ["--sweep", "world.fleet=2,x"],
-      "world.fleet: Input should be a valid integer, got 'x'")
+      "{d}/s.yaml with --sweep world.fleet=x: world.fleet: Input should be a valid integer, got")
 _case("mc-sweep-unknown-key", WF, MC + ["--sweep", "world.colour=1,2"],
-      "world: unknown key 'colour' (allowed: abc, arrival_rate, batching_window, box_rate, clear_")
+      "{d}/s.yaml with --sweep world.colour=1: world: unknown key 'colour' (allowed: abc, arriv")
 _case("mc-sweep-twice-key", WF, MC + ["--sweep", "world.fleet=2,3", "--sweep", "world.fleet=4,5"],
       '--sweep given 2 times: a batch sweeps one key (got world.fleet=2,3, world.fleet=4,5)')
 _case("mc-no-world", F, MC,
