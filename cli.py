@@ -236,7 +236,7 @@ def _build_parser() -> argparse.ArgumentParser:
     rp.add_argument("results", help="output folder of fleet run")
     rp.add_argument("--format", default="md", help="md, html or md,html")
     rp.add_argument("--time-unit", type=_within(1e-6, 86_400.0), default=None,
-                    help="seconds per time unit (default: a batch's own world.time_unit_seconds, "
+                    help="seconds per time unit (default: the world's own world.time_unit_seconds, "
                          "else 1)")
     rp.set_defaults(func=_cmd_report)
     from cli_batch import add_commands as add_batch_commands

@@ -111,7 +111,8 @@ def _safety_rows(s: dict[str, Any], t0: float) -> list[tuple[str, Any]]:
 
 
 def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
-                   dt: float = 0.1, series: Any = ()) -> None:
+                   dt: float = 0.1, series: Any = (), world: Any = None) -> None:
+    """The run folder (``world``: a world's :class:`~fleet.operations.world.WorldResult`)."""
     from analysis.run_outputs import ANIMATION_MAX_CELLS, write_run_outputs
     from fleet.physical.dynamics import PointMass
 
@@ -125,6 +126,8 @@ def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path:
         files = write_run_outputs(
             res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
             animation=animation, scenario_path=path, dt=dt, series=series,
+            world=None if world is None else world.record(),
+            arrivals=None if world is None else world.arrivals,
         )
     except OSError as exc:
         raise OutputError(f"--out {out}: cannot write the outputs ({exc.strerror})") from exc
@@ -172,7 +175,7 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
     from fleet.operations.timeseries import day_series
 
     _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000),
-                   series=day_series(wr))
+                   series=day_series(wr), world=wr)
     unsafe = t["collisions"] + t["cell_order_violations"] + t["rejected_plans"]
     if unsafe or not wr.accounted():
         return 1

@@ -69,6 +69,19 @@ def _num(x: str) -> float | None:
     return None if x in ("", "None") else float(x)
 
 
+def _waited_from(o: dict[str, str]) -> float:
+    """When an order's wait began: its arrival in a world's run (it may queue before it is
+    dispatched), its dispatch in a scenario's (its tasks are dispatched as they are given)."""
+    arrival = _num(o.get("arrival") or "")
+    return float(o["dispatched"]) if arrival is None else arrival
+
+
+def _latencies(run: RunData) -> list[tuple[str, float]]:
+    """(robot, latency) of each delivered order, from :func:`_waited_from` to delivery."""
+    return [(o["robot"], float(o["delivered"]) - _waited_from(o))
+            for o in run.orders if o["status"] == "delivered"]
+
+
 def _move_spans(run: RunData) -> dict[int, list[tuple[float, float]]]:
     """Per robot, its moves as ``(command time, duration to the report)``, from the log."""
     start: dict[tuple[int, str], float] = {}
@@ -96,16 +109,22 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
     """The report's tables: numbers in numeric columns (units in the headers), text only in the
     text columns (kinds, causes, outcomes, statuses, notes), empty where there is no value."""
     s = run.summary
-    delivered = [o for o in run.orders if o["status"] == "delivered"]
-    lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
+    world = s.get("world") if isinstance(s.get("world"), dict) else None
+    latencies = _latencies(run)
+    lat = [x for _, x in latencies]
     span = float(s["makespan"]) or math.nan
-    hours = span * unit / 3600.0
+    # (a world's throughput is over its horizon, as its own totals and fleet montecarlo's are;
+    # a scenario's over its makespan, when its last robot is done)
+    hours = (float(world["horizon"]) if world else span) * unit / 3600.0
     headline = [
-        ["orders", s["orders"]],
+        *([["orders arrived", world["totals"]["generated"]]] if world else []),
+        ["orders dispatched" if world else "orders", s["orders"]],
         ["delivered", s["deliveries"]],
+        *([["unfinished (listed with reasons)", len(world["unfinished"])]] if world else []),
         ["impossible", s["impossible"]],
+        *([["horizon (time units)", _r(world["horizon"], 1)]] if world else []),
         ["makespan (time units)", _r(span, 1)],
-        ["throughput (orders per hour)", _r(len(delivered) / hours, 1) if hours > 0 else ""],
+        ["throughput (orders per hour)", _r(len(lat) / hours, 1) if hours > 0 else ""],
         ["order latency mean (time units)", _r(np.mean(lat), 1) if lat else ""],
         ["order latency p50 (time units)", _r(percentile(lat, 50), 1)],
         ["order latency p95 (time units)", _r(percentile(lat, 95), 1)],
@@ -128,8 +147,11 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
                 f.get("replacement", ""), ""] for f in s.get("failures", [])]
     faults += [["impossible order", o["goal"], _r(o["dispatched"]), "", "", "", "",
                 o["note"][:60]] for o in run.orders if o["status"] == "impossible"]
-    orders = [[o["robot"], o["item"], o["goal"], _r(o["dispatched"]), _r(o["picked"]),
-               _r(o["delivered"]), o["status"]] for o in run.orders]
+    orders = [[o.get("order", ""), o["robot"], o["item"], o["goal"], _r(o.get("arrival")),
+               _r(o["dispatched"]), _r(o["picked"]), _r(o["delivered"]), o["status"]]
+              for o in run.orders]
+    unfinished = [[u.get("order") if u.get("order") is not None else "", _r(u.get("arrival")),
+                   str(u.get("reason", ""))[:80]] for u in (world or {}).get("unfinished", [])]
     return {
         "headline": (["measure", "value"], headline),
         "utilisation": (["robot", "moving (time units)", "share of makespan (fraction)"], util),
@@ -138,11 +160,11 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
                            recs),
         "faults": (["kind", "cell", "time (time units)", "detected (time units)", "found by",
                     "rescuer", "replacement", "note"], faults),
-        "orders": (["robot", "item", "goal", "dispatched (time units)", "picked (time units)",
-                    "delivered (time units)", "status"], orders),
-        "latency": (["robot", "latency (time units)"],
-                    [[o["robot"], _r(float(o["delivered"]) - float(o["dispatched"]))]
-                     for o in delivered]),
+        "orders": (["order", "robot", "item", "goal", "arrival (time units)",
+                    "dispatched (time units)", "picked (time units)", "delivered (time units)",
+                    "status"], orders),
+        "unfinished": (["order", "arrival (time units)", "reason"], unfinished),
+        "latency": (["robot", "latency (time units)"], [[r, _r(x)] for r, x in latencies]),
     }
 
 
@@ -194,8 +216,7 @@ def _plots(run: RunData, out: Path) -> dict[str, Path]:
     import matplotlib.pyplot as plt
 
     files: dict[str, Path] = {}
-    delivered = [o for o in run.orders if o["status"] == "delivered"]
-    lat = [float(o["delivered"]) - float(o["dispatched"]) for o in delivered]
+    lat = [x for _, x in _latencies(run)]
     fig, ax = plt.subplots(figsize=(5, 3))
     ax.hist(lat, bins=_bin_edges(lat, min(20, max(1, len(lat)))), color="#1f77b4")
     ax.set_xlabel("order latency (time units)")
@@ -282,8 +303,11 @@ def write_report(
         from analysis.batch_report import batch_report
 
         return batch_report(Path(folder), formats, time_unit_seconds)
-    time_unit_seconds = 1.0 if time_unit_seconds is None else time_unit_seconds
     run = load_run(folder)
+    world = run.summary.get("world")
+    if time_unit_seconds is None:  # (a world's own unit; a scenario's time units as seconds)
+        given = world.get("time_unit_seconds") if isinstance(world, dict) else None
+        time_unit_seconds = float(given) if isinstance(given, (int, float)) and given > 0 else 1.0
     out = run.folder / "report"
     out.mkdir(exist_ok=True)
     tables = _tables(run, time_unit_seconds)
@@ -300,12 +324,17 @@ def write_report(
     written += plots.values()
     s = run.summary
     title = f"Run report: {s['scenario']} ({s['policy']} policy, seed {s['seed']})"
+    basis = ("Order latency runs from an order's arrival to its delivery, and throughput is "
+             "over the world's horizon (as in the run's own totals)." if isinstance(world, dict)
+             else "Order latency runs from an order's dispatch to its delivery, and throughput "
+             "is over the makespan.")
     sections = [("Headline", "headline"), ("Makespan against baselines", "baselines"),
                 ("Faults", "faults"), ("Recomputations", "recomputations"),
-                ("Robot utilisation", "utilisation"), ("Orders", "orders")]
+                ("Robot utilisation", "utilisation"), ("Orders", "orders"),
+                *([("Unfinished orders", "unfinished")] if isinstance(world, dict) else [])]
     if "md" in formats:
         md = [f"# {title}", "",
-              f"One time unit = {time_unit_seconds:g} s. Source: `{run.folder}`.", ""]
+              f"One time unit = {time_unit_seconds:g} s. {basis} Source: `{run.folder}`.", ""]
         for head, key in sections:
             md += [f"## {head}", "", markdown_table(*tables[key]) if tables[key][1] else "none", ""]
             if key == "headline":
@@ -333,7 +362,7 @@ def write_report(
             return f"<table><tr>{th}</tr>{trs}</table>"
 
         body = [f"<h1>{html.escape(title)}</h1>",
-                f"<p>One time unit = {time_unit_seconds:g} s.</p>"]
+                f"<p>One time unit = {time_unit_seconds:g} s. {html.escape(basis)}</p>"]
         for head, key in sections:
             body.append(f"<h2>{head}</h2>" + table(*tables[key]))
             if key == "headline":

@@ -96,9 +96,14 @@ def write_run_outputs(
     max_frames: int = 300,
     scenario_path: Path | None = None,
     series: Sequence[Mapping[str, Any]] = (),
+    world: Mapping[str, Any] | None = None,
+    arrivals: Mapping[int, float] | None = None,
 ) -> list[Path]:
-    """Write the run's files into the new folder ``out`` (which must not exist); ``series``
-    (a world's run: :func:`~fleet.operations.timeseries.day_series`) goes to ``series.csv``."""
+    """Write the run's files into the new folder ``out`` (which must not exist). A world's
+    run also gives ``series`` (:func:`~fleet.operations.timeseries.day_series`, to
+    ``series.csv``), ``world`` (:meth:`~fleet.operations.world.WorldResult.record`, kept in
+    ``summary.json``: the orders that arrived, the unfinished ones with their reasons) and
+    ``arrivals`` (order id -> arrival time, a column of ``orders.csv``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -115,6 +120,8 @@ def write_run_outputs(
         doc["layout"] = {"map": layout.to_ascii(), "access": layout.access}
         doc["dynamics"] = {"gain": list(pm.gain), "stop_distance": pm.stop_distance}
         doc["scenario_path"] = str(Path(scenario_path).resolve()) if scenario_path else None
+        if world is not None:
+            doc["world"] = dict(world)
         (tmp / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
         with open(tmp / "log.csv", "w", newline="") as f:
             w = csv.writer(f)
@@ -123,12 +130,14 @@ def write_run_outputs(
                 w.writerow([f"{t:.6f}", r, kind, e, a, b])
         with open(tmp / "orders.csv", "w", newline="") as f:
             w = csv.writer(f)
-            fields = ["robot", "start", "item", "goal", "dispatched", "picked", "delivered",
-                      "status", "note"]
+            fields = ["order", "robot", "start", "item", "goal", "arrival", "dispatched",
+                      "picked", "delivered", "status", "note"]
             w.writerow(fields)
             for o in result.orders.values():
+                # (arrival: a world's order arrives before it is dispatched; none in a scenario)
+                got = {"arrival": (arrivals or {}).get(o.order)}
                 w.writerow(["" if v is None else round(v, 6) if isinstance(v, float) else v
-                            for v in (getattr(o, k) for k in fields)])
+                            for v in (got[k] if k in got else getattr(o, k) for k in fields)])
         if series:
             with open(tmp / "series.csv", "w", newline="") as f:
                 w = csv.writer(f)

@@ -51,6 +51,43 @@ def test_report_from_a_run(tmp_path, capsys):
             assert pd.api.types.is_numeric_dtype(df[col]), (table.name, col, df[col].dtype)
 
 
+def test_report_of_a_world_run_agrees_with_the_runs_totals(tmp_path, capsys):
+    """A world's run folder keeps the world's account of its orders (summary.json's
+    ``world``, each order's arrival in orders.csv), and the report reads it: the orders that
+    arrived, throughput over the horizon, latency from arrival, the unfinished orders with
+    their reasons, the same numbers as the run's own totals (the report had counted only the
+    dispatched orders, latency from dispatch, throughput over the makespan)."""
+    sc = tmp_path / "w.yaml"
+    sc.write_text('layout: {map: "....\\n.##.\\n....\\n.##.\\n...."}\n'
+                  "world: {fleet: 3, horizon: 400, arrival_rate: 900, box_rate: 20}\n")
+    out = tmp_path / "run"
+    assert main(["run", str(sc), "--out", str(out), "--no-animation"]) == 0
+    assert main(["report", str(out)]) == 0
+    world = json.loads((out / "summary.json").read_text())["world"]
+    totals = world["totals"]
+    assert world["accounted"] and totals["unfinished"] > 0 and totals["delivered"] > 0
+    with open(out / "report" / "headline.csv") as f:
+        head = dict(csv.reader(f))
+    assert int(head["orders arrived"]) == totals["generated"]
+    assert int(head["delivered"]) == totals["delivered"]
+    assert int(head["unfinished (listed with reasons)"]) == totals["unfinished"]
+    assert float(head["throughput (orders per hour)"]) == round(totals["throughput_per_hour"], 1)
+    for q in ("p50", "p95"):
+        assert float(head[f"order latency {q} (time units)"]) == round(totals[f"latency_{q}"], 1)
+    with open(out / "orders.csv") as f:
+        orders = list(csv.DictReader(f))
+    delivered = [o for o in orders if o["status"] == "delivered"]
+    assert all(float(o["arrival"]) <= float(o["dispatched"]) for o in orders)
+    lat = [float(o["delivered"]) - float(o["arrival"]) for o in delivered]
+    assert abs(float(head["order latency mean (time units)"]) - sum(lat) / len(lat)) < 0.05
+    import pandas as pd
+
+    unfinished = pd.read_csv(out / "report" / "unfinished.csv")
+    assert len(unfinished) == totals["unfinished"] and unfinished["reason"].str.len().min() > 0
+    assert pd.api.types.is_numeric_dtype(unfinished["arrival (time units)"])
+    assert "Unfinished orders" in (out / "report" / "report.md").read_text()
+
+
 def test_report_compares_a_single_batch_with_baselines(tmp_path, capsys):
     sc = tmp_path / "s.yaml"
     sc.write_text("layout: {map: \"......\\n.#.#.#\\n......\"}\n"
