@@ -259,8 +259,8 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     # The optimum's plan executed under the same policy and dynamics as the others: ratios in
     # time units beside those in rounds (a round-optimal plan need not be the fastest in time).
     ref_time = next((tu for name, _, _, _, tu, _ in rows if name == opt.name), None) if ref else None
-    print(f"\n  {'method':28} {'status':13} {'rounds':>6} {'vs LB':>6} {'vs opt':>6} "
-          f"{'time units':>10} {'vs opt':>6}  {'compute':>9}")
+    print(f"\n  {'method':28} {'status':13} {'rounds':>6} {'/LB':>6} {'/opt':>6} "
+          f"{'time units':>10} {'/opt':>6}  {'compute':>9}")
     for name, status, span, secs, tu, extra in rows:
         vs_lb = f"{span / lb:.2f}" if span and lb else "-"
         vs_opt = f"{span / ref:.2f}" if span and ref else "-"
@@ -268,6 +268,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
         tu_opt = f"{tu / ref_time:.2f}" if tu is not None and ref_time else "-"
         print(f"  {name:28} {status:13} {span if span is not None else '-':>6} {vs_lb:>6} "
               f"{vs_opt:>6} {tus:>10} {tu_opt:>6}  {secs:>9} {extra}")
-    print("  (rounds policy; time units: each plan executed under the scenario's dynamics; "
-          "vs opt: against the CP-SAT optimum's plan)")
+    print("  (rounds policy; /LB, /opt: the rounds against the lower bound and the CP-SAT "
+          "optimum's;\n   time units: each plan executed under the scenario's dynamics, /opt: "
+          "against the optimum's plan executed so)")
     return 0

@@ -72,7 +72,10 @@ def paired(base: list[float], other: list[float]) -> tuple[float, float, float]:
     """
     from scipy import stats
 
-    diffs = [b - a for a, b in zip(base, other, strict=True)]
+    # (a difference within float rounding of the values is none: two batches' identical
+    # latencies, summed in another order, differed by 1e-15 and got p = 0.5, not 1)
+    diffs = [0.0 if abs(b - a) <= 1e-9 * max(1.0, abs(a), abs(b)) else b - a
+             for a, b in zip(base, other, strict=True)]
     mean, half = mean_ci(diffs)  # (the interval of the mean difference; nan from one pair)
     if len(diffs) < 2:
         return mean, math.nan, math.nan

@@ -78,6 +78,10 @@ def test_paired_small_cases():
     d, h, p = paired([1.0], [3.0])
     assert d == 2.0 and math.isnan(h) and math.isnan(p)
     assert paired([1.0, 2.0], [2.0, 3.0]) == (1.0, 0.0, 0.0)  # every pair differs by 1
+    # The same values summed in another order differ by rounding only: no difference at all
+    # (the t-test of differences of 1e-15 had given p = 0.5).
+    a, b = 0.1 + 0.2, 0.3
+    assert a != b and paired([a, 24.0], [b, 24.0]) == (0.0, 0.0, 1.0)
 
 
 def test_sweep_values_pair_by_value():

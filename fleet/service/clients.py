@@ -212,7 +212,8 @@ async def _main(url: str, token: str, robots: int, feed: list[FeedItem], *, seed
             if time.monotonic() - last_say > 5:
                 last_say = time.monotonic()
                 say(f"t={state['time']:.0f}: the service's orders: {o['delivered']} delivered, "
-                    f"{left} under way; {state['moving']} robots moving")
+                    f"{left} under way; {state['moving']} "
+                    f"{'robot' if state['moving'] == 1 else 'robots'} moving")
             if time.monotonic() - t0 > max_seconds:
                 say(f"stopping after {max_seconds:g} s")
                 break
