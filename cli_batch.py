@@ -345,9 +345,9 @@ def _montecarlo(
                       sm["latency_ci95"], sm["latency_p95"], sm["utilisation"],
                       sm["unfinished_mean"], sm["recompute_max_s"] * 1000)
         ] + [sm["collisions"], sm["deadlocks"]])
-    header = [sweep_key or "scenario", "runs", "throughput/h (95% CI)", "latency mean (95% CI)",
-              "latency p95", "utilisation", "unfinished", "slowest recompute", "collisions",
-              "deadlocks"]
+    header = [sweep_key or "scenario", "runs", "throughput/h (95% CI)",
+              "latency mean (time units, 95% CI)", "latency p95 (time units)", "utilisation",
+              "unfinished (mean per run)", "slowest recompute", "collisions", "deadlocks"]
     print(markdown_table(header, rows))
     tmp = out / "summary.csv.part"
     import csv
