@@ -2,7 +2,8 @@
 #
 # Row 4 is a wall with two gaps: cell 22 (column 1) leads to the left goals 29-31 and cell 28
 # (column 7) to the right goals 33-35; the bottom row is split by a wall at column 4. At t=3 a box
-# falls on 22 and is noticed at once. Robots 1-3 (left goals) can no longer finish: each is
+# falls on 22 and is noticed at once (under the rounds policy the plan changes when the round
+# under way ends, its moves reported: t=4.7 here). Robots 1-3 (left goals) can no longer finish: each is
 # reported as impossible and, if it is on the grid, leaves by the nearest goal it can still
 # reach; robots 4-6 (right goals) deliver as planned.
 name: box-cuts-only-path

@@ -249,7 +249,9 @@ class EventDoc(_Doc):
     clear: Kind = None
     failure: Kind = None
     detect: Detect = Field(
-        "robot", description="a box is noticed by the robot that meets it, or at once")
+        "robot", description="a box is noticed by the robot that meets it, or at once (as any "
+        "change, it takes effect when the round under way ends under the rounds policy, "
+        "whose commanded moves report first, and at its time under the dependency policy)")
 
     @model_validator(mode="after")
     def _one_kind(self) -> EventDoc:
