@@ -65,6 +65,15 @@ def add_commands(sub: Any, within: Any) -> None:
     b.set_defaults(func=_cmd_baseline)
 
 
+def _batches(args: argparse.Namespace, sc: Any, path: Path) -> int | None:
+    """``--batches``, checked against the scenario's number of batches."""
+    if args.batches is not None and args.batches > len(sc.batches):
+        have = len(sc.batches)
+        raise FleetError(f"--batches {args.batches}: {path} has {have} "
+                         f"{'batch' if have == 1 else 'batches'} of tasks")
+    return args.batches
+
+
 def _cmd_supervise(args: argparse.Namespace) -> int:
     path = _scenario_path(args)
     _out_arg(args.export, "--export")
@@ -75,7 +84,7 @@ def _cmd_supervise(args: argparse.Namespace) -> int:
     if args.search == "pibt" and args.no_back_off:
         raise FleetError("--search pibt lets robots back off: it cannot go with --no-back-off")
     sc = _planned_scenario(path)
-    tasks = sc.tasks(args.batches)
+    tasks = sc.tasks(_batches(args, sc, path))
     # The events that hold at t = 0 are applied: boxes on the grid then are obstacles (also
     # those fleet run leaves to a robot to find: the supervisor computed here knows the grid
     # as it is), cleared boxes are not; a failure then is refused (fleet run simulates it).
@@ -213,7 +222,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 
     path = _scenario_path(args)
     sc = _planned_scenario(path)
-    tasks = sc.tasks(args.batches)
+    tasks = sc.tasks(_batches(args, sc, path))
     models = build_models(sc.layout, tasks)
     pm = PointMass(sc.dynamics.gain, sc.dynamics.stop_distance)
     lb = lower_bound(models)

@@ -52,6 +52,10 @@ _case("cli-max-states-float", F, SUP + ["--max-states", "1.5"],
       "argument --max-states: expected a whole number, got '1.5' (see 'fleet --help')")
 _case("cli-batches-text", F, SUP + ["--batches", "two"],
       "argument --batches: expected a whole number, got 'two' (see 'fleet --help')")
+_case("cli-batches-too-many", F, SUP + ["--batches", "2"],
+      "--batches 2: {d}/s.yaml has 1 batch of tasks")
+_case("cli-baseline-batches-too-many", F, ["baseline", "{s}", "--batches", "5"],
+      "--batches 5: {d}/s.yaml has 1 batch of tasks")
 _case("cli-seed-text", F, SUP + ["--seed", "abc"],
       "argument --seed: invalid int value: 'abc' (see 'fleet --help')")
 _case("cli-export-unknown-ext", F, SUP + ["--export", "{d}/x.png"],
