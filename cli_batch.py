@@ -383,15 +383,22 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
                              "world")
         world_from_dict(dict(sc.world), source)
 
-    def blamed(d: dict, given: dict, options: str) -> None:
-        """Check ``d``, made from ``given`` by ``options``: the error of a value they set names
-        them, not only the file (whose own errors come first)."""
+    def blamed(d: dict, given: dict, options: list[str]) -> None:
+        """Check ``d``, made from the file's ``given`` data by ``options``: an error the file
+        alone has too (the same message) names the file; any other names the options as well,
+        for a value they set or left invalid."""
         try:
             check(d, str(path))
         except FleetError as exc:
-            check(given, str(path))
+            if not options:
+                raise
+            try:
+                check(given, str(path))
+            except FleetError as own:
+                if str(own) == str(exc):
+                    raise
             msg, head = str(exc), f"{path}: "
-            raise ScenarioError(f"{path} with {options}: "
+            raise ScenarioError(f"{path} with {' '.join(options)}: "
                                 f"{msg[len(head):] if msg.startswith(head) else msg}") from None
 
     data = load_scenario_data(path)
@@ -401,8 +408,6 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
     for text in args.set or []:
         key, value = parse_assignment(text)
         data = apply_override(data, key, yaml_value(value))
-    if args.set:
-        blamed(data, given, f"--set {' '.join(_clip(t) for t in args.set)}")
     sweep_key, values = None, ["-"]
     if args.sweep:
         if len(args.sweep) > 1:
@@ -422,10 +427,9 @@ def _variants(args: argparse.Namespace, path: Path) -> tuple[str | None, list[st
     variants: dict[str, dict] = {}
     for v in values:
         d = apply_override(data, sweep_key, yaml_value(v)) if sweep_key else data
-        if sweep_key:
-            blamed(d, data, f"--sweep {_clip(sweep_key)}={_clip(v)}")
-        else:
-            check(d, str(path))
+        # (--set and --sweep together: a --set value need not be valid alone, as before)
+        blamed(d, given, [f"--set {_clip(t)}" for t in args.set or []]
+               + ([f"--sweep {_clip(sweep_key)}={_clip(v)}"] if sweep_key else []))
         variants[v] = d
     return sweep_key, values, variants
 

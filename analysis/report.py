@@ -52,10 +52,26 @@ class RunData:
             if missing:
                 raise FleetError(f"{folder}: summary.json is damaged (no number for "
                                  f"{', '.join(missing)})")
+            if "world" in self.summary and not _world_record_ok(self.summary["world"]):
+                raise FleetError(f"{folder}: summary.json is damaged (its world record)")
         except FileNotFoundError as exc:
             raise FleetError(f"{folder}: not a fleet run folder (missing {Path(exc.filename).name})") from exc
         except (json.JSONDecodeError, KeyError, ValueError, csv.Error) as exc:
             raise FleetError(f"{folder}: run files are damaged ({exc})") from exc
+
+
+def _world_record_ok(world: Any) -> bool:
+    """Whether a run's ``world`` record has what the report reads, of the right types."""
+    def number(x: Any) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    totals = world.get("totals") if isinstance(world, dict) else None
+    unit = world.get("time_unit_seconds") if isinstance(world, dict) else None
+    return (isinstance(totals, dict) and number(world.get("horizon")) and world["horizon"] > 0
+            and (unit is None or number(unit) and unit > 0)
+            and number(totals.get("generated"))
+            and isinstance(world.get("unfinished"), list)
+            and all(isinstance(u, dict) for u in world["unfinished"]))
 
 
 def load_run(folder: str | Path) -> RunData:
@@ -120,7 +136,8 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
         *([["orders arrived", world["totals"]["generated"]]] if world else []),
         ["orders dispatched" if world else "orders", s["orders"]],
         ["delivered", s["deliveries"]],
-        *([["unfinished (listed with reasons)", len(world["unfinished"])]] if world else []),
+        *([["unfinished (listed with reasons; impossible ones too)", len(world["unfinished"])]]
+          if world else []),
         ["impossible", s["impossible"]],
         *([["horizon (time units)", _r(world["horizon"], 1)]] if world else []),
         ["makespan (time units)", _r(span, 1)],

@@ -43,7 +43,7 @@ STEPS = [
     (controller.Controller, "_cut", "cut at a change"),
     (plan_run.PlanRun, "rest", "the rest of the plan (at a cut)"),
     (reservations.Reservations, "reserve_kept", "kept robots' reservations"),
-    (spacetime, "_insert", "new robots' moves inserted into the plan"),
+    (spacetime, "insert_moves", "new robots' moves inserted into the plan"),
     (spacetime, "plan_robot", "one robot's space-time search"),
     (plan_run.PlanRun, "__init__", "plan run set-up"),
     (controller.Controller, "advance", "execution (advance)"),

@@ -129,6 +129,10 @@ _case("mc-set-not-world", WF, MC + ["--set", "layout.map=x"],
 _case("mc-set-on-a-bad-file", {"s.yaml": OK + "world: {fleet: 0, horizon: 50}\n"},
       MC + ["--set", "world.horizon=60"],
       "fleet: error: {d}/s.yaml: world.fleet: Input should be greater than or equal to 1, got 0")
+_case("mc-set-mends-the-file-and-breaks-another",
+      {"s.yaml": OK + "world: {fleet: 0, horizon: 50}\n"},
+      MC + ["--set", "world.fleet=2", "--set", "world.horizon=-1"],
+      "{d}/s.yaml with --set world.fleet=2 --set world.horizon=-1: world.horizon: Input should ")
 _case("mc-set-empty-key", WF, MC + ["--set", "=3"],
       "--set '=3': bad key ''")
 _case("mc-sweep-no-values", WF, MC + ["--sweep", "world.fleet="],

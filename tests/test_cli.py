@@ -155,9 +155,10 @@ def test_bad_budgets_from_the_api_are_scenario_errors(kw, message):
     """The API checks its budgets itself (the commands' options are checked before)."""
     from fleet.supervision.isupcon import isupcon
 
+    sc = load_scenario(CASE)
+    models = build_models(sc.layout, sc.tasks(1))
     with pytest.raises(ScenarioError, match=re.escape(message)):
-        sc = load_scenario(CASE)
-        isupcon(build_models(sc.layout, sc.tasks(1)), **kw)
+        isupcon(models, **kw)
 
 
 @pytest.mark.parametrize("detect", ["immediate", "robot"])

@@ -310,3 +310,20 @@ def test_resume_refuses_damaged_totals_or_text_in_a_number_column(tmp_path, caps
     assert err.startswith("fleet: error:") and "mixes text and numbers" in err
     # The third run is stored; the tables are those of before, none half rewritten.
     assert {p.name: p.read_bytes() for p in (out / "tables").iterdir()} == before
+
+
+def test_a_sweep_may_mend_what_the_file_leaves_invalid(tmp_path, capsys):
+    """--set and --sweep are checked together, as the batch runs them: a file whose world has
+    no valid fleet runs when the sweep gives one (checking the --set values before the sweep
+    had refused this batch), and the error of a value the options set names them."""
+    sc = tmp_path / "s.yaml"
+    sc.write_text('layout: {map: "...\\n.#.\\n..."}\n'
+                  "tasks: [{robot: 1, start: 1, item: 5, goal: 8}]\n"
+                  "world: {fleet: 0, horizon: 50}\n")
+    assert main(["montecarlo", str(sc), "--runs", "1", "--out", str(tmp_path / "a"),
+                 "--set", "world.horizon=60", "--sweep", "world.fleet=1,2"]) == 0
+    capsys.readouterr()
+    assert main(["montecarlo", str(sc), "--runs", "1", "--out", str(tmp_path / "b"),
+                 "--set", "world.horizon=60", "--sweep", "world.fleet=1,x"]) == 2
+    err = capsys.readouterr().err
+    assert f"{sc} with --set world.horizon=60 --sweep world.fleet=x: world.fleet:" in err

@@ -68,15 +68,19 @@ def test_report_of_a_world_run_agrees_with_the_runs_totals(tmp_path, capsys):
     assert world["accounted"] and totals["unfinished"] > 0 and totals["delivered"] > 0
     with open(out / "report" / "headline.csv") as f:
         head = dict(csv.reader(f))
-    assert int(head["orders arrived"]) == totals["generated"]
-    assert int(head["delivered"]) == totals["delivered"]
-    assert int(head["unfinished (listed with reasons)"]) == totals["unfinished"]
-    assert float(head["throughput (orders per hour)"]) == round(totals["throughput_per_hour"], 1)
-    for q in ("p50", "p95"):
-        assert float(head[f"order latency {q} (time units)"]) == round(totals[f"latency_{q}"], 1)
     with open(out / "orders.csv") as f:
         orders = list(csv.DictReader(f))
     delivered = [o for o in orders if o["status"] == "delivered"]
+    queued = [u for u in world["unfinished"] if u["order"] is None]  # (never dispatched)
+    # Every order that arrived is in orders.csv or was still queued; every one not delivered
+    # is unfinished: the headline from the files, against the run's own totals.
+    assert int(head["orders arrived"]) == len(orders) + len(queued) == totals["generated"]
+    assert int(head["delivered"]) == len(delivered) == totals["delivered"]
+    assert (int(head["unfinished (listed with reasons; impossible ones too)"])
+            == len(orders) - len(delivered) + len(queued) == totals["unfinished"])
+    assert float(head["throughput (orders per hour)"]) == round(totals["throughput_per_hour"], 1)
+    for q in ("p50", "p95"):
+        assert float(head[f"order latency {q} (time units)"]) == round(totals[f"latency_{q}"], 1)
     assert all(float(o["arrival"]) <= float(o["dispatched"]) for o in orders)
     lat = [float(o["delivered"]) - float(o["arrival"]) for o in delivered]
     assert abs(float(head["order latency mean (time units)"]) - sum(lat) / len(lat)) < 0.05
@@ -86,6 +90,12 @@ def test_report_of_a_world_run_agrees_with_the_runs_totals(tmp_path, capsys):
     assert len(unfinished) == totals["unfinished"] and unfinished["reason"].str.len().min() > 0
     assert pd.api.types.is_numeric_dtype(unfinished["arrival (time units)"])
     assert "Unfinished orders" in (out / "report" / "report.md").read_text()
+    doc = json.loads((out / "summary.json").read_text())
+    for damaged in ({"horizon": 400}, {**world, "horizon": "x"}, {**world, "totals": []}):
+        (out / "summary.json").write_text(json.dumps({**doc, "world": damaged}))
+        assert main(["report", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.endswith("summary.json is damaged (its world record)") and "\n" not in err
 
 
 def test_report_compares_a_single_batch_with_baselines(tmp_path, capsys):

@@ -36,8 +36,11 @@ MAX_DEPTH = 64
 """The deepest nesting of lists and mappings a YAML document may have."""
 
 
-_EXPONENT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
-"""Floats with an exponent and without a dot or the exponent's sign (YAML 1.2's form)."""
+_EXPONENT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$")
+"""Floats with an exponent, with or without a dot or the exponent's sign, as YAML 1.2 reads
+them (with YAML 1.1's underscores between digits, as its other numbers have): ``1e9``,
+``2.5e3``, ``.5E-3``. A text field given such a value reads it as that number's text
+(``name: 1e3`` is ``'1000.0'``): quote it to keep it as written."""
 
 
 def _weigh(node: Any, depth: int, memo: dict[int, int], open_: set[int]) -> int:

@@ -49,6 +49,9 @@ def t_half_width(sd: Any, n: Any, *, level: float = 0.95, sides: int = 2) -> Any
     >>> round(float(t_half_width(1.0, 4)), 4), round(float(t_half_width(1.0, 4, sides=1)), 4)
     (1.5912, 1.1767)
     """
+    if sides not in (1, 2) or not 0.0 < level < 1.0:
+        raise ValueError(f"t_half_width: sides {sides!r} must be 1 or 2 and level {level!r} "
+                         "between 0 and 1")
     from scipy.stats import t
 
     q = 1.0 - (1.0 - level) / sides
