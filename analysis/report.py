@@ -139,6 +139,8 @@ def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[A
         *([["unfinished (listed with reasons; impossible ones too)", len(world["unfinished"])]]
           if world else []),
         ["impossible", s["impossible"]],
+        *([["handed back to the dispatcher (its robot cut off; served again)",
+            s.get("returned", 0)]] if world else []),
         *([["horizon (time units)", _r(world["horizon"], 1)]] if world else []),
         ["makespan (time units)", _r(span, 1)],
         ["throughput (orders per hour)", _r(len(lat) / hours, 1) if hours > 0 else ""],

@@ -71,13 +71,17 @@ def test_report_of_a_world_run_agrees_with_the_runs_totals(tmp_path, capsys):
     with open(out / "orders.csv") as f:
         orders = list(csv.DictReader(f))
     delivered = [o for o in orders if o["status"] == "delivered"]
-    queued = [u for u in world["unfinished"] if u["order"] is None]  # (never dispatched)
+    queued = [u for u in world["unfinished"] if u["order"] is None]  # (not dispatched now)
+    kept = [o for o in orders if o["status"] != "returned"]  # (a handed-back record's order
+    # is served again as another record, or waits among the queued)
     # Every order that arrived is in orders.csv or was still queued; every one not delivered
     # is unfinished: the headline from the files, against the run's own totals.
-    assert int(head["orders arrived"]) == len(orders) + len(queued) == totals["generated"]
+    assert int(head["orders arrived"]) == len(kept) + len(queued) == totals["generated"]
     assert int(head["delivered"]) == len(delivered) == totals["delivered"]
     assert (int(head["unfinished (listed with reasons; impossible ones too)"])
-            == len(orders) - len(delivered) + len(queued) == totals["unfinished"])
+            == len(kept) - len(delivered) + len(queued) == totals["unfinished"])
+    assert int(head["handed back to the dispatcher (its robot cut off; served again)"]) == (
+        len(orders) - len(kept))
     assert float(head["throughput (orders per hour)"]) == round(totals["throughput_per_hour"], 1)
     for q in ("p50", "p95"):
         assert float(head[f"order latency {q} (time units)"]) == round(totals[f"latency_{q}"], 1)

@@ -147,3 +147,38 @@ def test_orders_whose_way_a_box_cuts_elsewhere_wait_for_the_clear():
         t = wr.totals()
         assert t["delivered"] > 0 and t["collisions"] == 0 and t["deadlocks"] == 0
     assert on_two > 5  # (boxes did fall on the corridor cell)
+
+
+def test_orders_of_robots_cut_off_on_their_way_are_served_again():
+    """Row 4 is a wall with two gaps (22 and 28), the left goals lie behind 22. A box on 22
+    cuts off a robot on its way to a left goal: it leaves by a right goal, and its order,
+    which used to be lost ('impossible' for the rest of the day), goes back to the
+    dispatcher. It is queued again only once a cell blocked then is free, and is then served
+    again with its arrival: every order that arrived is delivered or unfinished exactly once,
+    and none is impossible (an order queued again while its way was still cut would go to a
+    robot in the waiting area, which cannot reach it: impossible)."""
+    from fleet.config.scenario import scenario_from_dict
+    from fleet.operations.records import OrderStatus
+
+    sc = scenario_from_dict({"layout": {"map": ".......\n.#.#.#.\n.......\n.@@@@@.\n...@...",
+                                        "access": "above-below"}, "world": {}})
+    cfg = world_from_dict({"fleet": 4, "horizon": 600, "arrival_rate": 600, "box_rate": 60,
+                           "clear_mean": 20, "failure_rate": 0})
+    returned = 0
+    for seed in range(4):
+        wr = simulate(sc, cfg, seed=seed, check=True)
+        t = wr.totals()
+        assert wr.accounted() and t["collisions"] == 0 and t["deadlocks"] == 0, (seed, t)
+        records = list(wr.run.orders.values())
+        assert not [o for o in records if o.status is OrderStatus.IMPOSSIBLE]
+        back = [o for o in records if o.status is OrderStatus.RETURNED]
+        returned += len(back)
+        # Each order once: the arrivals of the records kept and of the unfinished orders
+        # never dispatched (again) are distinct, and as many as the orders that arrived.
+        kept = [wr.arrivals[o.order] for o in records if o.status is not OrderStatus.RETURNED]
+        waiting = [u["arrival"] for u in wr.unfinished if u["order"] is None]
+        assert len(set(kept + waiting)) == len(kept) + len(waiting) == t["generated"]
+        assert not set(wr.arrivals) & {o.order for o in back}
+        for o in back:
+            assert "handed back to the dispatcher" in o.note
+    assert returned > 3  # (robots were cut off on their way)

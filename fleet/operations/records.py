@@ -40,6 +40,11 @@ class OrderStatus(str, Enum):
     DELIVERED = "delivered"
     IMPOSSIBLE = "impossible"
     """Given up: no supervisor with the models tried, or no way left to the item or goal."""
+    RETURNED = "returned"
+    """Its robot was cut off from the item or goal (a box, a failed robot) and left: the order
+    was handed back to the world's dispatcher, which serves it again as a new record with the
+    same arrival once the way may be open (:class:`~fleet.operations.control.state.FleetState`'s
+    ``hand_back``)."""
 
     def __str__(self) -> str:
         return str(self.value)
@@ -102,6 +107,7 @@ class RunResult:
             "orders": len(self.orders),
             "deliveries": self.deliveries,
             "impossible": sum(o.status is OrderStatus.IMPOSSIBLE for o in self.orders.values()),
+            "returned": sum(o.status is OrderStatus.RETURNED for o in self.orders.values()),
             "recomputations": len(self.recomputations),
             "gave_up": sum(r.outcome.startswith("gave up") for r in self.recomputations),
             "max_recompute_seconds": max((r.seconds for r in self.recomputations), default=0.0),

@@ -91,7 +91,9 @@ def day_series(result: WorldResult, points: int = SERIES_POINTS) -> list[dict[st
     edges = np.linspace(0.0, horizon, points + 1)
     dt = horizon / points
     hours = dt * cfg.time_unit_seconds / 3600.0
-    orders = list(run.orders.values())
+    # (a record handed back is served again as another record with the same arrival: one
+    # order, counted once; its robot's trip off the grid is not an order's)
+    orders = [o for o in run.orders.values() if o.status is not OrderStatus.RETURNED]
     arrival = result.arrivals
     arrived = [arrival.get(o.order, o.dispatched) for o in orders]
     arrived += [u["arrival"] for u in result.unfinished

@@ -22,7 +22,10 @@ Processes:
   shelves a random start and goal), optionally gathering changes for a batching window, and has
   the controller recompute. An order whose shelf a box cuts off (on the item's cell, or on
   every cell it is picked from) stays queued until a clear (at the horizon: unfinished,
-  "waiting for a box ... to be cleared"), rather than being dispatched and found impossible.
+  "waiting for a box ... to be cleared"), rather than being dispatched and found impossible;
+  an order whose robot a box or a failed robot cuts off on its way is handed back (the robot
+  leaves by a goal it can reach) and queued again, with its arrival, once a cell blocked then
+  is free (its first dispatch is recorded as ``returned``).
 
 Decisions: the world acts only at real changes; between them the plan runs undisturbed, and the
 time a robot delivers is read off the current plan's schedule (the one the controller executes),
@@ -179,13 +182,17 @@ class _World:
         # Rescue and replacement robots are numbered above the fleet's 1..N.
         self.ctrl = Controller(sc, cfg.policy, cfg.mode, seed,
                                PointMass(sc.dynamics.gain, sc.dynamics.stop_distance),
-                               id_floor=cfg.fleet)
+                               id_floor=cfg.fleet, hand_back=True)
         self.items = pickable_items(lay) if lay.shelf_cells() else []
         self.starts, self.goals = lay.allowed_starts(), lay.allowed_goals()
         self.queue: list[tuple[int, Cell | None, float]] = []  # (order number, item, arrival)
         self.idle: list[RobotId] = list(range(1, cfg.fleet + 1))
         self.busy: set[RobotId] = set()
         self.arrivals: dict[int, float] = {}
+        self.number_of: dict[int, int] = {}  # order id -> the world's number of the order
+        self.returned: list[tuple[int, Cell | None, float, frozenset[Cell]]] = []
+        """Orders handed back when their robot's way was cut, with the cells blocked then:
+        each waits until one of those cells is free before it is queued again."""
         self.next_order = 0
         self.expect: dict[RobotId, float] = {}
         self.generation: dict[RobotId, int] = {}
@@ -249,11 +256,31 @@ class _World:
                 yield env.timeout(c.batching_window)
             self._dispatch()
 
+    def _take_returned(self) -> None:
+        """Take the orders the controller handed back (their robots were cut off and left)."""
+        for rec, cut in self.ctrl.take_returned():
+            self.returned.append((self.number_of.pop(rec.order), rec.item,
+                                  self.arrivals.pop(rec.order), cut))
+
+    def _requeue(self) -> None:
+        """Queue again, in arrival order, the orders handed back whose way may be open: a cell
+        blocked when they were handed back is free now (before, they would be cut off again)."""
+        self._take_returned()
+        if not self.returned:
+            return
+        blocked = frozenset(self.ctrl.blocked())
+        ready = [x for x in self.returned if not x[3] <= blocked]
+        if ready:
+            self.returned = [x for x in self.returned if x[3] <= blocked]
+            self.queue = sorted(self.queue + [(n, item, a) for n, item, a, _ in ready])
+
     def _dispatch(self) -> None:
         tasks: list[Task] = []
+        numbers: list[int] = []
         arrivals: list[float] = []
         choose = DISPATCH_POLICIES[self.cfg.dispatch]
         held: list[tuple[int, Cell | None, float]] = []
+        self._requeue()
         while self.queue and self.idle:
             number, item, arrival = self.queue.pop(choose(self.queue, self))
             if item is not None and self.stations.held_by_boxes(item, self.ctrl.boxes):
@@ -271,15 +298,17 @@ class _World:
                 start, goal = self.stations.ends(item)
             tasks.append(Task(r, start, goal, item=item))
             self.busy.add(r)
+            numbers.append(number)
             arrivals.append(arrival)
         if held:  # back in arrival order (order numbers grow with arrival)
             self.queue = sorted(self.queue + held)
         if tasks:
             self.ctrl.advance(self.env.now)
             oids = self.ctrl.dispatch(tasks, self.env.now, f"dispatch of {len(tasks)} orders")
-            for oid, arrival in zip(oids, arrivals, strict=True):
+            for oid, number, arrival in zip(oids, numbers, arrivals, strict=True):
                 if oid is not None:
                     self.arrivals[oid] = arrival
+                    self.number_of[oid] = number
             self._watch_returns()
 
     def _watch_returns(self) -> None:
@@ -439,6 +468,11 @@ def simulate(
          and w.stations.held_by_boxes(item, w.ctrl.boxes) else "waiting for a robot at the horizon"}
         for _, item, a in w.queue
     ]
+    w._take_returned()
+    unfinished += [{"order": None, "arrival": a,
+                    "reason": "handed back when its robot's way was cut (a box or a failed "
+                              "robot), waiting for the way to open"}
+                   for _, _, a, _ in sorted(w.returned)]
     for o in run.orders.values():
         if o.status in (OrderStatus.OPEN, OrderStatus.CARRIED):
             unfinished.append({"order": o.order, "arrival": w.arrivals.get(o.order),

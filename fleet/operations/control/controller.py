@@ -51,7 +51,7 @@ from fleet.operations.control.recorder import Recorder
 from fleet.operations.control.remodel import PathCache
 from fleet.operations.control.state import FleetState, RobotStatus
 from fleet.operations.detection import box_detector
-from fleet.operations.records import RunResult
+from fleet.operations.records import OrderRecord, RunResult
 from fleet.physical.dependency import Reusable, Schedule
 from fleet.physical.dynamics import PointMass
 from fleet.physical.executor import Move, schedule
@@ -86,6 +86,9 @@ class Controller:
         Mean of the exponential delay before each move (0: none).
     id_floor : int
         Rescue and replacement robots are numbered above this.
+    hand_back : bool
+        The order of a robot cut off from its item or goal goes back to the caller's
+        dispatcher (:meth:`take_returned`) rather than being impossible.
     say : callable, optional
         Progress messages.
     """
@@ -93,7 +96,8 @@ class Controller:
     def __init__(
         self, sc: Scenario, policy: str, mode: str, seed: int, pm: PointMass, *,
         rng: random.Random | None = None, speed_range: tuple[float, float] | None = None,
-        delay_mean: float = 0.0, id_floor: int = 0, say: Callable[[str], None] | None = None,
+        delay_mean: float = 0.0, id_floor: int = 0, hand_back: bool = False,
+        say: Callable[[str], None] | None = None,
     ) -> None:
         self.sc, self.policy, self.mode, self.seed, self.pm = sc, policy, mode, seed, pm
         self.delay_mean = delay_mean
@@ -102,7 +106,7 @@ class Controller:
         def draw_speed() -> float:
             return draw.uniform(*speed_range) if speed_range else 1.0
 
-        self.state = FleetState(sc.layout, draw_speed, id_floor)
+        self.state = FleetState(sc.layout, draw_speed, id_floor, hand_back)
         """The fleet and the grid now (read it; the controller changes it)."""
         self.records = Recorder(say or (lambda msg: None))
         """The run's records so far."""
@@ -175,6 +179,11 @@ class Controller:
             return dict(zip((cols["event"][out] // 10).tolist(), cols["report"][out].tolist(),
                             strict=True))
         return {mv.robot: mv.report for mv in moves if mv.dst == delivery}
+
+    def take_returned(self) -> list[tuple[OrderRecord, frozenset[Cell]]]:
+        """The records of the orders handed back (``hand_back``) since the last call, each with
+        the cells blocked when it was."""
+        return self.state.take_returned()
 
     # -- changes ----------------------------------------------------------------------------
     def dispatch(self, tasks: list[Task], t: float, cause: str | None = None) -> list[int | None]:

@@ -408,7 +408,8 @@ def _backed(robots: tuple[RobotId, ...]) -> str:
 
 
 def abandon(state: FleetState, r: RobotId, paths: GridPaths, note: str) -> bool:
-    """Report r's task impossible and send r off the grid by the nearest goal it can reach.
+    """Report r's task impossible (or hand its order back, with ``state.hand_back``) and send r
+    off the grid by the nearest goal it can reach.
 
     Returns False if r is not on the grid or no goal cell is reachable (then it parks).
     """
@@ -433,5 +434,11 @@ def abandon(state: FleetState, r: RobotId, paths: GridPaths, note: str) -> bool:
         rb.phase = TO_GOAL
     order = state.order_of(r)
     if order is not None and order.status is OrderStatus.OPEN:
-        order.status, order.note = OrderStatus.IMPOSSIBLE, f"{note}; the robot leaves by goal {g}"
+        if state.hand_back:  # (a dispatcher serves it again once the way may be open)
+            order.status = OrderStatus.RETURNED
+            order.note = f"{note}; the robot leaves by goal {g}; handed back to the dispatcher"
+            state.returned.append((order.order, frozenset(state.blocked())))
+        else:
+            order.status = OrderStatus.IMPOSSIBLE
+            order.note = f"{note}; the robot leaves by goal {g}"
     return True

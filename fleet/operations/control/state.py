@@ -74,13 +74,17 @@ class FleetState:
     """The fleet and the grid now.
 
     ``draw_speed`` gives a new robot its speed factor and ``id_floor`` is the number above which
-    rescue and replacement robots are numbered (a world's fleet keeps 1..N for itself): both are
-    configuration, given at construction.
+    rescue and replacement robots are numbered (a world's fleet keeps 1..N for itself), and
+    ``hand_back`` says what becomes of the order of a robot cut off from its item or goal: it
+    goes back to a dispatcher (``True``: :data:`~fleet.operations.records.OrderStatus.RETURNED`,
+    listed in :attr:`returned`), or is impossible (``False``: a scenario's tasks have no
+    dispatcher). All are configuration, given at construction.
     """
 
     layout: Layout
     draw_speed: Callable[[], float]
     id_floor: int = 0
+    hand_back: bool = False
     robots: dict[RobotId, RobotState] = field(default_factory=dict)
     xy: dict[RobotId, tuple[float, float]] = field(default_factory=dict)
     """Where each robot stopped, for robots that moved (others start at their cell's centre)."""
@@ -110,6 +114,16 @@ class FleetState:
     """A replacement robot was released (its rescuer docked): it must be planned."""
     gave_up_on: tuple[frozenset[tuple[RobotId, int, Cell]], frozenset[Cell]] | None = None
     """The grid state on which a search last gave up, if any."""
+    returned: list[tuple[int, frozenset[Cell]]] = field(default_factory=list)
+    """Orders handed back (``hand_back``) and not yet taken by the dispatcher
+    (:meth:`take_returned`), each with the cells blocked when it was."""
+
+    def take_returned(self) -> list[tuple[OrderRecord, frozenset[Cell]]]:
+        """The records of the orders handed back since the last call, in order, each with the
+        cells blocked when it was (its way may be open once one of them is free)."""
+        out = [(self.orders[o], cut) for o, cut in self.returned]
+        self.returned = []
+        return out
 
     # -- queries ----------------------------------------------------------------------------
     def status(self, r: RobotId) -> RobotStatus | None:
