@@ -58,6 +58,24 @@ def test_a_journal_of_another_scenario(tmp_path, capsys):
     assert "cannot be opened" in _err(capsys)
 
 
+def test_a_journal_damaged_inside_is_refused_in_one_line(tmp_path, capsys):
+    """A page overwritten in the middle of a journal: refused at start in one line (exit 2)
+    by SQLite's integrity check, whichever table the page holds (a damaged page in the table
+    the restart reads had ended in a traceback, and one elsewhere had been taken silently)."""
+    sc = load_scenario(ROOT / "scenarios" / "case_study.yaml")
+    good = tmp_path / "good.journal"
+    svc = Service(sc, fleet=30, journal=good, token=TOKEN)
+    svc.journal.close()
+    data = good.read_bytes()
+    pages = len(data) // 4096
+    assert pages >= 3
+    for page in range(1, pages):
+        bad = tmp_path / f"bad{page}.journal"
+        bad.write_bytes(data[:page * 4096] + b"\x37" * 4096 + data[(page + 1) * 4096:])
+        assert main(["serve", "--token", TOKEN, "--journal", str(bad)]) == 2, page
+        assert "damaged" in _err(capsys), page
+
+
 def test_robots_without_a_service_give_up(capsys, monkeypatch):
     monkeypatch.setattr(clients, "CONNECT_SECONDS", 0.3)
     with socket.socket() as s:

@@ -213,6 +213,20 @@ def test_the_openapi_document_says_what_the_service_answers(fuzzed):
     assert js.status_code == 200 and len(js.content) > 100_000
 
 
+def test_a_token_with_non_ascii_characters_is_refused_not_a_500(fuzzed):
+    """A bearer token with non-ASCII characters (UTF-8 bytes in the header) is a wrong token,
+    403 with the error body: comparing it as text had raised TypeError inside the token check
+    (a 500 and a traceback in the service's log)."""
+    http, tokens = fuzzed
+    for method, path in (("POST", "/api/orders"), ("GET", "/api/robots/3/command?wait=0"),
+                         ("POST", "/api/robots/3/reports")):
+        got = http.request(method, path, content=b'{"item": 33}',
+                           headers={"content-type": "application/json",
+                                    "Authorization": "Bearer héllo-token".encode()})
+        assert got.status_code == 403, (path, got.status_code, got.text[:200])
+        assert "token" in got.json()["error"]
+
+
 def test_an_unregistered_robot_is_named(fuzzed):
     http, tokens = fuzzed
     for method, path in (("GET", "/api/robots/999/command"), ("POST", "/api/robots/6/reports")):

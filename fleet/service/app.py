@@ -203,7 +203,8 @@ def create_app(svc: Service) -> FastAPI:
         return cred.credentials
 
     async def operator(token: Annotated[str, Depends(bearer)]) -> None:
-        if not hmac.compare_digest(token, svc.token):
+        # (bytes: compare_digest refuses str with non-ASCII characters, a 500)
+        if not hmac.compare_digest(token.encode(), svc.token.encode()):
             raise RequestError(403, "wrong operator token")
 
     async def robot(r: Annotated[int, Path(ge=1, le=10_000_000)],
@@ -211,7 +212,7 @@ def create_app(svc: Service) -> FastAPI:
         if r not in svc.registered:  # (robot numbers are public: GET /api/state lists them)
             raise RequestError(404, f"robot {r} is not registered "
                                     f"(POST /api/robots/{r}/register first)")
-        if not hmac.compare_digest(token, svc.robot_token(r)):
+        if not hmac.compare_digest(token.encode(), svc.robot_token(r).encode()):
             raise RequestError(403, f"not robot {r}'s token")
         return r
 

@@ -136,6 +136,18 @@ class Journal:
             self._db.execute("insert into meta values ('header', ?)", (json.dumps(dict(header)),))
             self.header = dict(header)
         else:
+            # (a restart reads the day's record: a page damaged anywhere, even outside the
+            # tables read, is refused rather than taken silently)
+            try:
+                check = self._db.execute("pragma quick_check(1)").fetchone()
+            except sqlite3.DatabaseError as e:
+                check = (str(e),)
+            if check is None or check[0] != "ok":
+                self.close()
+                said = " ".join(str(check[0] if check else "no answer").split())
+                said = said.removeprefix("*** in database main *** ")
+                raise JournalError(f"journal {self.path}: damaged (SQLite's integrity check: "
+                                   f"{said[:80]}); restore it from a copy")
             self.header = json.loads(row[0])
             want = dict(header) if header is not None else self.header
             for key in ("scenario", "fleet"):
@@ -232,7 +244,16 @@ class Journal:
 
         A day's journal holds millions of reports: the restart reads the orders and
         registrations (an index of the inputs that are not reports) and the inputs after the
-        last cycle, not the reports before it, nor (unless asked) the moves."""
+        last cycle, not the reports before it, nor (unless asked) the moves. A damaged journal
+        raises :class:`JournalError` (and is closed)."""
+        try:
+            return self._load(moves)
+        except (sqlite3.DatabaseError, ValueError, KeyError, TypeError) as e:
+            self.close()
+            raise JournalError(f"journal {self.path}: damaged ({type(e).__name__}: "
+                               f"{str(e)[:80]}); restore it from a copy") from None
+
+    def _load(self, moves: bool) -> Loaded:
         out = Loaded(dict(self.header))
         db = self._db
         meta = dict(db.execute("select key, value from meta where key != 'header'").fetchall())
