@@ -235,7 +235,10 @@ def create_app(svc: Service) -> FastAPI:
 
     @app.get("/api/state")
     async def state() -> dict[str, Any]:
-        """The fleet now: robots, boxes, order counts, recomputations."""
+        """The fleet now: robots (each with its status, ``cell``: the cell of its last
+        command, which it may still be on its way to; ``x``, ``y``: where it last reported;
+        ``to``: the point its command in flight leads to), boxes, order counts,
+        recomputations."""
         async with svc.lock:  # (the engine is not changing)
             view = svc.view
         return {**view, "time": svc.now(), "command_latency_ms": svc.metrics.latency_ms(),
