@@ -63,6 +63,11 @@ def test_a_robot_failure_is_rescued_and_its_order_delivered(case) -> None:
     eng = d.engine
     assert not d.refused, d.refused
     assert eng.state.removed and 4 in eng.state.removed  # picked up by its rescuer
+    view = eng.robots_view({})
+    # (carried off: no cell nor point in the service's state any more, and when it went)
+    assert view[4]["status"] == "failed" and view[4]["cell"] is None and view[4]["x"] is None
+    assert view[4]["removed"] == eng.state.removed[4]
+    assert all(v["removed"] is None and v["cell"] is not None for r, v in view.items() if r != 4)
     assert eng.wanted() == []  # the rescue and replacement robots have finished
     assert all(o.status is OrderStatus.DELIVERED for o in eng.state.orders.values())
     assert len(eng.state.orders) == 10

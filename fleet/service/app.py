@@ -237,7 +237,8 @@ def create_app(svc: Service) -> FastAPI:
     async def state() -> dict[str, Any]:
         """The fleet now: robots (each with its status, ``cell``: the cell of its last
         command, which it may still be on its way to; ``x``, ``y``: where it last reported;
-        ``to``: the point its command in flight leads to), boxes, order counts,
+        ``to``: the point its command in flight leads to; ``removed``: when a failed robot's
+        rescuer carried it off, after which it has no cell), boxes, order counts,
         recomputations."""
         async with svc.lock:  # (the engine is not changing)
             view = svc.view

@@ -186,6 +186,24 @@ class LiveFleet:
         return sorted(r for r, rb in self.state.robots.items()
                       if r > self.fleet and rb.status is RobotStatus.ACTIVE)
 
+    def robots_view(self, to: Mapping[RobotId, Point]) -> dict[RobotId, dict[str, Any]]:
+        """Each robot as ``GET /api/state`` shows it: its status, ``cell`` (of its last
+        command: it may still be on its way there), ``x``, ``y`` (where it last reported),
+        ``to`` (the point of its command in flight, from ``to``) and order. A failed robot
+        its rescuer has carried off is no body any more: no cell nor point, and ``removed``
+        says when (it had stayed in its old cell, beside the robots passing there)."""
+        st = self.state
+        out = {}
+        for r, rb in list(st.robots.items()):
+            gone = st.removed.get(r)
+            xy = None if gone is not None else st.xy.get(r)
+            aim = to.get(r)
+            out[r] = {"robot": r, "status": rb.status.value,
+                      "cell": None if gone is not None else rb.cell,
+                      "x": xy[0] if xy else None, "y": xy[1] if xy else None,
+                      "to": list(aim) if aim else None, "order": rb.order, "removed": gone}
+        return out
+
     def position(self, r: RobotId) -> Point | None:
         """Where robot ``r`` last reported being (``None``: waiting area or never moved)."""
         return self.state.xy.get(r)

@@ -387,14 +387,7 @@ class Service:
             return self._view[1]
         eng = self.engine
         st = eng.state
-        robots = {}
-        for r, rb in list(st.robots.items()):
-            xy = st.xy.get(r)
-            flight = self.commands.get(r)
-            robots[r] = {"robot": r, "status": rb.status.value, "cell": rb.cell,
-                         "x": xy[0] if xy else None, "y": xy[1] if xy else None,
-                         "to": [flight["x"], flight["y"]] if flight else None,
-                         "order": rb.order}
+        robots = eng.robots_view({r: (c["x"], c["y"]) for r, c in list(self.commands.items())})
         counts = {s.value: 0 for s in OrderStatus}
         for oid in self._unfinished:  # (not every order of the day: those delivered are counted)
             counts[st.orders[oid].status.value] += 1
