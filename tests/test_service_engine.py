@@ -245,15 +245,20 @@ def test_recomputations_that_take_time_keep_the_robots_apart(case, seed, delay, 
     """Whatever the recomputations' time, and with a robot failing, no two robots come
     closer than the safety distance and every order is delivered (with a failure: or given up
     with a reason, as a failed robot in an item's only access cell makes it, whatever the
-    recomputations' time)."""
+    recomputations' time; or handed back when the failed robot cut its robot off, and then
+    served again as a new record: one record per order that is not a handed-back one)."""
     inputs = case_inputs(case)
     if fail:
         inputs = sorted([*inputs, (23.0, EventRequest("failure", 1 + seed % 12))],
                         key=lambda x: x[0])
     d = drive(case, 30, inputs, seed=seed, speed=(lo, 1.5), delay=delay, recompute_time=took)
     assert d.trajectory.collisions == 0 and d.trajectory.cell_order_violations == 0
-    orders = d.engine.state.orders.values()
-    assert len(orders) == 30
+    every = d.engine.state.orders.values()
+    back = [o for o in every if o.status is OrderStatus.RETURNED]
+    assert fail or not back
+    assert all("handed back" in o.note for o in back)
+    orders = [o for o in every if o.status is not OrderStatus.RETURNED]
+    assert len(orders) == 30 and sorted(d.engine.fleet_order) == list(range(1, 31))
     done = [OrderStatus.DELIVERED] + ([OrderStatus.IMPOSSIBLE] if fail else [])
     assert all(o.status in done and (o.status is OrderStatus.DELIVERED or o.note)
                for o in orders)
@@ -586,3 +591,37 @@ def test_a_journal_whose_checkpoint_thread_has_no_connection_checkpoints_in_its_
     reader = jm.Journal(tmp_path / "j")
     assert reader.load().parts["robot:1"]["k"] == 399
     reader.close()
+
+
+def test_an_order_whose_robot_a_box_cuts_off_is_served_again_after_the_clear() -> None:
+    """Row 4 is a wall with two gaps; goal 29 lies behind gap 22. A box on 22 at t = 3 cuts
+    off the robot taking item 13 to goal 29 (the order names it; the item's own ends, 6 and
+    34, are not cut, so the shelf check does not hold the order): it leaves by a goal it can
+    reach, and its order, which was reported impossible for good, goes back to the queue,
+    held while 22 is blocked (dispatched again at once, it went to a robot in the waiting
+    area that could not reach 29: impossible); after the clear it is dispatched again and
+    delivered, every move without a collision, and a restored engine holds it as the running
+    one does."""
+    import json
+
+    from fleet.config.io import SCENARIO_DIR
+    from fleet.service.snapshot import parts, restore
+
+    sc = load_scenario(SCENARIO_DIR / "box_cuts_only_path.yaml")
+    eng = LiveFleet(sc, 2)
+    inputs = [(0.0, OrderRequest(1, 13, start=6, goal=29)), (3.0, EventRequest("box", 22))]
+    half = drive(sc, 2, inputs, engine=eng, until=40.0)
+    assert not eng.stations.held_by_boxes(13, {22})
+    first = [o for o in eng.state.orders.values() if o.status is OrderStatus.RETURNED]
+    assert len(first) == 1 and "handed back" in first[0].note
+    assert 1 not in eng.fleet_order and eng.order_status(1)["status"] == "held"
+    assert eng.cut[1] == {22}
+    saved = {k: json.loads(v) for k, v in parts(eng, list(eng.state.orders)).items()}
+    again = restore(sc, 2, saved, [OrderRequest(1, 13, 6, 29)], mode="default", seed=0,
+                    speed=lambda r: 1.0)
+    assert again.cut == eng.cut and [q.order for q in again.queue] == [1]
+    d = drive(sc, 2, [(60.0, EventRequest("clear", 22))], engine=eng, start=40.0,
+              before=half.moves)
+    o = eng.state.orders[eng.fleet_order[1]]
+    assert o.status is OrderStatus.DELIVERED and o.dispatched >= 60.0 and o.goal == 29
+    assert not eng.cut and d.trajectory.collisions == 0

@@ -29,7 +29,9 @@ report while the new plan is computed (:meth:`LiveFleet.run` beside
 Decisions where the issue is silent: orders are dispatched first in, first out to the idle
 robots of the fleet (lowest number first), entering at the start cell nearest to the item and
 leaving at the goal cell nearest to it (:class:`~fleet.operations.stations.Stations`), unless
-the order names them; an order whose way the known boxes cut waits for a clear; a box is known
+the order names them; an order whose way the known boxes cut waits for a clear, and one whose
+robot a box or a failed robot cuts off on its way goes back to the queue (the robot leaves by a
+goal it can reach), held until a cell blocked then is free, as in a world; a box is known
 once reported (``detect: immediate``) and falls on a cell a robot holds only once the robot has
 left it; a robot fails in the cell it stands in, so the failure of a moving robot takes effect
 at its report (a robot may also report its own failure with the report of its last move). Rescue and
@@ -124,7 +126,7 @@ class LiveFleet:
         """When the queued orders are dispatched next (``window`` after the first change that
         can dispatch one: an order, a robot back, a clear), ``None``: not due."""
         self.speed = speed
-        self.state = FleetState(sc.layout, lambda: 1.0, id_floor=fleet)
+        self.state = FleetState(sc.layout, lambda: 1.0, id_floor=fleet, hand_back=True)
         self.records = Recorder(say or (lambda msg: None))
         self.stations = Stations(sc.layout)
         self.items = frozenset(pickable_items(sc.layout)) if sc.layout.shelf_cells() else frozenset()
@@ -132,6 +134,12 @@ class LiveFleet:
         self.held: set[int] = set()
         self.fleet_order: dict[int, int] = {}
         """Service order id -> the controller's order id (once dispatched)."""
+        self.requests: dict[int, OrderRequest] = {}
+        """Service order id -> the order as accepted, while dispatched (to queue it again)."""
+        self.cut: dict[int, frozenset[Cell]] = {}
+        """Service orders handed back when their robot's way was cut (the controller's
+        ``hand_back``), queued again, with the cells blocked then: each is held until one of
+        them is free."""
         self.service_order: dict[int, int] = {}
         """The other way round."""
         self.in_flight: dict[RobotId, tuple[Command, Move, ReportedPlan | None]] = {}
@@ -411,15 +419,20 @@ class LiveFleet:
         tasks = []
         keep: list[OrderRequest] = []
         boxes = self.state.boxes
+        blocked = frozenset(self.state.blocked()) if self.cut else frozenset()
         for q in self.queue:
             if not idle:
                 keep.append(q)
                 continue
-            if q.item is not None and self.stations.held_by_boxes(q.item, boxes):
+            if (q.item is not None and self.stations.held_by_boxes(q.item, boxes)) or (
+                    q.order in self.cut and self.cut[q.order] <= blocked):
+                # (its shelf cut off by boxes, or handed back and every cell that cut its
+                # robot off still blocked: it would be cut off again)
                 self.held.add(q.order)
                 keep.append(q)
                 continue
             self.held.discard(q.order)
+            self.cut.pop(q.order, None)
             r = idle.pop(0)
             start, goal = self._ends(q)
             fo = self.state.add_robot(Task(r, start, goal, item=q.item), now)
@@ -427,6 +440,7 @@ class LiveFleet:
             if fo is not None:
                 self.fleet_order[q.order] = fo
                 self.service_order[fo] = q.order
+                self.requests[q.order] = q
             tasks.append(r)
         self.queue = keep
         return tasks
@@ -480,6 +494,21 @@ class LiveFleet:
         out.seconds.append(job.seconds)
         out.recomputations += 1
         self._install(job.plan)
+        self._take_returned()
+
+    def _take_returned(self) -> None:
+        """Queue again, in arrival order, the orders the recomputation handed back (their
+        robots were cut off on their way and leave by a goal they can reach)."""
+        back = self.state.take_returned()
+        for rec, cut in back:
+            so = self.service_order.pop(rec.order, None)
+            if so is None:
+                continue
+            del self.fleet_order[so]
+            self.queue.append(self.requests.pop(so))
+            self.cut[so] = cut
+        if back:
+            self.queue.sort(key=lambda q: q.order)
 
     def take_reports(self, inputs: Sequence[OrderRequest | EventRequest | Report], now: float
                      ) -> tuple[list[Command], list[OrderRequest | EventRequest | Report]]:

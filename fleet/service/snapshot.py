@@ -87,6 +87,7 @@ def parts(eng: LiveFleet, orders: Iterable[int], robots: Iterable[RobotId] | Non
         "replacement_after": [[r, _task(t), o] for r, (t, o) in
                               sorted(st.replacement_after.items())],
         "removed": sorted(st.removed.items()), "held": sorted(eng.held),
+        "cut": [[o, sorted(c)] for o, c in sorted(eng.cut.items())],
         "boxes_due": eng.boxes_due(), "fail_on_report": eng.failing(),
     })
     return out
@@ -153,6 +154,8 @@ def restore(
         st.replacement_after = {r: (Task(**t), o) for r, t, o in m["replacement_after"]}
         st.removed = {r: t for r, t in m["removed"]}
         eng.held = set(m["held"])
+        eng.cut = {int(o): frozenset(c) for o, c in m.get("cut", ())}  # (absent before 12-21)
         eng.resume_pending(m["boxes_due"], m["fail_on_report"])
     eng.queue = [q for q in orders if q.order not in eng.fleet_order]
+    eng.requests = {q.order: q for q in orders if q.order in eng.fleet_order}
     return eng
