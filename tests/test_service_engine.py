@@ -85,7 +85,9 @@ def test_orders_wait_for_a_box_to_be_cleared(case) -> None:
     assert lay.above(item) == 2 and lay.below(item) == 22
     inputs = [(0.0, EventRequest("box", 2)), (0.0, OrderRequest(1, item, arrival=0.0)),
               (50.0, EventRequest("clear", 2))]
-    d = drive(case, 5, inputs, engine=eng)
+    d = drive(case, 5, inputs[:2], engine=eng, until=10.0)
+    assert eng.order_status(1)["note"] == "waits for a clear: the known boxes cut its way"
+    d = drive(case, 5, inputs[2:], engine=eng, start=10.0, before=d.moves)
     o = eng.state.orders[eng.fleet_order[1]]
     assert o.status is OrderStatus.DELIVERED and o.dispatched == 50.0
     assert d.trajectory.collisions == 0
@@ -614,7 +616,9 @@ def test_an_order_whose_robot_a_box_cuts_off_is_served_again_after_the_clear() -
     assert not eng.stations.held_by_boxes(13, {22})
     first = [o for o in eng.state.orders.values() if o.status is OrderStatus.RETURNED]
     assert len(first) == 1 and "handed back" in first[0].note
-    assert 1 not in eng.fleet_order and eng.order_status(1)["status"] == "held"
+    status = eng.order_status(1)
+    assert 1 not in eng.fleet_order and status["status"] == "held"
+    assert status["note"].startswith("handed back") and "(22)" in status["note"]
     assert eng.cut[1] == {22}
     saved = {k: json.loads(v) for k, v in parts(eng, list(eng.state.orders)).items()}
     again = restore(sc, 2, saved, [OrderRequest(1, 13, 6, 29)], mode="default", seed=0,

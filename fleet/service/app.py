@@ -290,7 +290,8 @@ def create_app(svc: Service) -> FastAPI:
 
     @app.get("/api/orders/{oid}", responses=_errors(404, 422))
     async def order(oid: Annotated[int, Path(ge=1, le=10_000_000)]) -> dict[str, Any]:
-        """An order's status and times."""
+        """An order's status and times; ``note`` says why (an order held in the queue: what
+        it waits for; a dispatched one: what became of it)."""
         async with svc.lock:
             return svc.engine.order_status(oid)
 

@@ -222,14 +222,25 @@ class LiveFleet:
         if fo is None:
             for q in self.queue:
                 if q.order == oid:
-                    return {"order": oid, "status": (QueueState.HELD if oid in self.held
+                    held = oid in self.held
+                    return {"order": oid, "status": (QueueState.HELD if held
                                                      else QueueState.QUEUED).value,
-                            "item": q.item, "arrival": q.arrival}
+                            "item": q.item, "arrival": q.arrival,
+                            "note": self._held_note(oid) if held else ""}
             raise RequestError(404, f"no order {oid}")
         o = self.state.orders[fo]
         return {"order": oid, "status": o.status.value, "robot": o.robot, "item": o.item,
                 "start": o.start, "goal": o.goal, "dispatched": o.dispatched,
                 "picked": o.picked, "delivered": o.delivered, "note": o.note}
+
+    def _held_note(self, oid: int) -> str:
+        """Why queued order ``oid`` is held (its status's ``note``, as dispatched ones have)."""
+        cut = self.cut.get(oid)
+        if cut is not None:
+            cells = ", ".join(str(c) for c in sorted(cut)[:8]) + (", ..." if len(cut) > 8 else "")
+            return (f"handed back: its robot was cut off on its way; waits until one of the "
+                    f"cells blocked then is free ({cells})")
+        return "waits for a clear: the known boxes cut its way"
 
     def take_moves(self) -> list[Move]:
         """The moves reported since the last call (for the journal, the trajectory checker)."""
