@@ -183,9 +183,10 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     earlier = "" if not o0.get("delivered") and not o0.get("impossible") else (
         f" (the service's totals, with its earlier orders: {o.get('delivered', 0)} delivered, "
         f"{o.get('impossible', 0)} impossible)")
-    print(f"  robots {st.robots}, moves {st.moves}, breakdowns {st.failures}, orders sent "
-          f"{st.orders_sent}, delivered {done['delivered']}, impossible {done['impossible']}, "
-          f"unfinished {left}{earlier}")
+    print(f"  robots {st.robots}, moves {st.moves}, breakdowns {st.failures}, orders this "
+          f"command sent {st.orders_sent}; the service's orders in this run (any client's): "
+          f"delivered {done['delivered']}, impossible {done['impossible']}, unfinished "
+          f"{left}{earlier}")
     print(f"  report round trip (ms): median {ms(q(0.5))}, p99 {ms(q(0.99))}; command latency "
           f"(ms): p50 {ms(lat.get('p50'))}, p99 {ms(lat.get('p99'))}")
     for line in st.refused[:5]:
