@@ -225,10 +225,10 @@ class _World:
         self._take_returned()
         if not self.returned:
             return
-        blocked = frozenset(self.ctrl.blocked())
-        ready = [x for x in self.returned if not x[3] <= blocked]
+        open_ = self.ctrl.state.way_may_be_open
+        ready = [x for x in self.returned if open_(x[3])]
         if ready:
-            self.returned = [x for x in self.returned if x[3] <= blocked]
+            self.returned = [x for x in self.returned if not open_(x[3])]
             self.queue = sorted(self.queue + [(n, item, a) for n, item, a, _ in ready])
 
     def _dispatch(self) -> None:

@@ -430,13 +430,12 @@ class LiveFleet:
         tasks = []
         keep: list[OrderRequest] = []
         boxes = self.state.boxes
-        blocked = frozenset(self.state.blocked()) if self.cut else frozenset()
         for q in self.queue:
             if not idle:
                 keep.append(q)
                 continue
             if (q.item is not None and self.stations.held_by_boxes(q.item, boxes)) or (
-                    q.order in self.cut and self.cut[q.order] <= blocked):
+                    q.order in self.cut and not self.state.way_may_be_open(self.cut[q.order])):
                 # (its shelf cut off by boxes, or handed back and every cell that cut its
                 # robot off still blocked: it would be cut off again)
                 self.held.add(q.order)

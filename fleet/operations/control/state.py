@@ -118,6 +118,11 @@ class FleetState:
     """Orders handed back (``hand_back``) and not yet taken by the dispatcher
     (:meth:`take_returned`), each with the cells blocked when it was."""
 
+    def way_may_be_open(self, cut: frozenset[Cell]) -> bool:
+        """Whether an order handed back with the cells ``cut`` blocked may be served again:
+        one of them is free now (while all are blocked, its robot would be cut off again)."""
+        return not cut <= self.blocked()
+
     def take_returned(self) -> list[tuple[OrderRecord, frozenset[Cell]]]:
         """The records of the orders handed back since the last call, in order, each with the
         cells blocked when it was (its way may be open once one of them is free)."""
