@@ -225,7 +225,7 @@ class _World:
         self._take_returned()
         if not self.returned:
             return
-        open_ = self.ctrl.state.way_may_be_open
+        open_ = self.ctrl.way_may_be_open
         ready = [x for x in self.returned if open_(x[3])]
         if ready:
             self.returned = [x for x in self.returned if not open_(x[3])]

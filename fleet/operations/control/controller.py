@@ -180,6 +180,11 @@ class Controller:
                             strict=True))
         return {mv.robot: mv.report for mv in moves if mv.dst == delivery}
 
+    def way_may_be_open(self, cut: frozenset[Cell]) -> bool:
+        """Whether an order handed back with the cells ``cut`` blocked may be served again
+        (:meth:`FleetState.way_may_be_open <fleet.operations.control.state.FleetState.way_may_be_open>`)."""
+        return self.state.way_may_be_open(cut)
+
     def take_returned(self) -> list[tuple[OrderRecord, frozenset[Cell]]]:
         """The records of the orders handed back (``hand_back``) since the last call, each with
         the cells blocked when it was."""
