@@ -111,8 +111,10 @@ def _safety_rows(s: dict[str, Any], t0: float) -> list[tuple[str, Any]]:
 
 
 def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path: Path,
-                   dt: float = 0.1, series: Any = (), world: Any = None) -> None:
-    """The run folder (``world``: a world's :class:`~fleet.operations.world.WorldResult`)."""
+                   dt: float = 0.1, series: Any = (), world: Any = None,
+                   totals: Any = None) -> None:
+    """The run folder (``world``: a world's :class:`~fleet.operations.world.WorldResult`,
+    with its ``totals`` already computed)."""
     from analysis.run_outputs import ANIMATION_MAX_CELLS, write_run_outputs
     from fleet.physical.dynamics import PointMass
 
@@ -126,7 +128,7 @@ def _write_outputs(args: argparse.Namespace, res: Any, sc: Any, out: Path, path:
         files = write_run_outputs(
             res, sc.layout, PointMass(sc.dynamics.gain, sc.dynamics.stop_distance), out,
             animation=animation, scenario_path=path, dt=dt, series=series,
-            world=None if world is None else world.record(),
+            world=None if world is None else world.record(totals),
             arrivals=None if world is None else world.arrivals,
         )
     except OSError as exc:
@@ -175,7 +177,7 @@ def _run_world(args: argparse.Namespace, path: Path, sc: Any) -> int:
     from fleet.operations.timeseries import day_series
 
     _write_outputs(args, wr.run, sc, out, path, dt=max(0.1, cfg.horizon / 4000),
-                   series=day_series(wr), world=wr)
+                   series=day_series(wr), world=wr, totals=t)
     unsafe = t["collisions"] + t["cell_order_violations"] + t["rejected_plans"]
     if unsafe or not wr.accounted():
         return 1

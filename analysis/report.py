@@ -121,12 +121,12 @@ def _r(x: Any, digits: int = 3) -> Any:
     return "" if math.isnan(v) else round(v, digits)
 
 
-def _tables(run: RunData, unit: float) -> dict[str, tuple[list[str], list[list[Any]]]]:
+def _tables(run: RunData, unit: float, latencies: list[tuple[str, float]]
+            ) -> dict[str, tuple[list[str], list[list[Any]]]]:
     """The report's tables: numbers in numeric columns (units in the headers), text only in the
     text columns (kinds, causes, outcomes, statuses, notes), empty where there is no value."""
     s = run.summary
     world = s.get("world") if isinstance(s.get("world"), dict) else None
-    latencies = _latencies(run)
     lat = [x for _, x in latencies]
     span = float(s["makespan"]) or math.nan
     # (a world's throughput is over its horizon, as its own totals and fleet montecarlo's are;
@@ -228,14 +228,13 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def _plots(run: RunData, out: Path) -> dict[str, Path]:
+def _plots(run: RunData, out: Path, lat: list[float]) -> dict[str, Path]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     files: dict[str, Path] = {}
-    lat = [x for _, x in _latencies(run)]
     fig, ax = plt.subplots(figsize=(5, 3))
     ax.hist(lat, bins=_bin_edges(lat, min(20, max(1, len(lat)))), color="#1f77b4")
     ax.set_xlabel("order latency (time units)")
@@ -329,7 +328,8 @@ def write_report(
         time_unit_seconds = float(given) if isinstance(given, (int, float)) and given > 0 else 1.0
     out = run.folder / "report"
     out.mkdir(exist_ok=True)
-    tables = _tables(run, time_unit_seconds)
+    latencies = _latencies(run)
+    tables = _tables(run, time_unit_seconds, latencies)
     tables["baselines"] = _baselines(run)
     written: list[Path] = []
     for name, (header, rows) in tables.items():
@@ -339,7 +339,7 @@ def write_report(
             w.writerow(header)
             w.writerows(rows)
         written.append(p)
-    plots = _plots(run, out)
+    plots = _plots(run, out, [x for _, x in latencies])
     written += plots.values()
     s = run.summary
     title = f"Run report: {s['scenario']} ({s['policy']} policy, seed {s['seed']})"

@@ -135,9 +135,10 @@ def write_run_outputs(
             w.writerow(fields)
             for o in result.orders.values():
                 # (arrival: a world's order arrives before it is dispatched; none in a scenario)
-                got = {"arrival": (arrivals or {}).get(o.order)}
+                arrival = (arrivals or {}).get(o.order)
                 w.writerow(["" if v is None else round(v, 6) if isinstance(v, float) else v
-                            for v in (got[k] if k in got else getattr(o, k) for k in fields)])
+                            for v in (arrival if k == "arrival" else getattr(o, k)
+                                      for k in fields)])
         if series:
             with open(tmp / "series.csv", "w", newline="") as f:
                 w = csv.writer(f)

@@ -83,14 +83,16 @@ class WorldResult:
         done = sum(o.status is OrderStatus.DELIVERED for o in self.run.orders.values())
         return done + len(self.unfinished) == self.total_arrivals
 
-    def record(self) -> dict[str, Any]:
+    def record(self, totals: dict[str, Any] | None = None) -> dict[str, Any]:
         """The world's own account of its orders, as plain data (a run folder's
         ``summary.json`` keeps it under ``world``): its horizon and time unit, the
-        :meth:`totals`, whether every order that arrived is accounted for, and each unfinished
-        order with its reason (orders still queued at the horizon have no order id)."""
+        :meth:`totals` (``totals``: those already computed), whether every order that arrived
+        is accounted for, and each unfinished order with its reason (orders still queued at the
+        horizon have no order id)."""
         return {"horizon": self.config.horizon,
                 "time_unit_seconds": self.config.time_unit_seconds,
-                "accounted": self.accounted(), "totals": self.totals(),
+                "accounted": self.accounted(),
+                "totals": totals if totals is not None else self.totals(),
                 "unfinished": [dict(u) for u in self.unfinished]}
 
     def totals(self) -> dict[str, Any]:

@@ -56,7 +56,14 @@ from fleet.errors import BudgetExceededError, FleetError
 from fleet.models.automaton import RobotModel
 from fleet.supervision.budget import Budget
 from fleet.supervision.reservations import Reservations, cycle_free, plan_robot
-from fleet.supervision.timed import Timed, insert_moves, merge_moves, per_round, timed_moves
+from fleet.supervision.timed import (
+    Timed,
+    insert_moves,
+    merge_moves,
+    per_round,
+    timed_moves,
+    track,
+)
 from fleet.supervision.walks import find_path, least_walled_path
 from fleet.supervision.yielding import BackedOff, Sidings, make_way
 from fleet.types import Event
@@ -246,8 +253,7 @@ def _prioritized(
     pending = {i: c for i, c in (rescues or {}).items() if plans[i] is None}
     for i, c in (rescues or {}).items():
         if i not in pending:
-            cells = models[i].cells
-            _hold_until_docked(res, i, c, [cells[s] for s in per_round(pos[i], plans[i] or [])])
+            _hold_until_docked(res, i, c, track(models[i], pos[i], plans[i] or []))
     todo = [i for i in range(len(models)) if plans[i] is None]
     on_grid = [i for i in todo if 0 < models[i].cells[pos[i]] < delivery]
     waiting = [i for i in todo if not 0 < models[i].cells[pos[i]] < delivery]
@@ -281,9 +287,9 @@ def _prioritized(
         st = _plan_one(m, pos[i], res, walls_i, budget, guaranteed or not 0 < own < delivery,
                        (prefix or {}).get(i, ()))
         plans[i] = timed_moves(m, st)
-        track = [m.cells[s] for s in st]
-        res.reserve(i, track)
-        _hold_until_docked(res, i, c, track)
+        cells_on = [m.cells[s] for s in st]
+        res.reserve(i, cells_on)
+        _hold_until_docked(res, i, c, cells_on)
     _plan_on_grid(on_grid, models, pos, plans, res, walls, budget, guaranteed, prefix or {},
                   sidings=sidings)
     for i in waiting:
