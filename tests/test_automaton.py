@@ -207,7 +207,8 @@ def test_models_have_exactly_the_shortest_paths_networkx_finds(inst):
         task.position is None)
 
 
-_FIELDS = ("robot", "task", "cells", "phases", "succ", "remaining", "initial", "marked", "delivery")
+_FIELDS = ("robot", "task", "cells", "phases", "next_events", "next_states", "succ", "remaining",
+           "initial", "marked", "delivery")
 
 
 @st.composite
@@ -265,6 +266,31 @@ def test_models_built_together_are_the_models_built_one_by_one(inst):
     assert not errors
     for a, b in zip(together, one_by_one, strict=True):
         assert [getattr(a, f) for f in _FIELDS] == [getattr(b, f) for f in _FIELDS]
+
+
+def test_a_models_moves_read_as_pairs_by_event_and_by_target(case_layout):
+    """``after``, ``event_to``, ``succ`` and ``transitions`` read the same moves; an event not
+    defined at a state is a KeyError; states of a model with the same directions share their
+    event tuple (the batch builder makes one per model and direction sequence)."""
+    tasks = [Task(3, 1, 61, item=59), Task(4, 2, 62, item=33), Task(5, 5, 65, position=25)]
+    for m in build_models(case_layout, tasks):
+        moves = 0
+        for s in range(m.num_states):
+            pairs = list(zip(m.next_events[s], m.next_states[s], strict=True))
+            assert list(m.succ[s]) == pairs
+            assert len({e for e, _ in pairs}) == len(pairs)  # (one move per event)
+            for e, t in pairs:
+                assert m.after(s, e) == t and m.event_to(s, t) == e
+                assert m.cells[t] != m.cells[s] and e // 10 == m.robot
+            for e in set(m.events) - set(m.next_events[s]):
+                with pytest.raises(KeyError):
+                    m.after(s, e)
+            moves += len(pairs)
+        assert m.transitions() == [(s, e, t) for s, out in enumerate(m.succ) for e, t in out]
+        assert len(m.transitions()) == moves
+        shared = {}
+        for ev in m.next_events:
+            assert shared.setdefault(ev, ev) is ev
 
 
 @settings(max_examples=100, deadline=None)

@@ -8,6 +8,7 @@ supervisor it returns passes the independent verifier and is included in libFAUD
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -16,7 +17,7 @@ from hypothesis import strategies as st
 
 from fleet.config.movingai import read_map, read_scen, scen_tasks
 from fleet.errors import FleetError, NoSupervisorError
-from fleet.models.automaton import build_model
+from fleet.models.automaton import build_model, split_moves
 from fleet.models.batch import build_models
 from fleet.models.detour import build_detour_model
 from fleet.models.layout import parse_ascii
@@ -87,9 +88,8 @@ def test_verifier_rejects_a_nondeterministic_model():
     # Give the start cell a second target for its first event: the verifier must notice.
     s = m.initial
     (e, t), *_ = m.succ[s]
-    bad = type(m)(m.robot, m.task, m.cells, m.phases,
-                  [out + ((e, m.marked),) if k == s else out for k, out in enumerate(m.succ)],
-                  m.remaining, m.initial, m.marked, m.delivery)
+    bad = dataclasses.replace(m, **split_moves(
+        [out + ((e, m.marked),) if k == s else out for k, out in enumerate(m.succ)]))
     sup_bad = type(sup).from_plan([bad], sup.initial, sup.plan, sup.rounds)
     problems = verify_supervisor(sup_bad, layout=lay).problems
     assert any("nondeterministic" in p for p in problems), problems

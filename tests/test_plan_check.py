@@ -7,6 +7,7 @@ import pytest
 import fleet.operations.control.reconfigure as controller
 from fleet.config.io import SCENARIO_DIR, load_scenario
 from fleet.errors import VerificationError
+from fleet.models.automaton import split_moves
 from fleet.operations.run import run_scenario
 from fleet.supervision.isupcon import isupcon
 from fleet.supervision.supervisor import Supervisor
@@ -68,7 +69,7 @@ def _tampered(model, state, new_event=None, new_target=None):
     (e, b), *others = succ[state]
     succ[state] = ((new_event if new_event is not None else e,
                     new_target if new_target is not None else b), *others)
-    return dataclasses.replace(model, succ=succ)
+    return dataclasses.replace(model, **split_moves(succ))
 
 
 @pytest.mark.parametrize("problem", ["direction", "shelf", "blocked"])

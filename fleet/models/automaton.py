@@ -41,6 +41,7 @@ __all__ = [
     "DELIVERED",
     "MAX_MODEL_STATES",
     "RobotModel",
+    "split_moves",
     "picks",
     "GridPaths",
     "build_model",
@@ -79,8 +80,12 @@ class RobotModel:
         The task the model was built from.
     cells, phases
         Cell (0 waiting, ``delivery`` for delivered) and phase of each state.
-    succ
-        ``succ[s]`` is a tuple of ``(event, next_state)`` pairs: the transitions defined at s.
+    next_events, next_states
+        The transitions defined at state ``s``: their events ``next_events[s]`` and the states
+        they lead to ``next_states[s]``, in the same order (a state has one transition per
+        event). Two tuples per state rather than one pair per transition: a build makes no
+        object per transition, and robots of one build share their ``next_events`` tuples
+        (BENCHMARKS.md, the 1,000 automata's build). :attr:`succ` pairs them.
     remaining
         Number of events from each state to the marked state (the same on every path, since all
         paths are shortest).
@@ -92,7 +97,8 @@ class RobotModel:
     task: Task
     cells: list[Cell]
     phases: list[int]
-    succ: list[tuple[tuple[Event, int], ...]]
+    next_events: list[tuple[Event, ...]]
+    next_states: list[tuple[int, ...]]
     remaining: list[int]
     initial: int
     marked: int
@@ -107,9 +113,35 @@ class RobotModel:
     def num_states(self) -> int:
         return len(self.cells)
 
+    @cached_property
+    def succ(self) -> list[tuple[tuple[Event, int], ...]]:
+        """``succ[s]``: the ``(event, next_state)`` pairs of the transitions defined at ``s``
+        (made on first use: the planners read :attr:`next_states` and :meth:`after`)."""
+        return [tuple(zip(e, t, strict=True))
+                for e, t in zip(self.next_events, self.next_states, strict=True)]
+
+    def after(self, state: int, event: Event) -> int:
+        """The state ``event`` leads to from ``state``.
+
+        Raises
+        ------
+        KeyError
+            ``event`` is not defined at ``state``.
+        """
+        try:
+            return self.next_states[state][self.next_events[state].index(event)]
+        except ValueError:
+            raise KeyError(event) from None
+
+    def event_to(self, state: int, target: int) -> Event:
+        """The event of the transition from ``state`` to ``target`` (which must be one)."""
+        return self.next_events[state][self.next_states[state].index(target)]
+
     def transitions(self) -> list[tuple[int, Event, int]]:
         """All transitions ``(state, event, next_state)``."""
-        return [(s, e, t) for s, out in enumerate(self.succ) for e, t in out]
+        return [(s, e, t) for s, (es, ts) in enumerate(zip(self.next_events, self.next_states,
+                                                           strict=True))
+                for e, t in zip(es, ts, strict=True)]
 
     def label(self, state: int) -> str:
         """Readable state name: the cell number, primed in phase 3 if the cell is also in phase 1."""
@@ -144,6 +176,23 @@ class RobotModel:
     def trip_length(self) -> int:
         """Events from the initial state to delivery."""
         return self.remaining[self.initial]
+
+
+def split_moves(succ: Iterable[Iterable[tuple[Event, int]]]
+                ) -> dict[str, list[tuple[int, ...]]]:
+    """The ``next_events`` and ``next_states`` of :class:`RobotModel` (keyword arguments)
+    from each state's ``(event, next_state)`` pairs.
+
+    >>> split_moves([[(15, 1)], [(13, 2), (15, 3)], []])
+    {'next_events': [(15,), (13, 15), ()], 'next_states': [(1,), (2, 3), ()]}
+    """
+    events: list[tuple[int, ...]] = []
+    states: list[tuple[int, ...]] = []
+    for out in succ:
+        pairs = tuple(out)
+        events.append(tuple(e for e, _ in pairs))
+        states.append(tuple(t for _, t in pairs))
+    return {"next_events": events, "next_states": states}
 
 
 def validate_task(layout: Layout, task: Task, blocked: frozenset[Cell] = frozenset()) -> None:
@@ -491,7 +540,7 @@ def _freeze(b: _Builder, task: Task, initial: int, marked: int | None = None) ->
         task=task,
         cells=b.cells,
         phases=b.phases,
-        succ=[tuple(s) for s in b.succ],
+        **split_moves(b.succ),
         remaining=b.remaining,
         initial=initial,
         marked=b.index[(DELIVERED, b.delivery)] if marked is None else marked,
@@ -516,7 +565,7 @@ def without_reversing(m: RobotModel, heading: int) -> RobotModel:
         Every first move reverses (the robot faces a dead end).
     """
     bad = REVERSE.get(heading)
-    out0 = m.succ[m.initial]
+    out0 = tuple(zip(m.next_events[m.initial], m.next_states[m.initial], strict=True))
     first = tuple((e, t) for e, t in out0 if e % 10 != bad)
     if len(first) == len(out0):
         return m
@@ -531,7 +580,7 @@ def without_reversing(m: RobotModel, heading: int) -> RobotModel:
         keep[t] = True
     while todo:
         s = todo.pop()
-        for _, t in m.succ[s]:
+        for t in m.next_states[s]:
             if not keep[t]:
                 keep[t] = True
                 todo.append(t)
@@ -539,11 +588,12 @@ def without_reversing(m: RobotModel, heading: int) -> RobotModel:
     states = [s for s in range(m.num_states) if keep[s]]
     for i, s in enumerate(states):
         new[s] = i
-    succ = [tuple((e, new[t]) for e, t in (first if s == m.initial else m.succ[s]))
-            for s in states]
+    moves = [tuple(zip(*first, strict=True)) if s == m.initial
+             else (m.next_events[s], m.next_states[s]) for s in states]
     return RobotModel(
         robot=m.robot, task=m.task, cells=[m.cells[s] for s in states],
-        phases=[m.phases[s] for s in states], succ=succ,
+        phases=[m.phases[s] for s in states], next_events=[e for e, _ in moves],
+        next_states=[tuple(new[t] for t in ts) for _, ts in moves],
         remaining=[m.remaining[s] for s in states], initial=new[m.initial],
         marked=new[m.marked], delivery=m.delivery,
     )

@@ -249,46 +249,81 @@ def _build_many(
     s0 = offset[wait == 1]
     remaining[s0] = remaining[first[wait == 1]] + 1  # (cells and phases of s0 are 0 already)
     # edges: the legs', then the south moves joining the pieces. An event is written as its
-    # index in ``events`` (model k's four events at 4k..4k+3), a target as its state's number
-    # in its own model: both index tables of Python ints that every move then shares (as the
-    # states' cells, phases and remaining counts share ``numbers``).
+    # direction's index, a target as its state's number in its own model.
     e_src = [base[L.edge_leg] + L.edge_from]
     e_dst = [base[L.edge_leg] - offset[owner[L.edge_leg]] + L.edge_to]
-    e_ev = [4 * owner[L.edge_leg] + L.edge_dir]
+    e_dir = [L.edge_dir]
     goal_at = offset + base3 + n3 - 1
     south = DIRECTIONS.index(SOUTH)
-    joins = [(s0, (first - offset)[wait == 1], wait == 1),
-             (item_at - 1, item_at - offset[ab], ab),
-             (item_at, item_at + 1 - offset[ab], ab),
-             (goal_at, size - 1, np.ones(n, dtype=bool))]
-    for frm, to, mask in joins:
+    joins = [(s0, (first - offset)[wait == 1]),
+             (item_at - 1, item_at - offset[ab]),
+             (item_at, item_at + 1 - offset[ab]),
+             (goal_at, size - 1)]
+    for frm, to in joins:
         e_src.append(frm)
         e_dst.append(to)
-        e_ev.append(4 * np.flatnonzero(mask) + south)
-    src_all, dst_all, ev_all = (np.concatenate(x) for x in (e_src, e_dst, e_ev))
+        e_dir.append(np.full(len(frm), south))
+    src_all, dst_all, dir_all = (np.concatenate(x) for x in (e_src, e_dst, e_dir))
     order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
-    events = np.array((10 * robot[:, None] + np.asarray(DIRECTIONS)).ravel().tolist(), dtype=object)
+    counts = np.bincount(src_all, minlength=total)
+    # (targets as Python ints from one shared table, as the states' cells, phases and
+    # remaining counts share it)
     numbers = np.array(range(max(int(size.max()), layout.delivery + 1, int(remaining.max()) + 1)),
                        dtype=object)
-    succ = _group(events[ev_all[order]], numbers[dst_all[order]],
-                  np.bincount(src_all, minlength=total))
+    next_states = _group(numbers[dst_all[order]], counts)
+    next_events = _event_tuples(robot, np.repeat(np.arange(n), size), src_all[order],
+                                dir_all[order], counts)
     cells_l, phases_l, remaining_l = (numbers[x].tolist() for x in (cells, phases, remaining))
     out = []
     for k, (t, _) in enumerate(planned):
         a, b = int(offset[k]), int(offset[k] + size[k])
         out.append(RobotModel(
-            robot=t.robot, task=t, cells=cells_l[a:b], phases=phases_l[a:b], succ=succ[a:b],
+            robot=t.robot, task=t, cells=cells_l[a:b], phases=phases_l[a:b],
+            next_events=next_events[a:b], next_states=next_states[a:b],
             remaining=remaining_l[a:b], initial=0, marked=b - a - 1, delivery=layout.delivery))
     return out
 
 
-def _group(events: np.ndarray, targets: np.ndarray,
-           counts: np.ndarray) -> list[tuple[tuple[Event, int], ...]]:
-    """The moves ``(events[i], targets[i])`` (object arrays of Python ints) cut into
-    consecutive tuples of ``counts[s]`` moves, one per state ``s``. States of equally many moves
-    are done together, a column of their j-th moves at a time: ``zip`` makes the pairs and the
-    tuples in C (a tuple per state built in Python took half the time of building all the
-    models; pairs made first and picked by index took a third more than this)."""
+def _event_tuples(robot: np.ndarray, model_of: np.ndarray, src: np.ndarray, dirs: np.ndarray,
+                  counts: np.ndarray) -> list[tuple[Event, ...]]:
+    """Each state's tuple of events, one tuple object for all the states of a model that have
+    the same moves' directions in the same order (a model has a few such tuples: most states
+    move on in one or two directions). ``src``/``dirs``: the moves' states and direction
+    indices, grouped by state, in order; ``model_of``: each state's model; ``counts``: each
+    state's number of moves."""
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    place = np.arange(len(src)) - starts[src]
+    # (the directions as the digits 1-4 of a number in base 5: a state's moves, in order)
+    code = np.bincount(src, weights=(dirs + 1) * 5.0 ** place,
+                       minlength=len(counts)).astype(np.int64)
+    # Codes numbered by rank among those present (a few), so that (model, code) is a small
+    # dense key: a lookup table, not a sort of every state.
+    present = np.flatnonzero(np.bincount(code))
+    rank = np.zeros(int(present[-1]) + 1 if len(present) else 1, dtype=np.int64)
+    rank[present] = np.arange(len(present))
+    key = model_of * len(present) + rank[code]
+    used = np.zeros(len(robot) * max(len(present), 1), dtype=bool)
+    used[key] = True
+    kinds = np.flatnonzero(used)
+    number = np.zeros(len(used), dtype=np.int64)
+    number[kinds] = np.arange(len(kinds))
+    made = np.empty(len(kinds), dtype=object)
+    for i, (r, c) in enumerate(zip((kinds // len(present)).tolist(),
+                                   present[kinds % len(present)].tolist(), strict=True)):
+        ev: list[Event] = []
+        while c:
+            c, d = divmod(c, 5)
+            ev.append(10 * int(robot[r]) + DIRECTIONS[d - 1])
+        made[i] = tuple(ev)
+    result: list[tuple[Event, ...]] = made[number[key]].tolist()
+    return result
+
+
+def _group(targets: np.ndarray, counts: np.ndarray) -> list[tuple[int, ...]]:
+    """The moves' targets ``targets[i]`` (an object array of Python ints) cut into
+    consecutive tuples of ``counts[s]``, one per state ``s``. States of equally many moves are
+    done together, a column of their j-th targets at a time: ``zip`` makes the tuples in C (a
+    tuple per state built in Python took half the time of building all the models)."""
     out = np.empty(len(counts), dtype=object)
     out.fill(())  # (an array from a list of empty tuples would be 2-d: 50 ms at 640,000 states)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -296,9 +331,8 @@ def _group(events: np.ndarray, targets: np.ndarray,
         states = np.flatnonzero(counts == k)
         if len(states):
             at = starts[states]
-            cols = [zip(events[at + j].tolist(), targets[at + j].tolist(), strict=True)
-                    for j in range(k)]
-            # (fromiter keeps each tuple one object; a list would become a 3-d array)
+            cols = [targets[at + j].tolist() for j in range(k)]
+            # (fromiter keeps each tuple one object; a list would become a 2-d array)
             out[states] = np.fromiter(zip(*cols, strict=True), dtype=object, count=len(states))
-    result: list[tuple[tuple[Event, int], ...]] = out.tolist()
+    result: list[tuple[int, ...]] = out.tolist()
     return result

@@ -108,9 +108,9 @@ def _rounds_schedule(
 
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
-        for ee, t in models[i].succ[state[i]]:
-            if ee == e:
-                return t
+        m = models[i]
+        if e in m.next_events[state[i]]:
+            return m.after(state[i], e)
         raise ScenarioError(f"event {e} is not defined for robot {e // 10} at its state")
 
     nth = dict.fromkeys(index, 0)
@@ -281,5 +281,5 @@ def apply_moves(models: Sequence[RobotModel], initial: Sequence[int], moves: Seq
     state = list(initial)
     for mv in moves:
         i = index[mv.robot]
-        state[i] = dict(models[i].succ[state[i]])[mv.event]
+        state[i] = models[i].after(state[i], mv.event)
     return state

@@ -91,10 +91,10 @@ class ReportedPlan:
             i = index[r]
             m = sup.models[i]
             here = sup.initial[i]
-            succ = m.succ
+            evs, succ = m.next_events, m.next_states
             states = [here]
             for e in walked[a:b].tolist():
-                for ev, t in succ[here]:
+                for ev, t in zip(evs[here], succ[here], strict=True):
                     if ev == e:
                         here = t
                         break
@@ -208,7 +208,8 @@ class ReportedPlan:
         m, here = self.sup.models[i], self.state[i]
         # (each command checked against the automaton, from the state the robot's commanded
         # moves reach: what the robots are told is a move of the verified plan)
-        if ((e, after) not in m.succ[here] or m.cells[here] != self.src[p]
+        if ((e, after) not in zip(m.next_events[here], m.next_states[here], strict=True)
+                or m.cells[here] != self.src[p]
                 or m.cells[after] != self.dst[p]):  # pragma: no cover - a defect
             raise RuntimeError(f"plan position {p}: event {e} from state {here} is not the "
                                f"automaton's move to state {after}")

@@ -130,14 +130,14 @@ def optimal_makespan(
                 a[(s, t)] = m.NewBoolVar(f"at{r}_{s}_{t}")
         mvs: dict[tuple[int, int, int], cp_model.IntVar] = {}
         for s in range(g.num_states):
-            for _, w in g.succ[s]:
+            for w in g.next_states[s]:
                 for t in range(1, H + 1):
                     if (s, t - 1) in a and (w, t) in a:
                         mvs[(s, w, t)] = m.NewBoolVar(f"mv{r}_{s}_{w}_{t}")
         m.Add(a[(g.initial, 0)] == 1)
         pred: dict[int, list[int]] = {}
         for u in range(g.num_states):
-            for _, w in g.succ[u]:
+            for w in g.next_states[u]:
                 pred.setdefault(w, []).append(u)
         stay = {
             (s, t): m.NewBoolVar(f"st{r}_{s}_{t}")
@@ -153,7 +153,7 @@ def optimal_makespan(
                     inflow.append(stay[(s, t)])
                 m.Add(var == sum(inflow))
             if t < H:
-                outflow = [mvs[(s, w, t + 1)] for _, w in g.succ[s] if (s, w, t + 1) in mvs]
+                outflow = [mvs[(s, w, t + 1)] for w in g.next_states[s] if (s, w, t + 1) in mvs]
                 if (s, t + 1) in stay:
                     outflow.append(stay[(s, t + 1)])
                 m.Add(var == sum(outflow))
@@ -221,7 +221,7 @@ def optimal_makespan(
     for r, g in enumerate(models):
         for (u, w, t), var in mv[r].items():
             if solver.Value(var):
-                e = next(ev for ev, x in g.succ[u] if x == w)
+                e = g.event_to(u, w)
                 moves_at.setdefault(t, []).append((r, e))
     steps = order_steps(models, [moves_at[t] for t in sorted(moves_at)])
     status = "optimal" if st == cp_model.OPTIMAL else "feasible"
@@ -246,7 +246,7 @@ def _hint(m: Any, models: Sequence[RobotModel], at: list, mv: list,
     for t, step in enumerate(steps, start=1):
         for e in step:
             r = index[e // 10]
-            nxt = dict(models[r].succ[pos[r]])[e]
+            nxt = models[r].after(pos[r], e)
             key = (pos[r], nxt, t)
             if key in mv[r]:
                 m.AddHint(mv[r][key], 1)

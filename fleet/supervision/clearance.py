@@ -134,7 +134,7 @@ class _Engine:
         """Try the events of robot i at the current state; take the first certified one."""
         m = self.models[i]
         s = self.pos[i]
-        outs = m.succ[s]
+        outs = m.next_states[s]
         if not outs:
             return False
         self.expanded += 1
@@ -142,7 +142,7 @@ class _Engine:
         path = self.path[i]
         nxt = path[-1] if path else -1
         cur = prio[i]
-        cand = [t for _, t in outs]
+        cand = list(outs)
         if len(cand) > 1:
             cand.sort(key=lambda t: (t != nxt, len(claims.get(cells[t], ()))))
         for t in cand:
@@ -220,7 +220,7 @@ class _Engine:
         move that is not taken is always safe, so the search stays linear in the path length.
         """
         m = self.models[i]
-        cells, succ, marked = m.cells, m.succ, m.marked
+        cells, succ, marked = m.cells, m.next_states, m.marked
         if start == marked:
             return []
         occ, prio, claims = self.occ, self.prio, self.claims
@@ -240,7 +240,7 @@ class _Engine:
 
         def options(s: int) -> list[int]:
             opts = []
-            for _, t in succ[s]:
+            for t in succ[s]:
                 if t in dead:
                     continue
                 j = occ.get(cells[t])
@@ -273,7 +273,7 @@ class _Engine:
         if self.occ.get(old) == i:
             del self.occ[old]
         c = m.cells[t]
-        event = next(e for e, u in m.succ[self.pos[i]] if u == t)
+        event = m.event_to(self.pos[i], t)
         self.pos[i] = t
         self.plan.append(event)
         if c == self.delivery:
@@ -299,7 +299,7 @@ class _Engine:
                 run = set()
             run.add(i)
             m = self.models[i]
-            nxt = dict(m.succ[self.pos[i]])[e]
+            nxt = m.after(self.pos[i], e)
             old, new = m.cells[self.pos[i]], m.cells[nxt]
             if self.occ.get(old) == i:
                 del self.occ[old]

@@ -50,7 +50,7 @@ def compact_plan(
         i = index[e // 10]
         m = models[i]
         src = m.cells[pos[i]]
-        nxt = dict(m.succ[pos[i]])[e]
+        nxt = m.after(pos[i], e)
         dst = m.cells[nxt]
         k = last_round[i] + 1
         if 0 < dst < delivery:

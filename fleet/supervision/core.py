@@ -263,7 +263,7 @@ def _moves(
     out = []
     for k, i in enumerate(idx):
         m = models[i]
-        for e, t in m.succ[state[k]]:
+        for e, t in zip(m.next_events[state[k]], m.next_states[state[k]], strict=True):
             c = m.cells[t]
             if c == delivery or c not in occupied:
                 out.append((k, e, t))
@@ -284,7 +284,7 @@ def _doomed(
     stuck = set()
     for k, i in enumerate(idx):
         m = models[i]
-        nxt = [m.cells[t] for _, t in m.succ[state[k]]]
+        nxt = [m.cells[t] for t in m.next_states[state[k]]]
         if nxt and all(c in holder for c in nxt):
             stuck.add(k)
     changed = True
@@ -292,7 +292,7 @@ def _doomed(
         changed = False
         for k in list(stuck):
             m = models[idx[k]]
-            if any(holder[m.cells[t]] not in stuck for _, t in m.succ[state[k]]):
+            if any(holder[m.cells[t]] not in stuck for t in m.next_states[state[k]]):
                 stuck.discard(k)
                 changed = True
     return bool(stuck)

@@ -106,7 +106,7 @@ def faithful_search(
         stack.pop()  # the activation returns
         if local_d:
             if all(_blocked(models, q, i, t, delivery) or q[:i] + (t,) + q[i + 1:] in dead
-                   for i in range(n) for _, t in models[i].succ[q[i]]):
+                   for i in range(n) for t in models[i].next_states[q[i]]):
                 # Every event of every robot was tried here (a seeded choice of robots may
                 # leave one out before D reaches n): no way on from q.
                 dead.add(q)

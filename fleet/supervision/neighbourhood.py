@@ -76,7 +76,7 @@ def neighbourhood(
             for t in range(len(st) - 1):
                 if st[t] != st[t + 1]:
                     continue
-                for _, s2 in m.succ[st[t]]:
+                for s2 in m.next_states[st[t]]:
                     j = held.get((t + 1, m.cells[s2]))
                     if j is not None and j not in seen:
                         seen.add(j)

@@ -64,13 +64,15 @@ def chain_model(
     k = len(chain)
     cells = [first[0]] + [c for _, c, _ in chain[:-1]]
     phases = [first[1]] + [p for _, _, p in chain[:-1]]
-    succ: list[tuple[tuple[Event, int], ...]] = [
-        ((chain[j][0], j + 1 if j + 1 < k else k + rest.initial),) for j in range(k)]
-    succ += [tuple((e, t + k) for e, t in out) for out in rest.succ]
+    next_states: list[tuple[int, ...]] = [(j + 1 if j + 1 < k else k + rest.initial,)
+                                          for j in range(k)]
+    next_states += [tuple(t + k for t in out) for out in rest.next_states]
     tail = rest.remaining[rest.initial]
     return RobotModel(
         robot=model.robot, task=model.task, cells=cells + list(rest.cells),
-        phases=phases + list(rest.phases), succ=succ,
+        phases=phases + list(rest.phases),
+        next_events=[(e,) for e, _, _ in chain] + list(rest.next_events),
+        next_states=next_states,
         remaining=[tail + k - j for j in range(k)] + list(rest.remaining),
         initial=0, marked=rest.marked + k, delivery=model.delivery,
     )
@@ -153,7 +155,7 @@ class _Fleet:
         if got is None or got[0] is not m:  # near the item: a cell whose next state picks it
             got = self._targets[i] = (m, next(
                 (m.cells[s] for s in range(m.num_states) if m.phases[s] == TO_ITEM
-                 and any(m.phases[t] != TO_ITEM for _, t in m.succ[s])), None))
+                 and any(m.phases[t] != TO_ITEM for t in m.next_states[s])), None))
         target = got[1]
         return None if target is None else self.row_to(target)
 
@@ -163,7 +165,8 @@ class _Fleet:
         q, D = self.q[i], self.delivery
         if q >= 0:
             m = self.models[i]
-            return [(e, t, m.cells[t], m.remaining[t]) for e, t in m.succ[q]]
+            return [(e, t, m.cells[t], m.remaining[t])
+                    for e, t in zip(m.next_events[q], m.next_states[q], strict=True)]
         here, row = self.here[i], self.row[i]
         assert row is not None
         d = row[here]
@@ -411,31 +414,36 @@ def descent_model(model: RobotModel, cell: Cell, row: Sequence[int],
     D = model.delivery
     index = {cell: 0}
     cells, frontier = [cell], [cell]
-    succ: list[list[tuple[Event, int]]] = [[]]
+    events = [10 * r + d for d in _DIRECTIONS]
+    next_events: list[tuple[Event, ...]] = []
+    next_states: list[tuple[int, ...]] = []
     nbr = neighbours
     while frontier:
         nxt_frontier = []
         for c in frontier:
             d = row[c]
-            s = index[c]
             if d == 0:
+                next_events.append((10 * r + 5,))  # (the goal: the delivery, numbered last)
+                next_states.append((-1,))
                 continue
+            evs, targets = [], []
             for k, v in enumerate(nbr[c]):
                 if v and row[v] == d - 1:
                     if v not in index:
                         index[v] = len(cells)
                         cells.append(v)
-                        succ.append([])
                         nxt_frontier.append(v)
-                    succ[s].append((10 * r + _DIRECTIONS[k], index[v]))
+                    evs.append(events[k])
+                    targets.append(index[v])
+            next_events.append(tuple(evs))
+            next_states.append(tuple(targets))
         frontier = nxt_frontier
     done = len(cells)
-    succ[index[goal]].append((10 * r + 5, done))
-    succ.append([])
+    next_states[index[goal]] = (done,)
     remaining = [row[c] + 1 for c in cells] + [0]
     return RobotModel(
         robot=r, task=replace(model.task, position=cell, carrying=model.task.item is not None),
         cells=cells + [D], phases=[TO_GOAL] * len(cells) + [DELIVERED],
-        succ=[tuple(x) for x in succ], remaining=remaining, initial=0, marked=done,
-        delivery=D,
+        next_events=next_events + [()], next_states=next_states + [()], remaining=remaining,
+        initial=0, marked=done, delivery=D,
     )

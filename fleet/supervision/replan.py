@@ -75,7 +75,7 @@ def replay(m: RobotModel, q: int, timed: Timed, *, whole: bool = True) -> Timed 
     out: Timed = []
     s = q
     for t, e, _ in timed:
-        nxt = next((b for ee, b in m.succ[s] if ee == e), None)
+        nxt = m.after(s, e) if e in m.next_events[s] else None
         if nxt is None:
             return None if whole else out
         out.append((t, e, nxt))
@@ -130,7 +130,7 @@ def _least_contested(
     held: dict[int, set[int]] = {}
     for s in order:
         held[s] = holders(s)
-        options = [(cost[t], t) for _, t in m.succ[s]]
+        options = [(cost[t], t) for t in m.next_states[s]]
         cost[s] = len(held[s]) + (min(options)[0] if options else 0)
         if options:
             best[s] = min(options)[1]
@@ -147,7 +147,7 @@ def reachable_cells(m: RobotModel, state: int) -> set[Cell]:
     seen = {state}
     stack = [state]
     while stack:
-        for _, t in m.succ[stack.pop()]:
+        for t in m.next_states[stack.pop()]:
             if t not in seen:
                 seen.add(t)
                 stack.append(t)

@@ -69,13 +69,15 @@ def continuation_model(
     new = {s: k + j for j, s in enumerate(order)}
     cells = list(route[:k]) + [rest.cells[s] for s in order]
     phases = [TO_GOAL] * k + [rest.phases[s] for s in order]
-    succ: list[tuple[tuple[Event, int], ...]] = [((events[j], j + 1),) for j in range(k)]
-    succ += [tuple((e, new[t]) for e, t in rest.succ[s]) for s in order]
+    next_events = [(events[j],) for j in range(k)] + [rest.next_events[s] for s in order]
+    next_states: list[tuple[int, ...]] = [(j + 1,) for j in range(k)]
+    next_states += [tuple(new[t] for t in rest.next_states[s]) for s in order]
     head = rest.remaining[rest.initial]
     remaining = [k - j + head for j in range(k)] + [rest.remaining[s] for s in order]
     return RobotModel(
         robot=task.robot, task=Task(task.robot, task.start, task.goal, item=task.item,
                                     position=route[0], carrying=True),
-        cells=cells, phases=phases, succ=succ, remaining=remaining, initial=0,
+        cells=cells, phases=phases, next_events=next_events, next_states=next_states,
+        remaining=remaining, initial=0,
         marked=new[rest.marked], delivery=rest.delivery,
     )

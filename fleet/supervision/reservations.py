@@ -143,7 +143,7 @@ def plan_robot(
     if its expansions had run out.
     """
     after = walls if tail_walls is None else walls | tail_walls
-    cells, succ, rem, marked = model.cells, model.succ, model.remaining, model.marked
+    cells, succ, rem, marked = model.cells, model.next_states, model.remaining, model.marked
     d, stride, occ = res.delivery, res.stride, res.occ
     horizon = res.horizon
     big = len(cells)
@@ -176,7 +176,7 @@ def plan_robot(
                 heapq.heappush(heap, (t1 + rem[s], -t1, s, t1))
         # Someone entering this cell next round makes a move a possible swap or rotation.
         entered = 0 < c < d and t1 * stride + c in occ
-        for _, s2 in succ[s]:
+        for s2 in succ[s]:
             c2 = cells[s2]
             if 0 < c2 < d and (
                 c2 in walls or t1 * stride + c2 in occ

@@ -59,7 +59,7 @@ def plan_paths(
     paths = [[g.initial] for g in models] if initial is None else [[q] for q in initial]
     for e in plan:
         r = index[e // 10]
-        paths[r].append(dict(models[r].succ[paths[r][-1]])[e])
+        paths[r].append(models[r].after(paths[r][-1], e))
     return paths
 
 
@@ -78,7 +78,7 @@ def order_steps(
     for step in steps:
         info = []
         for i, e in step:
-            nxt = dict(models[i].succ[pos[i]])[e]
+            nxt = models[i].after(pos[i], e)
             info.append((i, e, models[i].cells[pos[i]], models[i].cells[nxt]))
         src = {a: k for k, (_, _, a, _) in enumerate(info) if 0 < a < delivery}
         # Kahn's algorithm on "leader before follower" (a follower enters its leader's cell).
@@ -93,7 +93,7 @@ def order_steps(
             raise _Cycle([info[k] for k in range(len(info)) if k not in set(placed)])
         out.append([info[k][1] for k in placed])
         for i, e, _, _ in info:
-            pos[i] = dict(models[i].succ[pos[i]])[e]
+            pos[i] = models[i].after(pos[i], e)
     return out
 
 
@@ -177,7 +177,7 @@ def schedule(
         moves_at: dict[int, list[tuple[int, Event]]] = {}
         for r, (g, p) in enumerate(zip(models, paths, strict=True)):
             for k in range(len(p) - 1):
-                e = next(ev for ev, x in g.succ[p[k]] if x == p[k + 1])
+                e = g.event_to(p[k], p[k + 1])
                 moves_at.setdefault(solver.Value(arr[r][k + 1]), []).append((r, e))
         try:
             steps = order_steps(models, [moves_at[t] for t in sorted(moves_at)], initial)

@@ -203,7 +203,7 @@ class Supervisor:
         index = {m.robot: i for i, m in enumerate(self.models)}
         for e in reversed(events):
             i = index[e // 10]
-            pos[i] = dict(self.models[i].succ[pos[i]])[e]
+            pos[i] = self.models[i].after(pos[i], e)
         return tuple(pos)
 
     def joint_cells(self, state: int) -> tuple[int, ...]:
@@ -220,7 +220,7 @@ class Supervisor:
         for rnd in self.round_events():
             for e in rnd:
                 i = index[e // 10]
-                pos[i] = dict(self.models[i].succ[pos[i]])[e]
+                pos[i] = self.models[i].after(pos[i], e)
                 cells[i] = self.models[i].cells[pos[i]]
             out.append(tuple(cells))
         return out
@@ -255,7 +255,7 @@ class Supervisor:
                 e = tree[t][1]
                 i = index[e // 10]
                 nxt = list(js)
-                nxt[i] = next(b for ee, b in self.models[i].succ[js[i]] if ee == e)
+                nxt[i] = self.models[i].after(js[i], e)
                 joint[t] = nxt
                 order.append(t)
             joint[s] = None  # only the frontier's joint states are kept

@@ -47,7 +47,7 @@ def timed_moves(model: RobotModel, states: Sequence[int]) -> Timed:
     for t in range(len(states) - 1):
         a, b = states[t], states[t + 1]
         if a != b:
-            out.append((t, next(e for e, bb in model.succ[a] if bb == b), b))
+            out.append((t, model.event_to(a, b), b))
     return out
 
 
@@ -63,7 +63,7 @@ def timed_events(
     for t, n in enumerate(rounds):
         for e in plan[k : k + n]:
             i = index[e // 10]
-            b = next(bb for ee, bb in models[i].succ[state[i]] if ee == e)
+            b = models[i].after(state[i], e)
             state[i] = b
             out.setdefault(e // 10, []).append((t, e, b))
         k += n

@@ -71,6 +71,13 @@ _MOVES: weakref.WeakKeyDictionary[RobotModel, tuple[Layout, dict[int, str | None
 """Per model, the verdicts of :func:`_move_problem` already computed (models outlive plans)."""
 
 
+def _targets(model: RobotModel, state: int, event: int) -> list[int]:
+    """The states ``event`` leads to from ``state`` of ``model``: one in a deterministic
+    automaton (the verifier reports more)."""
+    return [t for e, t in zip(model.next_events[state], model.next_states[state], strict=True)
+            if e == event]
+
+
 def _move_problem(layout: Layout, model: RobotModel, a: int, b: int, event: int) -> str | None:
     """The obstacle-independent checks of a move: the event's direction leads from ``a``'s cell
     to ``b``'s, entry and exit are southward, and ``b``'s cell may be entered by this robot."""
@@ -161,7 +168,7 @@ def verify_supervisor(
         # Only the transitions the supervisor uses are looked up (linear in the plan); an event
         # with two targets there makes the plan's meaning ambiguous: the search and the executor
         # could read it as different moves.
-        targets = [b for ee, b in models[i].succ[state[i]] if ee == e]
+        targets = _targets(models[i], state[i], e)
         if len(targets) > 1:
             rep.add(
                 f"robot {models[i].robot}'s automaton is nondeterministic: event {e} at its "
@@ -282,8 +289,8 @@ def _docks(models: Sequence[RobotModel], until_docked: Mapping[Cell, int]) -> Do
         # Any other robot named as the rescuer: the states that can still reach the cell (a
         # backward closure over its automaton), less those in it.
         pred: dict[int, list[int]] = {}
-        for a, lst in enumerate(m.succ):
-            for _, b in lst:
+        for a, lst in enumerate(m.next_states):
+            for b in lst:
                 pred.setdefault(b, []).append(a)
         todo = [s for s in range(m.num_states) if m.cells[s] == c]
         seen = set(todo)
@@ -409,10 +416,10 @@ def _linear_clean(
                 key = s * 10 + e % 10
                 b = steps.get(key)
                 if b is None:
-                    targets = [t for ee, t in m.succ[s] if ee == e]
-                    if len(targets) != 1:
+                    evs = m.next_events[s]
+                    if evs.count(e) != 1:
                         return False
-                    b = targets[0]
+                    b = m.next_states[s][evs.index(e)]
                     if layout is not None and _move_problem(layout, m, s, b, e) is not None:
                         return False
                     steps[key] = b
@@ -497,7 +504,7 @@ def _walk_linear(
         a = state[i]
         # An event with two targets would make the plan ambiguous: the search and the
         # executor could read it as different moves.
-        targets = [b for ee, b in m.succ[a] if ee == e]
+        targets = _targets(m, a, e)
         if len(targets) != 1:
             rep.add(
                 f"robot {m.robot}'s automaton is nondeterministic: event {e} at its state "

@@ -21,7 +21,7 @@ def least_walled_path(
     """The grid cells after ``start`` of the path of ``m`` to its marked state through the fewest
     cells in ``walls`` and none in ``forbidden`` (``None``: no such path); dynamic programming
     over the acyclic automaton (ties: lowest successor state)."""
-    cells, succ = m.cells, m.succ
+    cells, succ = m.cells, m.next_states
     big = len(cells) + 1
     cost: dict[int, int] = {}
     best: dict[int, int] = {}
@@ -30,7 +30,7 @@ def least_walled_path(
         if s == m.marked:
             cost[s] = here
             continue
-        opts = [(cost[t], t) for _, t in succ[s]]
+        opts = [(cost[t], t) for t in succ[s]]
         c, t = min(opts) if opts else (big, -1)
         cost[s], best[s] = min(big, here + c), t
     if cost[start] >= big:
@@ -51,13 +51,13 @@ def find_path(
     States whose cell satisfies ``forbidden`` are avoided; among successors, lower
     ``prefer(cell)`` is tried first. Depth first with a memo of dead states: O(model size).
     """
-    cells, succ, marked, remaining = model.cells, model.succ, model.marked, model.remaining
+    cells, succ, marked, remaining = model.cells, model.next_states, model.marked, model.remaining
     if start == marked:
         return []
     dead: set[int] = set()
 
     def options(s: int) -> list[int]:
-        opts = [t for _, t in succ[s] if t not in dead and not forbidden(cells[t])]
+        opts = [t for t in succ[s] if t not in dead and not forbidden(cells[t])]
         if len(opts) > 1:  # popped from the end: fewest remaining events (no detour) first
             opts.sort(key=lambda t: (remaining[t], prefer(cells[t])), reverse=True)
         return opts
@@ -96,7 +96,7 @@ def postorder(model: RobotModel, start: int) -> list[int]:
     """The local states reachable from ``start``, every state after all its successors (a
     reverse topological order of the acyclic automaton, by depth-first search): the order in
     which dynamic programming over paths to the marked state visits them."""
-    succ = model.succ
+    succ = model.next_states
     order: list[int] = []
     seen = {start}
     stack = [(start, iter(succ[start]))]
@@ -106,7 +106,7 @@ def postorder(model: RobotModel, start: int) -> list[int]:
         if nxt is None:
             order.append(s)
             stack.pop()
-        elif nxt[1] not in seen:
-            seen.add(nxt[1])
-            stack.append((nxt[1], iter(succ[nxt[1]])))
+        elif nxt not in seen:
+            seen.add(nxt)
+            stack.append((nxt, iter(succ[nxt])))
     return order

@@ -77,7 +77,7 @@ def weave(
     states, _, _ = plan_robot(rm, initial[new], res, set(avoid), max_expansions, tail_walls=held)
     if states is None:
         return None
-    mine = [(t, next(e for e, b in rm.succ[states[t]] if b == states[t + 1]),
+    mine = [(t, rm.event_to(states[t], states[t + 1]),
              rm.cells[states[t]], rm.cells[states[t + 1]])
             for t in range(len(states) - 1) if states[t] != states[t + 1]]
     return _woven(steps, events, waits, mine, delivery)
@@ -102,7 +102,7 @@ def _steps(
             i = index.get(e // 10)
             if i is not None and i not in skip:
                 m = models[i]
-                b = next((bb for ee, bb in m.succ[state[i]] if ee == e), None)
+                b = m.after(state[i], e) if e in m.next_events[state[i]] else None
                 if b is None:
                     return None
                 out.append((i, m.cells[state[i]], m.cells[b], t))

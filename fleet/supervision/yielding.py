@@ -163,16 +163,19 @@ def yield_model(
     k = len(chain) - 1
     r = model.robot
     off = k
-    succ: list[tuple[tuple[int, int], ...]] = []
+    next_events: list[tuple[int, ...]] = []
     for j in range(k):
         a, b = chain[j], chain[j + 1]
         d = next(_DIRECTIONS[i] for i in range(4) if int(neighbours[i, a]) == b)
-        succ.append(((10 * r + d, j + 1 if j + 1 < k else off + rest.initial),))
-    succ += [tuple((e, t + off) for e, t in out) for out in rest.succ]
+        next_events.append((10 * r + d,))
+    next_states: list[tuple[int, ...]] = [(j + 1 if j + 1 < k else off + rest.initial,)
+                                          for j in range(k)]
+    next_states += [tuple(t + off for t in out) for out in rest.next_states]
     start_rem = rest.remaining[rest.initial]
     return RobotModel(
         robot=r, task=model.task, cells=list(chain[:-1]) + list(rest.cells),
-        phases=[model.phases[state]] * k + list(rest.phases), succ=succ,
+        phases=[model.phases[state]] * k + list(rest.phases),
+        next_events=next_events + list(rest.next_events), next_states=next_states,
         remaining=[start_rem + k - j for j in range(k)] + list(rest.remaining),
         initial=0, marked=rest.marked + off, delivery=model.delivery,
     )

@@ -159,7 +159,7 @@ def _cleared(state: FleetState, cells: frozenset[Cell]) -> frozenset[Cell]:
 
 def _starts_backwards(m: RobotModel, heading: int) -> bool:
     """Whether a move of ``m`` from its initial state reverses a robot heading ``heading``."""
-    return any(e % 10 == REVERSE[heading] for e, _ in m.succ[m.initial])
+    return any(e % 10 == REVERSE[heading] for e in m.next_events[m.initial])
 
 
 def sidings(state: FleetState, paths: GridPaths) -> Sidings:
