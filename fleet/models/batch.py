@@ -264,15 +264,12 @@ def _build_many(
         e_dst.append(to)
         e_dir.append(np.full(len(frm), south))
     src_all, dst_all, dir_all = (np.concatenate(x) for x in (e_src, e_dst, e_dir))
-    order = np.argsort(src_all, kind="stable")  # (a state's moves in direction order)
-    counts = np.bincount(src_all, minlength=total)
     # (targets as Python ints from one shared table, as the states' cells, phases and
     # remaining counts share it)
     numbers = np.array(range(max(int(size.max()), layout.delivery + 1, int(remaining.max()) + 1)),
                        dtype=object)
-    next_states = _group(numbers[dst_all[order]], counts)
-    next_events = _event_tuples(robot, np.repeat(np.arange(n), size), src_all[order],
-                                dir_all[order], counts)
+    next_events, next_states = _moves(robot, np.repeat(np.arange(n), size), src_all, dir_all,
+                                      dst_all, numbers)
     cells_l, phases_l, remaining_l = (numbers[x].tolist() for x in (cells, phases, remaining))
     out = []
     for k, (t, _) in enumerate(planned):
@@ -284,55 +281,45 @@ def _build_many(
     return out
 
 
-def _event_tuples(robot: np.ndarray, model_of: np.ndarray, src: np.ndarray, dirs: np.ndarray,
-                  counts: np.ndarray) -> list[tuple[Event, ...]]:
-    """Each state's tuple of events, one tuple object for all the states of a model that have
-    the same moves' directions in the same order (a model has a few such tuples: most states
-    move on in one or two directions). ``src``/``dirs``: the moves' states and direction
-    indices, grouped by state, in order; ``model_of``: each state's model; ``counts``: each
-    state's number of moves."""
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    place = np.arange(len(src)) - starts[src]
-    # (the directions as the digits 1-4 of a number in base 5: a state's moves, in order)
-    code = np.bincount(src, weights=(dirs + 1) * 5.0 ** place,
-                       minlength=len(counts)).astype(np.int64)
-    # Codes numbered by rank among those present (a few), so that (model, code) is a small
-    # dense key: a lookup table, not a sort of every state.
-    present = np.flatnonzero(np.bincount(code))
-    rank = np.zeros(int(present[-1]) + 1 if len(present) else 1, dtype=np.int64)
-    rank[present] = np.arange(len(present))
-    key = model_of * len(present) + rank[code]
-    used = np.zeros(len(robot) * max(len(present), 1), dtype=bool)
-    used[key] = True
-    kinds = np.flatnonzero(used)
-    number = np.zeros(len(used), dtype=np.int64)
-    number[kinds] = np.arange(len(kinds))
-    made = np.empty(len(kinds), dtype=object)
-    for i, (r, c) in enumerate(zip((kinds // len(present)).tolist(),
-                                   present[kinds % len(present)].tolist(), strict=True)):
-        ev: list[Event] = []
-        while c:
-            c, d = divmod(c, 5)
-            ev.append(10 * int(robot[r]) + DIRECTIONS[d - 1])
-        made[i] = tuple(ev)
-    result: list[tuple[Event, ...]] = made[number[key]].tolist()
-    return result
+def _moves(robot: np.ndarray, model_of: np.ndarray, src: np.ndarray, dirs: np.ndarray,
+           dst: np.ndarray, numbers: np.ndarray
+           ) -> tuple[list[tuple[Event, ...]], list[tuple[int, ...]]]:
+    """Each state's ``next_events`` and ``next_states`` from the moves ``src[i] -> dst[i]``
+    in direction ``dirs[i]`` (an index into :data:`DIRECTIONS`); a target is written as
+    ``numbers[dst[i]]`` (shared Python ints). A state has one move per direction, in direction
+    order, as :func:`~fleet.models.automaton.build_model` lists them.
 
-
-def _group(targets: np.ndarray, counts: np.ndarray) -> list[tuple[int, ...]]:
-    """The moves' targets ``targets[i]`` (an object array of Python ints) cut into
-    consecutive tuples of ``counts[s]``, one per state ``s``. States of equally many moves are
-    done together, a column of their j-th targets at a time: ``zip`` makes the tuples in C (a
-    tuple per state built in Python took half the time of building all the models)."""
-    out = np.empty(len(counts), dtype=object)
-    out.fill(())  # (an array from a list of empty tuples would be 2-d: 50 ms at 640,000 states)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    for k in range(1, int(counts.max(initial=0)) + 1):
-        states = np.flatnonzero(counts == k)
-        if len(states):
-            at = starts[states]
-            cols = [targets[at + j].tolist() for j in range(k)]
-            # (fromiter keeps each tuple one object; a list would become a 2-d array)
-            out[states] = np.fromiter(zip(*cols, strict=True), dtype=object, count=len(states))
-    result: list[tuple[int, ...]] = out.tolist()
-    return result
+    The states are taken a set of directions at a time (at most 16 sets): their targets are a
+    column of a (state, direction) table per direction, zipped into tuples in C, and a model's
+    states with the same set share one events tuple, and all states of one move share the
+    one-tuples of a table. No sort of the moves, and no object per move (a tuple per state
+    built in Python took half the time of building all the models).
+    """
+    states = len(model_of)
+    table = np.zeros((len(DIRECTIONS), states),  # (targets: numbers within a model)
+                     dtype=np.int32 if len(numbers) < 2**31 else np.int64)
+    table[dirs, src] = dst
+    # (each state's set of directions as a bit mask: a sum, as a state has each at most once)
+    mask = np.bincount(src, weights=(1 << dirs).astype(np.float64),
+                       minlength=states).astype(np.int64)
+    events = np.empty(states, dtype=object)
+    targets = np.empty(states, dtype=object)
+    events.fill(())  # (an array from a list of empty tuples would be 2-d)
+    targets.fill(())
+    per_dir = [(10 * robot + d).tolist() for d in DIRECTIONS]
+    # (a state of one move, two in three of them, takes its one-tuple from a table that every
+    # model shares; fromiter keeps each tuple one object, where a list would make a 2-d array)
+    singles = np.fromiter(zip(numbers.tolist()), dtype=object, count=len(numbers))
+    present = np.flatnonzero(np.bincount(mask))
+    for m in present[present > 0].tolist():  # (0: no moves)
+        at = np.flatnonzero(mask == m)
+        ds = [d for d in range(len(DIRECTIONS)) if m >> d & 1]
+        if len(ds) == 1:
+            targets[at] = singles[table[ds[0], at]]
+        else:
+            targets[at] = np.fromiter(zip(*(numbers[table[d, at]].tolist() for d in ds),
+                                          strict=True), dtype=object, count=len(at))
+        shared = np.fromiter(zip(*(per_dir[d] for d in ds), strict=True), dtype=object,
+                             count=len(robot))
+        events[at] = shared[model_of[at]]
+    return events.tolist(), targets.tolist()
