@@ -310,6 +310,23 @@ def test_distance_rows_are_networkx_shortest_path_lengths(inst):
             assert {c: int(row[c]) for c in range(len(row)) if row[c] < INF} == want
 
 
+def test_stacked_rows_are_the_rows_read_in_place_when_one_request_computed_them(case_layout):
+    from fleet.models.paths import GridPaths
+
+    paths = GridPaths(case_layout)
+    cells = [c for c in range(1, case_layout.size + 1) if case_layout.is_aisle(c)]
+    paths.prefetch(cells[:20])
+    want = sorted(cells[3:15], reverse=True)
+    rows, at = paths.stacked(want)
+    assert np.shares_memory(rows, paths.dist(cells[0]))  # (one block: no copy)
+    for c, i in zip(want, at.tolist(), strict=True):
+        assert np.array_equal(rows[i], GridPaths(case_layout).dist(c))
+    paths.prefetch(cells[20:22])  # (another request: another block, so a stack)
+    rows, at = paths.stacked([cells[0], cells[21]])
+    assert not np.shares_memory(rows, paths.dist(cells[0])) and at.tolist() == [0, 1]
+    assert np.array_equal(rows[1], GridPaths(case_layout).dist(cells[21]))
+
+
 def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):
     """A request larger than the cache keeps all its rows, and asking again computes nothing
     (the cache had dropped the oldest rows of a request as soon as it held more than its
@@ -319,7 +336,7 @@ def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):
 
     computed: list[int] = []
     bfs = P._bfs_rows
-    monkeypatch.setattr(P, "_bfs_rows", lambda g, src: computed.extend(src) or bfs(g, src))
+    monkeypatch.setattr(P, "_bfs_rows", lambda g, src, out=None: computed.extend(src) or bfs(g, src, out))
     paths = P.GridPaths(case_layout, max_rows=3)
     a, b, c, d, e, f = 1, 2, 3, 4, 61, 62
     paths.prefetch([a, b, c, d])

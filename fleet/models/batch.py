@@ -212,8 +212,8 @@ def _build_many(
                    + [p.resume for _, p in planned], dtype=np.int64)
     dst = [p.target for _, p in planned if p.kind != _CARRY] + [p.goal for _, p in planned]
     targets = sorted(set(dst))
-    row_of = np.searchsorted(np.array(targets), np.array(dst))
-    rows = np.stack([paths.dist(c) for c in targets])
+    rows, row_at = paths.stacked(targets)
+    row_of = row_at[np.searchsorted(np.array(targets), np.array(dst))]
     robots = np.array([t.robot for t, _ in planned], dtype=np.int64)
     L = shortest_path_layers(layout.neighbour_table, rows, row_of, src, max_states=max_states,
                              owners=robots[owner])

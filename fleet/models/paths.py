@@ -9,7 +9,7 @@ state (:func:`fleet.models.batch.build_models`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,7 +76,8 @@ class GridPaths:
         not move its row), and the rows prefetched least recently make room for new ones. The
         rows of ``sources`` stay (a request larger than the cache keeps them all, and the next
         miss brings the cache back to its size, from the oldest rows), as their caller reads
-        them next."""
+        them next. The rows one request computes are one block, whose memory is freed once
+        none of them is cached."""
         wanted = dict.fromkeys(int(c) for c in sources)  # (in the order asked)
         rows = self._rows
         for c in wanted:
@@ -87,10 +88,30 @@ class GridPaths:
         if todo and excess > 0:
             for c in [c for c in rows if c not in wanted][:excess]:
                 del rows[c]
+        # (one block for all the rows of a request, filled 256 sources at a time: the rows of
+        # a build's targets are then read in place, see :meth:`stacked`)
+        block = np.empty((len(todo), len(self.passable)), dtype=np.int32)
         for i in range(0, len(todo), 256):
             chunk = todo[i : i + 256]
-            for c, row in zip(chunk, _bfs_rows(self._graph, chunk), strict=True):
-                self._rows[c] = row
+            _bfs_rows(self._graph, chunk, out=block[i : i + 256])
+        for c, row in zip(todo, block, strict=True):
+            self._rows[c] = row
+
+    def stacked(self, sources: Sequence[Cell]) -> tuple[np.ndarray, np.ndarray]:
+        """The distance rows of ``sources`` as one 2-d array, and the row of each source in it.
+
+        The rows computed by one :meth:`prefetch` are one block: when all of ``sources`` come
+        from one block, the block itself is returned (no copy of megabytes of rows); otherwise
+        a stack of the rows. The array is the cache's: read it, never write to it.
+        """
+        rows = [self.dist(c) for c in sources]
+        base = rows[0].base if rows else None
+        if (isinstance(base, np.ndarray) and base.ndim == 2 and base.flags.c_contiguous
+                and base.shape[1] == len(self.passable)
+                and all(r.base is base for r in rows)):
+            at = np.array([r.__array_interface__["data"][0] for r in rows], dtype=np.int64)
+            return base, (at - base.__array_interface__["data"][0]) // base.strides[0]
+        return np.stack(rows), np.arange(len(rows))
 
     def dist(self, source: Cell) -> np.ndarray:
         """Distances from ``source`` to every cell (:data:`INF` where unreachable)."""
@@ -127,8 +148,10 @@ def grid_graph(layout: Layout, blocked: Iterable[Cell] = ()) -> Any:
     return g
 
 
-def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
-    """Distance rows (int32, :data:`INF` where unreachable) from each of ``sources``.
+def _bfs_rows(graph: csr_matrix, sources: list[Cell], out: np.ndarray | None = None
+              ) -> np.ndarray:
+    """Distance rows (int32, :data:`INF` where unreachable) from each of ``sources``, written
+    into ``out`` if given (an int32 array of ``len(sources)`` rows).
 
     scipy's ``shortest_path`` returns float rows and took twice as long; its
     ``breadth_first_order`` gives each source's visiting order and predecessors, from which
@@ -140,9 +163,11 @@ def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
     (a level costs a few array operations here, shared by every source of a batch).
     """
     n = graph.shape[0]
+    rows = np.empty((len(sources), n), dtype=np.int32) if out is None else out
     if len(sources) < _FEW:
         d = dijkstra(graph, directed=True, indices=sources, unweighted=True)
-        return np.where(np.isfinite(d), d, INF).astype(np.int32).reshape(len(sources), n)
+        rows[:] = np.where(np.isfinite(d), d, INF).reshape(len(sources), n)
+        return rows
     # (int32 positions where they fit: less memory to read in the levels' counts)
     pos = np.int32 if len(sources) * n < 2**31 else np.int64
     rank = np.empty(n, dtype=pos)
@@ -168,7 +193,7 @@ def _bfs_rows(graph: csr_matrix, sources: list[Cell]) -> np.ndarray:
         bounds.append(ends)
     runs = np.diff(np.stack(bounds), axis=0).T  # level lengths: a row per source
     levels = np.arange(runs.shape[1], dtype=np.int32)
-    rows = np.full((len(sources), n), INF, dtype=np.int32)
+    rows.fill(INF)
     for row, order, run in zip(rows, orders, runs, strict=True):
         row[order] = np.repeat(levels, run)
     return rows
