@@ -50,7 +50,7 @@ def compact_plan(
         i = index[e // 10]
         m = models[i]
         src = m.cells[pos[i]]
-        nxt = m.after(pos[i], e)
+        nxt = m.next_states[pos[i]][m.next_events[pos[i]].index(e)]  # (m.after, inline)
         dst = m.cells[nxt]
         k = last_round[i] + 1
         if 0 < dst < delivery:

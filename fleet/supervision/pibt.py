@@ -66,7 +66,7 @@ def chain_model(
     phases = [first[1]] + [p for _, _, p in chain[:-1]]
     next_states: list[tuple[int, ...]] = [(j + 1 if j + 1 < k else k + rest.initial,)
                                           for j in range(k)]
-    next_states += [tuple(t + k for t in out) for out in rest.next_states]
+    next_states += [tuple(map(k.__add__, out)) for out in rest.next_states]  # (shifted by k)
     tail = rest.remaining[rest.initial]
     return RobotModel(
         robot=model.robot, task=model.task, cells=cells + list(rest.cells),
@@ -414,7 +414,9 @@ def descent_model(model: RobotModel, cell: Cell, row: Sequence[int],
     D = model.delivery
     index = {cell: 0}
     cells, frontier = [cell], [cell]
-    events = [10 * r + d for d in _DIRECTIONS]
+    # (a state's events by the set of its directions, as a bit mask: one tuple per set)
+    events = [tuple(10 * r + d for k, d in enumerate(_DIRECTIONS) if mask >> k & 1)
+              for mask in range(16)]
     next_events: list[tuple[Event, ...]] = []
     next_states: list[tuple[int, ...]] = []
     nbr = neighbours
@@ -426,16 +428,16 @@ def descent_model(model: RobotModel, cell: Cell, row: Sequence[int],
                 next_events.append((10 * r + 5,))  # (the goal: the delivery, numbered last)
                 next_states.append((-1,))
                 continue
-            evs, targets = [], []
+            mask, targets = 0, []
             for k, v in enumerate(nbr[c]):
                 if v and row[v] == d - 1:
                     if v not in index:
                         index[v] = len(cells)
                         cells.append(v)
                         nxt_frontier.append(v)
-                    evs.append(events[k])
+                    mask |= 1 << k
                     targets.append(index[v])
-            next_events.append(tuple(evs))
+            next_events.append(events[mask])
             next_states.append(tuple(targets))
         frontier = nxt_frontier
     done = len(cells)

@@ -170,7 +170,7 @@ def yield_model(
         next_events.append((10 * r + d,))
     next_states: list[tuple[int, ...]] = [(j + 1 if j + 1 < k else off + rest.initial,)
                                           for j in range(k)]
-    next_states += [tuple(t + off for t in out) for out in rest.next_states]
+    next_states += [tuple(map(off.__add__, out)) for out in rest.next_states]  # (shifted)
     start_rem = rest.remaining[rest.initial]
     return RobotModel(
         robot=r, task=model.task, cells=list(chain[:-1]) + list(rest.cells),
