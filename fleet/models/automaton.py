@@ -62,7 +62,7 @@ MAX_MODEL_STATES = 8_000_000
 """The most states the automata of one build may hold, together (:func:`build_model`: one
 automaton; :func:`fleet.models.batch.build_models`: all of them). Every cell of every shortest
 path of a trip is a state: the 1,000 robots of the MovingAI warehouse take 640,000, while 340
-robots crossing a 500 x 500 open floor took 6.9 million, and their build a process of 3.4 GB
+robots crossing a 500 x 500 open floor took 6.9 million, and their build a process of 2.3 GB
 (BENCHMARKS.md, ``benchmarks/bench_open_floor.py``)."""
 
 

@@ -53,7 +53,7 @@ def build_models(
 
     Distances to every leg's target come from one batched breadth-first search, and the legs of
     all robots are expanded together (1,000 robots on the 161 x 63 MovingAI warehouse:
-    0.6-0.9 s, 0.45-0.6 s with the distance rows already in ``paths``, where one model at a
+    0.5-0.7 s, 0.25-0.35 s with the distance rows already in ``paths``, where one model at a
     time took 2-2.5 s; BENCHMARKS.md). When the rows the robots read are more than 256 MB (a
     wide map's rows are megabytes each), the robots are built a group at a time, each
     group's rows in the cache of ``paths`` (and a copy of them for the expansion).
