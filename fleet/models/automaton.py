@@ -84,8 +84,9 @@ class RobotModel:
         The transitions defined at state ``s``: their events ``next_events[s]`` and the states
         they lead to ``next_states[s]``, in the same order (a state has one transition per
         event). Two tuples per state rather than one pair per transition: a build makes no
-        object per transition, and robots of one build share their ``next_events`` tuples
-        (BENCHMARKS.md, the 1,000 automata's build). :attr:`succ` pairs them.
+        object per transition, and the states of a model with the same directions may share
+        one ``next_events`` tuple (BENCHMARKS.md, the 1,000 automata's build). :attr:`succ`
+        pairs them.
     remaining
         Number of events from each state to the marked state (the same on every path, since all
         paths are shortest).

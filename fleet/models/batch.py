@@ -56,7 +56,8 @@ def build_models(
     0.5-0.7 s, 0.25-0.35 s with the distance rows already in ``paths``, where one model at a
     time took 2-2.5 s; BENCHMARKS.md). When the rows the robots read are more than 256 MB (a
     wide map's rows are megabytes each), the robots are built a group at a time, each
-    group's rows in the cache of ``paths`` (and a copy of them for the expansion).
+    group's rows in the cache of ``paths`` (read in place when one prefetch computed them all,
+    otherwise copied together for the expansion: :meth:`GridPaths.stacked`).
 
     ``paths``: a :class:`GridPaths` of the same layout and blocked cells to share (its cached
     distances serve later searches too, such as PIBT's). ``max_states``: the most states all
