@@ -325,6 +325,18 @@ def test_stacked_rows_are_the_rows_read_in_place_when_one_request_computed_them(
     rows, at = paths.stacked([cells[0], cells[21]])
     assert not np.shares_memory(rows, paths.dist(cells[0])) and at.tolist() == [0, 1]
     assert np.array_equal(rows[1], GridPaths(case_layout).dist(cells[21]))
+    # A request larger than the cache stays whole until the next miss trims the cache; the
+    # rows kept then are copied out of their block, so that the block is freed.
+    small = GridPaths(case_layout, max_rows=4)
+    small.prefetch(cells[:10])
+    block = small.dist(cells[0]).base
+    assert all(small.dist(c).base is block for c in cells[:10])
+    small.prefetch(cells[10:11])
+    kept = list(small._rows)
+    assert len(kept) == 4 and cells[10] in kept
+    for c in kept:
+        assert not np.shares_memory(small.dist(c), block)
+        assert np.array_equal(small.dist(c), GridPaths(case_layout).dist(c))
 
 
 def test_the_distance_cache_keeps_the_rows_asked_for(case_layout, monkeypatch):

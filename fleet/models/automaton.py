@@ -105,6 +105,14 @@ class RobotModel:
     marked: int
     delivery: Cell
 
+    def __post_init__(self) -> None:
+        # (one entry per state in each list: the readers zip them; a state's own two tuples
+        # are zipped with strict=True where they are read together)
+        n = len(self.cells)
+        if not (len(self.phases) == len(self.next_events) == len(self.next_states)
+                == len(self.remaining) == n):
+            raise ValueError(f"robot {self.robot}: the model's per-state lists differ in length")
+
     @property
     def events(self) -> tuple[Event, ...]:
         """The event set ``Sigma_k``."""

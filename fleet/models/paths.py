@@ -76,8 +76,8 @@ class GridPaths:
         not move its row), and the rows prefetched least recently make room for new ones. The
         rows of ``sources`` stay (a request larger than the cache keeps them all, and the next
         miss brings the cache back to its size, from the oldest rows), as their caller reads
-        them next. The rows one request computes are one block, whose memory is freed once
-        none of them is cached."""
+        them next. The rows one request computes are one block (:meth:`stacked` reads it in
+        place); once some of them are dropped, the others are copied out of it."""
         wanted = dict.fromkeys(int(c) for c in sources)  # (in the order asked)
         rows = self._rows
         for c in wanted:
@@ -86,8 +86,15 @@ class GridPaths:
         todo = sorted(wanted.keys() - rows.keys())
         excess = len(rows) + len(todo) - self.max_rows
         if todo and excess > 0:
-            for c in [c for c in rows if c not in wanted][:excess]:
+            gone = [c for c in rows if c not in wanted][:excess]
+            blocks = {id(base) for c in gone if (base := rows[c].base) is not None}
+            for c in gone:
                 del rows[c]
+            # (a row kept from a block some of whose rows went holds the whole block: copied
+            # out, so that what the cache holds stays about its rows)
+            for c, row in rows.items():
+                if id(row.base) in blocks:
+                    rows[c] = row.copy()
         # (one block for all the rows of a request, filled 256 sources at a time: the rows of
         # a build's targets are then read in place, see :meth:`stacked`)
         block = np.empty((len(todo), len(self.passable)), dtype=np.int32)
