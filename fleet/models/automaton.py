@@ -142,6 +142,11 @@ class RobotModel:
         except ValueError:
             raise KeyError(event) from None
 
+    def after_or_none(self, state: int, event: Event) -> int | None:
+        """:meth:`after`, or None where ``event`` is not defined at ``state``."""
+        events = self.next_events[state]
+        return self.next_states[state][events.index(event)] if event in events else None
+
     def event_to(self, state: int, target: int) -> Event:
         """The event of the transition from ``state`` to ``target`` (which must be one)."""
         return self.next_events[state][self.next_states[state].index(target)]
@@ -574,8 +579,9 @@ def without_reversing(m: RobotModel, heading: int) -> RobotModel:
         Every first move reverses (the robot faces a dead end).
     """
     bad = REVERSE.get(heading)
-    out0 = tuple(zip(m.next_events[m.initial], m.next_states[m.initial], strict=True))
-    first = tuple((e, t) for e, t in out0 if e % 10 != bad)
+    out0 = m.next_events[m.initial]
+    first = [(e, t) for e, t in zip(out0, m.next_states[m.initial], strict=True)
+             if e % 10 != bad]
     if len(first) == len(out0):
         return m
     if not first:

@@ -227,10 +227,12 @@ class _World:
         self._take_returned()
         if not self.returned:
             return
-        open_ = self.ctrl.way_may_be_open
-        ready = [x for x in self.returned if open_(x[3])]
+        ready: list[tuple[int, Cell | None, float, frozenset[Cell]]] = []
+        waiting: list[tuple[int, Cell | None, float, frozenset[Cell]]] = []
+        for x in self.returned:
+            (ready if self.ctrl.way_may_be_open(x[3]) else waiting).append(x)
         if ready:
-            self.returned = [x for x in self.returned if not open_(x[3])]
+            self.returned = waiting
             self.queue = sorted(self.queue + [(n, item, a) for n, item, a, _ in ready])
 
     def _dispatch(self) -> None:

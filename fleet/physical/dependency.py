@@ -201,7 +201,7 @@ def dependency_schedule(
         s = sup.initial[i]
         cells = [here]
         for p, e in zip(where.tolist(), events, strict=True):
-            t = m.after(s, e) if e in m.next_events[s] else None
+            t = m.after_or_none(s, e)
             if t is None:
                 raise ScenarioError(f"event {e} is not defined for robot {e // 10} at its state")
             after[p] = s = t

@@ -108,9 +108,9 @@ def _rounds_schedule(
 
     def target(i: int, e: Event) -> int:
         """Robot i's next local state by event e (the models are deterministic)."""
-        m = models[i]
-        if e in m.next_events[state[i]]:
-            return m.after(state[i], e)
+        t = models[i].after_or_none(state[i], e)
+        if t is not None:
+            return t
         raise ScenarioError(f"event {e} is not defined for robot {e // 10} at its state")
 
     nth = dict.fromkeys(index, 0)

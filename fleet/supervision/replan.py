@@ -75,7 +75,7 @@ def replay(m: RobotModel, q: int, timed: Timed, *, whole: bool = True) -> Timed 
     out: Timed = []
     s = q
     for t, e, _ in timed:
-        nxt = m.after(s, e) if e in m.next_events[s] else None
+        nxt = m.after_or_none(s, e)
         if nxt is None:
             return None if whole else out
         out.append((t, e, nxt))

@@ -102,7 +102,7 @@ def _steps(
             i = index.get(e // 10)
             if i is not None and i not in skip:
                 m = models[i]
-                b = m.after(state[i], e) if e in m.next_events[state[i]] else None
+                b = m.after_or_none(state[i], e)
                 if b is None:
                     return None
                 out.append((i, m.cells[state[i]], m.cells[b], t))
